@@ -1,0 +1,46 @@
+"""The ``thermopt`` command line: one module per subcommand, each with ``register(subparsers)``.
+
+Bad input exits with status 2 and a one-line message naming the field and the reason.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+__all__ = ["main", "UsageError"]
+
+# Subcommand modules, in the order ``thermopt --help`` lists them.
+COMMAND_MODULES = ("robot",)
+
+
+class UsageError(Exception):
+    """Bad input from the user: printed as ``thermopt: error: ...`` with exit status 2."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="thermopt",
+        description="Shortest robot-cell cycles under stabilised-temperature constraints.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for name in COMMAND_MODULES:
+        importlib.import_module(f"{__name__}.{name}").register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except (UsageError, ValueError) as exc:
+        # ValueError is what the core raises for invalid input (limits, constants, data).
+        print(f"thermopt {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,16 @@
+"""The Stäubli Rx90B: parameters, URDF and the Pinocchio-based rigid-body model."""
+
+from .model import JOINT_NAMES, JointLimitError, RobotModel, default_rx90
+from .parameters import Payload, Rx90Parameters
+from .urdf import DEFAULT_URDF, render_urdf
+
+__all__ = [
+    "DEFAULT_URDF",
+    "JOINT_NAMES",
+    "JointLimitError",
+    "Payload",
+    "RobotModel",
+    "Rx90Parameters",
+    "default_rx90",
+    "render_urdf",
+]
