@@ -1,0 +1,244 @@
+"""The steady-state thermal model of report eqs. (1), (3), (4), (7).
+
+For m representative points and n joints,
+
+    T_stab = T_amb + A·I + B·V + γ,   I_j = mean(Γ_j²),  V_j = mean(q̇_j²)   (eq. 1)
+
+over one cycle. Shapes: A, B (m, n) in K/(N·m)² and K/(rad/s)²; γ, T_amb, T_max (m,) in K
+(or °C for the absolute temperatures). Sampled traces are (N, n) arrays on a time grid (N,)
+in seconds; integrals use the trapezoid rule on that grid.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field, replace
+from datetime import UTC, datetime
+from typing import Any
+
+import numpy as np
+
+__all__ = ["ThermalModel", "ThermalModelError", "cycle_integrals", "RX90_CASINGS"]
+
+SCHEMA = "thermopt.thermal_model/1"
+
+# The Rx90's actuators sit in pairs in three casings (report §2.1).
+RX90_CASINGS: tuple[tuple[int, ...], ...] = ((0, 1), (2, 3), (4, 5))
+
+
+class ThermalModelError(ValueError):
+    """Invalid thermal-model data; the message names the field and says what is expected."""
+
+
+def _trapezoid(y: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """∫ y dt over the grid t for y (N, n); returns (n,)."""
+    dt = np.diff(t)
+    return 0.5 * ((y[1:] + y[:-1]) * dt[:, None]).sum(axis=0)
+
+
+def cycle_integrals(
+    t: np.ndarray, torque: np.ndarray, velocity: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, float]:
+    """∫Γ² dt, ∫q̇² dt (each (n,)) and the duration of sampled traces (eqs. 1, 4).
+
+    ``t`` is (N,) strictly increasing seconds, ``torque`` and ``velocity`` are (N, n).
+    """
+    t = np.asarray(t, dtype=float)
+    torque = np.asarray(torque, dtype=float)
+    velocity = np.asarray(velocity, dtype=float)
+    if t.ndim != 1 or t.size < 2:
+        raise ThermalModelError(f"t: need a 1-D time grid of at least 2 samples, got shape {t.shape}")
+    if torque.shape != velocity.shape or torque.ndim != 2 or torque.shape[0] != t.size:
+        raise ThermalModelError(
+            f"torque {torque.shape} and velocity {velocity.shape} must both be (N, n) with N = {t.size}"
+        )
+    if np.any(np.diff(t) <= 0):
+        raise ThermalModelError("t: time stamps must be strictly increasing")
+    if not (np.all(np.isfinite(torque)) and np.all(np.isfinite(velocity))):
+        raise ThermalModelError("torque/velocity: samples must be finite (NaN or inf found)")
+    return _trapezoid(torque**2, t), _trapezoid(velocity**2, t), float(t[-1] - t[0])
+
+
+def _vector(name: str, value: Any, m: int) -> np.ndarray:
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 0:
+        arr = np.full(m, float(arr))
+    if arr.shape != (m,):
+        raise ThermalModelError(f"{name}: expected {m} values (one per point), got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ThermalModelError(f"{name}: values must be finite")
+    return arr
+
+
+@dataclass(frozen=True)
+class ThermalModel:
+    """Linear steady-state thermal model (eq. 1) with limits and provenance.
+
+    ``A`` (m, n) K/(N·m)², ``B`` (m, n) K/(rad/s)², ``gamma`` (m,) K, ``t_amb_c`` and
+    ``t_max_c`` (m,) °C. ``point_names`` label the m representative points. ``provenance``
+    records robot, payload, dataset and date; ``report`` may hold an identification report.
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    gamma: np.ndarray
+    t_amb_c: np.ndarray
+    t_max_c: np.ndarray
+    point_names: tuple[str, ...] = ()
+    provenance: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        A = np.asarray(self.A, dtype=float)
+        B = np.asarray(self.B, dtype=float)
+        if A.ndim != 2:
+            raise ThermalModelError(f"A: expected an (m, n) matrix, got shape {A.shape}")
+        if B.shape != A.shape:
+            raise ThermalModelError(f"B: expected shape {A.shape} like A, got {B.shape}")
+        if not (np.all(np.isfinite(A)) and np.all(np.isfinite(B))):
+            raise ThermalModelError("A, B: values must be finite")
+        m = A.shape[0]
+        object.__setattr__(self, "A", A)
+        object.__setattr__(self, "B", B)
+        object.__setattr__(self, "gamma", _vector("gamma", self.gamma, m))
+        object.__setattr__(self, "t_amb_c", _vector("t_amb_c", self.t_amb_c, m))
+        object.__setattr__(self, "t_max_c", _vector("t_max_c", self.t_max_c, m))
+        names = tuple(self.point_names) or tuple(f"point_{i + 1}" for i in range(m))
+        if len(names) != m:
+            raise ThermalModelError(f"point_names: expected {m} names, got {len(names)}")
+        object.__setattr__(self, "point_names", names)
+        if np.any(self.budget_rate <= 0):
+            i = int(np.argmin(self.budget_rate))
+            raise ThermalModelError(
+                f"t_max_c: at {names[i]} the limit {self.t_max_c[i]:g} °C is not above "
+                f"T_amb + γ = {self.t_amb_c[i] + self.gamma[i]:g} °C; no cycle can respect it"
+            )
+
+    # ----- shape --------------------------------------------------------------------------
+    @property
+    def n_points(self) -> int:
+        return self.A.shape[0]
+
+    @property
+    def n_joints(self) -> int:
+        return self.A.shape[1]
+
+    @property
+    def budget_rate(self) -> np.ndarray:
+        """T_max − γ − T_amb (K), the heat per second a cycle may average (eq. 4), (m,)."""
+        return self.t_max_c - self.gamma - self.t_amb_c
+
+    def with_limits(self, t_max_c: Any = None, t_amb_c: Any = None) -> ThermalModel:
+        """The same model with other T_max and/or T_amb (scalars or (m,))."""
+        return replace(
+            self,
+            t_max_c=self.t_max_c if t_max_c is None else t_max_c,
+            t_amb_c=self.t_amb_c if t_amb_c is None else t_amb_c,
+        )
+
+    # ----- predictions --------------------------------------------------------------------
+    def rise(self, mean_sq_torque: np.ndarray, mean_sq_velocity: np.ndarray) -> np.ndarray:
+        """Stabilised rise ΔT = A·I + B·V + γ (eq. 1) for I, V of shape (n,) or (K, n) → (m,) or (K, m)."""
+        i = np.asarray(mean_sq_torque, dtype=float)
+        v = np.asarray(mean_sq_velocity, dtype=float)
+        return i @ self.A.T + v @ self.B.T + self.gamma
+
+    def predict(self, mean_sq_torque: np.ndarray, mean_sq_velocity: np.ndarray) -> np.ndarray:
+        """Stabilised temperature T_amb + ΔT (°C) for mean squares I, V (eq. 1)."""
+        return self.t_amb_c + self.rise(mean_sq_torque, mean_sq_velocity)
+
+    def heat(self, t: np.ndarray, torque: np.ndarray, velocity: np.ndarray) -> np.ndarray:
+        """T(M) = ∫(AΓ² + Bq̇²) dt (K·s) of a motion's sampled traces (eq. 4), (m,)."""
+        i2, v2, _ = cycle_integrals(t, torque, velocity)
+        return self.A @ i2 + self.B @ v2
+
+    def predict_cycle(self, t: np.ndarray, torque: np.ndarray, velocity: np.ndarray) -> np.ndarray:
+        """Stabilised temperature (°C) of a cycle repeated forever, from its sampled traces (eq. 3)."""
+        i2, v2, tc = cycle_integrals(t, torque, velocity)
+        return self.predict(i2 / tc, v2 / tc)
+
+    def constraint(self, t: np.ndarray, torque: np.ndarray, velocity: np.ndarray) -> np.ndarray:
+        """Residual of eq. (7), ∫(AΓ² + Bq̇²)dt − (T_max − γ − T_amb)·t_c (K·s); ≤ 0 is feasible."""
+        i2, v2, tc = cycle_integrals(t, torque, velocity)
+        return self.A @ i2 + self.B @ v2 - self.budget_rate * tc
+
+    def margin(self, t: np.ndarray, torque: np.ndarray, velocity: np.ndarray) -> np.ndarray:
+        """T_max − predicted stabilised temperature (K) of a cycle; ≥ 0 is feasible, (m,)."""
+        return self.t_max_c - self.predict_cycle(t, torque, velocity)
+
+    # ----- serialisation ------------------------------------------------------------------
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready dict with units; :meth:`from_dict` reads it back exactly."""
+        return {
+            "schema": SCHEMA,
+            "point_names": list(self.point_names),
+            "n_joints": self.n_joints,
+            "A": {"unit": "K/(N·m)^2", "value": self.A.tolist()},
+            "B": {"unit": "K/(rad/s)^2", "value": self.B.tolist()},
+            "gamma": {"unit": "K", "value": self.gamma.tolist()},
+            "t_amb": {"unit": "°C", "value": self.t_amb_c.tolist()},
+            "t_max": {"unit": "°C", "value": self.t_max_c.tolist()},
+            "provenance": self.provenance,
+        }
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), indent=2, allow_nan=False)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> ThermalModel:
+        """Read :meth:`to_dict` output; refuses other schemas or missing fields by name."""
+        if not isinstance(d, dict):
+            raise ThermalModelError("thermal model: expected a JSON object")
+        if d.get("schema") != SCHEMA:
+            raise ThermalModelError(f"schema: expected {SCHEMA!r}, got {d.get('schema')!r}")
+
+        def value(key: str) -> Any:
+            if key not in d:
+                raise ThermalModelError(f"{key}: missing")
+            item = d[key]
+            return item["value"] if isinstance(item, dict) and "value" in item else item
+
+        return cls(
+            A=value("A"),
+            B=value("B"),
+            gamma=value("gamma"),
+            t_amb_c=value("t_amb"),
+            t_max_c=value("t_max"),
+            point_names=tuple(d.get("point_names", ())),
+            provenance=dict(d.get("provenance", {})),
+        )
+
+    @classmethod
+    def from_json(cls, text: str) -> ThermalModel:
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise ThermalModelError(f"thermal model: not valid JSON ({exc})") from exc
+        return cls.from_dict(data)
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, ThermalModel):
+            return NotImplemented
+        return self.to_dict() == other.to_dict()
+
+    __hash__ = None  # type: ignore[assignment]
+
+
+def now_iso() -> str:
+    """UTC time stamp for provenance records."""
+    return datetime.now(UTC).replace(microsecond=0).isoformat()
+
+
+def casing_mask(n_points: int, n_joints: int, casings: tuple[tuple[int, ...], ...]) -> np.ndarray:
+    """Boolean (m, n) mask: point i (the i-th actuator) depends on the joints of its casing."""
+    mask = np.zeros((n_points, n_joints), dtype=bool)
+    for group in casings:
+        for i in group:
+            if i < n_points:
+                mask[i, list(group)] = True
+    if not math.prod(mask.shape) or not mask.any(axis=1).all():
+        raise ThermalModelError("casings: every point must belong to a casing")
+    return mask
+
+
+__all__ += ["casing_mask", "now_iso"]
