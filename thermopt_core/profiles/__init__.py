@@ -1,6 +1,40 @@
 """Motion profile generators along a fixed path (report §4): bang-zero-bang, the analytic
 1-DOF optimum, the cubic-spline SQP optimum, and the per-motion sub-problem (eq. 6)."""
 
+from .bang_zero_bang import (
+    HARDWARE_MAX_PERCENT,
+    MotionDescriptor,
+    TrapezoidalTimeLaw,
+    bang_zero_bang,
+    nominal_acceleration,
+)
 from .base import Profile, ProfileSample, TimeLaw
+from .spline import SplineTimeLaw
+from .spline_optimum import (
+    InfeasibleBudgetError,
+    SolveStatus,
+    SplineOptions,
+    SplineProblem,
+    SplineResult,
+    dense_violation,
+    spline_optimum,
+)
 
-__all__ = ["Profile", "ProfileSample", "TimeLaw"]
+__all__ = [
+    "HARDWARE_MAX_PERCENT",
+    "InfeasibleBudgetError",
+    "MotionDescriptor",
+    "Profile",
+    "ProfileSample",
+    "SolveStatus",
+    "SplineOptions",
+    "SplineProblem",
+    "SplineResult",
+    "SplineTimeLaw",
+    "TimeLaw",
+    "TrapezoidalTimeLaw",
+    "bang_zero_bang",
+    "dense_violation",
+    "nominal_acceleration",
+    "spline_optimum",
+]

@@ -1,0 +1,127 @@
+"""The cubic-spline time law of report §4.2.1 (eqs. 33–34) and its sensitivities to h.
+
+Knots Λ (n,) in [0, 1] are fixed; the time intervals h (n−1,) in seconds are the variables.
+The knot accelerations Λ̈ (n,) solve the tridiagonal system C(h) Λ̈ = d(h) of eq. (34),
+with the end velocities v_1, v_n fixed (zero for a point-to-point motion).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import lapack
+
+from .base import TimeLaw
+
+__all__ = ["SplineTimeLaw", "knot_accelerations", "knot_acceleration_sensitivity", "local_time_law"]
+
+
+def _solve_c(h: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """Solve C(h) x = rhs for the tridiagonal C of eq. (34) (LAPACK gtsv); rhs (n,) or (n, k)."""
+    diag = np.empty(h.size + 1)
+    diag[0] = 2 * h[0]
+    diag[-1] = 2 * h[-1]
+    diag[1:-1] = 2 * (h[:-1] + h[1:])
+    b = rhs.reshape(rhs.shape[0], -1)
+    *_, x, info = lapack.dgtsv(h, diag, h, b)
+    if info != 0:  # pragma: no cover - C is strictly diagonally dominant for h > 0
+        raise np.linalg.LinAlgError(f"tridiagonal solve failed (info={info})")
+    return x.reshape(rhs.shape)
+
+
+def _rhs_d(knots: np.ndarray, h: np.ndarray, v0: float, v1: float) -> np.ndarray:
+    """d(h) of eq. (34), (n,)."""
+    s = np.diff(knots) / h
+    d = np.empty(knots.size)
+    d[0] = 6 * (s[0] - v0)
+    d[1:-1] = 6 * (s[1:] - s[:-1])
+    d[-1] = 6 * (v1 - s[-1])
+    return d
+
+
+def knot_accelerations(knots: np.ndarray, h: np.ndarray, v0: float = 0.0, v1: float = 0.0) -> np.ndarray:
+    """Λ̈ (n,) solving C(h) Λ̈ = d(h) (eq. 34) with a banded solver."""
+    return _solve_c(h, _rhs_d(knots, h, v0, v1))
+
+
+def knot_acceleration_sensitivity(knots: np.ndarray, h: np.ndarray, acc: np.ndarray) -> np.ndarray:
+    """∂Λ̈/∂h (n, n−1): C ∂Λ̈/∂h_k = ∂d/∂h_k − (∂C/∂h_k) Λ̈, one banded solve for all k."""
+    n = knots.size
+    s = np.diff(knots) / h
+    rhs = np.zeros((n, n - 1))
+    k = np.arange(n - 1)
+    # h_k appears in rows k and k+1 of C (2, 1 / 1, 2) and in d through the slope s_k.
+    rhs[k, k] = -6 * s / h - (2 * acc[:-1] + acc[1:])
+    rhs[k + 1, k] = 6 * s / h - (acc[:-1] + 2 * acc[1:])
+    return _solve_c(h, rhs)
+
+
+@dataclass(frozen=True)
+class LocalTimeLaw:
+    """λ, λ̇, λ̈ at points inside pieces and their partial derivatives (eq. 33).
+
+    For a point at fraction τ of piece i, the values depend on h_i and the two knot
+    accelerations a0 = Λ̈_i, a1 = Λ̈_{i+1}; ``d_*`` are the partials with respect to
+    (h_i, a0, a1), each (P,).
+    """
+
+    lam: np.ndarray
+    lam_dot: np.ndarray
+    lam_ddot: np.ndarray
+    dlam: tuple[np.ndarray, np.ndarray, np.ndarray]
+    dlam_dot: tuple[np.ndarray, np.ndarray, np.ndarray]
+    dlam_ddot: tuple[np.ndarray, np.ndarray, np.ndarray]
+
+
+def local_time_law(
+    knots: np.ndarray, h: np.ndarray, acc: np.ndarray, piece: np.ndarray, tau: np.ndarray
+) -> LocalTimeLaw:
+    """Eq. (33) at fractions ``tau`` (P,) of pieces ``piece`` (P,) with partials in (h_i, a0, a1)."""
+    hi = h[piece]
+    a0, a1 = acc[piece], acc[piece + 1]
+    l0, l1 = knots[piece], knots[piece + 1]
+    w = tau
+    u = 1.0 - tau
+    dl = l1 - l0
+    lam = hi**2 * (u**3 * a0 + w**3 * a1) / 6 + (l1 - hi**2 * a1 / 6) * w + (l0 - hi**2 * a0 / 6) * u
+    lam_dot = hi * (w**2 * a1 - u**2 * a0) / 2 + dl / hi - hi * (a1 - a0) / 6
+    lam_ddot = u * a0 + w * a1
+    dlam = (hi * (a0 * (u**3 - u) + a1 * (w**3 - w)) / 3, hi**2 * (u**3 - u) / 6, hi**2 * (w**3 - w) / 6)
+    dlam_dot = (
+        (w**2 * a1 - u**2 * a0) / 2 - dl / hi**2 - (a1 - a0) / 6,
+        hi * (1 / 6 - u**2 / 2),
+        hi * (w**2 / 2 - 1 / 6),
+    )
+    zero = np.zeros_like(tau)
+    return LocalTimeLaw(lam, lam_dot, lam_ddot, dlam, dlam_dot, (zero, u, w))
+
+
+class SplineTimeLaw(TimeLaw):
+    """λ(t) as the clamped cubic spline through (t_i, Λ_i) with t_{i+1} − t_i = h_i (eqs. 33–34)."""
+
+    def __init__(self, knots: np.ndarray, h: np.ndarray, v0: float = 0.0, v1: float = 0.0) -> None:
+        knots = np.asarray(knots, dtype=float)
+        h = np.asarray(h, dtype=float)
+        if knots.ndim != 1 or knots.size < 2 or h.shape != (knots.size - 1,):
+            raise ValueError(f"knots (n,) and h (n-1,) expected, got {knots.shape} and {h.shape}")
+        if np.any(h <= 0) or not np.all(np.isfinite(h)):
+            raise ValueError("h: every time interval must be finite and > 0")
+        if np.any(np.diff(knots) <= 0):
+            raise ValueError("knots: must be strictly increasing")
+        self.knots = knots
+        self.h = h
+        self.v0, self.v1 = float(v0), float(v1)
+        self.acc = knot_accelerations(knots, h, v0, v1)
+        self.times = np.concatenate([[0.0], np.cumsum(h)])
+
+    @property
+    def duration(self) -> float:
+        return float(self.times[-1])
+
+    def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        t = np.clip(np.asarray(t, dtype=float), 0.0, self.duration)
+        piece = np.clip(np.searchsorted(self.times, t, side="right") - 1, 0, self.h.size - 1)
+        tau = (t - self.times[piece]) / self.h[piece]
+        loc = local_time_law(self.knots, self.h, self.acc, piece, tau)
+        return loc.lam, loc.lam_dot, loc.lam_ddot
