@@ -1,6 +1,13 @@
 """Motion profile generators along a fixed path (report §4): bang-zero-bang, the analytic
 1-DOF optimum, the cubic-spline SQP optimum, and the per-motion sub-problem (eq. 6)."""
 
+from .analytic import (
+    AnalyticProfile,
+    AnalyticTimeLaw,
+    analytic_min_time,
+    min_heat_profile,
+    minimum_mean_heat_rate,
+)
 from .bang_zero_bang import (
     HARDWARE_MAX_PERCENT,
     MotionDescriptor,
@@ -21,6 +28,11 @@ from .spline_optimum import (
 )
 
 __all__ = [
+    "AnalyticProfile",
+    "AnalyticTimeLaw",
+    "analytic_min_time",
+    "min_heat_profile",
+    "minimum_mean_heat_rate",
     "HARDWARE_MAX_PERCENT",
     "InfeasibleBudgetError",
     "MotionDescriptor",

@@ -224,3 +224,24 @@ def test_budget_nothing_can_meet_states_the_smallest(rx90):
     # a resource above the smallest budget makes it feasible
     res = spline_optimum(robot, LinearPath(q0, q1), th, resource=err.value.smallest_budget * 1.5 + 1.0)
     assert res.duration > 0
+
+
+def test_spline_optimum_is_within_0_1_percent_of_the_analytic_solution(rx90, axis1_path):
+    """Report §6.2: the numerical scheme against §4.1 on the Rx90's axis 1 in flat configuration."""
+    from thermopt_core.profiles import analytic_min_time
+
+    a, b, c, t_max = 2e-4, 1.0, 10.0, 16.5
+    J = rx90.mass_matrix(FLAT)[0, 0]
+    exact = analytic_min_time(J, rx90.viscous[0], rx90.coulomb[0], a, b, c, t_max, -2.26, 2.26)
+    th = single_axis_model(a, b, c, t_max)
+    # The §4.1 problem has neither velocity nor torque limits; the report's spline has free end accelerations.
+    res = spline_optimum(
+        rx90, axis1_path, th, options=SplineOptions(velocity_limits=False, torque_limits=False)
+    )
+    assert res.status is SolveStatus.OPTIMAL
+    assert res.duration == pytest.approx(exact.t_f, rel=1e-3)
+    # the velocity profiles agree as well (the sinh/cosh shape of eq. 21)
+    t = np.linspace(0, 1, 201)
+    v_spline = res.profile.sample(t * res.duration).qd[:, 0]
+    v_exact = exact.velocity(t * exact.t_f)
+    assert np.max(np.abs(v_spline - v_exact)) < 0.02 * np.max(v_exact)
