@@ -108,7 +108,7 @@ def test_coefficients_rebuild_rnea_plus_friction(rx90, rng, via_path, kind):
 def test_coefficients_follow_the_payload(rx90):
     from thermopt_core.robot import Payload
 
-    path = LinearPath(np.array([0, 0.1, -1.0, 0, 0.3, 0]), np.array([1.0, 0.5, -0.5, 0.2, 0.1, 0.4]))
+    path = LinearPath(np.array([0, -1.4, 0.1, 0, 0.3, 0]), np.array([1.0, -1.2, 0.3, 0.2, 0.1, 0.4]))
     lam = np.linspace(0, 1, 20)
     c0 = path_coefficients(rx90, path, lam)
     c6 = path_coefficients(rx90.with_payload(Payload.point_mass(6.0)), path, lam)

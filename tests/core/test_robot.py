@@ -4,9 +4,16 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from thermopt_core.robot import DEFAULT_URDF, JointLimitError, Payload, RobotModel, render_urdf
+from thermopt_core.robot import (
+    DEFAULT_URDF,
+    FLAT_CONFIGURATION,
+    JointLimitError,
+    Payload,
+    RobotModel,
+    render_urdf,
+)
 
-FLAT = np.array([0.0, 0.0, -math.pi / 2, 0.0, 0.0, 0.0])
+FLAT = FLAT_CONFIGURATION
 
 
 def test_shipped_urdf_is_the_rendered_parameters():
@@ -28,9 +35,15 @@ def test_urdf_loads_with_six_joints_and_documented_limits(rx90):
 
 
 def test_khalil_kinematics_match_the_sheet(rx90):
-    # q = 0: arm along x0, forearm vertical; wrist centre 0.45 m ahead and 0.45 m above the shoulder.
-    np.testing.assert_allclose(rx90.flange_position(np.zeros(6)), [0.45, 0, 0.42 + 0.45 + 0.085], atol=1e-12)
-    # q3 = -π/2 stretches the arm: flange 0.985 m from the J1 axis at shoulder height.
+    # q = 0 is the controller's zero, the arm vertical ("candle"): flange 1.405 m above the floor.
+    np.testing.assert_allclose(
+        rx90.flange_position(np.zeros(6)), [0, 0, 0.42 + 0.45 + 0.45 + 0.085], atol=1e-12
+    )
+    # Khalil's θ = 0 (θ = q + offset): upper arm along x0, forearm vertical.
+    np.testing.assert_allclose(
+        rx90.flange_position(np.array([0, -np.pi / 2, np.pi / 2, 0, 0, 0])), [0.45, 0, 0.955], atol=1e-12
+    )
+    # q2 = -π/2 leans the arm forward, stretched: flange 0.985 m from the J1 axis at shoulder height.
     np.testing.assert_allclose(rx90.flange_position(FLAT), [0.985, 0, 0.42], atol=1e-12)
 
 

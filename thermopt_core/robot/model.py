@@ -15,7 +15,12 @@ import pinocchio as pin
 from .parameters import Payload
 from .urdf import DEFAULT_URDF, JOINT_NAMES, read_actuators
 
-__all__ = ["RobotModel", "JointLimitError"]
+__all__ = ["RobotModel", "JointLimitError", "FLAT_CONFIGURATION"]
+
+# The report's Figure 7: arm stretched horizontally (upper arm and forearm along x0), in the
+# controller's joint convention where q = 0 is the arm vertical.
+FLAT_CONFIGURATION = np.array([0.0, -np.pi / 2, 0.0, 0.0, 0.0, 0.0])
+FLAT_CONFIGURATION.setflags(write=False)
 
 
 class JointLimitError(ValueError):

@@ -16,11 +16,15 @@ __all__ = ["JointParameters", "LinkInertial", "MdhRow", "Rx90Parameters", "Paylo
 
 @dataclass(frozen=True)
 class MdhRow:
-    """One row of the Khalil modified-DH table: T(j-1, j) = Rot(x, α)·Trans(x, d)·Rot(z, θ)·Trans(z, r)."""
+    """One row of the Khalil modified-DH table: T(j-1, j) = Rot(x, α)·Trans(x, d)·Rot(z, θ)·Trans(z, r).
+
+    θ = q + ``offset``: q is the controller's joint value (Stäubli zero: the arm vertical).
+    """
 
     alpha: float
     d: float
     r: float
+    offset: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -86,8 +90,8 @@ class Rx90Parameters:
     flange_offset: float = 0.085  # m, wrist centre to flange along z6 [S]
     mdh: tuple[MdhRow, ...] = (
         MdhRow(0.0, 0.0, 0.0),
-        MdhRow(math.pi / 2, 0.0, 0.0),
-        MdhRow(0.0, 0.45, 0.0),  # D3 [S?]
+        MdhRow(math.pi / 2, 0.0, 0.0, math.pi / 2),  # Khalil's θ2 = 0 is the arm horizontal
+        MdhRow(0.0, 0.45, 0.0, -math.pi / 2),  # D3 [S?]
         MdhRow(-math.pi / 2, 0.0, 0.45),  # RL4 [S?]
         MdhRow(math.pi / 2, 0.0, 0.0),
         MdhRow(-math.pi / 2, 0.0, 0.0),

@@ -57,6 +57,18 @@ def _vec(v: tuple[float, ...]) -> str:
     return " ".join(_f(x) for x in v)
 
 
+def _rpy_of_rx_rz(alpha: float, theta: float) -> tuple[float, float, float]:
+    """URDF roll-pitch-yaw of the rotation Rot(x, α)·Rot(z, θ)."""
+    ca, sa, ct, st = math.cos(alpha), math.sin(alpha), math.cos(theta), math.sin(theta)
+    # R = Rx(α) Rz(θ); URDF: R = Rz(y) Ry(p) Rx(r) → r = atan2(R32, R33), p = -asin(R31), y = atan2(R21, R11)
+    r11, r21 = ct, ca * st
+    r31, r32, r33 = sa * st, sa * ct, ca
+    pitch = -math.asin(max(-1.0, min(1.0, r31)))
+    roll = math.atan2(r32, r33)
+    yaw = math.atan2(r21, r11)
+    return (roll, pitch, yaw)
+
+
 def _inertial(inertial: LinkInertial) -> str:
     ixx, iyy, izz = inertial.inertia_diag
     return (
@@ -104,8 +116,11 @@ def render_urdf(params: Rx90Parameters | None = None) -> str:
     for i, (row, link, joint) in enumerate(zip(p.mdh, p.links, p.joints, strict=True)):
         parent = LINK_NAMES[i]
         child = LINK_NAMES[i + 1]
-        # Khalil placement Rot(x, α)·Trans(x, d)·Trans(z, r) as URDF's Trans(xyz)·Rot(rpy).
+        # Khalil placement Rot(x, α)·Trans(x, d)·Rot(z, offset)·Trans(z, r) as URDF's
+        # Trans(xyz)·Rot(rpy): Rot(z) and Trans(z) commute, so the offset only adds to the
+        # rotation, whose URDF roll-pitch-yaw (Rz·Ry·Rx) is computed explicitly.
         xyz = (row.d, -row.r * math.sin(row.alpha), row.r * math.cos(row.alpha))
+        rpy = _rpy_of_rx_rz(row.alpha, row.offset)
         if i == 0:
             xyz = (xyz[0], xyz[1], xyz[2] + p.shoulder_height)
         parts += [
@@ -116,7 +131,7 @@ def render_urdf(params: Rx90Parameters | None = None) -> str:
             f'  <joint name="{JOINT_NAMES[i]}" type="revolute">\n',
             f'    <parent link="{parent}"/>\n',
             f'    <child link="{child}"/>\n',
-            f'    <origin xyz="{_vec(xyz)}" rpy="{_vec((row.alpha, 0.0, 0.0))}"/>\n',
+            f'    <origin xyz="{_vec(xyz)}" rpy="{_vec(rpy)}"/>\n',
             '    <axis xyz="0 0 1"/>\n',
             f'    <limit lower="{_f(joint.lower)}" upper="{_f(joint.upper)}" '
             f'velocity="{_f(joint.velocity)}" effort="{_f(joint.peak_torque)}"/>\n',

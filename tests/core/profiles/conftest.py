@@ -1,10 +1,12 @@
 import numpy as np
+
+from thermopt_core.robot import FLAT_CONFIGURATION
 import pytest
 
 from thermopt_core.path import LinearPath
 from thermopt_core.thermal import RX90_CASINGS, ThermalModel, casing_mask
 
-FLAT = np.array([0.0, 0.0, -np.pi / 2, 0.0, 0.0, 0.0])
+FLAT = FLAT_CONFIGURATION
 
 
 @pytest.fixture(scope="session")
