@@ -1,0 +1,123 @@
+import json
+
+import numpy as np
+import pytest
+
+from thermopt_core.cell import (
+    BUILTIN_TASKS,
+    Motion,
+    TaskError,
+    builtin_task,
+    load_task,
+    task_from_name_or_file,
+)
+
+
+@pytest.mark.parametrize("name", BUILTIN_TASKS)
+def test_builtin_tasks_resolve_within_limits(rx90, name):
+    task = builtin_task(name)
+    motions = task.resolve(rx90)
+    expected = {
+        "simple": 2,
+        "pick_and_place": 4,
+        "pick_and_place_6kg": 4,
+        "pick_and_place_9": 9,
+        "load_unload": 18,
+    }
+    assert len(motions) == expected[name]
+    # the cycle is closed: the last motion ends at the start
+    np.testing.assert_allclose(motions[-1].path.end, task.pose(task.start))
+
+
+def test_bang_zero_bang_parameter_counts_match_the_report():
+    assert 3 * len(builtin_task("pick_and_place").motions) == 12
+    assert 3 * len(builtin_task("load_unload").motions) == 54
+
+
+def test_six_kg_part_is_not_declared_to_the_planner(rx90):
+    moves = builtin_task("pick_and_place_6kg").resolve(rx90)
+    transfer = moves[1]
+    assert transfer.true_payload_kg == 6.0 and transfer.declared_payload_kg == 0.0
+    assert moves[0].true_payload_kg == 0.0  # before the grip
+    assert moves[2].true_payload_kg == 0.0  # after the release
+
+
+def _simple():
+    return json.loads(json.dumps(builtin_task("simple").model_dump()))
+
+
+def _problems(data, rx90=None):
+    with pytest.raises(TaskError) as err:
+        task = load_task(data)
+        task.resolve(rx90)
+    return dict(err.value.problems)
+
+
+def test_unknown_pose_is_named(rx90):
+    d = _simple()
+    d["cycle"][0]["target"] = "nowhere"
+    probs = _problems(d)
+    assert "cycle[0].target" in probs and "nowhere" in probs["cycle[0].target"]
+
+
+def test_outside_joint_limits_is_named(rx90):
+    d = _simple()
+    d["poses"]["right"][0] = 3.0
+    probs = _problems(d, rx90)
+    assert "joint_1" in probs["cycle[0]"]
+
+
+def test_negative_time_is_named():
+    d = _simple()
+    d["cycle"][1]["duration_s"] = -0.5
+    probs = _problems(d)
+    assert "cycle[1].duration_s" in probs and "greater than or equal to 0" in probs["cycle[1].duration_s"]
+
+
+def test_empty_cycle_is_refused():
+    d = _simple()
+    d["cycle"] = []
+    assert "cycle" in _problems(d)
+
+
+def test_cycle_of_pauses_only_is_refused():
+    d = _simple()
+    d["cycle"] = [{"kind": "pause", "duration_s": 1.0}]
+    assert "at least one motion" in _problems(d)["cycle"]
+
+
+def test_open_cycle_is_refused(rx90):
+    d = _simple()
+    d["cycle"] = d["cycle"][:2]
+    assert "end where it starts" in _problems(d, rx90)["cycle"]
+
+
+def test_unknown_field_and_kind_are_named():
+    d = _simple()
+    d["cycle"][0]["speed"] = 3
+    assert "cycle[0].speed" in _problems(d)
+    d = _simple()
+    d["cycle"][1]["kind"] = "dance"
+    assert any(k.startswith("cycle[1]") for k in _problems(d))
+
+
+def test_bad_descriptor_and_json_are_named():
+    d = _simple()
+    d["cycle"][0]["descriptor"]["vel"] = 150
+    assert "cycle[0].descriptor.vel" in _problems(d)
+    with pytest.raises(TaskError, match="not valid JSON"):
+        load_task("{not json")
+
+
+def test_task_file_round_trip(tmp_path):
+    task = builtin_task("pick_and_place")
+    f = tmp_path / "t.json"
+    f.write_text(task.model_dump_json())
+    assert task_from_name_or_file(str(f)) == task
+    with pytest.raises(TaskError, match="neither a built-in"):
+        task_from_name_or_file(str(tmp_path / "missing.json"))
+
+
+def test_via_path_requires_via_points():
+    with pytest.raises(ValueError, match="via"):
+        Motion(target="a", path="via")

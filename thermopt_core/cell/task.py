@@ -1,0 +1,276 @@
+"""The task format: a cyclic sequence of motions, pauses, PLC waits and gripper events.
+
+A task is a JSON document (``docs/tasks.md``) validated by the pydantic models below. Joint
+positions are in radians, times in seconds, masses in kilograms. The robot starts the cycle
+at ``start`` and every cycle must end where it started.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from ..path import JointPath, LinearPath, ViaPointPath, check_path_limits
+from ..profiles import MotionDescriptor
+from ..robot import JointLimitError, RobotModel
+
+__all__ = [
+    "Task",
+    "TaskError",
+    "Motion",
+    "Pause",
+    "PlcWait",
+    "Gripper",
+    "Segment",
+    "Descriptor",
+    "load_task",
+    "ResolvedMotion",
+]
+
+_PROBLEM_SEP = " | "
+
+JointVector = Annotated[list[float], Field(min_length=6, max_length=6)]
+PoseRef = str | JointVector
+
+
+class TaskError(ValueError):
+    """A task that cannot be used; ``problems`` lists (field, message) pairs."""
+
+    def __init__(self, problems: list[tuple[str, str]]) -> None:
+        self.problems = problems
+        super().__init__("; ".join(f"{loc}: {msg}" for loc, msg in problems))
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class Descriptor(_Strict):
+    """A VAL3-style motion descriptor: accel, vel, decel in % of the nominal joint limits."""
+
+    accel: float = Field(100.0, gt=0, le=300)
+    vel: float = Field(100.0, gt=0, le=100)
+    decel: float = Field(100.0, gt=0, le=300)
+
+    def to_motion_descriptor(self) -> MotionDescriptor:
+        return MotionDescriptor(self.accel, self.vel, self.decel)
+
+
+class Motion(_Strict):
+    """A point-to-point motion to ``target`` (a pose name or 6 joint values, rad).
+
+    ``path`` is ``joint`` (straight in joint space) or ``via`` (a C² spline through ``via``).
+    """
+
+    kind: Literal["motion"] = "motion"
+    name: str | None = None
+    target: PoseRef
+    path: Literal["joint", "via"] = "joint"
+    via: list[PoseRef] = Field(default_factory=list)
+    descriptor: Descriptor = Field(default_factory=Descriptor)
+
+    @model_validator(mode="after")
+    def _via_matches_path(self) -> Motion:
+        if self.path == "via" and not self.via:
+            raise ValueError("path 'via' needs at least one via point")
+        if self.path == "joint" and self.via:
+            raise ValueError("via points are only used with path 'via'")
+        return self
+
+
+class Pause(_Strict):
+    """A fixed pause (s) with the robot at rest."""
+
+    kind: Literal["pause"] = "pause"
+    name: str | None = None
+    duration_s: float = Field(ge=0)
+
+
+class PlcWait(_Strict):
+    """Waiting for the PLC (a machine tool ready, a conveyor): a random duration (s) per cycle.
+
+    ``normal``: mean ± std, truncated at ``min_s``; ``uniform``: between mean ± std.
+    """
+
+    kind: Literal["plc_wait"] = "plc_wait"
+    name: str | None = None
+    mean_s: float = Field(ge=0)
+    std_s: float = Field(0.0, ge=0)
+    min_s: float = Field(0.0, ge=0)
+    distribution: Literal["normal", "uniform"] = "normal"
+
+
+class Gripper(_Strict):
+    """Grip or release a part; changes the payload carried from here on.
+
+    ``mass_kg`` is the part's true mass; ``declared_mass_kg`` is what the planner is told
+    (``None``: the truth). ``duration_s`` is the gripper's actuation time.
+    """
+
+    kind: Literal["gripper"] = "gripper"
+    name: str | None = None
+    action: Literal["grip", "release"]
+    mass_kg: float = Field(0.0, ge=0, le=50)
+    declared_mass_kg: float | None = Field(None, ge=0, le=50)
+    com_offset_m: float = Field(0.05, ge=0, le=1.0)
+    duration_s: float = Field(0.0, ge=0)
+
+
+Segment = Annotated[Motion | Pause | PlcWait | Gripper, Field(discriminator="kind")]
+
+
+class Task(_Strict):
+    """A cyclic robot task."""
+
+    name: str = Field(min_length=1, max_length=80)
+    description: str = ""
+    robot: Literal["rx90"] = "rx90"
+    poses: dict[str, JointVector] = Field(default_factory=dict)
+    start: PoseRef
+    cycle: list[Segment] = Field(min_length=1)
+
+    @field_validator("poses")
+    @classmethod
+    def _finite_poses(cls, poses: dict[str, list[float]]) -> dict[str, list[float]]:
+        for name, q in poses.items():
+            if not all(math.isfinite(x) for x in q):
+                raise ValueError(f"pose {name!r} has a non-finite joint value")
+        return poses
+
+    @model_validator(mode="after")
+    def _references_and_shape(self) -> Task:
+        problems: list[tuple[str, str]] = []
+
+        def check(ref: PoseRef, loc: str) -> None:
+            if isinstance(ref, str) and ref not in self.poses:
+                known = ", ".join(sorted(self.poses)) or "none defined"
+                problems.append((loc, f"unknown pose {ref!r} (known poses: {known})"))
+
+        check(self.start, "start")
+        for i, seg in enumerate(self.cycle):
+            if isinstance(seg, Motion):
+                check(seg.target, f"cycle[{i}].target")
+                for k, v in enumerate(seg.via):
+                    check(v, f"cycle[{i}].via[{k}]")
+        if not any(isinstance(s, Motion) for s in self.cycle):
+            problems.append(("cycle", "a cycle needs at least one motion"))
+        if problems:
+            raise ValueError(_PROBLEM_SEP.join(f"{loc}: {msg}" for loc, msg in problems))
+        return self
+
+    # ----- resolution ---------------------------------------------------------------------
+    def pose(self, ref: PoseRef) -> np.ndarray:
+        """Joint positions (rad), (6,), of a pose name or literal vector."""
+        return np.asarray(self.poses[ref] if isinstance(ref, str) else ref, dtype=float)
+
+    @property
+    def motions(self) -> list[tuple[int, Motion]]:
+        """(index in the cycle, motion) of every motion, in order."""
+        return [(i, s) for i, s in enumerate(self.cycle) if isinstance(s, Motion)]
+
+    def resolve(self, robot: RobotModel | None = None) -> list[ResolvedMotion]:
+        """Every motion with its start, path and the payloads (true, declared) it carries.
+
+        With ``robot``, each path is checked against the joint limits and the cycle closure
+        is verified; problems raise :class:`TaskError` naming the field.
+        """
+        problems: list[tuple[str, str]] = []
+        q = self.pose(self.start)
+        true_kg, declared_kg, com = 0.0, 0.0, 0.05
+        out: list[ResolvedMotion] = []
+        if robot is not None:
+            try:
+                robot.check_configuration(q, "start")
+            except JointLimitError as exc:
+                problems.append(("start", str(exc).removeprefix("start: ")))
+        for i, seg in enumerate(self.cycle):
+            if isinstance(seg, Gripper):
+                if seg.action == "grip":
+                    true_kg = seg.mass_kg
+                    declared_kg = seg.mass_kg if seg.declared_mass_kg is None else seg.declared_mass_kg
+                    com = seg.com_offset_m
+                else:
+                    true_kg = declared_kg = 0.0
+                continue
+            if not isinstance(seg, Motion):
+                continue
+            target = self.pose(seg.target)
+            if seg.path == "joint":
+                path: JointPath = LinearPath(q, target)
+            else:
+                path = ViaPointPath(np.vstack([q, *[self.pose(v) for v in seg.via], target]))
+            if np.allclose(q, target) and seg.path == "joint":
+                problems.append((f"cycle[{i}].target", "the motion does not move (target equals its start)"))
+            elif robot is not None:
+                try:
+                    check_path_limits(robot, path, f"cycle[{i}]")
+                except JointLimitError as exc:
+                    problems.append((f"cycle[{i}]", str(exc).removeprefix(f"cycle[{i}]: ")))
+            out.append(ResolvedMotion(i, seg, path, true_kg, declared_kg, com))
+            q = target
+        if not np.allclose(q, self.pose(self.start), atol=1e-9):
+            problems.append(("cycle", "the cycle must end where it starts (add a motion back to 'start')"))
+        if problems:
+            raise TaskError(problems)
+        return out
+
+    @classmethod
+    def from_file(cls, path: str | Path) -> Task:
+        return load_task(Path(path).read_text(), source=str(path))
+
+
+class ResolvedMotion:
+    """A motion of a task with its geometric path and the payloads it carries."""
+
+    def __init__(
+        self, index: int, motion: Motion, path: JointPath, true_kg: float, declared_kg: float, com_m: float
+    ) -> None:
+        self.index = index
+        self.motion = motion
+        self.path = path
+        self.true_payload_kg = true_kg
+        self.declared_payload_kg = declared_kg
+        self.payload_com_m = com_m
+
+    @property
+    def label(self) -> str:
+        return self.motion.name or f"cycle[{self.index}]"
+
+
+def _loc(err: dict[str, Any]) -> str:
+    out = ""
+    for part in err["loc"]:
+        if isinstance(part, int):
+            out += f"[{part}]"
+        elif part in ("motion", "pause", "plc_wait", "gripper"):
+            continue  # the discriminator tag pydantic adds to union members
+        else:
+            out += f".{part}" if out else str(part)
+    return out or "task"
+
+
+def load_task(data: str | dict[str, Any], source: str = "task") -> Task:
+    """Parse and validate a task from JSON text or a dict; :class:`TaskError` names each bad field."""
+    if isinstance(data, str):
+        try:
+            data = json.loads(data)
+        except json.JSONDecodeError as exc:
+            raise TaskError([(source, f"not valid JSON: {exc.msg} at line {exc.lineno}")]) from None
+    try:
+        return Task.model_validate(data)
+    except ValidationError as exc:
+        problems = []
+        for err in exc.errors(include_url=False):
+            msg = err["msg"].removeprefix("Value error, ")
+            loc = _loc(err)
+            if err["type"] == "value_error" and loc == "task" and ": " in msg:
+                # Task-level checks report several "field: message" problems in one error.
+                problems += [tuple(p.split(": ", 1)) for p in msg.split(_PROBLEM_SEP)]
+            else:
+                problems.append((loc, msg))
+        raise TaskError(problems) from None
