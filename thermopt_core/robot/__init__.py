@@ -1,5 +1,6 @@
 """The Stäubli Rx90B: parameters, URDF and the Pinocchio-based rigid-body model."""
 
+from .hardware import simulated_hardware_rx90
 from .model import FLAT_CONFIGURATION, JOINT_NAMES, JointLimitError, RobotModel, default_rx90
 from .parameters import Payload, Rx90Parameters
 from .urdf import DEFAULT_URDF, render_urdf
@@ -14,4 +15,5 @@ __all__ = [
     "Rx90Parameters",
     "default_rx90",
     "render_urdf",
+    "simulated_hardware_rx90",
 ]
