@@ -72,6 +72,7 @@ class SplineOptions:
     knots: int = 30
     quadrature: Literal["gauss", "trapezoid"] = "gauss"
     gauss_points: int = 5
+    limit_points_per_piece: int = 2  # limit checks between knots, besides the knots themselves
     zero_end_acceleration: bool = False
     velocity_limits: bool = True
     torque_limits: bool = True
@@ -158,16 +159,18 @@ class SplineProblem:
         self.vlim = robot.velocity_limit * (1 - opt.limit_margin)
         self.tlim = robot.peak_torque * (1 - opt.limit_margin)
 
-        # Check points: every knot (τ = 0 of each piece, and τ = 1 of the last) and the Gauss nodes.
+        # Points: the knots (τ = 0 of each piece, τ = 1 of the last) and evenly spaced points
+        # inside each piece carry the limit checks; the Gauss nodes carry the heat integral.
         gx, gw = _gauss_nodes(opt.gauss_points)
         pieces = np.arange(n - 1)
-        knot_pts = _Points(np.append(pieces, n - 2), np.append(np.zeros(n - 1), 1.0))
-        gauss_pts = _Points(np.repeat(pieces, gx.size), np.tile(gx, n - 1))
+        inside = np.arange(1, opt.limit_points_per_piece + 1) / (opt.limit_points_per_piece + 1)
         self.points = _Points(
-            np.concatenate([knot_pts.piece, gauss_pts.piece]), np.concatenate([knot_pts.tau, gauss_pts.tau])
+            np.concatenate([pieces, [n - 2], np.repeat(pieces, inside.size), np.repeat(pieces, gx.size)]),
+            np.concatenate([np.zeros(n - 1), [1.0], np.tile(inside, n - 1), np.tile(gx, n - 1)]),
         )
         self._n_knot_pts = n
-        self._inner = np.ones(self.points.tau.size, dtype=bool)
+        self._n_limit = n + (n - 1) * inside.size
+        self._inner = np.ones(self._n_limit, dtype=bool)
         self._inner[[0, n - 1]] = False
         self._gauss_w = np.tile(gw, n - 1)
         self.n_var = n - 1
@@ -192,7 +195,7 @@ class SplineProblem:
 
     def constraint_blocks(self) -> dict[str, slice]:
         """Where each family of constraints sits in the vector returned by :meth:`evaluate`."""
-        n_pts, n_j = self.points.tau.size, self.robot.n_joints
+        n_pts, n_j = self._n_limit, self.robot.n_joints
         sizes = [("thermal", self.thermal.n_points if self.thermal is not None else 0)]
         sizes.append(("velocity", n_pts if self.options.velocity_limits else 0))
         sizes.append(("torque_upper", n_pts * n_j if self.options.torque_limits else 0))
@@ -236,19 +239,20 @@ class SplineProblem:
             heat, weights = self._heat(h, torque, qd)
             budget = self.thermal.budget_rate
             c[blocks["thermal"]] = (budget * t_f + self.resource - heat) / budget
-        kappa_j = np.abs(dq) / self.vlim
+        nl = self._n_limit
+        kappa_j = np.abs(dq[:nl]) / self.vlim
         jstar = np.argmax(kappa_j, axis=1)
-        sel = np.arange(jstar.size)
-        kappa = kappa_j[sel, jstar]
+        lim = np.arange(nl)
+        kappa = kappa_j[lim, jstar]
         if self.options.velocity_limits:
-            c[blocks["velocity"]] = 1.0 - loc.lam_dot * kappa
+            c[blocks["velocity"]] = 1.0 - loc.lam_dot[:nl] * kappa
         if self.options.torque_limits:
-            ratio = (torque / self.tlim).ravel()
+            ratio = (torque[:nl] / self.tlim).ravel()
             c[blocks["torque_upper"]] = 1.0 - ratio
             c[blocks["torque_lower"]] = 1.0 + ratio
         # Monotone time law; the two end points are at rest by construction (λ̇ ≡ 0 there).
         inner = self._inner
-        c[blocks["monotone"]] = loc.lam_dot[inner] * t_scale
+        c[blocks["monotone"]] = loc.lam_dot[:nl][inner] * t_scale
         eq = np.array([acc[0], acc[-1]]) * t_scale**2 if self.options.zero_end_acceleration else None
         if not with_jacobian:
             return t_f, c, eq, {"heat": heat, "torque": torque}
@@ -257,11 +261,12 @@ class SplineProblem:
         dacc = knot_acceleration_sensitivity(knots, h, acc)
         n_var = self.n_var
         a0, a1 = dacc[pts.piece], dacc[pts.piece + 1]
+        every = np.arange(pts.piece.size)
 
         def total(partials):
             ph, pa0, pa1 = partials
             out = pa0[:, None] * a0 + pa1[:, None] * a1
-            out[sel, pts.piece] += ph
+            out[every, pts.piece] += ph
             return out
 
         d_lam, d_ld, d_ldd = total(loc.dlam), total(loc.dlam_dot), total(loc.dlam_ddot)
@@ -287,10 +292,15 @@ class SplineProblem:
             )
             put("thermal", lambda mk: ((budget[:, None] - d_heat) / budget[:, None])[mk])
         if self.options.velocity_limits:
-            dkappa = np.sign(dq[sel, jstar]) * ddq[sel, jstar] / self.vlim[jstar]
+            dkappa = np.sign(dq[lim, jstar]) * ddq[lim, jstar] / self.vlim[jstar]
             put(
                 "velocity",
-                lambda mk: -(kappa[mk, None] * d_ld[mk] + (loc.lam_dot * dkappa)[mk, None] * d_lam[mk]),
+                lambda mk: (
+                    -(
+                        kappa[mk, None] * d_ld[:nl][mk]
+                        + (loc.lam_dot[:nl] * dkappa)[mk, None] * d_lam[:nl][mk]
+                    )
+                ),
             )
         if self.options.torque_limits:
             n_j = self.robot.n_joints
@@ -305,7 +315,9 @@ class SplineProblem:
             put("torque_lower", d_ratio)
         put(
             "monotone",
-            lambda mk: (d_ld[inner] * t_scale + loc.lam_dot[inner, None] * (1.0 if t_f > 1e-3 else 0.0))[mk],
+            lambda mk: (
+                d_ld[:nl][inner] * t_scale + loc.lam_dot[:nl][inner, None] * (1.0 if t_f > 1e-3 else 0.0)
+            )[mk],
         )
         jac_eq = None
         if eq is not None:
@@ -314,10 +326,10 @@ class SplineProblem:
 
     def _heat(self, h, torque, qd):
         f = torque**2 @ self.thermal.A.T + qd**2 @ self.thermal.B.T  # (P, m)
-        nk = self._n_knot_pts
+        nk, nl = self._n_knot_pts, self._n_limit
         if self.options.quadrature == "gauss":
-            w = h[self.points.piece[nk:]] * self._gauss_w
-            return w @ f[nk:], w
+            w = h[self.points.piece[nl:]] * self._gauss_w
+            return w @ f[nl:], w
         w = np.zeros(nk)
         w[:-1] += h / 2
         w[1:] += h / 2
@@ -326,8 +338,8 @@ class SplineProblem:
     def _heat_jacobian(self, torque, qd, weights, d_lam, d_ld, d_ldd, g_lam, g_ld, g_ldd, ddq, dq, ld):
         """∂T(M)/∂h (m, n−1): Σ_p w_p ∂(AΓ² + Bq̇²)_p/∂h plus the ∂w_p/∂h term."""
         a, b = self.thermal.A, self.thermal.B
-        nk = self._n_knot_pts
-        sl = slice(nk, None) if self.options.quadrature == "gauss" else slice(0, nk)
+        nk, nl = self._n_knot_pts, self._n_limit
+        sl = slice(nl, None) if self.options.quadrature == "gauss" else slice(0, nk)
         tq, vq = torque[sl], qd[sl]
         # Contract over the points first: (n, P) @ (P, K) products, never a (P, n, K) array.
         wt = 2 * weights[:, None] * tq
@@ -338,7 +350,7 @@ class SplineProblem:
         if self.options.quadrature == "gauss":
             # ∂(h_i w_g)/∂h_k = w_g δ_ik: sum f·w_g over the nodes of each piece.
             dwf = np.zeros((self.n_var, f.shape[1]))
-            np.add.at(dwf, self.points.piece[nk:], self._gauss_w[:, None] * f)
+            np.add.at(dwf, self.points.piece[nl:], self._gauss_w[:, None] * f)
         else:
             dwf = 0.5 * (f[:-1] + f[1:])
         return a @ x_t + b @ x_v + dwf.T
@@ -482,7 +494,7 @@ def _evaluator(problem: SplineProblem, gradient: str, rows: np.ndarray):
 # Constraints whose normalised slack exceeds this at the current point are left out of the
 # SQP's working set: thousands of far-from-active limit checks cost the QP sub-problem more
 # than they inform it. Every constraint is re-checked after each solve.
-_WORKING_SET_SLACK = 0.5
+_WORKING_SET_SLACK = 0.7
 
 
 def _sqp(ev, h_start, h_min, opt, working):
@@ -591,44 +603,47 @@ def spline_optimum(
     )
 
 
-def _solve_nlopt(ev, h_init, h_min, opt, working):
+def _solve_nlopt(ev, h_start, h_min, opt, working):
+    """NLopt's LD_SLSQP on x = h / h_start, like the SciPy path."""
     import nlopt
 
-    n = h_init.size
+    n = h_start.size
+    scale = h_start.copy()
+    t0 = float(scale.sum())
     o = nlopt.opt(nlopt.LD_SLSQP, n)
-    o.set_lower_bounds(np.full(n, h_min))
+    o.set_lower_bounds(h_min / scale)
     counter = {"n": 0}
 
     def f(x, grad):
         counter["n"] += 1
         if grad.size:
-            grad[:] = 1.0
-        return float(x.sum())
+            grad[:] = scale / t0
+        return float(x @ scale) / t0
 
     def g(result, x, grad):  # NLopt wants c(x) <= 0
-        _, c, _, jac, _ = ev(x)
+        _, c, _, jac, _ = ev(x * scale)
         result[:] = -c[working]
         if grad.size:
-            grad[:] = -jac
+            grad[:] = -jac * scale
 
     o.set_min_objective(f)
-    o.add_inequality_mconstraint(g, np.full(int(working.sum()), 1e-12))
+    o.add_inequality_mconstraint(g, np.full(int(working.sum()), 1e-10))
     if opt.zero_end_acceleration:
 
         def geq(result, x, grad):
-            _, _, eq, _, jeq = ev(x)
+            _, _, eq, _, jeq = ev(x * scale)
             result[:] = eq
             if grad.size:
-                grad[:] = jeq
+                grad[:] = jeq * scale
 
-        o.add_equality_mconstraint(geq, np.full(2, 1e-12))
+        o.add_equality_mconstraint(geq, np.full(2, 1e-10))
     o.set_ftol_rel(opt.tol)
     o.set_maxeval(opt.max_iter * 3)
     try:
-        x = o.optimize(h_init)
+        x = o.optimize(np.ones(n))
         code = o.last_optimize_result()
     except (nlopt.RoundoffLimited, RuntimeError, ValueError):
-        x, code = h_init, -1
+        x, code = np.ones(n), -1
     status = (
         SolveStatus.OPTIMAL
         if code in (nlopt.FTOL_REACHED, nlopt.XTOL_REACHED, nlopt.SUCCESS)
@@ -636,7 +651,7 @@ def _solve_nlopt(ev, h_init, h_min, opt, working):
         if code == nlopt.MAXEVAL_REACHED
         else SolveStatus.SOLVER_STOPPED
     )
-    return np.asarray(x), counter["n"], counter["n"], status, f"nlopt result code {code}"
+    return np.asarray(x) * scale, counter["n"], counter["n"], status, f"nlopt result code {code}"
 
 
 # Tolerances of the dense re-check. The limits are sampled values, exact up to rounding. The
