@@ -6,9 +6,9 @@ the constraints themselves. NLopt's NEWUOA_BOUND stops early on simple problems 
 where plain NEWUOA reaches 1e-8, docs/optimize.md), so ``newuoa`` runs plain NEWUOA with the box
 enforced in the evaluation wrapper: the candidate is projected into the box and the merit
 continued outside it by a quadratic term. Variables are scaled to the unit box so one
-trust-region radius fits them all. Every evaluation is one cycle of the cell, so the driver counts them, tracks the best feasible
-point itself (some solvers return their last point) and never asks for a point outside the
-bounds.
+trust-region radius fits them all. Every evaluation is one cycle of the cell, so the driver
+counts them, tracks the best feasible point itself (some solvers return their last point) and
+never asks for a point outside the bounds.
 """
 
 from __future__ import annotations
