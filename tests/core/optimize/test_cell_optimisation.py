@@ -1,0 +1,121 @@
+"""The global optimiser on the simulated cell: it sees only measurements."""
+
+import json
+
+import numpy as np
+import pytest
+
+from thermopt_core.cell import SimulatedCell, builtin_task
+from thermopt_core.optimize.export import export_descriptors, export_trajectory_csv
+from thermopt_core.optimize.problems import BangZeroBangTuning, TwoLevelResources, measured_constraints
+from thermopt_core.optimize.run import CellOptimisation, OptimisationConfig
+from thermopt_core.robot import default_rx90
+from thermopt_core.thermal.defaults import default_thermal_model
+
+
+@pytest.fixture(scope="module")
+def thermal():
+    return default_thermal_model()
+
+
+def _run(task_name, problem_cls, thermal, cycles, seed=1, **cfg):
+    task = builtin_task(task_name)
+    problem = problem_cls(task, default_rx90(), thermal)
+    cell = SimulatedCell(task, thermal_model=thermal, seed=seed)
+    opt = CellOptimisation(cell, problem, OptimisationConfig(max_cycles=cycles, **cfg))
+    return opt, opt.run()
+
+
+def test_bzb_tuning_shortens_simple_and_stays_cool(thermal):
+    opt, res = _run("simple", BangZeroBangTuning, thermal, 60)
+    assert res.optimized_cycle_time_s < 0.8 * res.nominal_cycle_time_s
+    assert np.all(np.asarray(res.true_stabilized_temperature_c) <= np.asarray(res.t_max_c) + 0.5)
+    # the best point was measured feasible, and the tuned descriptors respect the hardware bounds
+    lo, hi = opt.problem.bounds()
+    assert np.all(np.asarray(res.x_best) >= lo) and np.all(np.asarray(res.x_best) <= hi)
+    assert res.cycles == 60 and "budget" in res.stop_reason
+
+
+def test_every_cycle_is_reported(thermal):
+    opt, res = _run("simple", BangZeroBangTuning, thermal, 12)
+    assert len(opt.reports) == 12
+    r = opt.reports[5].to_dict()
+    for key in (
+        "x",
+        "cycle_time_s",
+        "predicted_temperature_c",
+        "constraints",
+        "penalty_state",
+        "true_temperature_c",
+        "true_stabilized_temperature_c",
+        "screened",
+    ):
+        assert key in r
+    json.dumps(r)  # serialisable for the event log
+
+
+def test_safety_screen_keeps_executed_cycles_cooler(thermal):
+    _, screened = _run("simple", BangZeroBangTuning, thermal, 40, model_start=False)
+    _, raw = _run("simple", BangZeroBangTuning, thermal, 40, model_start=False, safety_screen=False)
+    assert screened.violations < raw.violations
+    assert raw.screened == 0 and screened.screened > 0
+
+
+def test_resumed_run_continues_bit_identically(thermal):
+    task = builtin_task("simple")
+
+    def make():
+        return SimulatedCell(task, thermal_model=thermal, seed=4), BangZeroBangTuning(
+            task, default_rx90(), thermal
+        )
+
+    cell, problem = make()
+    a = CellOptimisation(cell, problem, OptimisationConfig(max_cycles=80))
+    for _ in range(30):
+        a.step()
+    cp = json.loads(json.dumps(a.checkpoint()))
+    after_a = [a.step() for _ in range(15)]
+    cell_b, problem_b = make()
+    b = CellOptimisation.resume(cell_b, problem_b, cp)
+    after_b = [b.step() for _ in range(15)]
+    a.cancel()
+    b.cancel()
+    for ra, rb in zip(after_a, after_b, strict=True):
+        assert ra.x == rb.x and ra.cycle_time_s == rb.cycle_time_s and ra.cycle == rb.cycle
+        assert ra.true_temperature_c == rb.true_temperature_c
+
+
+def test_cancel_stops_between_cycles(thermal):
+    task = builtin_task("simple")
+    opt = CellOptimisation(
+        SimulatedCell(task, thermal_model=thermal), BangZeroBangTuning(task, default_rx90(), thermal)
+    )
+    for _ in range(5):
+        opt.step()
+    opt.cancel()
+    assert opt.step() is None and opt.result().stop_reason == "cancelled"
+
+
+@pytest.mark.slow
+def test_two_level_shortens_simple_and_beats_bzb(thermal):
+    _, bzb = _run("simple", BangZeroBangTuning, thermal, 80)
+    _, two = _run("simple", TwoLevelResources, thermal, 80)
+    assert two.optimized_cycle_time_s < bzb.optimized_cycle_time_s
+    assert np.all(np.asarray(two.true_stabilized_temperature_c) <= np.asarray(two.t_max_c) + 0.5)
+
+
+def test_export_has_descriptors_and_trajectories(thermal):
+    opt, res = _run("simple", BangZeroBangTuning, thermal, 8)
+    rows = export_descriptors(opt.problem, res)
+    assert len(rows) == 2 and {"accel_pct", "vel_pct", "decel_pct", "duration_s"} <= set(rows[0])
+    csv_text = export_trajectory_csv(opt.problem, res)
+    header = csv_text.splitlines()[0].split(",")
+    assert header[:2] == ["motion", "t_s"] and len(header) == 2 + 18
+
+
+def test_measured_constraint_is_eq_7_normalised(thermal):
+    task = builtin_task("simple")
+    m = SimulatedCell(task, thermal_model=thermal).execute()
+    c, temperature = measured_constraints(thermal, m)
+    residual = thermal.constraint(m.t, m.torque, m.qd)
+    np.testing.assert_allclose(c, residual / (thermal.budget_rate * m.cycle_time_s), rtol=1e-10)

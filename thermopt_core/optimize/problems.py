@@ -1,0 +1,241 @@
+"""The two problems of report §6.3–6.4 as parameter vectors ↔ cycle commands, plus their models.
+
+Both are driven through the :class:`~thermopt_core.cell.Cell` protocol only. A problem maps a
+parameter vector x to a :class:`CycleCommand`, gives its bounds and nominal start, and — from
+the planner's own robot and thermal models — *predicts* what a cycle with x would measure
+(cycle time, constraints). The predictions drive the safety screen and the model-based start;
+the measurements decide.
+
+Constraints, for every thermal point k (eq. 7 divided by t_c and the point's budget):
+
+    c_k = (T_pred,k − T_max,k) / (T_max,k − γ_k − T_amb,k) ≤ 0
+
+with T_pred from the identified model applied to the measured torques and velocities.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..cell import CycleCommand, CycleMeasurement, MotionPlanner, Task
+from ..cell.protocol import MotionCommand
+from ..cell.task import Descriptor, Gripper, Motion, Pause, PlcWait
+from ..profiles import HARDWARE_MAX_PERCENT, InfeasibleBudgetError, Profile, spline_optimum
+from ..robot import RobotModel
+from ..thermal import ThermalModel
+
+__all__ = ["CellProblem", "BangZeroBangTuning", "TwoLevelResources", "Prediction", "measured_constraints"]
+
+# Lowest descriptor percentages the tuning may try (a crawl; the nominal is far above).
+_MIN_PERCENT = {"accel": 5.0, "vel": 5.0, "decel": 5.0}
+
+
+@dataclass(frozen=True)
+class Prediction:
+    """What the models expect a cycle to measure: t_c (s), constraints c (m,), temperatures (°C)."""
+
+    cycle_time_s: float
+    constraints: np.ndarray
+    temperature_c: np.ndarray
+
+
+def measured_constraints(thermal: ThermalModel, m: CycleMeasurement) -> tuple[np.ndarray, np.ndarray]:
+    """Eq. (7) from measured traces, normalised by t_c and the budgets; and the predicted T (°C)."""
+    temperature = thermal.predict_cycle(m.t, m.torque, m.qd)
+    return (temperature - thermal.t_max_c) / thermal.budget_rate, temperature
+
+
+class CellProblem(ABC):
+    """A parameterisation of a task's cycle for the global optimiser."""
+
+    name: str = ""
+
+    def __init__(self, task: Task, planner_robot: RobotModel, thermal: ThermalModel) -> None:
+        self.task = task
+        self.thermal = thermal
+        self.planner = MotionPlanner(planner_robot, thermal)
+        self.motions = task.resolve(planner_robot)
+
+    @property
+    @abstractmethod
+    def labels(self) -> list[str]:
+        """One name per parameter, e.g. ``transfer.vel``."""
+
+    @abstractmethod
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Lower and upper bounds of x."""
+
+    @abstractmethod
+    def nominal(self) -> np.ndarray:
+        """The start point: the task's nominal settings."""
+
+    @abstractmethod
+    def command(self, x: np.ndarray) -> CycleCommand:
+        """The cycle command for parameters x."""
+
+    def profiles(self, x: np.ndarray) -> list[Profile]:
+        """The controller's profile of every motion for x (the planner's models)."""
+        return self.command_profiles(self.command(x))
+
+    def command_profiles(self, command: CycleCommand) -> list[Profile]:
+        cmds = command.for_task(self.task)
+        return [self.planner.prepare(m, c) for m, c in zip(self.motions, cmds, strict=True)]
+
+    def predict(self, x: np.ndarray, dt: float = 0.004) -> Prediction:
+        """The cycle a controller would run for x, evaluated with the planner's models only."""
+        return self.predict_command(self.command(x), dt)
+
+    def predict_command(self, command: CycleCommand, dt: float = 0.004) -> Prediction:
+        """The cycle a controller would run for ``command``, with the planner's models only.
+
+        PLC waits take their mean; pauses and gripper actions hold the gravity torque of the
+        planner's robot with the declared payload.
+        """
+        profiles = self.command_profiles(command)
+        thermal = self.thermal
+        heat = np.zeros(thermal.n_points)
+        total = 0.0
+        k = 0
+        declared, com = 0.0, 0.05
+        q = self.task.pose(self.task.start)
+        for seg in self.task.cycle:
+            if isinstance(seg, Motion):
+                prof = profiles[k]
+                s = prof.sample_grid(dt)
+                heat += thermal.heat(s.t, s.torque, s.qd)
+                total += prof.duration
+                q = self.motions[k].path.end
+                k += 1
+                continue
+            if isinstance(seg, Gripper):
+                if seg.action == "grip":
+                    declared = seg.mass_kg if seg.declared_mass_kg is None else seg.declared_mass_kg
+                    com = seg.com_offset_m
+                else:
+                    declared = 0.0
+                duration = seg.duration_s
+            elif isinstance(seg, Pause):
+                duration = seg.duration_s
+            elif isinstance(seg, PlcWait):
+                duration = max(seg.mean_s, seg.min_s)
+            else:  # pragma: no cover
+                raise TypeError(type(seg).__name__)
+            if duration > 0:
+                robot = self.planner.robot_for_payload(declared, com)
+                g = robot.gravity(q)[0]
+                heat += thermal.A @ g**2 * duration
+                total += duration
+        temperature = thermal.t_amb_c + thermal.gamma + heat / total
+        return Prediction(total, (temperature - thermal.t_max_c) / thermal.budget_rate, temperature)
+
+
+class BangZeroBangTuning(CellProblem):
+    """Report §6.3: accel, vel, decel (% of nominal) of every motion; 3N parameters."""
+
+    name = "bzb"
+
+    @property
+    def labels(self) -> list[str]:
+        return [f"{m.label}.{p}" for m in self.motions for p in ("accel", "vel", "decel")]
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        n = len(self.motions)
+        lo = np.tile([_MIN_PERCENT["accel"], _MIN_PERCENT["vel"], _MIN_PERCENT["decel"]], n)
+        hi = np.tile(
+            [HARDWARE_MAX_PERCENT["accel"], HARDWARE_MAX_PERCENT["vel"], HARDWARE_MAX_PERCENT["decel"]], n
+        )
+        return lo.astype(float), hi.astype(float)
+
+    def nominal(self) -> np.ndarray:
+        return np.concatenate(
+            [
+                [m.motion.descriptor.accel, m.motion.descriptor.vel, m.motion.descriptor.decel]
+                for m in self.motions
+            ]
+        ).astype(float)
+
+    def command(self, x: np.ndarray) -> CycleCommand:
+        lo, hi = self.bounds()
+        x = np.clip(np.asarray(x, dtype=float), lo, hi)
+        return CycleCommand.bang_zero_bang(
+            [Descriptor(accel=a, vel=v, decel=d) for a, v, d in x.reshape(-1, 3)]
+        )
+
+    def slowed(self, x: np.ndarray, k: float) -> np.ndarray:
+        """The same motions k times slower in time (vel / k, accel and decel / k²)."""
+        lo, _ = self.bounds()
+        y = np.asarray(x, dtype=float).reshape(-1, 3) / np.array([k**2, k, k**2])
+        return np.maximum(y.ravel(), lo)
+
+
+class TwoLevelResources(CellProblem):
+    """Report Table 1: one thermal resource p_i per motion, the controller solving sub-problem (6).
+
+    p_i is in seconds of budget: motion i may heat point k by T_k(M_i) ≤ b_k·(d(M_i) + p_i), with
+    b_k = T_max,k − γ_k − T_amb,k; i.e. ``resource_ks = p_i · b``. One scalar per motion keeps the
+    dimension at N (the report's resources per motion); each motion binds at one point anyway.
+    """
+
+    name = "two-level"
+
+    def __init__(
+        self,
+        task: Task,
+        planner_robot: RobotModel,
+        thermal: ThermalModel,
+        knots: int = 30,
+        zero_end_acceleration: bool = False,
+    ) -> None:
+        super().__init__(task, planner_robot, thermal)
+        self.knots = knots
+        self.zero_end_acceleration = zero_end_acceleration
+        self._bounds: tuple[np.ndarray, np.ndarray] | None = None
+
+    @property
+    def labels(self) -> list[str]:
+        return [f"{m.label}.p_s" for m in self.motions]
+
+    def _residual_s(self, motion_index: int, profile: Profile) -> float:
+        """max_k (T_k(M) − b_k d(M)) / b_k of a profile, in seconds of budget."""
+        heat = profile.heat(self.thermal, dt=0.002)
+        return float(np.max((heat - self.thermal.budget_rate * profile.duration) / self.thermal.budget_rate))
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """From the nominal bang-zero-bang motion (always achievable) to the limit-bound fastest."""
+        if self._bounds is None:
+            lo, hi = [], []
+            for m in self.motions:
+                nominal = self.planner.prepare(
+                    m, MotionCommand(generator="bzb", descriptor=m.motion.descriptor)
+                )
+                fastest = spline_optimum(self.planner.robot_for(m), m.path, None).profile
+                r_lo, r_hi = self._residual_s(m.index, nominal), self._residual_s(m.index, fastest)
+                if r_hi <= r_lo:  # pragma: no cover - a faster motion of the same path heats less per second
+                    r_hi = r_lo + 1e-3
+                lo.append(r_lo)
+                hi.append(r_hi)
+            self._bounds = (np.array(lo), np.array(hi))
+        return self._bounds
+
+    def nominal(self) -> np.ndarray:
+        """Every motion alone at T_max (p = 0), inside the bounds."""
+        lo, hi = self.bounds()
+        return np.clip(np.zeros(len(self.motions)), lo, hi)
+
+    def command(self, x: np.ndarray) -> CycleCommand:
+        lo, hi = self.bounds()
+        x = np.clip(np.asarray(x, dtype=float), lo, hi)
+        return CycleCommand.resources(
+            np.outer(x, self.thermal.budget_rate),
+            knots=self.knots,
+            zero_end_acceleration=self.zero_end_acceleration,
+        )
+
+    def command_profiles(self, command: CycleCommand) -> list[Profile]:
+        try:
+            return super().command_profiles(command)
+        except InfeasibleBudgetError as exc:  # pragma: no cover - the lower bound is achievable
+            raise ValueError(f"resources: {exc}") from exc
