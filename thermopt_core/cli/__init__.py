@@ -13,7 +13,7 @@ from collections.abc import Sequence
 __all__ = ["main", "UsageError"]
 
 # Subcommand modules, in the order ``thermopt --help`` lists them.
-COMMAND_MODULES = ("robot", "identify")
+COMMAND_MODULES = ("robot", "identify", "profile", "simulate", "optimize")
 
 
 class UsageError(Exception):

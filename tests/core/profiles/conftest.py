@@ -1,9 +1,8 @@
 import numpy as np
-
-from thermopt_core.robot import FLAT_CONFIGURATION
 import pytest
 
 from thermopt_core.path import LinearPath
+from thermopt_core.robot import FLAT_CONFIGURATION
 from thermopt_core.thermal import RX90_CASINGS, ThermalModel, casing_mask
 
 FLAT = FLAT_CONFIGURATION

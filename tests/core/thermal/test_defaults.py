@@ -1,0 +1,57 @@
+import numpy as np
+import pytest
+
+from thermopt_core.thermal import T_MAX_C, ThermalModel, default_plant, default_thermal_model
+from thermopt_core.thermal.defaults import DEFAULT_MODEL_PATH, calibration_figures, identify_default_model
+
+
+@pytest.fixture(scope="module")
+def figures():
+    return calibration_figures(model=default_thermal_model())
+
+
+def test_shipped_model_loads_with_limit_and_provenance():
+    model = default_thermal_model()
+    assert isinstance(model, ThermalModel) and model.n_points == 6 and model.n_joints == 6
+    np.testing.assert_array_equal(model.t_max_c, T_MAX_C)
+    for key in ("robot", "payload", "dataset", "date", "identification"):
+        assert key in model.provenance
+    assert "Rx90" in model.provenance["robot"] and "seed 2006" in model.provenance["dataset"]
+    assert np.all(model.A >= 0) and np.all(model.B >= 0) and np.all(model.gamma > 0)
+
+
+def test_calibration_a_holding_6kg_flat_at_rest_stays_10K_below(figures):
+    assert figures["a_margin_plant_k"] >= 10 and figures["a_margin_model_k"] >= 10
+
+
+def test_calibration_b_simple_task_reaches_t_max_near_2_3_s(figures):
+    assert 2.1 <= figures["b_t_m_plant_s"] <= 2.5
+    assert 2.1 <= figures["b_t_m_model_s"] <= 2.5
+    # ... with a sin² peak speed under the J1 limit of 4.12 rad/s.
+    assert 2 * 4.52 / figures["b_t_m_plant_s"] < 4.12
+
+
+def test_calibration_c_slow_simple_task_stays_well_below(figures):
+    assert max(figures["c_plant_at_4_s_c"][:2]) <= T_MAX_C - 10
+    assert max(figures["c_model_at_4_s_c"][:2]) <= T_MAX_C - 10
+
+
+def test_calibration_joule_and_friction_both_matter_on_axis_1(figures):
+    shares = figures["b_point1_shares_at_2_3_s"]
+    assert shares["A11_I1"] >= 0.2 and shares["B11_V1"] >= 0.2
+    assert figures["time_constants_h"][0] < 1.5
+
+
+def test_default_plant_uses_the_simulated_hardware_friction():
+    from thermopt_core.robot import simulated_hardware_rx90
+
+    np.testing.assert_allclose(default_plant().params.viscous, simulated_hardware_rx90().viscous)
+
+
+@pytest.mark.slow
+def test_regenerating_the_shipped_model_gives_the_same_numbers():
+    shipped = ThermalModel.from_json(DEFAULT_MODEL_PATH.read_text())
+    fresh, _ = identify_default_model()
+    for name in ("A", "B", "gamma", "t_max_c", "t_amb_c"):
+        np.testing.assert_allclose(getattr(fresh, name), getattr(shipped, name), rtol=1e-9, atol=1e-15)
+    assert fresh.point_names == shipped.point_names

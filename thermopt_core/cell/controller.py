@@ -1,0 +1,64 @@
+"""The controller's motion generator: profiles prepared one motion at a time (report Fig. 2).
+
+A real controller prepares each point-to-point motion only shortly before it starts, with its
+own models of the robot (the payload it is *told* about) and of the temperature. This planner
+does the same; it never sees the rest of the cycle, so the thermal budget of a whole cycle is
+only ever shared out through the resources of sub-problem (6).
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+
+import numpy as np
+
+from ..profiles import Profile, SplineOptions, bang_zero_bang, spline_optimum
+from ..robot import Payload, RobotModel
+from ..thermal import ThermalModel
+from .protocol import MotionCommand
+from .task import ResolvedMotion
+
+__all__ = ["MotionPlanner"]
+
+
+class MotionPlanner:
+    """Profiles for commanded motions with the planner's robot and thermal models (LRU-cached)."""
+
+    def __init__(self, robot: RobotModel, thermal: ThermalModel | None = None, cache_size: int = 256) -> None:
+        self.robot = robot
+        self.thermal = thermal
+        self._robots: dict[tuple[float, float], RobotModel] = {}
+        self._cache: OrderedDict[tuple, Profile] = OrderedDict()
+        self._cache_size = cache_size
+
+    def robot_for(self, motion: ResolvedMotion) -> RobotModel:
+        """The planner's robot carrying the payload it was told about for this motion."""
+        return self.robot_for_payload(motion.declared_payload_kg, motion.payload_com_m)
+
+    def robot_for_payload(self, mass_kg: float, com_m: float = 0.05) -> RobotModel:
+        """The planner's robot with a point payload ``mass_kg`` at ``com_m`` beyond the flange."""
+        key = (mass_kg, com_m)
+        if key not in self._robots:
+            self._robots[key] = self.robot.with_payload(Payload.point_mass(*key))
+        return self._robots[key]
+
+    def prepare(self, motion: ResolvedMotion, command: MotionCommand) -> Profile:
+        """The profile of ``motion`` for ``command`` (a bang-zero-bang or the sub-problem-(6) optimum)."""
+        key = (motion.index, command)
+        if key in self._cache:
+            self._cache.move_to_end(key)
+            return self._cache[key]
+        robot = self.robot_for(motion)
+        if command.generator == "bzb":
+            desc = (command.descriptor or motion.motion.descriptor).to_motion_descriptor()
+            profile = bang_zero_bang(robot, motion.path, desc)
+        else:
+            if self.thermal is None:
+                raise ValueError("generator 'spline' needs the controller's thermal model")
+            resource = None if command.resource_ks is None else np.asarray(command.resource_ks, dtype=float)
+            options = SplineOptions(knots=command.knots, zero_end_acceleration=command.zero_end_acceleration)
+            profile = spline_optimum(robot, motion.path, self.thermal, resource, options).profile
+        self._cache[key] = profile
+        if len(self._cache) > self._cache_size:
+            self._cache.popitem(last=False)
+        return profile

@@ -1,0 +1,327 @@
+"""Identification experiments on the simulated Rx90 (report §2.2): K diverse cyclic trajectories, each
+repeated for 6 h on the simulated robot and thermal plant, read by a noisy temperature sensor.
+
+Each excitation cycle moves every joint j with velocity q̇_j = v_j·f_s(2πk_jτ), τ = t/t_m ∈ [0, 1], k_j
+whole back-and-forth strokes, then holds the start pose c for a pause. f_s is an odd, 2π-periodic shape
+of peak 1: sin φ for s = 0, peakier sin φ·|sin φ|^(2|s|) for s < 0, flatter tanh(4s·sin φ)/tanh(4s) for
+s > 0 — the same V_j then comes with different mean |q̇_j| (the Coulomb and iron losses the linear model
+cannot see). The design is a seeded Latin hypercube over payload, pause fraction, motion time, ambient
+and, per joint, peak speed, harmonic k_j (acceleration for a given speed, hence I_j against V_j), shape
+and pose (gravity torques). Torques come from the robot's inverse dynamics (its true friction included),
+sampled every 4 ms.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from ..robot import Payload, RobotModel, simulated_hardware_rx90
+from .identification import ThermalDataset
+from .plant import CycleLoad, ThermalPlant
+
+__all__ = [
+    "ExcitationTrajectory",
+    "ExperimentResult",
+    "ExperimentSettings",
+    "design_excitations",
+    "latin_hypercube",
+    "run_experiments",
+]
+
+POINT_NAMES = tuple(f"J{j} motor" for j in range(1, 7))
+
+
+@dataclass(frozen=True)
+class ExperimentSettings:
+    """How the identification campaign is run; every random number derives from ``seed``.
+
+    Ranges are (low, high). ``speed_fraction`` is the peak joint speed over its limit; ``pause_fraction``
+    the share of the cycle spent still; ``noise_k`` the sensor's Gaussian σ (K); ``step_s`` the plant's
+    integration step over the 6 h (whole-cycle averages, losses refreshed each step).
+    """
+
+    n_runs: int = 100
+    seed: int = 2006
+    duration_s: float = 6 * 3600.0
+    dt: float = 0.004
+    noise_k: float = 0.3
+    payloads_kg: tuple[float, ...] = (0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0)
+    payload_offset_m: tuple[float, float] = (0.0, 0.08)
+    t_amb_c: tuple[float, float] = (20.0, 25.0)
+    speed_fraction: tuple[float, float] = (0.03, 0.9)
+    pause_fraction: tuple[float, float] = (0.0, 0.8)
+    motion_s: tuple[float, float] = (2.0, 8.0)
+    max_harmonic: int = 8
+    torque_margin: float = 0.95
+    joint_margin_rad: float = 0.05
+    step_s: float = 20.0
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.n_runs, int | np.integer) and self.n_runs >= 1):
+            raise ValueError(f"runs: must be an integer >= 1, got {self.n_runs!r}")
+        if not (np.isfinite(self.duration_s) and self.duration_s > 0):
+            raise ValueError(f"duration_s: must be > 0 s, got {self.duration_s}")
+        if not (np.isfinite(self.noise_k) and self.noise_k >= 0):
+            raise ValueError(f"noise_k: must be >= 0 K, got {self.noise_k}")
+        if not (0 < self.dt <= 0.05):
+            raise ValueError(f"dt: must be in (0, 0.05] s, got {self.dt}")
+        for name in ("t_amb_c", "speed_fraction", "pause_fraction", "motion_s", "payload_offset_m"):
+            lo, hi = getattr(self, name)
+            if not (np.isfinite(lo) and np.isfinite(hi) and lo <= hi):
+                raise ValueError(f"{name}: expected (low, high) with low <= high, got {(lo, hi)}")
+        if not (0 < self.speed_fraction[0] and self.speed_fraction[1] < 1):
+            raise ValueError(f"speed_fraction: must lie in (0, 1), got {self.speed_fraction}")
+        if not (0 <= self.pause_fraction[0] and self.pause_fraction[1] < 1):
+            raise ValueError(f"pause_fraction: must lie in [0, 1), got {self.pause_fraction}")
+        if not self.payloads_kg or min(self.payloads_kg) < 0:
+            raise ValueError(f"payloads_kg: need at least one payload >= 0 kg, got {self.payloads_kg}")
+        if not (self.motion_s[0] > 0):
+            raise ValueError(f"motion_s: must be > 0 s, got {self.motion_s}")
+        if not (isinstance(self.max_harmonic, int | np.integer) and self.max_harmonic >= 1):
+            raise ValueError(f"max_harmonic: must be an integer >= 1, got {self.max_harmonic!r}")
+        if not (0 < self.torque_margin <= 1):
+            raise ValueError(f"torque_margin: must lie in (0, 1], got {self.torque_margin}")
+        if not (np.isfinite(self.step_s) and self.step_s > 0):
+            raise ValueError(f"step_s: must be > 0 s, got {self.step_s}")
+
+
+def velocity_shape(phi: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """f_s(φ) and df_s/dφ of the stroke shape (module docstring), broadcast over φ and s ∈ [−1, 1]."""
+    phi, s = np.broadcast_arrays(np.asarray(phi, dtype=float), np.asarray(s, dtype=float))
+    sin, cos = np.sin(phi), np.cos(phi)
+    f, df = np.empty_like(phi), np.empty_like(phi)
+    flat = s > 1e-6
+    peaky = ~flat
+    # Each branch only where it applies: the fractional powers are the expensive part.
+    r = 1 + 2 * np.abs(s[peaky])
+    a = np.abs(sin[peaky]) ** (r - 1)
+    f[peaky], df[peaky] = sin[peaky] * a, r * a * cos[peaky]
+    beta = 4 * s[flat]
+    th = np.tanh(beta * sin[flat])
+    norm = np.tanh(beta)
+    f[flat], df[flat] = th / norm, beta * cos[flat] * (1 - th**2) / norm
+    return f, df
+
+
+_PHI = np.linspace(0.0, 2 * np.pi, 4097)
+
+
+@functools.lru_cache(maxsize=4096)
+def _stroke_integral(s: float) -> tuple[np.ndarray, float]:
+    """∫₀^φ f_s on the grid _PHI (2π-periodic, zero at 0 and 2π) and its peak ∫₀^π f_s."""
+    f, _ = velocity_shape(_PHI, s)
+    cum = np.concatenate([[0.0], np.cumsum(0.5 * (f[1:] + f[:-1]) * np.diff(_PHI))])
+    return cum, float(cum[_PHI.size // 2])
+
+
+@dataclass(frozen=True)
+class ExcitationTrajectory:
+    """One excitation cycle: q̇_j = v_j·f_s(2πk_jτ) over ``motion_s``, then ``pause_s`` still at c.
+
+    ``center`` c (the start and pause pose) and ``peak_speed`` v (n,) in rad and rad/s, ``harmonics`` k
+    (n,) integers, ``shape`` s (n,) in [−1, 1], the flange ``payload`` and the run's ambient (°C).
+    """
+
+    center: np.ndarray
+    peak_speed: np.ndarray
+    harmonics: np.ndarray
+    shape: np.ndarray
+    motion_s: float
+    pause_s: float
+    payload: Payload
+    t_amb_c: float
+
+    @property
+    def payload_kg(self) -> float:
+        return self.payload.mass
+
+    @property
+    def cycle_s(self) -> float:
+        return self.motion_s + self.pause_s
+
+    @property
+    def excursion(self) -> np.ndarray:
+        """Largest displacement from c of each joint (rad), (n,): v·t_m/(2πk)·∫₀^π f_s."""
+        peak = np.array([_stroke_integral(float(s))[1] for s in self.shape])
+        return self.peak_speed * self.motion_s / (2 * np.pi * self.harmonics) * peak
+
+    def sample(self, dt: float = 0.004) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """t (N,) s over one cycle (step ≤ dt, both ends included) and q, q̇, q̈ (N, n)."""
+        n_steps = max(2, int(np.ceil(self.cycle_s / dt - 1e-9)))
+        t = np.linspace(0.0, self.cycle_s, n_steps + 1)
+        tau = np.clip(t / self.motion_s, 0.0, 1.0)[:, None]
+        moving = (t < self.motion_s)[:, None]
+        rate = 2 * np.pi * self.harmonics / self.motion_s  # dφ/dt (rad/s), (n,)
+        phi = rate * tau * self.motion_s
+        f, df = velocity_shape(phi, self.shape[None, :])
+        qd = np.where(moving, self.peak_speed * f, 0.0)
+        qdd = np.where(moving, self.peak_speed * df * rate, 0.0)
+        q = np.empty_like(qd)
+        for j, s in enumerate(self.shape):
+            cum, _ = _stroke_integral(float(s))
+            q[:, j] = self.center[j] + self.peak_speed[j] / rate[j] * np.interp(
+                np.mod(phi[:, j], 2 * np.pi), _PHI, cum
+            )
+        return t, q, qd, qdd
+
+
+@dataclass(frozen=True)
+class ExperimentResult:
+    """The campaign: trajectories, their cycle loads, the plant's noiseless temperatures at the end of
+    each run ``t_true_c`` (K, n) °C, and the ``dataset`` the sensor reported (noise added)."""
+
+    settings: ExperimentSettings
+    trajectories: tuple[ExcitationTrajectory, ...]
+    loads: tuple[CycleLoad, ...]
+    t_true_c: np.ndarray
+    dataset: ThermalDataset = field(repr=False)
+
+    def noiseless_dataset(self) -> ThermalDataset:
+        """The same runs read by a perfect sensor."""
+        ds = self.dataset
+        return ThermalDataset(
+            ds.mean_sq_torque,
+            ds.mean_sq_velocity,
+            ds.t_amb_c,
+            self.t_true_c,
+            ds.duration_s,
+            ds.run,
+            ds.point_names,
+            ds.metadata | {"sensor_noise_k": 0.0},
+        )
+
+
+def latin_hypercube(n: int, d: int, rng: np.random.Generator) -> np.ndarray:
+    """Stratified design in [0, 1)^d, (n, d): each column has exactly one point in each of n strata."""
+    strata = np.argsort(rng.random((d, n)), axis=1).T
+    return (strata + rng.random((n, d))) / n
+
+
+def design_excitations(
+    robot: RobotModel, settings: ExperimentSettings, rng: np.random.Generator
+) -> list[ExcitationTrajectory]:
+    """K trajectories within joint ranges, speeds ≤ 90 % of the limits and ``torque_margin``·peak torques."""
+    n = robot.n_joints
+    k = settings.n_runs
+    u = latin_hypercube(k, 5 + 4 * n, rng)
+    lo_q = robot.lower + settings.joint_margin_rad
+    hi_q = robot.upper - settings.joint_margin_rad
+    span = hi_q - lo_q
+    vmax = robot.velocity_limit
+    payloads = np.asarray(settings.payloads_kg, dtype=float)
+    robots: dict[Payload, RobotModel] = {}
+    out = []
+    for r in range(k):
+        mass = float(payloads[min(int(u[r, 0] * payloads.size), payloads.size - 1)])
+        offset = settings.payload_offset_m[0] + u[r, 4 + 4 * n] * np.diff(settings.payload_offset_m)[0]
+        # Off the J6 axis, so that joint 6 carries gravity torque: otherwise its torque is inertia plus
+        # viscous friction, both ∝ speed, and I_6 ∝ V_6 cannot tell A from B.
+        payload = Payload(mass, com=(offset, 0.0, 0.05)) if mass > 0 else Payload()
+        pause_frac = settings.pause_fraction[0] + u[r, 1] * np.diff(settings.pause_fraction)[0]
+        t_m = settings.motion_s[0] + u[r, 2] * np.diff(settings.motion_s)[0]
+        t_amb = settings.t_amb_c[0] + u[r, 3] * np.diff(settings.t_amb_c)[0]
+        lo_s, hi_s = settings.speed_fraction
+        speed = (lo_s + u[r, 4 : 4 + n] * (hi_s - lo_s)) * vmax
+        harm = 1 + np.minimum(
+            (u[r, 4 + n : 4 + 2 * n] * settings.max_harmonic).astype(int), settings.max_harmonic - 1
+        )
+        shape = 2 * u[r, 4 + 3 * n : 4 + 4 * n] - 1
+        pause_s = pause_frac / (1 - pause_frac) * t_m
+        traj = ExcitationTrajectory(np.zeros(n), speed, harm, shape, t_m, pause_s, payload, t_amb)
+        # Raise k until the stroke fits in the joint's range (the excursion falls as 1/k).
+        harm = np.maximum(harm, np.ceil(harm * traj.excursion / span - 1e-12)).astype(int)
+        traj = replace(traj, harmonics=harm)
+        center = lo_q + u[r, 4 + 2 * n : 4 + 3 * n] * (span - traj.excursion)
+        traj = replace(traj, center=center)
+        out.append(_within_torque_limits(_carrying(robot, payload, robots), traj, settings))
+    return out
+
+
+def _within_torque_limits(
+    robot: RobotModel, traj: ExcitationTrajectory, settings: ExperimentSettings
+) -> ExcitationTrajectory:
+    """Slow down the joints until every torque stays under ``torque_margin``·peak torque."""
+    limit = settings.torque_margin * robot.peak_torque
+    for _ in range(40):
+        t, q, qd, qdd = traj.sample(settings.dt)
+        peak = np.abs(robot.inverse_dynamics(q, qd, qdd)).max(axis=0)
+        over = peak > limit
+        if not over.any():
+            return traj
+        # Slower strokes of the same shape and count: the excursion shrinks with the speed, so c stays
+        # valid. The other joints slow a little too: an excess may come from their inertial coupling.
+        factor = np.where(over, np.clip(0.97 * limit / peak, 0.5, 0.9), 0.95)
+        traj = replace(traj, peak_speed=traj.peak_speed * factor)
+    raise ValueError(
+        "excitation: could not bring the torques under the peak limits (gravity alone too high?)"
+    )
+
+
+def _carrying(robot: RobotModel, payload: Payload, cache: dict[Payload, RobotModel]) -> RobotModel:
+    """``robot`` with ``payload``, memoised in ``cache`` (replays of a campaign reuse them)."""
+    if payload not in cache:
+        cache[payload] = robot.with_payload(payload)
+    return cache[payload]
+
+
+def cycle_load(robot: RobotModel, traj: ExcitationTrajectory, dt: float = 0.004) -> CycleLoad:
+    """The cycle's loss-relevant means: torques by inverse dynamics with the payload, sampled every ``dt``."""
+    r = robot if robot.payload == traj.payload else robot.with_payload(traj.payload)
+    t, q, qd, qdd = traj.sample(dt)
+    return CycleLoad.from_traces(t, r.inverse_dynamics(q, qd, qdd), qd)
+
+
+def run_experiments(
+    settings: ExperimentSettings | None = None,
+    plant: ThermalPlant | None = None,
+    robot: RobotModel | None = None,
+    trajectories: Sequence[ExcitationTrajectory] | None = None,
+    loads: Sequence[CycleLoad] | None = None,
+) -> ExperimentResult:
+    """Design (unless given) and run the campaign: each cycle repeated ``duration_s`` from ambient on the
+    plant, the temperature then read with Gaussian noise of σ = ``noise_k``.
+
+    ``robot`` is the robot that runs the trajectories (default: the simulated cell's hardware, whose
+    friction the planner's catalogue model does not know); ``plant`` defaults to :func:`default_plant` of
+    that robot (its gear losses are that robot's friction).
+    ``trajectories`` and their ``loads`` from an earlier result replay the same campaign on another plant.
+    """
+    settings = settings or ExperimentSettings()
+    robot = robot or simulated_hardware_rx90()
+    if plant is None:
+        from .defaults import default_plant
+
+        plant = default_plant(robot)
+    design_seq, noise_seq = np.random.SeedSequence(settings.seed).spawn(2)
+    if trajectories is None:
+        trajectories = design_excitations(robot, settings, np.random.default_rng(design_seq))
+    if loads is None:
+        robots: dict[Payload, RobotModel] = {}
+        loads = [cycle_load(_carrying(robot, tr.payload, robots), tr, settings.dt) for tr in trajectories]
+    if len(loads) != len(trajectories):
+        raise ValueError(f"loads: {len(loads)} loads for {len(trajectories)} trajectories")
+    t_amb = np.array([tr.t_amb_c for tr in trajectories])
+    final = plant.simulate_batch(loads, t_amb, settings.duration_s, settings.step_s)
+    t_true = plant.representative(final)
+    k = len(trajectories)
+    clean = ThermalDataset(
+        mean_sq_torque=np.array([ld.mean_sq_torque for ld in loads]),
+        mean_sq_velocity=np.array([ld.mean_sq_velocity for ld in loads]),
+        t_amb_c=t_amb,
+        t_meas_c=t_true,
+        duration_s=np.full(k, settings.duration_s),
+        point_names=POINT_NAMES[: plant.n],
+        metadata={
+            "source": f"simulated, seed {settings.seed}",
+            "runs": k,
+            "duration_h": settings.duration_s / 3600,
+            "payloads_kg": list(settings.payloads_kg),
+            "plant_linear": plant.params.is_linear,
+        },
+    )
+    noisy = clean.with_sensor_noise(settings.noise_k, np.random.default_rng(noise_seq))
+    return ExperimentResult(settings, tuple(trajectories), tuple(loads), t_true, noisy)
