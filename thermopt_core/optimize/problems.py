@@ -60,6 +60,29 @@ class CellProblem(ABC):
         self.motions = task.resolve(planner_robot)
 
     @property
+    def n_constraints(self) -> int:
+        """Thermal points, plus the problem's model-side constraints (:meth:`extra_constraints`)."""
+        return len(self.constraint_names)
+
+    @property
+    def constraint_names(self) -> list[str]:
+        return [f"thermal:{n}" for n in self.thermal.point_names]
+
+    def extra_constraints(self, profiles: list[Profile]) -> np.ndarray:
+        """The problem's other constraints as the models predict them (none by default)."""
+        return np.zeros(0)
+
+    def measured_extra(self, m: CycleMeasurement) -> np.ndarray:
+        """The problem's other constraints as an executed cycle measured them."""
+        return np.zeros(0)
+
+    def measured(self, m: CycleMeasurement, command: CycleCommand) -> tuple[np.ndarray, np.ndarray]:
+        """Constraints of an executed cycle (thermal, then the problem's others), all measured,
+        and the identified model's stabilised temperature on the measured traces (°C)."""
+        c, temperature = measured_constraints(self.thermal, m)
+        return np.concatenate([c, self.measured_extra(m)]), temperature
+
+    @property
     @abstractmethod
     def labels(self) -> list[str]:
         """One name per parameter, e.g. ``transfer.vel``."""
@@ -129,13 +152,40 @@ class CellProblem(ABC):
                 heat += thermal.A @ g**2 * duration
                 total += duration
         temperature = thermal.t_amb_c + thermal.gamma + heat / total
-        return Prediction(total, (temperature - thermal.t_max_c) / thermal.budget_rate, temperature)
+        c = np.concatenate(
+            [(temperature - thermal.t_max_c) / thermal.budget_rate, self.extra_constraints(profiles)]
+        )
+        return Prediction(total, c, temperature)
 
 
 class BangZeroBangTuning(CellProblem):
     """Report §6.3: accel, vel, decel (% of nominal) of every motion; 3N parameters."""
 
     name = "bzb"
+
+    @property
+    def constraint_names(self) -> list[str]:
+        return super().constraint_names + ["peak_torque"]
+
+    def extra_constraints(self, profiles: list[Profile]) -> np.ndarray:
+        """max |Γ|/Γ_peak − 1 over the cycle by the planner's model. The bang-zero-bang generator
+        scales accelerations only, so fast descriptors can ask more than the drives' peak torque."""
+        worst = 0.0
+        for k, prof in enumerate(profiles):
+            s = prof.sample(prof.time_law.grid(0.004))
+            peak = self.planner.robot_for(self.motions[k]).peak_torque
+            worst = max(worst, float(np.max(np.abs(s.torque) / peak)))
+        return np.array([worst - 1.0])
+
+    def measured_extra(self, m: CycleMeasurement) -> np.ndarray:
+        """The same from the measured torques (it sees an undeclared payload), averaged over 5
+        samples (20 ms) so sensor noise does not read as a torque peak."""
+        kernel = np.ones(5) / 5
+        smooth = np.stack(
+            [np.convolve(m.torque[:, j], kernel, mode="valid") for j in range(m.torque.shape[1])], 1
+        )
+        peak = self.planner.robot.peak_torque
+        return np.array([float(np.max(np.abs(smooth) / peak)) - 1.0])
 
     @property
     def labels(self) -> list[str]:

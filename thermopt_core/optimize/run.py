@@ -30,7 +30,7 @@ import numpy as np
 from ..cell import Cell, CycleCommand, TrueThermalState
 from .driver import InnerSolverSettings, StopOptimisation, penalty_method
 from .penalties import ConstraintStrategy, make_strategy
-from .problems import CellProblem, measured_constraints
+from .problems import CellProblem
 
 __all__ = ["OptimisationConfig", "CycleReport", "OptimisationResult", "CellOptimisation", "ReplayMismatch"]
 
@@ -136,7 +136,7 @@ class CellOptimisation:
             np.asarray(self.nominal_x if x0 is None else x0, dtype=float), self.lower, self.upper
         )
         self.strategy: ConstraintStrategy = make_strategy(
-            cfg.penalty, problem.thermal.n_points, **cfg.penalty_options
+            cfg.penalty, problem.n_constraints, **cfg.penalty_options
         )
         self.log: list[dict[str, Any]] = []  # one entry per solver evaluation (= per cycle)
         self.reports: list[CycleReport] = []
@@ -151,7 +151,7 @@ class CellOptimisation:
         self.best_truth = None  # the simulator's truth on the cycle that set the best point
         self.stop_reason = ""
         self._bias_t = 0.0  # measured − predicted cycle time (s)
-        self._bias_c = np.zeros(problem.thermal.n_points)  # measured − predicted constraints
+        self._bias_c = np.zeros(problem.n_constraints)  # measured − predicted constraints
         self._n_bias = 0
         self._replay: list[dict[str, Any]] = []
         self._requests: queue.Queue = queue.Queue()
@@ -212,7 +212,7 @@ class CellOptimisation:
         """The optimum of the (uncorrected) model from x0: a good start costs no cycle."""
         from .penalties import AugmentedLagrangian
 
-        strategy = AugmentedLagrangian(self.problem.thermal.n_points)
+        strategy = AugmentedLagrangian(self.problem.n_constraints)
         inner = InnerSolverSettings(
             solver="newuoa", rho_begin=self.config.rho_begin, rho_end=1e-3, max_inner_evals=300
         )
@@ -260,7 +260,7 @@ class CellOptimisation:
         else:
             command = self.problem.command(x)
         m = self.cell.execute(command)
-        c, temperature = measured_constraints(self.problem.thermal, m)
+        c, temperature = self.problem.measured(m, command)
         self._update_bias(None, m.cycle_time_s, c, command=command)
         if screened:
             self.screened += 1
@@ -287,7 +287,7 @@ class CellOptimisation:
         """Cycle 0: the task as its file says (the maker's descriptors), for the nominal t_c."""
         nominal = CycleCommand.nominal()
         m = self.cell.execute(nominal)
-        c, temperature = measured_constraints(self.problem.thermal, m)
+        c, temperature = self.problem.measured(m, nominal)
         self.nominal_cycle_time_s = m.cycle_time_s
         self._update_bias(None, m.cycle_time_s, c, command=nominal)
         if np.all(c <= 0) and self.problem.name == "bzb":
