@@ -120,3 +120,22 @@ def test_checkpoint_restore_is_bit_identical():
     np.testing.assert_array_equal(m1.torque, m2.torque)
     np.testing.assert_array_equal(m1.truth.current_c, m2.truth.current_c)
     assert m1.cycle_index == m2.cycle_index == 1
+
+
+@pytest.mark.parametrize(
+    "name", ["simple", "pick_and_place", "pick_and_place_6kg", "pick_and_place_9", "load_unload"]
+)
+def test_identified_model_predicts_each_builtin_task_within_10_percent(name):
+    """Issue 5: the identified model on the measured traces against the plant's stabilised truth."""
+    from thermopt_core.thermal.defaults import default_thermal_model
+
+    model = default_thermal_model()
+    m = SimulatedCell(builtin_task(name), thermal_model=model, seed=2).execute()
+    predicted = model.predict_cycle(m.t, m.torque, m.qd)
+    truth = m.truth.stabilised_c
+    # The temperature within 10 % (measured: at most 5.3 %, simple point 1) ...
+    assert np.all(np.abs(predicted - truth) <= 0.10 * truth), (predicted, truth)
+    # ... and the stricter rise above ambient within 12 % (measured: at most 10.9 %, simple point 3,
+    # a joint holding still; the report's Figure 1 shows the same low-load non-linearity).
+    rise_true, rise_pred = truth - model.t_amb_c, predicted - model.t_amb_c
+    assert np.all(np.abs(rise_pred - rise_true) <= 0.12 * rise_true), (rise_pred, rise_true)

@@ -119,3 +119,36 @@ def test_measured_constraint_is_eq_7_normalised(thermal):
     c, temperature = measured_constraints(thermal, m)
     residual = thermal.constraint(m.t, m.torque, m.qd)
     np.testing.assert_allclose(c, residual / (thermal.budget_rate * m.cycle_time_s), rtol=1e-10)
+
+
+def _cycles_to_reach(reports, target_s):
+    """The first cycle whose best feasible cycle time is within ``target_s``."""
+    for r in reports:
+        if r.best_cycle_time_s is not None and r.best_cycle_time_s <= target_s:
+            return r.cycle
+    return len(reports)
+
+
+@pytest.mark.slow
+def test_warm_start_after_a_payload_change_converges_faster(thermal):
+    robot = default_rx90()
+    light = builtin_task("pick_and_place")
+    heavy = builtin_task("pick_and_place_6kg")
+    cfg = OptimisationConfig(max_cycles=80)
+    first = CellOptimisation(
+        SimulatedCell(light, thermal_model=thermal, seed=1), BangZeroBangTuning(light, robot, thermal), cfg
+    )
+    first_res = first.run()
+    cold = CellOptimisation(
+        SimulatedCell(heavy, thermal_model=thermal, seed=2), BangZeroBangTuning(heavy, robot, thermal), cfg
+    )
+    cold_res = cold.run()
+    warm = CellOptimisation(
+        SimulatedCell(heavy, thermal_model=thermal, seed=2),
+        BangZeroBangTuning(heavy, robot, thermal),
+        OptimisationConfig(max_cycles=80, model_start=False),
+        x0=np.asarray(first_res.x_best),
+    )
+    warm_res = warm.run()
+    target = 1.01 * min(cold_res.optimized_cycle_time_s, warm_res.optimized_cycle_time_s)
+    assert _cycles_to_reach(warm.reports, target) < _cycles_to_reach(cold.reports, target)

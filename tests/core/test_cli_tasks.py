@@ -1,0 +1,89 @@
+"""The task-level CLI: profile, simulate, optimize (JSON fields and exit codes)."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+
+def _run(*args, timeout=300):
+    return subprocess.run(
+        [sys.executable, "-m", "thermopt_core.cli", *args], capture_output=True, text=True, timeout=timeout
+    )
+
+
+@pytest.mark.parametrize("generator", ["bzb", "analytic", "spline"])
+def test_profile_json(generator):
+    r = _run("profile", "--task", "simple", "--generator", generator, "--json")
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert out["generator"] == generator and out["duration_s"] > 0
+    assert len(out["predicted_temperature_c"]) == 6 and len(out["t_max_c"]) == 6
+
+
+def test_profile_spline_is_faster_than_bzb_and_analytic_matches_spline():
+    res = {
+        g: json.loads(_run("profile", "--task", "simple", "--generator", g, "--json").stdout)
+        for g in ("bzb", "analytic", "spline")
+    }
+    assert res["spline"]["duration_s"] < res["bzb"]["duration_s"]
+    # the analytic optimum ignores the velocity limit the spline respects: never slower than it
+    assert res["analytic"]["duration_s"] <= res["spline"]["duration_s"] * (1 + 1e-3)
+
+
+def test_profile_analytic_refuses_multi_axis_motions():
+    r = _run("profile", "--task", "pick_and_place", "--generator", "analytic")
+    assert r.returncode == 2 and "one joint" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_profile_bad_motion_index():
+    r = _run("profile", "--task", "simple", "--motion", "7")
+    assert r.returncode == 2 and "--motion" in r.stderr
+
+
+def test_simulate_json():
+    r = _run("simulate", "--task", "pick_and_place_6kg", "--cycles", "2", "--seed", "3", "--json")
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert len(out["cycles"]) == 2
+    c = out["cycles"][1]
+    assert c["cycle_time_s"] > 0 and len(c["true_stabilized_temperature_c"]) == 6
+    assert len(c["predicted_stabilized_temperature_c"]) == 6
+
+
+def test_simulate_bad_task_file(tmp_path):
+    f = tmp_path / "bad.json"
+    f.write_text('{"name": "x", "start": "home", "cycle": []}')
+    r = _run("simulate", "--task", str(f))
+    assert r.returncode == 2 and "cycle:" in r.stderr and "Traceback" not in r.stderr
+    f.write_text(
+        '{"name": "x", "start": "nowhere", "cycle": [{"kind": "motion", "target": [0, 0, 0, 0, 0, 0]}]}'
+    )
+    r = _run("simulate", "--task", str(f))
+    assert r.returncode == 2 and "start: unknown pose 'nowhere'" in r.stderr
+
+
+def test_optimize_json_and_export(tmp_path):
+    stem = tmp_path / "result"
+    r = _run("optimize", "--task", "simple", "--max-cycles", "12", "--json", "--export", str(stem))
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    for key in (
+        "nominal_cycle_time_s",
+        "optimized_cycle_time_s",
+        "gain",
+        "cycles",
+        "true_stabilized_temperature_c",
+        "t_max_c",
+        "violations",
+    ):
+        assert key in out
+    assert out["optimized_cycle_time_s"] < out["nominal_cycle_time_s"] and out["cycles"] == 12
+    assert json.loads(stem.with_suffix(".json").read_text())["motions"][0]["generator"] == "bzb"
+    assert stem.with_suffix(".csv").read_text().startswith("motion,t_s,q1_rad")
+
+
+def test_optimize_bad_cycles():
+    r = _run("optimize", "--task", "simple", "--max-cycles", "0")
+    assert r.returncode == 2 and "--max-cycles" in r.stderr
