@@ -52,6 +52,7 @@ class CellProblem(ABC):
     """A parameterisation of a task's cycle for the global optimiser."""
 
     name: str = ""
+    model_start_evaluations: int = 400  # model predictions the model-based start may use
 
     def __init__(self, task: Task, planner_robot: RobotModel, thermal: ThermalModel) -> None:
         self.task = task
@@ -230,6 +231,7 @@ class TwoLevelResources(CellProblem):
     """
 
     name = "two-level"
+    model_start_evaluations = 120
 
     def __init__(
         self,

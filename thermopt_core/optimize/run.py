@@ -223,7 +223,9 @@ class CellOptimisation:
             self.upper,
             strategy,
             inner,
-            max_evaluations=600,
+            # Model evaluations cost no cycle but do cost time: a two-level prediction solves one
+            # spline SQP per motion.
+            max_evaluations=min(self.problem.model_start_evaluations, 30 * self.x0.size + 60),
             max_outer=8,
         )
         return res.x_best if res.x_best is not None else self.x0
