@@ -8,6 +8,11 @@ import statistics
 import time
 from collections.abc import Callable
 
+from threadpoolctl import threadpool_limits
+
+# Every benchmark measures thermopt as the CLI and the workers run it: single-threaded BLAS.
+_BLAS_LIMIT = threadpool_limits(limits=1, user_api="blas")
+
 
 def machine() -> str:
     """One line naming the machine the figures were measured on."""

@@ -10,6 +10,8 @@ import importlib
 import sys
 from collections.abc import Sequence
 
+from .._blas import single_threaded_blas
+
 __all__ = ["main", "UsageError"]
 
 # Subcommand modules, in the order ``thermopt --help`` lists them.
@@ -35,7 +37,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return int(args.func(args) or 0)
+        # thermopt's linear algebra is on small matrices: a multi-threaded BLAS only adds
+        # contention (measured ~10x slower spline solves when the other core is busy).
+        with single_threaded_blas():
+            return int(args.func(args) or 0)
     except (UsageError, ValueError) as exc:
         # ValueError is what the core raises for invalid input (limits, constants, data).
         print(f"thermopt {args.command}: error: {exc}", file=sys.stderr)
