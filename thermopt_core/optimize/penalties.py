@@ -67,15 +67,16 @@ class QuadraticPenalty(ConstraintStrategy):
     # Stop when max(c, 0) ≤ tol (Table 3, iii). The shift of the penalty's minimiser is λ/(2σ):
     # smaller tolerances need σ so large that the merit's valley defeats a DFO model.
     tol: float = 1e-4
+    sigma_max: float = float("inf")
     name: str = "quadratic"
 
     def merit(self, f: float, c: np.ndarray) -> float:
         return float(f + self.sigma * np.sum(np.maximum(c, 0.0) ** 2))
 
     def update(self, c: np.ndarray) -> bool:
-        if np.max(c) <= self.tol:
+        if np.max(c) <= self.tol or self.sigma >= self.sigma_max:
             return False
-        self.sigma *= self.growth
+        self.sigma = min(self.sigma * self.growth, self.sigma_max)
         return True
 
     def state(self) -> dict[str, Any]:
@@ -189,6 +190,7 @@ class AugmentedLagrangian(ConstraintStrategy):
     lam: np.ndarray | float = 0.0
     growth: float = 10.0
     tol: float = 1e-6
+    sigma_max: float = float("inf")
     name: str = "augmented-lagrangian"
     psi_last: float = math.inf
 
@@ -216,8 +218,12 @@ class AugmentedLagrangian(ConstraintStrategy):
             self.lam = np.maximum(0.0, self.lam + self.sigma * c)
             return False
         if psi > 0.25 * self.psi_last:
-            grow = psi_i > 0.25 * self.psi_last
-            self.sigma = np.where(grow, self.sigma * self.growth, self.sigma)
+            grow = (psi_i > 0.25 * self.psi_last) & (self.sigma < self.sigma_max)
+            if not grow.any():  # σ at its cap: update the multipliers instead
+                self.lam = np.maximum(0.0, self.lam + self.sigma * c)
+                self.psi_last = psi
+                return True
+            self.sigma = np.where(grow, np.minimum(self.sigma * self.growth, self.sigma_max), self.sigma)
             return True
         self.lam = np.maximum(0.0, self.lam + self.sigma * c)
         self.psi_last = psi

@@ -52,7 +52,7 @@ class CellProblem(ABC):
     """A parameterisation of a task's cycle for the global optimiser."""
 
     name: str = ""
-    model_start_evaluations: int = 400  # model predictions the model-based start may use
+    model_start_evaluations: int = 2000  # model predictions the model-based start may use
 
     def __init__(self, task: Task, planner_robot: RobotModel, thermal: ThermalModel) -> None:
         self.task = task
@@ -99,6 +99,10 @@ class CellProblem(ABC):
     @abstractmethod
     def command(self, x: np.ndarray) -> CycleCommand:
         """The cycle command for parameters x."""
+
+    def safe_command(self) -> CycleCommand:
+        """Settings known to be as cool as the task's nominal cycle (for screened cycles)."""
+        return CycleCommand.nominal()
 
     def profiles(self, x: np.ndarray) -> list[Profile]:
         """The controller's profile of every motion for x (the planner's models)."""
@@ -271,6 +275,11 @@ class TwoLevelResources(CellProblem):
                 hi.append(r_hi)
             self._bounds = (np.array(lo), np.array(hi))
         return self._bounds
+
+    def safe_command(self) -> CycleCommand:
+        """The lower bounds: every motion no hotter per point than its nominal bang-zero-bang, and
+        faster (the spline optimum for the nominal's own heat)."""
+        return self.command(self.bounds()[0])
 
     def nominal(self) -> np.ndarray:
         """Every motion alone at T_max (p = 0), inside the bounds."""

@@ -51,7 +51,12 @@ class OptimisationConfig:
     safety_screen: bool = True
     screen_margin: float = 0.0  # screen candidates whose corrected prediction exceeds this
     model_start: bool = True  # start from the optimum of the corrected model (no cell cycles)
-    stagnation_cycles: int = 60  # stop when the best feasible t_c has not improved for this long
+    # The model-based start aims this far inside the limit (fraction of the thermal budget): the
+    # offset learnt on the slow nominal cycle is not yet the offset at the fast optimum.
+    model_start_margin: float = 0.02
+    # Stop when the best feasible t_c has not improved for this many cycles after NEWUOA's
+    # initial 2n+1 design points (None: 60).
+    stagnation_cycles: int | None = None
     stagnation_tol_s: float = 1e-3
     penalty_options: dict[str, Any] = field(default_factory=dict)
 
@@ -116,6 +121,15 @@ class OptimisationResult:
 
 _DONE = object()
 
+# Measured constraints carry noise (σ_c ≈ 2e-3 of the budget on a repeated pick-and-place
+# command): stopping tolerances below it and unbounded σ growth chase the noise.
+_CELL_PENALTY_DEFAULTS: dict[str, dict[str, Any]] = {
+    "augmented-lagrangian": {"tol": 3e-3, "sigma_max": 1e6},
+    "quadratic": {"tol": 3e-3, "sigma_max": 1e6},
+    "exact-l1": {"tol": 3e-3},
+    "exponential": {"tol": 3e-3},
+}
+
 
 class CellOptimisation:
     """An optimisation of ``problem`` on ``cell``, one cycle per :meth:`step`."""
@@ -136,7 +150,9 @@ class CellOptimisation:
             np.asarray(self.nominal_x if x0 is None else x0, dtype=float), self.lower, self.upper
         )
         self.strategy: ConstraintStrategy = make_strategy(
-            cfg.penalty, problem.n_constraints, **cfg.penalty_options
+            cfg.penalty,
+            problem.n_constraints,
+            **({**_CELL_PENALTY_DEFAULTS.get(cfg.penalty, {}), **cfg.penalty_options}),
         )
         self.log: list[dict[str, Any]] = []  # one entry per solver evaluation (= per cycle)
         self.reports: list[CycleReport] = []
@@ -149,6 +165,7 @@ class CellOptimisation:
         self.nominal_cycle_time_s: float | None = None
         self.last_truth = None
         self.best_truth = None  # the simulator's truth on the cycle that set the best point
+        self._fallback = CycleCommand.nominal()  # what a screened cycle runs before any feasible cycle
         self.stop_reason = ""
         self._bias_t = 0.0  # measured − predicted cycle time (s)
         self._bias_c = np.zeros(problem.n_constraints)  # measured − predicted constraints
@@ -180,7 +197,8 @@ class CellOptimisation:
             solver=cfg.solver,
             rho_begin=cfg.rho_begin,
             rho_end=cfg.rho_end,
-            max_inner_evals=max(50, cfg.max_cycles),
+            # Bounded inner runs let the penalty parameters update within a cycle budget.
+            max_inner_evals=max(50, 10 * (self.x0.size + 1)),
         )
         try:
             res = penalty_method(
@@ -216,8 +234,14 @@ class CellOptimisation:
         inner = InnerSolverSettings(
             solver="newuoa", rho_begin=self.config.rho_begin, rho_end=1e-3, max_inner_evals=300
         )
+        margin = self.config.model_start_margin
+
+        def predicted(x: np.ndarray) -> tuple[float, np.ndarray]:
+            f, c = self._corrected_prediction(x)
+            return f, c + margin
+
         res = penalty_method(
-            lambda x: self._corrected_prediction(x),
+            predicted,
             self.x0,
             self.lower,
             self.upper,
@@ -242,28 +266,37 @@ class CellOptimisation:
             self._start_solver()
         if self.cycle >= cfg.max_cycles:
             return self._finish(f"cycle budget of {cfg.max_cycles} used")
-        if self.best_x is not None and self.cycle - self.best_cycle >= cfg.stagnation_cycles:
-            return self._finish(
-                f"stagnation: no gain above {cfg.stagnation_tol_s} s in {cfg.stagnation_cycles} cycles"
-            )
+        window = 60 if cfg.stagnation_cycles is None else cfg.stagnation_cycles
+        design = 2 * self.x0.size + 1
+        if (
+            self.best_x is not None
+            and self.cycle > design
+            and self.cycle - max(self.best_cycle, design) >= window
+        ):
+            return self._finish(f"stagnation: no gain above {cfg.stagnation_tol_s} s in {window} cycles")
         x = self._requests.get()
         if x is _DONE:
             if self._solver_error is not None:
                 self._finished = True
                 raise self._solver_error
-            return self._finish(self._solver_stop or "solver finished")
+            reason = self._solver_stop or "solver finished"
+            if self.best_x is None:
+                reason = f"no feasible cycle found ({reason})"
+            return self._finish(reason)
         screened = False
         if cfg.safety_screen and self._n_bias > 0:
             f_model, c_model = self._corrected_prediction(x)
             screened = bool(np.max(c_model) > cfg.screen_margin)
         if screened:
             # The cell keeps producing with the best feasible settings known (or the task's own).
-            command = self.problem.command(self.best_x) if self.best_x is not None else CycleCommand.nominal()
+            command = self.problem.command(self.best_x) if self.best_x is not None else self._fallback
         else:
             command = self.problem.command(x)
         m = self.cell.execute(command)
         c, temperature = self.problem.measured(m, command)
-        self._update_bias(None, m.cycle_time_s, c, command=command)
+        if not screened:
+            # The offset is learnt where the candidates are, not at the fallback settings.
+            self._update_bias(None, m.cycle_time_s, c, command=command)
         if screened:
             self.screened += 1
             f_answer, c_answer = self._corrected_prediction(x)
@@ -295,6 +328,7 @@ class CellOptimisation:
         if np.all(c <= 0) and self.problem.name == "bzb":
             self.best_x, self.best_t = self.nominal_x.copy(), m.cycle_time_s
             self.best_truth = m.truth
+        self._fallback = self.problem.safe_command()
         if np.max(c) > 0:
             self.violations += 1
         self.log.append({"nominal": True, "f": m.cycle_time_s, "c": c.tolist()})
@@ -431,4 +465,6 @@ class CellOptimisation:
         run.reports = [CycleReport(**r) for r in checkpoint["reports"]]
         if checkpoint.get("start") is not None:
             run._start_point = np.asarray(checkpoint["start"], dtype=float)
+        if run.nominal_cycle_time_s is not None:
+            run._fallback = problem.safe_command()
         return run

@@ -129,9 +129,12 @@ def bang_zero_bang(robot: RobotModel, path: JointPath, descriptor: MotionDescrip
         room = limit - d2 * lam_v**2
         return float(np.min(room[moving] / d1[moving])) if np.all(room[moving] > 0) else 0.0
 
-    # On curved paths the centripetal term uses up acceleration: slow the cruise until
-    # at least half of each joint's acceleration remains for λ̈.
-    while accel_bound(amax / 2, lam_v) <= 0 or accel_bound(dmax / 2, lam_v) <= 0:
-        lam_v *= 0.9
+    # On curved paths the centripetal term |Q''|λ̇² uses up acceleration: cap the cruise so that at
+    # least half of each joint's acceleration remains for λ̈ (a closed form, so the duration is a
+    # continuous function of the descriptor — the optimisers need that).
+    curved = moving & (d2 > 1e-12)
+    if curved.any():
+        half = np.minimum(amax, dmax)[curved] / 2
+        lam_v = min(lam_v, float(np.min(np.sqrt(half / d2[curved]))))
     law = TrapezoidalTimeLaw(accel_bound(amax, lam_v), lam_v, accel_bound(dmax, lam_v))
     return Profile(law, path, robot, generator="bzb")
