@@ -104,6 +104,10 @@ class CellProblem(ABC):
         """Settings known to be as cool as the task's nominal cycle (for screened cycles)."""
         return CycleCommand.nominal()
 
+    def safe_point(self) -> np.ndarray:
+        """The parameters of :meth:`safe_command` (a warm start backs off towards it)."""
+        return self.nominal()
+
     def profiles(self, x: np.ndarray) -> list[Profile]:
         """The controller's profile of every motion for x (the planner's models)."""
         return self.command_profiles(self.command(x))
@@ -280,6 +284,9 @@ class TwoLevelResources(CellProblem):
         """The lower bounds: every motion no hotter per point than its nominal bang-zero-bang, and
         faster (the spline optimum for the nominal's own heat)."""
         return self.command(self.bounds()[0])
+
+    def safe_point(self) -> np.ndarray:
+        return self.bounds()[0].copy()
 
     def nominal(self) -> np.ndarray:
         """Every motion alone at T_max (p = 0), inside the bounds."""

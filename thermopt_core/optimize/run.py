@@ -146,6 +146,9 @@ class CellOptimisation:
         self.config = cfg = config or OptimisationConfig()
         self.lower, self.upper = problem.bounds()
         self.nominal_x = problem.nominal()
+        # A warm start (x0 from an earlier run, the task since changed) is first checked on the
+        # cell and backed off towards the problem's safe point until a cycle measures feasible.
+        self._backoff: np.ndarray | None = None if x0 is None else np.asarray(x0, dtype=float).copy()
         self.x0 = np.clip(
             np.asarray(self.nominal_x if x0 is None else x0, dtype=float), self.lower, self.upper
         )
@@ -262,10 +265,12 @@ class CellOptimisation:
         cfg = self.config
         if self.nominal_cycle_time_s is None:
             return self._nominal_cycle()
-        if self._thread is None:
-            self._start_solver()
         if self.cycle >= cfg.max_cycles:
             return self._finish(f"cycle budget of {cfg.max_cycles} used")
+        if self._backoff is not None:
+            return self._backoff_cycle()
+        if self._thread is None:
+            self._start_solver()
         window = 60 if cfg.stagnation_cycles is None else cfg.stagnation_cycles
         design = 2 * self.x0.size + 1
         if (
@@ -317,6 +322,26 @@ class CellOptimisation:
         )
         self._answers.put((float(f_answer), np.asarray(c_answer, dtype=float)))
         return report
+
+    def _backoff_cycle(self) -> CycleReport:
+        """Run the warm-start candidate; if it measures infeasible, move it 30 % towards safety."""
+        x = np.clip(self._backoff, self.lower, self.upper)
+        command = self.problem.command(x)
+        m = self.cell.execute(command)
+        c, temperature = self.problem.measured(m, command)
+        self._update_bias(None, m.cycle_time_s, c, command=command)
+        if np.all(c <= 0):
+            self._start_point = x.copy()
+            self._backoff = None
+            if m.cycle_time_s < self.best_t:
+                self.best_x, self.best_t, self.best_truth = x.copy(), m.cycle_time_s, m.truth
+                self.best_cycle = self.cycle
+        else:
+            self.violations += 1
+            safe = self.problem.safe_point()
+            self._backoff = safe + 0.7 * (x - safe)
+        self.log.append({"backoff": True, "x": x.tolist(), "f": m.cycle_time_s, "c": c.tolist()})
+        return self._report(x, "candidate", m, c, temperature, m.cycle_time_s, c, False)
 
     def _nominal_cycle(self) -> CycleReport:
         """Cycle 0: the task as its file says (the maker's descriptors), for the nominal t_c."""
@@ -422,6 +447,7 @@ class CellOptimisation:
             "config": self.config.to_dict(),
             "x0": self.x0.tolist(),
             "start": None if self._start_point is None else self._start_point.tolist(),
+            "backoff": None if self._backoff is None else self._backoff.tolist(),
             "log": [dict(e) for e in self.log],
             "cell": cell_cp,
             "bias": {"t": self._bias_t, "c": self._bias_c.tolist(), "n": self._n_bias},
@@ -451,7 +477,10 @@ class CellOptimisation:
             cell.restore(checkpoint["cell"])
         log = checkpoint["log"]
         run.log = [dict(e) for e in log]
-        run._replay = [dict(e) for e in log if not e.get("nominal")]
+        run._replay = [dict(e) for e in log if not (e.get("nominal") or e.get("backoff"))]
+        run._backoff = (
+            None if checkpoint.get("backoff") is None else np.asarray(checkpoint["backoff"], dtype=float)
+        )
         b = checkpoint["bias"]
         run._bias_t, run._bias_c, run._n_bias = b["t"], np.asarray(b["c"], dtype=float), b["n"]
         best = checkpoint["best"]
