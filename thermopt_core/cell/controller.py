@@ -56,7 +56,11 @@ class MotionPlanner:
             if self.thermal is None:
                 raise ValueError("generator 'spline' needs the controller's thermal model")
             resource = None if command.resource_ks is None else np.asarray(command.resource_ks, dtype=float)
-            options = SplineOptions(knots=command.knots, zero_end_acceleration=command.zero_end_acceleration)
+            options = SplineOptions(
+                knots=command.knots,
+                zero_end_acceleration=command.zero_end_acceleration,
+                limit_margin=command.limit_margin,
+            )
             profile = spline_optimum(robot, motion.path, self.thermal, resource, options).profile
         self._cache[key] = profile
         if len(self._cache) > self._cache_size:

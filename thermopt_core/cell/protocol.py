@@ -42,6 +42,9 @@ class MotionCommand(BaseModel):
     resource_ks: tuple[float, ...] | None = None
     knots: int = Field(30, ge=3, le=400)
     zero_end_acceleration: bool = False
+    # Fraction of each joint's velocity and peak torque the spline keeps free: a margin for what
+    # the planner's model gets wrong (friction, an undeclared part).
+    limit_margin: float = Field(1e-3, ge=0, lt=0.5)
 
     @model_validator(mode="after")
     def _fields_match_generator(self) -> MotionCommand:

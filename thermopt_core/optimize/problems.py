@@ -23,7 +23,7 @@ import numpy as np
 from ..cell import CycleCommand, CycleMeasurement, MotionPlanner, Task
 from ..cell.protocol import MotionCommand
 from ..cell.task import Descriptor, Gripper, Motion, Pause, PlcWait
-from ..profiles import HARDWARE_MAX_PERCENT, InfeasibleBudgetError, Profile, spline_optimum
+from ..profiles import HARDWARE_MAX_PERCENT, InfeasibleBudgetError, Profile, SplineOptions, spline_optimum
 from ..robot import RobotModel
 from ..thermal import ThermalModel
 
@@ -248,10 +248,14 @@ class TwoLevelResources(CellProblem):
         thermal: ThermalModel,
         knots: int = 30,
         zero_end_acceleration: bool = False,
+        limit_margin: float = 0.02,
     ) -> None:
         super().__init__(task, planner_robot, thermal)
         self.knots = knots
         self.zero_end_acceleration = zero_end_acceleration
+        # The planner's catalogue friction is a little low for the real arm (+10 % viscous on the
+        # simulated hardware): 2 % of torque headroom keeps the true torques under their peaks.
+        self.limit_margin = limit_margin
         self._bounds: tuple[np.ndarray, np.ndarray] | None = None
 
     @property
@@ -271,7 +275,12 @@ class TwoLevelResources(CellProblem):
                 nominal = self.planner.prepare(
                     m, MotionCommand(generator="bzb", descriptor=m.motion.descriptor)
                 )
-                fastest = spline_optimum(self.planner.robot_for(m), m.path, None).profile
+                fastest = spline_optimum(
+                    self.planner.robot_for(m),
+                    m.path,
+                    None,
+                    options=SplineOptions(limit_margin=self.limit_margin),
+                ).profile
                 r_lo, r_hi = self._residual_s(m.index, nominal), self._residual_s(m.index, fastest)
                 if r_hi <= r_lo:  # pragma: no cover - a faster motion of the same path heats less per second
                     r_hi = r_lo + 1e-3
@@ -300,6 +309,7 @@ class TwoLevelResources(CellProblem):
             np.outer(x, self.thermal.budget_rate),
             knots=self.knots,
             zero_end_acceleration=self.zero_end_acceleration,
+            limit_margin=self.limit_margin,
         )
 
     def command_profiles(self, command: CycleCommand) -> list[Profile]:

@@ -152,3 +152,21 @@ def test_warm_start_after_a_payload_change_converges_faster(thermal):
     warm_res = warm.run()
     target = 1.01 * min(cold_res.optimized_cycle_time_s, warm_res.optimized_cycle_time_s)
     assert _cycles_to_reach(warm.reports, target) < _cycles_to_reach(cold.reports, target)
+
+
+def test_two_level_keeps_true_torques_under_their_peaks(thermal):
+    """The planner's friction is low for the real arm: its splines keep 2 % of torque headroom."""
+    from thermopt_core.cell import CellSettings
+
+    task = builtin_task("pick_and_place_9")
+    problem = TwoLevelResources(task, default_rx90(), thermal)
+    fastest = problem.bounds()[1]
+    m = SimulatedCell(task, thermal_model=thermal, settings=CellSettings(noise=False)).execute(
+        problem.command(fastest)
+    )
+    assert m.events == ()
+    tight = TwoLevelResources(task, default_rx90(), thermal, limit_margin=1e-3)
+    m = SimulatedCell(task, thermal_model=thermal, settings=CellSettings(noise=False)).execute(
+        tight.command(tight.bounds()[1])
+    )
+    assert any("torque above its peak" in e for e in m.events)  # what the margin is for
