@@ -36,7 +36,6 @@ from scipy.interpolate import PchipInterpolator
 from scipy.optimize import minimize
 
 from thermopt_core.cell import CellSettings, SimulatedCell, builtin_task
-from thermopt_core.cell.task import Gripper, Motion, Pause, PlcWait
 from thermopt_core.optimize.problems import TwoLevelResources
 from thermopt_core.robot import Payload, default_rx90, simulated_hardware_rx90
 from thermopt_core.thermal import ThermalModel
@@ -94,37 +93,15 @@ def motion_integrals(problem: TwoLevelResources, x: np.ndarray, robots: _Robots)
 
 def hold_integrals(problem: TwoLevelResources, robots: _Robots) -> tuple[float, np.ndarray, np.ndarray]:
     """Fixed segments (pauses, gripper actions, PLC waits at their mean): duration, ∫Γ² planner, true."""
-    task = problem.task
-    q = task.pose(task.start)
-    k = 0
-    declared = true_kg = 0.0
-    com = 0.05
     total, i2p, i2t = 0.0, 0.0, 0.0
-    for seg in task.cycle:
-        if isinstance(seg, Motion):
-            q = problem.motions[k].path.end
-            k += 1
-            continue
-        if isinstance(seg, Gripper):
-            if seg.action == "grip":
-                true_kg = seg.mass_kg
-                declared = seg.mass_kg if seg.declared_mass_kg is None else seg.declared_mass_kg
-                com = seg.com_offset_m
-            else:
-                true_kg = declared = 0.0
-            duration = seg.duration_s
-        elif isinstance(seg, Pause):
-            duration = seg.duration_s
-        elif isinstance(seg, PlcWait):
-            duration = max(seg.mean_s, seg.min_s)
-        else:  # pragma: no cover
-            raise TypeError(type(seg).__name__)
-        if duration > 0:
-            gp = problem.planner.robot_for_payload(declared, com).gravity(q)[0]
-            gt = robots(true_kg, com).gravity(q)[0]
-            i2p = i2p + gp**2 * duration
-            i2t = i2t + gt**2 * duration
-            total += duration
+    for hold in problem.task.holds():
+        gp = problem.planner.robot_for_payload(hold.declared_payload_kg, hold.payload_com_m).gravity(hold.q)[
+            0
+        ]
+        gt = robots(hold.true_payload_kg, hold.payload_com_m).gravity(hold.q)[0]
+        i2p = i2p + gp**2 * hold.duration_s
+        i2t = i2t + gt**2 * hold.duration_s
+        total += hold.duration_s
     return total, np.asarray(i2p), np.asarray(i2t)
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -30,6 +31,7 @@ __all__ = [
     "Descriptor",
     "load_task",
     "ResolvedMotion",
+    "Hold",
 ]
 
 _PROBLEM_SEP = " | "
@@ -219,9 +221,46 @@ class Task(_Strict):
             raise TaskError(problems)
         return out
 
+    def holds(self) -> list[Hold]:
+        """Every non-motion segment of positive duration as the robot at rest: where it stands and
+        what it carries. PLC waits take their mean (their draw is the cell's business)."""
+        out: list[Hold] = []
+        q = self.pose(self.start)
+        true_kg, declared_kg, com = 0.0, 0.0, 0.05
+        for seg in self.cycle:
+            if isinstance(seg, Motion):
+                q = self.pose(seg.target)
+                continue
+            if isinstance(seg, Gripper):
+                if seg.action == "grip":
+                    true_kg = seg.mass_kg
+                    declared_kg = seg.mass_kg if seg.declared_mass_kg is None else seg.declared_mass_kg
+                    com = seg.com_offset_m
+                else:
+                    true_kg = declared_kg = 0.0
+                duration = seg.duration_s
+            elif isinstance(seg, PlcWait):
+                duration = max(seg.mean_s, seg.min_s)
+            else:
+                duration = seg.duration_s
+            if duration > 0:
+                out.append(Hold(q.copy(), duration, true_kg, declared_kg, com))
+        return out
+
     @classmethod
     def from_file(cls, path: str | Path) -> Task:
         return load_task(Path(path).read_text(), source=str(path))
+
+
+@dataclass(frozen=True)
+class Hold:
+    """The robot at rest at ``q`` (6,) rad for ``duration_s``, carrying a part (true and declared kg)."""
+
+    q: np.ndarray
+    duration_s: float
+    true_payload_kg: float
+    declared_payload_kg: float
+    payload_com_m: float
 
 
 class ResolvedMotion:

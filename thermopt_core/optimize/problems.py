@@ -22,7 +22,7 @@ import numpy as np
 
 from ..cell import CycleCommand, CycleMeasurement, MotionPlanner, Task
 from ..cell.protocol import MotionCommand
-from ..cell.task import Descriptor, Gripper, Motion, Pause, PlcWait
+from ..cell.task import Descriptor
 from ..profiles import HARDWARE_MAX_PERCENT, InfeasibleBudgetError, Profile, SplineOptions, spline_optimum
 from ..robot import RobotModel
 from ..thermal import ThermalModel
@@ -130,36 +130,15 @@ class CellProblem(ABC):
         thermal = self.thermal
         heat = np.zeros(thermal.n_points)
         total = 0.0
-        k = 0
-        declared, com = 0.0, 0.05
-        q = self.task.pose(self.task.start)
-        for seg in self.task.cycle:
-            if isinstance(seg, Motion):
-                prof = profiles[k]
-                s = prof.sample_grid(dt)
-                heat += thermal.heat(s.t, s.torque, s.qd)
-                total += prof.duration
-                q = self.motions[k].path.end
-                k += 1
-                continue
-            if isinstance(seg, Gripper):
-                if seg.action == "grip":
-                    declared = seg.mass_kg if seg.declared_mass_kg is None else seg.declared_mass_kg
-                    com = seg.com_offset_m
-                else:
-                    declared = 0.0
-                duration = seg.duration_s
-            elif isinstance(seg, Pause):
-                duration = seg.duration_s
-            elif isinstance(seg, PlcWait):
-                duration = max(seg.mean_s, seg.min_s)
-            else:  # pragma: no cover
-                raise TypeError(type(seg).__name__)
-            if duration > 0:
-                robot = self.planner.robot_for_payload(declared, com)
-                g = robot.gravity(q)[0]
-                heat += thermal.A @ g**2 * duration
-                total += duration
+        for prof in profiles:
+            s = prof.sample_grid(dt)
+            heat += thermal.heat(s.t, s.torque, s.qd)
+            total += prof.duration
+        for hold in self.task.holds():
+            robot = self.planner.robot_for_payload(hold.declared_payload_kg, hold.payload_com_m)
+            g = robot.gravity(hold.q)[0]
+            heat += thermal.A @ g**2 * hold.duration_s
+            total += hold.duration_s
         temperature = thermal.t_amb_c + thermal.gamma + heat / total
         c = np.concatenate(
             [(temperature - thermal.t_max_c) / thermal.budget_rate, self.extra_constraints(profiles)]

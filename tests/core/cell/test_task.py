@@ -121,3 +121,14 @@ def test_task_file_round_trip(tmp_path):
 def test_via_path_requires_via_points():
     with pytest.raises(ValueError, match="via"):
         Motion(target="a", path="via")
+
+
+def test_holds_carry_true_and_declared_payloads():
+    holds = builtin_task("pick_and_place_6kg").holds()
+    assert [h.duration_s for h in holds] == [0.2, 0.2]  # grip, release
+    grip, release = holds
+    assert (grip.true_payload_kg, grip.declared_payload_kg) == (6.0, 0.0)  # after the grip
+    assert release.true_payload_kg == 0.0
+    np.testing.assert_allclose(grip.q, builtin_task("pick_and_place_6kg").pose("pick"))
+    plc = [h.duration_s for h in builtin_task("load_unload").holds()]
+    assert 1.0 in plc and 0.5 in plc  # PLC waits at their mean
