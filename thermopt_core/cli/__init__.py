@@ -9,6 +9,7 @@ import argparse
 import importlib
 import sys
 from collections.abc import Sequence
+from importlib.metadata import entry_points
 
 from .._blas import single_threaded_blas
 
@@ -30,6 +31,10 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for name in COMMAND_MODULES:
         importlib.import_module(f"{__name__}.{name}").register(sub)
+    # Packages built on the core add commands (the service's ``serve``) through entry points, so
+    # the core never imports them.
+    for ep in sorted(entry_points(group="thermopt.commands"), key=lambda e: e.name):
+        ep.load()(sub)
     return parser
 
 

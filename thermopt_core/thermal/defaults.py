@@ -28,18 +28,22 @@ from .plant import CycleLoad, PlantParameters, ThermalPlant
 
 __all__ = [
     "DEFAULT_MODEL_PATH",
+    "DEFAULT_REPORT_PATH",
     "DEFAULT_SEED",
     "T_AMB_C",
     "T_MAX_C",
     "calibration_figures",
     "default_plant",
     "default_plant_parameters",
+    "default_identification_report",
     "default_thermal_model",
     "identify_default_model",
     "simple_task_cycle",
 ]
 
 DEFAULT_MODEL_PATH = Path(__file__).with_name("data") / "rx90_default_model.json"
+# The identification report of the shipped model (parameters with intervals, residuals per run).
+DEFAULT_REPORT_PATH = Path(__file__).with_name("data") / "rx90_default_report.json"
 DEFAULT_SEED = 2006
 T_AMB_C = 25.0
 # Motor-body (sensor) limit of every point, °C; calibrated in docs/thermal.md.
@@ -98,6 +102,11 @@ def _shipped_model_json() -> str:
 def default_thermal_model() -> ThermalModel:
     """The shipped identified Rx90 model (``data/rx90_default_model.json``), T_max = :data:`T_MAX_C`."""
     return ThermalModel.from_json(_shipped_model_json())
+
+
+def default_identification_report() -> dict[str, Any]:
+    """The shipped model's identification report (``IdentificationReport.to_dict()``, JSON-ready)."""
+    return json.loads(DEFAULT_REPORT_PATH.read_text())
 
 
 # ----- the report's simple task (§6.1) and the calibration targets ---------------------------------------
@@ -208,7 +217,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.write:
         DEFAULT_MODEL_PATH.parent.mkdir(parents=True, exist_ok=True)
         DEFAULT_MODEL_PATH.write_text(model.to_json() + "\n")
-        print(f"wrote {DEFAULT_MODEL_PATH}")
+        report_dict = report.to_dict() | {"model": model.to_dict()}
+        DEFAULT_REPORT_PATH.write_text(json.dumps(report_dict, allow_nan=False) + "\n")
+        print(f"wrote {DEFAULT_MODEL_PATH} and {DEFAULT_REPORT_PATH.name}")
     print(json.dumps(calibration_figures(model=model), indent=2))
     errors = f"{report.mean_rel_error:.4f} / {report.max_rel_error:.4f}"
     print(f"held-out mean/max relative error of the rise: {errors}")

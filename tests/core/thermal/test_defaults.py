@@ -2,7 +2,12 @@ import numpy as np
 import pytest
 
 from thermopt_core.thermal import T_MAX_C, ThermalModel, default_plant, default_thermal_model
-from thermopt_core.thermal.defaults import DEFAULT_MODEL_PATH, calibration_figures, identify_default_model
+from thermopt_core.thermal.defaults import (
+    DEFAULT_MODEL_PATH,
+    calibration_figures,
+    default_identification_report,
+    identify_default_model,
+)
 
 
 @pytest.fixture(scope="module")
@@ -51,7 +56,24 @@ def test_default_plant_uses_the_simulated_hardware_friction():
 @pytest.mark.slow
 def test_regenerating_the_shipped_model_gives_the_same_numbers():
     shipped = ThermalModel.from_json(DEFAULT_MODEL_PATH.read_text())
-    fresh, _ = identify_default_model()
+    fresh, report = identify_default_model()
     for name in ("A", "B", "gamma", "t_max_c", "t_amb_c"):
         np.testing.assert_allclose(getattr(fresh, name), getattr(shipped, name), rtol=1e-9, atol=1e-15)
     assert fresh.point_names == shipped.point_names
+    # The shipped report (what the service shows for the demo model) is this identification's.
+    shipped_report = default_identification_report()
+    fresh_report = report.to_dict()
+    for key in ("A", "B", "gamma"):
+        for field in ("value", "stderr", "ci95"):
+            np.testing.assert_allclose(
+                np.array(fresh_report["parameters"][key][field], dtype=float),
+                np.array(shipped_report["parameters"][key][field], dtype=float),
+                rtol=1e-9,
+                atol=1e-15,
+            )
+    np.testing.assert_allclose(fresh_report["r2"], shipped_report["r2"], rtol=1e-12)
+    np.testing.assert_allclose(
+        fresh_report["residuals"]["heldout_error_k"],
+        shipped_report["residuals"]["heldout_error_k"],
+        atol=1e-9,
+    )

@@ -1,0 +1,109 @@
+"""Every error as application/problem+json (RFC 9457) naming the field and the reason."""
+
+from __future__ import annotations
+
+import logging
+
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+from ..store.errors import Conflict, NotFound, StoreError
+
+__all__ = ["ApiError", "install_error_handlers", "problem"]
+
+log = logging.getLogger("thermopt.api")
+
+_TITLES = {
+    400: "Bad Request",
+    401: "Unauthorized",
+    404: "Not Found",
+    405: "Method Not Allowed",
+    409: "Conflict",
+    413: "Content Too Large",
+    415: "Unsupported Media Type",
+    422: "Unprocessable Content",
+    500: "Internal Server Error",
+}
+
+
+class ApiError(Exception):
+    """An error a route raises on purpose: status, detail and the offending fields."""
+
+    def __init__(
+        self,
+        status: int,
+        detail: str,
+        errors: list[tuple[str, str]] | None = None,
+        headers: dict[str, str] | None = None,
+    ) -> None:
+        super().__init__(detail)
+        self.status, self.detail, self.errors, self.headers = status, detail, errors or [], headers
+
+
+def problem(
+    status: int,
+    detail: str,
+    request: Request | None = None,
+    errors: list[tuple[str, str]] | None = None,
+    headers: dict[str, str] | None = None,
+) -> JSONResponse:
+    body = {
+        "type": "about:blank",
+        "title": _TITLES.get(status, "Error"),
+        "status": status,
+        "detail": detail,
+        "instance": None if request is None else request.url.path,
+        "errors": [{"field": f, "message": m} for f, m in errors or []],
+    }
+    return JSONResponse(body, status_code=status, media_type="application/problem+json", headers=headers)
+
+
+def _loc(loc: tuple) -> str:
+    out = ""
+    for part in loc:
+        if isinstance(part, int):
+            out += f"[{part}]"
+        elif part in ("optimisation", "identification") and out == "body":
+            continue  # the discriminator tag of the job union
+        else:
+            out += f".{part}" if out else str(part)
+    return out
+
+
+def install_error_handlers(app: FastAPI) -> None:
+    @app.exception_handler(RequestValidationError)
+    async def _validation(request: Request, exc: RequestValidationError) -> JSONResponse:
+        errors = []
+        for e in exc.errors():
+            msg = str(e.get("msg", "invalid")).removeprefix("Value error, ")
+            loc = _loc(tuple(e.get("loc", ())))
+            # model validators report "field: reason"; put the field where a client looks for it
+            if ": " in msg and e.get("type") == "value_error":
+                field, msg = msg.split(": ", 1)
+                loc = f"{loc}.{field}" if loc else field
+            errors.append((loc, msg))
+        detail = "; ".join(f"{f}: {m}" for f, m in errors) or "invalid request"
+        return problem(422, detail, request, errors)
+
+    @app.exception_handler(ApiError)
+    async def _api(request: Request, exc: ApiError) -> JSONResponse:
+        return problem(exc.status, exc.detail, request, exc.errors, exc.headers)
+
+    @app.exception_handler(StoreError)
+    async def _store(request: Request, exc: StoreError) -> JSONResponse:
+        status = 404 if isinstance(exc, NotFound) else 409 if isinstance(exc, Conflict) else 500
+        return problem(status, str(exc), request, [(exc.field, str(exc))] if exc.field else None)
+
+    @app.exception_handler(StarletteHTTPException)
+    async def _http(request: Request, exc: StarletteHTTPException) -> JSONResponse:
+        detail = exc.detail if isinstance(exc.detail, str) else str(exc.detail)
+        if exc.status_code == 404 and detail == "Not Found":
+            detail = f"no resource at {request.url.path}; the API is under /api/v1 (see /docs)"
+        return problem(exc.status_code, detail, request, headers=getattr(exc, "headers", None))
+
+    @app.exception_handler(Exception)
+    async def _unexpected(request: Request, exc: Exception) -> JSONResponse:  # pragma: no cover
+        log.exception("unhandled error on %s %s", request.method, request.url.path)
+        return problem(500, f"internal error ({type(exc).__name__}); the server log has the details", request)

@@ -1,0 +1,92 @@
+"""A real cell in the loop: the supervisory system fetches the next cycle and posts its measurement."""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+from fastapi import APIRouter, status
+from fastapi.responses import JSONResponse, Response
+
+from ...schemas.jobs import CellCycleRequest, CellMeasurement
+from ...store import jobs as store
+from ...store.transactions import utc_now, write_transaction
+from ..deps import DbDep, WriteAuth
+from ..errors import ApiError
+
+router = APIRouter(prefix="/jobs/{job_id}/cell", tags=["external cell"])
+
+
+def _external_job(db, job_id: int) -> dict[str, Any]:
+    job = store.get_job(db, job_id)
+    if job["spec"].get("cell") != "external":
+        raise ApiError(
+            409,
+            f"job {job_id} runs on the simulated cell; no external cell takes part",
+            [("job_id", "not an external-cell job")],
+        )
+    return job
+
+
+@router.get(
+    "/next-cycle",
+    responses={200: {"model": CellCycleRequest}, 204: {"description": "no cycle is waiting for the cell"}},
+)
+def get_next_cell_cycle(job_id: int, db: DbDep) -> Response:
+    """The oldest cycle requested and not yet measured; 204 when none waits (poll again)."""
+    job = _external_job(db, job_id)
+    row = db.execute(
+        "SELECT cycle_index, command, requested_at FROM cell_cycles WHERE job_id = ? AND measurement IS NULL"
+        " ORDER BY cycle_index LIMIT 1",
+        [job_id],
+    ).fetchone()
+    if row is None or job["status"] in store.TERMINAL:
+        return Response(status_code=204, headers={"X-Job-Status": job["status"]})
+    body = CellCycleRequest(
+        job_id=job_id,
+        cycle_index=row[0],
+        task=job["spec"]["task"],
+        motions=json.loads(row[1])["motions"],
+        requested_at=row[2],
+    )
+    return JSONResponse(body.model_dump(mode="json"), headers={"X-Job-Status": job["status"]})
+
+
+@router.post("/measurements", status_code=status.HTTP_201_CREATED, dependencies=[WriteAuth])
+def post_cell_measurement(job_id: int, body: CellMeasurement, db: DbDep) -> JSONResponse:
+    """The measured cycle; posting the same measurement again is harmless (200)."""
+    job = _external_job(db, job_id)
+    if job["status"] in store.TERMINAL:
+        raise ApiError(
+            409,
+            f"job {job_id} is {job['status']}; it takes no more measurements",
+            [("job_id", job["status"])],
+        )
+    data = json.dumps(body.model_dump(mode="json", exclude={"cycle_index"}))
+    with write_transaction(db):
+        row = db.execute(
+            "SELECT measurement FROM cell_cycles WHERE job_id = ? AND cycle_index = ?",
+            [job_id, body.cycle_index],
+        ).fetchone()
+        if row is None:
+            raise ApiError(
+                409,
+                f"cycle {body.cycle_index} of job {job_id} was not requested; "
+                "GET next-cycle for the one to run",
+                [("body.cycle_index", "not requested")],
+            )
+        if row[0] is not None:
+            if row[0] == data:
+                return JSONResponse({"cycle_index": body.cycle_index, "accepted": True, "replayed": True})
+            raise ApiError(
+                409,
+                f"cycle {body.cycle_index} already has a different measurement",
+                [("body.cycle_index", "already measured")],
+            )
+        db.execute(
+            "UPDATE cell_cycles SET measurement = ?, measured_at = ? WHERE job_id = ? AND cycle_index = ?",
+            [data, utc_now(), job_id, body.cycle_index],
+        )
+    return JSONResponse(
+        {"cycle_index": body.cycle_index, "accepted": True, "replayed": False}, status_code=201
+    )

@@ -1,0 +1,291 @@
+"""Jobs: start an identification or an optimisation, follow it, cancel it, read its history and result."""
+
+from __future__ import annotations
+
+import asyncio
+import hashlib
+import json
+from collections.abc import AsyncIterator
+from typing import Annotated, Any
+
+import anyio
+from fastapi import APIRouter, Body, Depends, Header, Query, Request, status
+from fastapi.responses import JSONResponse, Response
+from fastapi.sse import EventSourceResponse, ServerSentEvent
+
+from ...schemas.jobs import EventPublic, IdentificationCreate, JobCreate, JobPublic, OptimisationCreate
+from ...settings import Settings
+from ...store import datasets as dstore
+from ...store import jobs as store
+from ...store import tasks as tstore
+from ...store import thermal_models as mstore
+from ...store.database import open_database
+from ...store.errors import NotFound
+from ..deps import DbDep, RunnerDep, WriteAuth
+from ..errors import ApiError
+from .tasks import check_task
+
+router = APIRouter(prefix="/jobs", tags=["jobs"])
+
+RESOLVED_KEYS = ("task", "thermal_model")  # copies a job keeps of what it runs on; not echoed back
+STREAM_POLL_S = 0.25
+
+
+def job_public(row: dict[str, Any]) -> JobPublic:
+    base = f"/api/v1/jobs/{row['id']}"
+    links = {
+        "self": base,
+        "events": f"{base}/events",
+        "history": f"{base}/history",
+        "result": f"{base}/result",
+    }
+    if row["spec"].get("cell") == "external":
+        links |= {"next_cycle": f"{base}/cell/next-cycle", "measurements": f"{base}/cell/measurements"}
+    if row["kind"] == "optimisation":
+        links["trajectories"] = f"{base}/trajectories"
+    spec = {k: v for k, v in row["spec"].items() if k not in RESOLVED_KEYS}
+    fields = {k: row.get(k) for k in JobPublic.model_fields if k not in ("spec", "links")}
+    return JobPublic(**fields, spec=spec, links=links)
+
+
+def _unprocessable(field: str, message: str) -> ApiError:
+    return ApiError(422, f"{field}: {message}", [(field, message)])
+
+
+def _resolve_optimisation(db, body: OptimisationCreate) -> tuple[dict[str, Any], str]:
+    try:
+        task_row = tstore.get_task(db, body.task_id)
+    except NotFound as exc:
+        raise _unprocessable("body.task_id", str(exc)) from None
+    task, problems = check_task(task_row["definition"])
+    if task is None:  # pragma: no cover - stored tasks were validated
+        raise _unprocessable("body.task_id", "; ".join(m for _, m in problems))
+    try:
+        model_row = (
+            mstore.latest_thermal_model(db)
+            if body.thermal_model_id is None
+            else mstore.get_thermal_model(db, body.thermal_model_id)
+        )
+    except NotFound as exc:
+        raise _unprocessable("body.thermal_model_id", str(exc)) from None
+    points = len(model_row["model"]["point_names"])
+    if isinstance(body.t_max_c, list) and len(body.t_max_c) != points:
+        raise _unprocessable("body.t_max_c", f"{len(body.t_max_c)} values; the model has {points} points")
+    spec = body.model_dump(mode="json") | {
+        "thermal_model_id": model_row["id"],
+        "task": task_row["definition"],
+        "thermal_model": model_row["model"],
+        "task_name": task_row["name"],
+    }
+    label = body.label or f"{task_row['name']} · {body.method} · {body.penalty} + {body.solver}"
+    return spec, label
+
+
+def _resolve_identification(db, body: IdentificationCreate) -> tuple[dict[str, Any], str]:
+    if body.source == "dataset":
+        try:
+            ds = dstore.get_dataset(db, body.dataset_id, full=False)
+        except NotFound as exc:
+            raise _unprocessable("body.dataset_id", str(exc)) from None
+        label = body.label or f"identify {body.name} from dataset {ds['name']} ({ds['runs']} runs)"
+    else:
+        label = body.label or f"identify {body.name}: {body.runs} simulated runs, seed {body.seed}"
+    return body.model_dump(mode="json"), label
+
+
+@router.post(
+    "",
+    status_code=status.HTTP_202_ACCEPTED,
+    dependencies=[WriteAuth],
+    responses={202: {"description": "queued; Location names the job"}},
+)
+def create_job(
+    db: DbDep,
+    runner: RunnerDep,
+    body: Annotated[JobCreate, Body()],
+    idempotency_key: Annotated[str | None, Header(max_length=200)] = None,
+) -> JSONResponse:
+    """Queue a job. Retrying with the same ``Idempotency-Key`` returns the same job."""
+    payload = body.model_dump(mode="json")
+    digest = hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
+    if idempotency_key is not None:
+        row = db.execute(
+            "SELECT id, request_hash FROM jobs WHERE idempotency_key = ?", [idempotency_key]
+        ).fetchone()
+        if row is not None and row[1] == digest:
+            return _accepted(store.get_job(db, int(row[0])), replayed=True)
+    if isinstance(body, OptimisationCreate):
+        spec, label = _resolve_optimisation(db, body)
+    else:
+        spec, label = _resolve_identification(db, body)
+    job_id, created = store.create_job(db, body.kind, spec, label, idempotency_key, digest)
+    runner.wake()
+    return _accepted(store.get_job(db, job_id), replayed=not created)
+
+
+def _accepted(row: dict[str, Any], replayed: bool) -> JSONResponse:
+    headers = {"Location": f"/api/v1/jobs/{row['id']}"}
+    if replayed:
+        headers["Idempotent-Replayed"] = "true"
+    return JSONResponse(job_public(row).model_dump(mode="json"), status_code=202, headers=headers)
+
+
+@router.get("")
+def list_jobs(
+    db: DbDep,
+    status_: Annotated[
+        str | None, Query(alias="status", pattern="^(queued|running|succeeded|failed|cancelled|interrupted)$")
+    ] = None,
+    kind: Annotated[str | None, Query(pattern="^(identification|optimisation)$")] = None,
+    limit: Annotated[int, Query(ge=1, le=500)] = 50,
+    offset: Annotated[int, Query(ge=0)] = 0,
+) -> dict[str, Any]:
+    """Newest first; ``items`` without results (GET the job for its result)."""
+    rows, total = store.list_jobs(db, status_, kind, limit, offset)
+    return {
+        "items": [job_public(r).model_dump(mode="json") for r in rows],
+        "total": total,
+        "limit": limit,
+        "offset": offset,
+    }
+
+
+@router.get("/{job_id}")
+def get_job(job_id: int, db: DbDep) -> JobPublic:
+    return job_public(store.get_job(db, job_id))
+
+
+@router.post("/{job_id}/cancel", status_code=status.HTTP_202_ACCEPTED, dependencies=[WriteAuth])
+def cancel_job(job_id: int, db: DbDep) -> JobPublic:
+    """A queued job is cancelled at once; a running one before its next cycle."""
+    return job_public(store.request_cancel(db, job_id))
+
+
+def _event(r: dict[str, Any]) -> EventPublic:
+    return EventPublic(**{**r, "data": json.loads(r["data"])})
+
+
+@router.get("/{job_id}/history")
+def get_job_history(
+    job_id: int,
+    db: DbDep,
+    after: Annotated[int, Query(ge=0, description="return events with seq > after")] = 0,
+    limit: Annotated[int, Query(ge=1, le=1000)] = 200,
+    kind: Annotated[str | None, Query(pattern="^(status|meta|cycle|progress)$")] = None,
+) -> dict[str, Any]:
+    """The job's event log, a page at a time: pass ``next_after`` back as ``after``."""
+    job = store.get_job(db, job_id)
+    rows = store.events_after(db, job_id, after, limit, kind)
+    return {
+        "items": [_event(r).model_dump(mode="json") for r in rows],
+        "next_after": rows[-1]["seq"] if rows else after,
+        "complete": len(rows) < limit and job["status"] in store.TERMINAL,
+        "job_status": job["status"],
+    }
+
+
+def _position(last_event_id: str | None, after: int | None) -> int:
+    if last_event_id is not None:
+        try:
+            return max(int(last_event_id), 0)
+        except ValueError:
+            raise _unprocessable(
+                "header.Last-Event-ID", f"expected an event id (integer), got {last_event_id!r}"
+            ) from None
+    return after or 0
+
+
+def _fetch_job_events(settings: Settings, job_id: int, after: int) -> tuple[list[dict[str, Any]], str]:
+    db = open_database(settings.database_path)
+    try:
+        rows = store.events_after(db, job_id, after, 500)
+        (st,) = db.execute("SELECT status FROM jobs WHERE id = ?", [job_id]).fetchone()
+        return rows, st
+    finally:
+        db.close()
+
+
+def job_stream_start(
+    job_id: int,
+    db: DbDep,
+    last_event_id: Annotated[str | None, Header()] = None,
+    after: Annotated[
+        int | None, Query(ge=0, description="like Last-Event-ID: events with seq > after")
+    ] = None,
+) -> int:
+    """Checked before the stream starts, so an unknown job is a 404, not a broken stream."""
+    store.get_job(db, job_id)
+    return _position(last_event_id, after)
+
+
+@router.get("/{job_id}/events", response_class=EventSourceResponse)
+async def stream_job_events(
+    job_id: int, request: Request, pos: Annotated[int, Depends(job_stream_start)]
+) -> AsyncIterator[ServerSentEvent]:
+    """Server-Sent Events: one per log entry (``event`` = kind, ``id`` = seq); ends after a final status.
+
+    Reconnecting with ``Last-Event-ID`` resumes after that event, without gap or duplicate.
+    """
+    settings: Settings = request.app.state.settings
+    yield ServerSentEvent(comment="thermopt job events", retry=2000)
+    while True:
+        rows, st = await anyio.to_thread.run_sync(_fetch_job_events, settings, job_id, pos)
+        for r in rows:
+            pos = r["seq"]
+            yield ServerSentEvent(id=str(r["seq"]), event=r["kind"], raw_data=r["data"])
+            if r["kind"] == "status" and json.loads(r["data"])["status"] in store.TERMINAL:
+                return
+        if not rows:
+            if st in store.TERMINAL:
+                return
+            if await request.is_disconnected():
+                return
+            await asyncio.sleep(STREAM_POLL_S)
+
+
+@router.get("/{job_id}/result")
+def get_job_result(job_id: int, db: DbDep) -> dict[str, Any]:
+    """The outcome once the job has finished: for an optimisation, the best feasible settings."""
+    job = store.get_job(db, job_id)
+    if job["result"] is None:
+        raise ApiError(
+            409,
+            f"job {job_id} is {job['status']} and has no result"
+            + ("" if job["status"] in store.TERMINAL else " yet; follow /events or poll the job"),
+            [("job_id", job["status"])],
+        )
+    exports = {}
+    for name in ("json", "csv"):
+        if store.get_artifact(db, job_id, f"export:{name}") is not None:
+            exports[name] = f"/api/v1/jobs/{job_id}/result/export.{name}"
+    return {"job_id": job_id, "status": job["status"], "result": job["result"], "exports": exports}
+
+
+@router.get(
+    "/{job_id}/result/export.{fmt}",
+    response_class=Response,
+    responses={200: {"content": {"application/json": {}, "text/csv": {}}}},
+)
+def export_job_result(job_id: int, fmt: str, db: DbDep) -> Response:
+    """The result as a file: ``json`` (descriptors per motion) or ``csv`` (sampled trajectories)."""
+    if fmt not in ("json", "csv"):
+        raise _unprocessable("path.fmt", "choose json or csv")
+    store.get_job(db, job_id)
+    data = store.get_artifact(db, job_id, f"export:{fmt}")
+    if data is None:
+        raise ApiError(404, f"job {job_id} has no {fmt} export (it has not finished with a feasible point)")
+    media = "application/json" if fmt == "json" else "text/csv"
+    return Response(
+        data, media_type=media, headers={"Content-Disposition": f'attachment; filename="job-{job_id}.{fmt}"'}
+    )
+
+
+@router.get("/{job_id}/trajectories")
+def get_job_trajectories(job_id: int, db: DbDep) -> dict[str, Any]:
+    """Measured traces of the nominal cycle and of the best feasible one (20 ms samples)."""
+    store.get_job(db, job_id)
+    out: dict[str, Any] = {"job_id": job_id}
+    for name in ("nominal", "best"):
+        data = store.get_artifact(db, job_id, f"trace:{name}")
+        out[name] = None if data is None else json.loads(data)
+    return out

@@ -1,0 +1,101 @@
+"""Tasks: create, read, update, delete, validate (thermopt_core's task JSON, docs/tasks.md)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from fastapi import APIRouter, Body, status
+from fastapi.responses import Response
+
+from thermopt_core.cell import CycleCommand, Task, TaskError, load_task
+from thermopt_core.optimize.problems import BangZeroBangTuning
+from thermopt_core.robot import default_rx90
+from thermopt_core.thermal.defaults import default_thermal_model
+
+from ...schemas.common import FieldProblem
+from ...schemas.tasks import TaskPublic, TaskValidation
+from ...store import tasks as store
+from ..deps import DbDep, WriteAuth
+from ..errors import ApiError
+
+router = APIRouter(prefix="/tasks", tags=["tasks"])
+
+TaskBody = Body(
+    description="a task: name, poses, start and the cycle of motions, pauses, PLC waits and gripper actions",
+    examples=[
+        {
+            "name": "axis1",
+            "start": [-2.0, 0, 0, 0, 0, 0],
+            "cycle": [
+                {"kind": "motion", "name": "out", "target": [2.0, 0, 0, 0, 0, 0]},
+                {"kind": "motion", "name": "back", "target": [-2.0, 0, 0, 0, 0, 0]},
+            ],
+        }
+    ],
+)
+
+
+def check_task(definition: Any) -> tuple[Task | None, list[tuple[str, str]]]:
+    """The task, or the problems that stop it (schema, references, joint ranges along the paths)."""
+    if not isinstance(definition, dict):
+        return None, [("body", "expected a task object")]
+    try:
+        task = load_task(definition)
+        task.resolve(default_rx90())
+    except TaskError as exc:
+        return None, [(f"body.{f}" if f != "task" else "body", m) for f, m in exc.problems]
+    except ValueError as exc:
+        return None, [("body.cycle", str(exc))]
+    return task, []
+
+
+def _public(r: dict[str, Any]) -> TaskPublic:
+    motions = sum(1 for s in r["definition"].get("cycle", []) if s.get("kind", "motion") == "motion")
+    return TaskPublic(**{k: r[k] for k in TaskPublic.model_fields if k != "motions"}, motions=motions)
+
+
+def _valid(definition: Any) -> dict[str, Any]:
+    task, problems = check_task(definition)
+    if task is None:
+        raise ApiError(422, "; ".join(f"{f}: {m}" for f, m in problems), problems)
+    return task.model_dump(mode="json")
+
+
+@router.get("")
+def list_tasks(db: DbDep) -> list[TaskPublic]:
+    return [_public(r) for r in store.list_tasks(db)]
+
+
+@router.get("/{task_id}")
+def get_task(task_id: int, db: DbDep) -> TaskPublic:
+    return _public(store.get_task(db, task_id))
+
+
+@router.post("", status_code=status.HTTP_201_CREATED, dependencies=[WriteAuth])
+def create_task(db: DbDep, definition: dict[str, Any] = TaskBody) -> TaskPublic:
+    task_id = store.create_task(db, _valid(definition))
+    return _public(store.get_task(db, task_id))
+
+
+@router.put("/{task_id}", dependencies=[WriteAuth])
+def update_task(task_id: int, db: DbDep, definition: dict[str, Any] = TaskBody) -> TaskPublic:
+    store.get_task(db, task_id)
+    store.update_task(db, task_id, _valid(definition))
+    return _public(store.get_task(db, task_id))
+
+
+@router.delete("/{task_id}", status_code=status.HTTP_204_NO_CONTENT, dependencies=[WriteAuth])
+def delete_task(task_id: int, db: DbDep) -> Response:
+    store.delete_task(db, task_id)
+    return Response(status_code=204)
+
+
+@router.post("/validate")
+def validate_task(definition: dict[str, Any] = TaskBody) -> TaskValidation:
+    """Check a task without storing it; with the nominal cycle time the planner predicts."""
+    task, problems = check_task(definition)
+    if task is None:
+        return TaskValidation(valid=False, problems=[FieldProblem(field=f, message=m) for f, m in problems])
+    problem = BangZeroBangTuning(task, default_rx90(), default_thermal_model())
+    t_c = problem.predict_command(CycleCommand.nominal()).cycle_time_s
+    return TaskValidation(valid=True, problems=[], motions=len(task.motions), nominal_cycle_time_s=t_c)

@@ -1,0 +1,66 @@
+"""The 3D view of the robot (viser, on its own port): where it is, and what it replays."""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+from fastapi import APIRouter, Request
+from pydantic import BaseModel, ConfigDict, Field
+
+from ...store import jobs as store
+from ..deps import DbDep, WriteAuth
+from ..errors import ApiError
+
+router = APIRouter(prefix="/viewer", tags=["viewer"])
+
+
+class ReplayRequest(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    job_id: int = Field(description="an optimisation job with stored traces")
+
+
+def _url(request: Request) -> str | None:
+    viewer = request.app.state.viewer
+    if viewer is None:
+        return None
+    public = request.app.state.settings.viewer_public_url
+    return public or viewer.url
+
+
+@router.get("")
+def get_viewer(request: Request) -> dict[str, Any]:
+    """Whether the 3D view runs, and the URL to embed (an iframe)."""
+    viewer = request.app.state.viewer
+    return {"enabled": viewer is not None, "url": _url(request)}
+
+
+@router.post("/replay", dependencies=[WriteAuth])
+def replay_job(body: ReplayRequest, request: Request, db: DbDep) -> dict[str, Any]:
+    """Load the nominal and best cycles of a job into the 3D view (choose and play them there)."""
+    viewer = request.app.state.viewer
+    if viewer is None:
+        raise ApiError(
+            409, "the 3D viewer is not running (THERMOPT_VIEWER_ENABLED)", [("viewer", "disabled")]
+        )
+    try:
+        store.get_job(db, body.job_id)
+    except Exception:
+        raise ApiError(
+            422, f"body.job_id: job {body.job_id} not found", [("body.job_id", "not found")]
+        ) from None
+    from ...viewer import Trajectory
+
+    loaded = {}
+    for name in ("nominal", "best"):
+        data = store.get_artifact(db, body.job_id, f"trace:{name}")
+        if data is None:
+            continue
+        tr = json.loads(data)
+        label = f"{name} (cycle {tr['cycle']}, t_c {tr['cycle_time_s']:.3f} s)"
+        loaded[name] = Trajectory.from_samples(tr["t_s"], tr["q_rad"], label)
+    if not loaded:
+        raise ApiError(409, f"job {body.job_id} has no stored cycle yet", [("body.job_id", "no traces")])
+    viewer.load_trajectories(loaded)
+    return {"job_id": body.job_id, "loaded": sorted(loaded), "url": _url(request)}

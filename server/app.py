@@ -1,0 +1,122 @@
+"""The FastAPI application: REST API under /api/v1, the dashboard at /, jobs in worker processes."""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+from pathlib import Path
+
+from fastapi import APIRouter, FastAPI
+from fastapi.responses import JSONResponse
+from fastapi.routing import APIRoute
+from fastapi.staticfiles import StaticFiles
+
+from .api.errors import install_error_handlers
+from .api.routes import cell, events, health, jobs, robots, tasks, thermal_models, viewer
+from .jobs import JobRunner
+from .limits import BodySizeLimit
+from .seed import seed_demo_data
+from .settings import Settings
+from .store import migrate, open_database
+
+__all__ = ["create_app", "web_directory"]
+
+log = logging.getLogger("thermopt")
+
+
+def web_directory(settings: Settings) -> Path | None:
+    """The dashboard's files: THERMOPT_WEB_DIR, the checkout's web/, or the installed copy."""
+    if settings.web_dir is not None:
+        return settings.web_dir
+    checkout = Path(__file__).resolve().parents[1] / "web"
+    if (checkout / "index.html").is_file():
+        return checkout
+    try:
+        from importlib.resources import files
+
+        installed = Path(str(files("thermopt_web")))
+        if (installed / "index.html").is_file():
+            return installed
+    except ModuleNotFoundError:
+        pass
+    return None
+
+
+def _prepare_store(settings: Settings) -> None:
+    db = open_database(settings.database_path, create=True)
+    try:
+        applied = migrate(db)
+        if applied:
+            log.info("store %s: applied migrations %s", settings.database_path, applied)
+        if settings.seed_demo and seed_demo_data(db):
+            log.info(
+                "store %s: seeded the demo data (Rx90, its thermal model, built-in tasks)",
+                settings.database_path,
+            )
+    finally:
+        db.close()
+
+
+def _start_viewer(settings: Settings):
+    if not settings.viewer_enabled:
+        return None
+    try:
+        from .viewer import RobotViewer
+
+        v = RobotViewer(host=settings.viewer_host, port=settings.viewer_port)
+        v.start()
+        return v
+    except Exception:  # the 3D view is optional: the service runs without it
+        log.exception("the 3D viewer did not start; the dashboard runs without it")
+        return None
+
+
+def _operation_id(route: APIRoute) -> str:
+    return route.name
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    """The service for ``settings`` (default: from the environment)."""
+    settings = settings or Settings()
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        _prepare_store(settings)
+        runner = JobRunner(settings.database_path, settings.max_workers)
+        app.state.runner = runner
+        runner.start()
+        app.state.viewer = _start_viewer(settings)
+        try:
+            yield
+        finally:
+            runner.stop()
+            if app.state.viewer is not None:
+                app.state.viewer.stop()
+
+    app = FastAPI(
+        title="thermopt",
+        version="0.1.0",
+        summary="Shortest robot-cell cycles under stabilised-temperature constraints (Rx90 cell).",
+        lifespan=lifespan,
+        generate_unique_id_function=_operation_id,
+    )
+    app.state.settings = settings
+    app.state.viewer = None
+    install_error_handlers(app)
+    api = APIRouter(prefix="/api/v1")
+    for module in (health, robots, thermal_models, tasks, jobs, cell, events, viewer):
+        api.include_router(module.router)
+    app.include_router(api)
+    app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
+
+    web = web_directory(settings)
+    if web is not None:
+        app.mount("/", StaticFiles(directory=web, html=True), name="web")
+    else:
+
+        @app.get("/", include_in_schema=False)
+        def no_dashboard() -> JSONResponse:
+            return JSONResponse({"detail": "the dashboard's files are not installed; the API is at /docs"})
+
+    return app

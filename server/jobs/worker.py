@@ -1,0 +1,342 @@
+"""The worker process of one job: it runs the job and writes every cycle to the store as it happens.
+
+Spawned by :class:`~server.jobs.runner.JobRunner` with the job's id and attempt. Each cycle's
+event, the optimisation checkpoint after it and the job's progress are one transaction, so a
+worker killed at any instant leaves a log and a checkpoint that agree; the next attempt resumes
+from that checkpoint (bit-identically, see :meth:`CellOptimisation.resume`).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import sys
+import time
+import traceback
+from dataclasses import fields
+from typing import Any
+
+import numpy as np
+import sqlite_utils
+
+from thermopt_core._blas import single_threaded_blas
+from thermopt_core.cell import CycleCommand, CycleMeasurement, SimulatedCell, load_task
+from thermopt_core.optimize.export import export_descriptors, export_result_json, export_trajectory_csv
+from thermopt_core.optimize.problems import BangZeroBangTuning, TwoLevelResources
+from thermopt_core.optimize.run import CellOptimisation, CycleReport, OptimisationConfig, ReplayMismatch
+from thermopt_core.robot import default_rx90
+from thermopt_core.thermal import ThermalModel
+
+from ..store import jobs as jobstore
+from ..store.database import open_database
+from ..store.errors import Superseded
+from .external_cell import CellCancelled, CellTimeout, ExternalCell
+
+__all__ = ["run_job", "jsonable"]
+
+TRACE_PERIOD_S = 0.02  # the stored traces of the nominal and best cycles (plots, 3D replay)
+
+
+def jsonable(x: Any) -> Any:
+    """Plain JSON values: numpy to Python, NaN and ±inf to None (JSON has neither)."""
+    if isinstance(x, dict):
+        return {str(k): jsonable(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return jsonable(x.tolist())
+    if isinstance(x, np.generic):
+        x = x.item()
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
+
+
+def trace(m: CycleMeasurement, cycle: int, period_s: float = TRACE_PERIOD_S) -> dict[str, Any]:
+    """A measured cycle downsampled to ``period_s``: t (N,) s; q, qd, torque (N, 6) rad, rad/s, N·m."""
+    dt = float(np.median(np.diff(m.t))) if m.t.size > 1 else period_s
+    k = max(1, round(period_s / dt))
+    idx = np.arange(0, m.t.size, k)
+
+    def rounded(a: np.ndarray) -> list:
+        return np.round(a[idx], 6).tolist()
+
+    return {
+        "cycle": cycle,
+        "cycle_time_s": m.cycle_time_s,
+        "t_s": rounded(m.t),
+        "q_rad": rounded(m.q),
+        "qd_rad_s": rounded(m.qd),
+        "torque_nm": rounded(m.torque),
+        "segments": [
+            {"kind": s.kind, "label": s.label, "start_s": s.start_s, "end_s": s.end_s} for s in m.segments
+        ],
+    }
+
+
+class _RecordingCell:
+    """Forwards to the cell and keeps the last measurement (for the stored traces)."""
+
+    def __init__(self, cell: Any) -> None:
+        self.cell = cell
+        self.last: CycleMeasurement | None = None
+
+    @property
+    def task(self):
+        return self.cell.task
+
+    def execute(self, command: CycleCommand | None = None) -> CycleMeasurement:
+        self.last = self.cell.execute(command)
+        return self.last
+
+    def checkpoint(self) -> dict[str, Any]:
+        return self.cell.checkpoint()
+
+    def restore(self, checkpoint: dict[str, Any]) -> None:
+        self.cell.restore(checkpoint)
+
+
+class _Job:
+    """What a worker knows of its job, and the questions it asks the store between cycles."""
+
+    def __init__(self, db: sqlite_utils.Database, job_id: int, attempt: int, parent_pid: int) -> None:
+        self.db, self.job_id, self.attempt, self.parent_pid = db, job_id, attempt, parent_pid
+        self.row = jobstore.get_job(db, job_id)
+        self.spec = self.row["spec"]
+
+    def orphaned(self) -> bool:
+        # A server killed with -9 leaves its workers to init: they stop and the next server resumes.
+        return os.getppid() != self.parent_pid
+
+    def superseded(self) -> bool:
+        row = self.db.execute("SELECT attempt FROM jobs WHERE id = ?", [self.job_id]).fetchone()
+        return row is None or row[0] != self.attempt
+
+    def cancelled(self) -> bool:
+        return jobstore.cancel_requested(self.db, self.job_id)
+
+    def should_stop(self) -> bool:
+        return self.orphaned() or self.superseded() or self.cancelled()
+
+    def event(self, kind: str, data: dict[str, Any]) -> int:
+        return jobstore.append_event(self.db, self.job_id, kind, jsonable(data), attempt=self.attempt)
+
+    def finish(self, status: str, reason: str, **kw: Any) -> None:
+        jobstore.finish_job(self.db, self.job_id, self.attempt, status, reason, **kw)
+
+
+def _problem(spec: dict[str, Any]):
+    task = load_task(spec["task"])
+    thermal = ThermalModel.from_dict(spec["thermal_model"])
+    if spec.get("t_max_c") is not None:
+        thermal = thermal.with_limits(t_max_c=spec["t_max_c"])
+    cls = BangZeroBangTuning if spec["method"] == "bzb" else TwoLevelResources
+    return task, thermal, cls(task, default_rx90(), thermal)
+
+
+def _resume_reports(db: sqlite_utils.Database, job_id: int) -> list[dict[str, Any]]:
+    names = {f.name for f in fields(CycleReport)}
+    out, after = [], 0
+    while True:
+        rows = jobstore.events_after(db, job_id, after, limit=1000, kind="cycle")
+        if not rows:
+            return out
+        for r in rows:
+            d = json.loads(r["data"])
+            out.append({k: d[k] for k in names})
+            after = r["seq"]
+
+
+def _restore_nonfinite(report: dict[str, Any]) -> dict[str, Any]:
+    # The log stores inf (no feasible cycle yet) as null; the dataclass wants the float back.
+    if report.get("merit") is None:
+        report["merit"] = math.inf
+    return report
+
+
+def run_optimisation(job: _Job) -> None:
+    spec = job.spec
+    task, thermal, problem = _problem(spec)
+    if spec["cell"] == "external":
+        cell: Any = ExternalCell(
+            job.db, job.job_id, task, job.should_stop, timeout_s=float(spec.get("external_timeout_s", 600))
+        )
+    else:
+        cell = SimulatedCell(task, thermal_model=thermal, seed=int(spec["seed"]))
+    rec = _RecordingCell(cell)
+    config = OptimisationConfig(
+        penalty=spec["penalty"],
+        solver=spec["solver"],
+        max_cycles=int(spec["max_cycles"]),
+        safety_screen=bool(spec["safety_screen"]),
+        model_start=bool(spec["model_start"]),
+    )
+    saved = jobstore.get_checkpoint(job.db, job.job_id)
+    elapsed0 = 0.0
+    if saved is not None:
+        checkpoint = saved[1]
+        elapsed0 = float(checkpoint.pop("elapsed_s", 0.0))
+        if checkpoint["best"]["t"] is None:  # stored as null: no feasible cycle yet
+            checkpoint["best"]["t"] = math.inf
+        checkpoint["reports"] = [_restore_nonfinite(r) for r in _resume_reports(job.db, job.job_id)]
+        opt = CellOptimisation.resume(rec, problem, checkpoint)
+    else:
+        opt = CellOptimisation(rec, problem, config)
+        job.event(
+            "meta",
+            {
+                "task": task.name,
+                "method": spec["method"],
+                "labels": problem.labels,
+                "point_names": list(thermal.point_names),
+                "constraint_names": problem.constraint_names,
+                "t_max_c": thermal.t_max_c.tolist(),
+                "max_cycles": config.max_cycles,
+                "lower": problem.bounds()[0].tolist(),
+                "upper": problem.bounds()[1].tolist(),
+            },
+        )
+    pace = float(spec.get("pace_s", 0.0))
+    t_start = time.monotonic()
+    while True:
+        if job.orphaned() or job.superseded():
+            return  # the job stays running in the store; the next server resumes it
+        if job.cancelled():
+            opt.cancel()
+            break
+        t0 = time.monotonic()
+        best_before = opt.best_t
+        try:
+            report = opt.step()
+        except CellCancelled:
+            if job.orphaned() or job.superseded():
+                return
+            opt.cancel()
+            break
+        if report is None:
+            break
+        artifacts: dict[str, Any] = {}
+        if report.cycle == 0 and rec.last is not None:
+            artifacts["trace:nominal"] = trace(rec.last, 0)
+        if opt.best_t < best_before and rec.last is not None and report.executed == "candidate":
+            artifacts["trace:best"] = trace(rec.last, report.cycle)
+        elapsed = elapsed0 + time.monotonic() - t_start
+        done = opt.cycle
+        eta = elapsed / done * max(config.max_cycles - done, 0) if done else None
+        checkpoint = opt.checkpoint()
+        checkpoint.pop("reports")
+        checkpoint["elapsed_s"] = elapsed
+        data = report.to_dict() | {
+            "progress": done / config.max_cycles,
+            "elapsed_s": elapsed,
+            "eta_s": eta,
+            "max_cycles": config.max_cycles,
+        }
+        jobstore.record_cycle(
+            job.db,
+            job.job_id,
+            job.attempt,
+            "cycle",
+            jsonable(data),
+            jsonable(checkpoint),
+            done / config.max_cycles,
+            done,
+            {k: jsonable(v) for k, v in artifacts.items()},
+        )
+        wait = pace - (time.monotonic() - t0)
+        if wait > 0:
+            time.sleep(wait)
+    result = opt.result()
+    out = result.to_dict() | {"descriptors": export_descriptors(problem, result)}
+    status = "cancelled" if opt.stop_reason == "cancelled" else "succeeded"
+    reason = (
+        "cancelled by request; the best feasible settings so far stand"
+        if status == "cancelled"
+        else (result.stop_reason)
+    )
+    exports = {}
+    if result.x_best:
+        exports = {
+            "export:json": export_result_json(problem, result),
+            "export:csv": export_trajectory_csv(problem, result),
+        }
+    job.finish(status, reason, result=jsonable(out), artifacts=exports)
+
+
+def run_identification(job: _Job) -> None:
+    from thermopt_core.thermal.defaults import T_AMB_C
+    from thermopt_core.thermal.identification import ThermalDataset, identify
+
+    from ..store.datasets import get_dataset
+    from ..store.thermal_models import add_thermal_model
+
+    spec = job.spec
+    if spec["source"] == "dataset":
+        dataset = ThermalDataset.from_dict(get_dataset(job.db, int(spec["dataset_id"]))["data"])
+        job.event("progress", {"phase": "dataset loaded", "progress": 0.2, "runs": dataset.n_runs})
+    else:
+        from thermopt_core.thermal.experiments import ExperimentSettings, run_experiments
+
+        job.event("progress", {"phase": "running the simulated campaign", "progress": 0.0})
+        settings = ExperimentSettings(n_runs=int(spec["runs"]), seed=int(spec["seed"]))
+        dataset = run_experiments(settings).dataset
+        job.event("progress", {"phase": "campaign done", "progress": 0.8, "runs": dataset.n_runs})
+    if job.should_stop():
+        if job.cancelled():
+            job.finish("cancelled", "cancelled by request before the fit")
+        return
+    report = identify(
+        dataset,
+        seed=int(spec["seed"]),
+        t_max_c=spec["t_max_c"],
+        t_amb_c=T_AMB_C,
+        provenance={"job": job.job_id, "source": spec["source"]},
+    )
+    model_id = add_thermal_model(
+        job.db, spec["name"], "rx90", report.model.to_dict(), jsonable(report.to_dict()), job.job_id
+    )
+    row = job.db.execute("SELECT version FROM thermal_models WHERE id = ?", [model_id]).fetchone()
+    job.finish(
+        "succeeded",
+        f"identified {spec['name']} v{row[0]} from {dataset.n_runs} runs",
+        result=jsonable(
+            {
+                "thermal_model_id": model_id,
+                "name": spec["name"],
+                "version": row[0],
+                "runs": dataset.n_runs,
+                "r2": report.r2,
+                "mean_rel_error": report.mean_rel_error,
+                "max_rel_error": report.max_rel_error,
+            }
+        ),
+    )
+
+
+def run_job(db_path: str, job_id: int, attempt: int, parent_pid: int) -> None:
+    """The spawned process's entry point."""
+    # Ctrl-C on the server reaches the whole process group: the server stops its workers itself.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    db = open_database(db_path)
+    try:
+        job = _Job(db, job_id, attempt, parent_pid)
+        with single_threaded_blas():
+            try:
+                (run_optimisation if job.row["kind"] == "optimisation" else run_identification)(job)
+            except Superseded:
+                return
+            except ReplayMismatch as exc:
+                job.finish("interrupted", f"cannot resume from the checkpoint: {exc}", error=str(exc))
+            except CellTimeout as exc:
+                job.finish("failed", str(exc), error=str(exc))
+            except Exception as exc:
+                traceback.print_exc(file=sys.stderr)
+                message = f"{type(exc).__name__}: {exc}"
+                try:
+                    job.finish("failed", message, error=message)
+                except Superseded:
+                    return
+    finally:
+        db.close()

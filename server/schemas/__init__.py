@@ -1,0 +1,1 @@
+"""Request and response schemas of the REST API, one module per resource (Create / Public)."""

@@ -1,0 +1,149 @@
+"""Job schemas: what starts an identification or an optimisation, and what a job reports."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+__all__ = [
+    "CellCycleRequest",
+    "CellMeasurement",
+    "EventPublic",
+    "IdentificationCreate",
+    "JobCreate",
+    "JobPublic",
+    "OptimisationCreate",
+]
+
+Penalty = Literal["quadratic", "exponential", "exact-l1", "augmented-lagrangian"]
+Solver = Literal["newuoa", "newuoa-bound", "bobyqa", "cobyla", "cobyqa"]
+Temperature = Annotated[float, Field(gt=-50, lt=250)]
+
+
+class OptimisationCreate(BaseModel):
+    """Shorten a task's cycle under the thermal constraint, the cell in the loop (report §3.3)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    kind: Literal["optimisation"] = "optimisation"
+    task_id: int = Field(description="a stored task (GET /api/v1/tasks)")
+    method: Literal["bzb", "two-level"] = Field(
+        "bzb", description="bzb: accel/vel/decel % per motion; two-level: a thermal budget per motion"
+    )
+    penalty: Penalty = "augmented-lagrangian"
+    solver: Solver = "newuoa"
+    thermal_model_id: int | None = Field(None, description="default: the newest stored model")
+    t_max_c: Temperature | list[Temperature] | None = Field(
+        None, description="override T_max, one value or one per thermal point (°C)"
+    )
+    max_cycles: int = Field(150, ge=2, le=5000, description="cycle budget")
+    seed: int = Field(0, ge=0, le=2**31 - 1, description="seed of the simulated cell")
+    safety_screen: bool = True
+    model_start: bool = True
+    cell: Literal["simulated", "external"] = Field(
+        "simulated", description="external: a supervisory system runs each cycle (…/cell/next-cycle)"
+    )
+    pace_s: float = Field(0.0, ge=0, le=60, description="least wall time per simulated cycle (demos)")
+    external_timeout_s: float = Field(600.0, gt=0, le=86400, description="wait for an external measurement")
+    label: str | None = Field(None, max_length=120)
+
+
+class IdentificationCreate(BaseModel):
+    """Identify the thermal model (report §2.2) from the simulated campaign or a stored dataset."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    kind: Literal["identification"] = "identification"
+    name: str = Field("rx90", min_length=1, max_length=80, pattern=r"^[A-Za-z0-9_.\- ]+$")
+    source: Literal["simulated", "dataset"] = "simulated"
+    dataset_id: int | None = Field(None, description="with source = dataset")
+    runs: int = Field(100, ge=13, le=2000, description="simulated runs (6 h each)")
+    seed: int = Field(2006, ge=0, le=2**31 - 1)
+    t_max_c: Temperature = 80.0
+    label: str | None = Field(None, max_length=120)
+
+    @model_validator(mode="after")
+    def _dataset_given(self) -> IdentificationCreate:
+        if self.source == "dataset" and self.dataset_id is None:
+            raise ValueError("dataset_id: required when source is 'dataset'")
+        if self.source == "simulated" and self.dataset_id is not None:
+            raise ValueError("dataset_id: only used when source is 'dataset'")
+        return self
+
+
+JobCreate = Annotated[OptimisationCreate | IdentificationCreate, Field(discriminator="kind")]
+
+
+class JobPublic(BaseModel):
+    id: int
+    kind: str
+    status: Literal["queued", "running", "succeeded", "failed", "cancelled", "interrupted"]
+    label: str
+    spec: dict[str, Any] = Field(description="the request, without the resolved task and model copies")
+    created_at: str
+    started_at: str | None
+    finished_at: str | None
+    updated_at: str | None
+    attempt: int
+    cancel_requested: bool
+    progress: float = Field(description="fraction of the cycle budget used (0–1)")
+    cycles: int
+    error: str | None
+    result: dict[str, Any] | None = None
+    links: dict[str, str]
+
+
+class EventPublic(BaseModel):
+    id: int = Field(description="position in the log of all jobs")
+    job_id: int
+    seq: int = Field(description="position in this job's log (the SSE id of the job's stream)")
+    kind: Literal["status", "meta", "cycle", "progress"]
+    data: dict[str, Any]
+    created_at: str
+
+
+class CellCycleRequest(BaseModel):
+    """The cycle an external cell must run next: one motion command per motion of the task."""
+
+    job_id: int
+    cycle_index: int
+    task: dict[str, Any]
+    motions: list[dict[str, Any]]
+    requested_at: str
+
+
+class CellMeasurement(BaseModel):
+    """What the controller recorded of one cycle, sampled at its period (N samples, n = 6 joints)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    cycle_index: int = Field(ge=0)
+    cycle_time_s: float = Field(gt=0, lt=3600)
+    t_s: list[float] = Field(min_length=2, max_length=2_000_000, description="(N,) s from the cycle start")
+    qd_rad_s: list[list[float]] = Field(min_length=2, description="(N, 6) rad/s")
+    torque_nm: list[list[float]] = Field(min_length=2, description="(N, 6) N·m")
+    q_rad: list[list[float]] | None = Field(None, description="(N, 6) rad, optional")
+    motion_durations_s: list[float] | None = None
+
+    @model_validator(mode="after")
+    def _shapes(self) -> CellMeasurement:
+        n = len(self.t_s)
+        for name in ("qd_rad_s", "torque_nm", "q_rad"):
+            rows = getattr(self, name)
+            if rows is None:
+                continue
+            if len(rows) != n:
+                raise ValueError(f"{name}: {len(rows)} samples, t_s has {n}")
+            if any(len(r) != 6 for r in rows):
+                raise ValueError(f"{name}: every sample needs 6 joint values")
+        if any(b <= a for a, b in zip(self.t_s, self.t_s[1:], strict=False)):
+            raise ValueError("t_s: must increase strictly")
+        import math
+
+        for name in ("t_s", "qd_rad_s", "torque_nm"):
+            v = getattr(self, name)
+            flat = v if name == "t_s" else [x for r in v for x in r]
+            if not all(math.isfinite(x) for x in flat):
+                raise ValueError(f"{name}: values must be finite")
+        return self

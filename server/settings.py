@@ -1,0 +1,40 @@
+"""Service settings, every one from an environment variable ``THERMOPT_<NAME>`` (listed in README)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Literal
+
+from pydantic import Field
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+__all__ = ["Settings"]
+
+
+class Settings(BaseSettings):
+    """What an operator can set; the defaults serve the dashboard on 127.0.0.1:8000 with demo data."""
+
+    model_config = SettingsConfigDict(env_prefix="THERMOPT_", extra="ignore")
+
+    host: str = "127.0.0.1"
+    port: int = Field(8000, ge=0, le=65535)
+    data_dir: Path = Path("data")
+    api_token: str | None = None  # when set, every write needs ``Authorization: Bearer <token>``
+    max_workers: int = Field(2, ge=1, le=64)  # jobs running at once; more are queued
+    max_body_bytes: int = Field(32 * 1024 * 1024, ge=1024)  # a measured cycle is ~1 MB of JSON
+    seed_demo: bool = True  # first start: the Rx90, its identified model, the built-in tasks
+    viewer_enabled: bool = True
+    viewer_host: str = "127.0.0.1"
+    viewer_port: int = Field(8080, ge=0, le=65535)
+    # The address a browser reaches the viewer at; default http://<viewer_host>:<port>.
+    viewer_public_url: str | None = None
+    executor: Literal["local", "dask", "ray"] = "local"
+    executor_address: str | None = None
+    # The URL remote job workers (dask/ray) post their events to; default http://<host>:<port>.
+    public_url: str | None = None
+    web_dir: Path | None = None  # the dashboard's files; default: the ones installed with the package
+    log_level: Literal["critical", "error", "warning", "info", "debug"] = "info"
+
+    @property
+    def database_path(self) -> Path:
+        return self.data_dir / "thermopt.db"

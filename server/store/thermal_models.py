@@ -1,0 +1,82 @@
+"""Thermal models, versioned by name: every identification adds a version, nothing is overwritten."""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+import sqlite_utils
+
+from .errors import NotFound
+from .transactions import utc_now, write_transaction
+
+__all__ = ["add_thermal_model", "get_thermal_model", "list_thermal_models", "latest_thermal_model"]
+
+
+def _row(r: dict[str, Any], full: bool) -> dict[str, Any]:
+    out = {
+        "id": r["id"],
+        "name": r["name"],
+        "version": r["version"],
+        "robot_id": r["robot_id"],
+        "provenance": json.loads(r["provenance"] or "{}"),
+        "source_job_id": r["source_job_id"],
+        "created_at": r["created_at"],
+        "has_report": r["report"] is not None,
+        "model": json.loads(r["model"]),
+    }
+    if full:
+        out["report"] = None if r["report"] is None else json.loads(r["report"])
+    return out
+
+
+def add_thermal_model(
+    db: sqlite_utils.Database,
+    name: str,
+    robot_id: str,
+    model: dict[str, Any],
+    report: dict[str, Any] | None = None,
+    source_job_id: int | None = None,
+) -> int:
+    """Store ``model`` (ThermalModel.to_dict()) as the next version of ``name``; returns its id."""
+    with write_transaction(db):
+        (last,) = db.execute(
+            "SELECT COALESCE(MAX(version), 0) FROM thermal_models WHERE name = ?", [name]
+        ).fetchone()
+        cur = db.execute(
+            "INSERT INTO thermal_models (name, version, robot_id, model, report, provenance, source_job_id,"
+            " created_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+            [
+                name,
+                last + 1,
+                robot_id,
+                json.dumps(model),
+                None if report is None else json.dumps(report),
+                json.dumps(model.get("provenance", {})),
+                source_job_id,
+                utc_now(),
+            ],
+        )
+        return int(cur.lastrowid)
+
+
+def list_thermal_models(db: sqlite_utils.Database) -> list[dict[str, Any]]:
+    return [_row(r, False) for r in db["thermal_models"].rows_where(order_by="id")]
+
+
+def get_thermal_model(db: sqlite_utils.Database, model_id: int) -> dict[str, Any]:
+    rows = list(db["thermal_models"].rows_where("id = ?", [model_id]))
+    if not rows:
+        raise NotFound(
+            f"thermal model {model_id} not found; GET /api/v1/thermal-models lists them",
+            field="thermal_model_id",
+        )
+    return _row(rows[0], True)
+
+
+def latest_thermal_model(db: sqlite_utils.Database) -> dict[str, Any]:
+    """The newest model stored (the one a job uses unless it names another)."""
+    rows = list(db["thermal_models"].rows_where(order_by="id desc", limit=1))
+    if not rows:
+        raise NotFound("no thermal model stored; identify or import one first", field="thermal_model_id")
+    return _row(rows[0], True)
