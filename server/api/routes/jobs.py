@@ -114,6 +114,14 @@ def create_job(
         ).fetchone()
         if row is not None and row[1] == digest:
             return _accepted(store.get_job(db, int(row[0])), replayed=True)
+        if row is not None:
+            # As draft-ietf-httpapi-idempotency-key-header says: a reused key with another payload.
+            raise ApiError(
+                422,
+                f"header.Idempotency-Key: already used for job {row[0]} with a different request; "
+                "use a new key per job",
+                [("header.Idempotency-Key", "reused with a different request")],
+            )
     if isinstance(body, OptimisationCreate):
         spec, label = _resolve_optimisation(db, body)
     else:

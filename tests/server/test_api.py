@@ -1,0 +1,250 @@
+"""The REST API on a temporary store: resources, validation, errors, job lifecycle, auth, limits."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from fastapi.testclient import TestClient
+
+from server import Settings, create_app
+from thermopt_core.thermal.experiments import ExperimentSettings, run_experiments
+
+from .conftest import history, wait_for_job
+
+
+def _problem(r, status: int, field: str | None = None) -> dict:
+    assert r.status_code == status, r.text
+    assert r.headers["content-type"].startswith("application/problem+json")
+    body = r.json()
+    assert body["status"] == status and body["detail"]
+    if field is not None:
+        assert any(e["field"] == field for e in body["errors"]), body
+    return body
+
+
+def test_health_and_seeded_demo_data(client: TestClient):
+    h = client.get("/api/v1/health").json()
+    assert h["status"] == "ok" and h["database"] == "ok" and h["max_workers"] == 2
+    robots = client.get("/api/v1/robots").json()
+    assert [r["id"] for r in robots] == ["rx90"]
+    urdf = client.get("/api/v1/robots/rx90/urdf")
+    assert urdf.headers["content-type"].startswith("application/xml") and urdf.text.count("<joint ") >= 6
+    models = client.get("/api/v1/thermal-models").json()
+    assert len(models) == 1 and models[0]["has_report"] and models[0]["version"] == 1
+    detail = client.get(f"/api/v1/thermal-models/{models[0]['id']}").json()
+    assert detail["report"]["runs"] == 100 and set(detail["report"]["parameters"]) == {"A", "B", "gamma"}
+    names = [t["name"] for t in client.get("/api/v1/tasks").json()]
+    assert names == ["simple", "pick_and_place", "pick_and_place_6kg", "pick_and_place_9", "load_unload"]
+
+
+def test_openapi_has_stable_operation_ids(client: TestClient):
+    spec = client.get("/openapi.json").json()
+    ids = {op["operationId"] for path in spec["paths"].values() for op in path.values()}
+    assert {"create_job", "get_job", "list_jobs", "cancel_job", "stream_job_events", "get_health"} <= ids
+
+
+def test_unknown_ids_and_paths_are_404_problems(client: TestClient):
+    _problem(client.get("/api/v1/jobs/999"), 404, "job_id")
+    _problem(client.get("/api/v1/tasks/999"), 404, "task_id")
+    _problem(client.get("/api/v1/thermal-models/999"), 404, "thermal_model_id")
+    _problem(client.get("/api/v1/robots/kuka"), 404, "robot_id")
+    _problem(client.get("/api/v1/jobs/999/events"), 404, "job_id")
+    _problem(client.get("/api/v1/nothing"), 404)
+    _problem(client.get("/api/v1/jobs/abc"), 422, "path.job_id")
+
+
+def test_task_crud_and_validation(client: TestClient):
+    task = {
+        "name": "axis1",
+        "start": [-2.0, 0, 0, 0, 0, 0],
+        "cycle": [
+            {"kind": "motion", "name": "out", "target": [2.0, 0, 0, 0, 0, 0]},
+            {"kind": "pause", "duration_s": 0.5},
+            {"kind": "motion", "name": "back", "target": [-2.0, 0, 0, 0, 0, 0]},
+        ],
+    }
+    r = client.post("/api/v1/tasks", json=task)
+    assert r.status_code == 201, r.text
+    created = r.json()
+    assert created["motions"] == 2 and created["revision"] == 1 and not created["builtin"]
+    _problem(client.post("/api/v1/tasks", json=task), 409, "name")
+    # a pose reference to nothing, and a target beyond joint 1's range, named by field
+    bad = task | {"name": "bad", "cycle": [{"kind": "motion", "target": "nowhere"}]}
+    _problem(client.post("/api/v1/tasks", json=bad), 422)
+    far = task | {"name": "far", "cycle": [{"kind": "motion", "target": [4.0, 0, 0, 0, 0, 0]}]}
+    body = _problem(client.post("/api/v1/tasks", json=far), 422)
+    assert "joint" in body["detail"].lower() or "range" in body["detail"].lower()
+    v = client.post("/api/v1/tasks/validate", json=far).json()
+    assert v["valid"] is False and v["problems"]
+    ok = client.post("/api/v1/tasks/validate", json=task).json()
+    assert ok["valid"] and ok["motions"] == 2 and ok["nominal_cycle_time_s"] > 0.5
+    # built-in tasks are read-only; one's own can be updated and deleted
+    _problem(client.put("/api/v1/tasks/1", json=task | {"name": "x"}), 409, "task_id")
+    _problem(client.delete("/api/v1/tasks/1"), 409, "task_id")
+    upd = client.put(f"/api/v1/tasks/{created['id']}", json=task | {"description": "two strokes"}).json()
+    assert upd["revision"] == 2 and upd["definition"]["description"] == "two strokes"
+    assert client.delete(f"/api/v1/tasks/{created['id']}").status_code == 204
+    _problem(client.get(f"/api/v1/tasks/{created['id']}"), 404)
+
+
+def test_job_requests_are_validated_by_field(client: TestClient):
+    _problem(
+        client.post("/api/v1/jobs", json={"kind": "optimisation", "task_id": 1, "max_cycles": 1}),
+        422,
+        "body.max_cycles",
+    )
+    _problem(client.post("/api/v1/jobs", json={"kind": "optimisation", "task_id": 99}), 422, "body.task_id")
+    _problem(
+        client.post("/api/v1/jobs", json={"kind": "optimisation", "task_id": 1, "t_max_c": [80, 80]}),
+        422,
+        "body.t_max_c",
+    )
+    _problem(
+        client.post("/api/v1/jobs", json={"kind": "optimisation", "task_id": 1, "solver": "adam"}),
+        422,
+        "body.solver",
+    )
+    _problem(
+        client.post("/api/v1/jobs", json={"kind": "optimisation", "task_id": 1, "bogus": 1}),
+        422,
+        "body.bogus",
+    )
+    _problem(client.post("/api/v1/jobs", json={"kind": "teleport"}), 422)
+    _problem(
+        client.post("/api/v1/jobs", json={"kind": "identification", "source": "dataset"}),
+        422,
+        "body.dataset_id",
+    )
+    _problem(
+        client.post("/api/v1/jobs", content=b"{not json", headers={"content-type": "application/json"}), 422
+    )
+    _problem(client.get("/api/v1/jobs", params={"status": "sleeping"}), 422, "query.status")
+    assert client.get("/api/v1/jobs").json()["total"] == 0  # nothing was queued by bad requests
+
+
+def test_optimisation_job_lifecycle(client: TestClient):
+    r = client.post("/api/v1/jobs", json={"kind": "optimisation", "task_id": 1, "max_cycles": 12})
+    assert r.status_code == 202 and r.headers["location"] == f"/api/v1/jobs/{r.json()['id']}"
+    job_id = r.json()["id"]
+    assert r.json()["status"] in ("queued", "running")
+    assert "task" not in r.json()["spec"] and r.json()["spec"]["task_name"] == "simple"
+    job = wait_for_job(client, job_id)
+    assert job["status"] == "succeeded", job
+    assert job["cycles"] == 12 and job["progress"] == 1.0
+    events = history(client, job_id)
+    assert [e["seq"] for e in events] == list(range(1, len(events) + 1))
+    cycles = [e["data"] for e in events if e["kind"] == "cycle"]
+    assert [c["cycle"] for c in cycles] == list(range(12))
+    statuses = [e["data"]["status"] for e in events if e["kind"] == "status"]
+    assert statuses == ["queued", "running", "succeeded"]
+    assert events[-1]["kind"] == "status"
+    meta = next(e["data"] for e in events if e["kind"] == "meta")
+    assert meta["max_cycles"] == 12 and len(meta["labels"]) == len(cycles[0]["x"])
+    result = client.get(f"/api/v1/jobs/{job_id}/result").json()
+    res = result["result"]
+    assert res["optimized_cycle_time_s"] < res["nominal_cycle_time_s"]
+    assert res["optimized_cycle_time_s"] == min(
+        c["cycle_time_s"] for c in cycles if max(c["constraints"]) <= 0
+    )
+    assert 0 < res["gain"] < 1 and res["descriptors"]
+    exp = client.get(result["exports"]["json"])
+    assert exp.status_code == 200 and json.loads(exp.text)["result"]["gain"] == pytest.approx(res["gain"])
+    csv = client.get(result["exports"]["csv"])
+    assert csv.headers["content-type"].startswith("text/csv") and csv.text.startswith("motion,t_s,q1_rad")
+    traj = client.get(f"/api/v1/jobs/{job_id}/trajectories").json()
+    assert traj["nominal"]["cycle"] == 0 and traj["best"]["cycle_time_s"] == res["optimized_cycle_time_s"]
+    q = np.asarray(traj["best"]["q_rad"])
+    assert q.shape == (len(traj["best"]["t_s"]), 6)
+    _problem(client.post(f"/api/v1/jobs/{job_id}/cancel"), 409, "job_id")
+    listed = client.get("/api/v1/jobs").json()
+    assert listed["total"] == 1 and listed["items"][0]["id"] == job_id
+
+
+def test_idempotency_key_returns_the_same_job(client: TestClient):
+    body = {"kind": "optimisation", "task_id": 1, "max_cycles": 5}
+    a = client.post("/api/v1/jobs", json=body, headers={"Idempotency-Key": "plc-42"})
+    b = client.post("/api/v1/jobs", json=body, headers={"Idempotency-Key": "plc-42"})
+    assert a.status_code == b.status_code == 202
+    assert a.json()["id"] == b.json()["id"] and b.headers["idempotent-replayed"] == "true"
+    _problem(
+        client.post("/api/v1/jobs", json=body | {"max_cycles": 6}, headers={"Idempotency-Key": "plc-42"}),
+        422,
+        "header.Idempotency-Key",
+    )
+    assert client.get("/api/v1/jobs").json()["total"] == 1
+    wait_for_job(client, a.json()["id"])
+
+
+def test_cancel_running_and_queued_jobs(tmp_path):
+    settings = Settings(data_dir=tmp_path / "data", viewer_enabled=False, max_workers=1)
+    with TestClient(create_app(settings)) as client:
+        slow = {"kind": "optimisation", "task_id": 1, "max_cycles": 200, "pace_s": 0.3}
+        running = client.post("/api/v1/jobs", json=slow).json()["id"]
+        queued = client.post("/api/v1/jobs", json=slow).json()["id"]
+        wait_for_job(client, running, statuses={"running"})
+        # the second waits: one worker at a time
+        assert client.get(f"/api/v1/jobs/{queued}").json()["status"] == "queued"
+        c = client.post(f"/api/v1/jobs/{queued}/cancel")
+        assert c.status_code == 202 and c.json()["status"] == "cancelled"
+        while client.get(f"/api/v1/jobs/{running}").json()["cycles"] < 3:
+            pass
+        client.post(f"/api/v1/jobs/{running}/cancel")
+        job = wait_for_job(client, running, timeout_s=30)
+        assert job["status"] == "cancelled" and job["cycles"] < 200
+        assert job["result"]["stop_reason"] == "cancelled"
+        events = history(client, running)
+        assert events[-1]["data"]["status"] == "cancelled"
+        assert [e["data"]["cycle"] for e in events if e["kind"] == "cycle"] == list(range(job["cycles"]))
+
+
+def test_write_token_is_enforced(tmp_path):
+    settings = Settings(data_dir=tmp_path / "data", viewer_enabled=False, api_token="s3cret")
+    with TestClient(create_app(settings)) as client:
+        body = {"kind": "optimisation", "task_id": 1, "max_cycles": 2}
+        r = client.post("/api/v1/jobs", json=body)
+        _problem(r, 401, "header.Authorization")
+        assert r.headers["www-authenticate"].startswith("Bearer")
+        _problem(client.post("/api/v1/jobs", json=body, headers={"Authorization": "Bearer nope"}), 401)
+        _problem(client.delete("/api/v1/tasks/1"), 401)
+        assert client.get("/api/v1/tasks").status_code == 200  # reads stay open
+        ok = client.post("/api/v1/jobs", json=body, headers={"Authorization": "Bearer s3cret"})
+        assert ok.status_code == 202
+        wait_for_job(client, ok.json()["id"])
+
+
+def test_request_bodies_are_bounded(tmp_path):
+    settings = Settings(data_dir=tmp_path / "data", viewer_enabled=False, max_body_bytes=4096)
+    with TestClient(create_app(settings)) as client:
+        big = {"name": "x" * 10, "format": "csv", "content": "a" * 10_000}
+        _problem(client.post("/api/v1/datasets", json=big), 413, "body")
+        assert client.get("/api/v1/health").status_code == 200
+
+
+def test_dataset_import_identification_and_model_export(client: TestClient):
+    bad = client.post("/api/v1/datasets", json={"name": "junk", "format": "csv", "content": "run,foo\n1,2\n"})
+    _problem(bad, 422, "body.content")
+    ds = run_experiments(ExperimentSettings(n_runs=20, seed=3)).dataset
+    r = client.post("/api/v1/datasets", json={"name": "bench 3", "format": "csv", "content": ds.to_csv()})
+    assert r.status_code == 201, r.text
+    dataset = r.json()
+    assert dataset["runs"] == 20
+    job = client.post(
+        "/api/v1/jobs", json={"kind": "identification", "source": "dataset", "dataset_id": dataset["id"]}
+    ).json()
+    done = wait_for_job(client, job["id"])
+    assert done["status"] == "succeeded", done
+    res = done["result"]
+    assert res["version"] == 2 and res["runs"] == 20  # the seeded model is version 1 of "rx90"
+    model = client.get(f"/api/v1/thermal-models/{res['thermal_model_id']}").json()
+    assert model["report"]["runs"] == 20 and model["source_job_id"] == job["id"]
+    # export, then import under another name: the same numbers, a new version line
+    exported = client.get(f"/api/v1/thermal-models/{res['thermal_model_id']}/export")
+    assert "attachment" in exported.headers["content-disposition"]
+    imported = client.post("/api/v1/thermal-models", json={"name": "bench", "model": exported.json()})
+    assert imported.status_code == 201 and imported.json()["version"] == 1
+    np.testing.assert_array_equal(imported.json()["model"]["A"], model["model"]["A"])
+    _problem(
+        client.post("/api/v1/thermal-models", json={"name": "b", "model": {"A": [[1]]}}), 422, "body.model"
+    )
