@@ -90,6 +90,7 @@ class JobPublic(BaseModel):
     progress: float = Field(description="fraction of the cycle budget used (0–1)")
     cycles: int
     error: str | None
+    worker_pid: int | None = Field(None, description="the worker process running it, if any")
     result: dict[str, Any] | None = None
     links: dict[str, str]
 
