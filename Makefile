@@ -28,10 +28,9 @@ lint: $(STAMP)
 bench: $(STAMP)
 	$(PY) benchmarks/run_all.py
 
+# The dashboard on http://127.0.0.1:8000 (THERMOPT_HOST / THERMOPT_PORT); first start seeds ./data.
 serve: $(STAMP)
-	@echo "thermopt: the web service is not built yet (issue 7, 'Service'); nothing to serve." >&2
-	@echo "Meanwhile the core runs from the CLI: $(VENV)/bin/thermopt --help" >&2
-	@exit 1
+	$(VENV)/bin/thermopt serve
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache .ruff_cache

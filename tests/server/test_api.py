@@ -248,3 +248,18 @@ def test_dataset_import_identification_and_model_export(client: TestClient):
     _problem(
         client.post("/api/v1/thermal-models", json={"name": "b", "model": {"A": [[1]]}}), 422, "body.model"
     )
+
+
+def test_simulated_identification_job_adds_a_model_version(client: TestClient):
+    r = client.post("/api/v1/jobs", json={"kind": "identification", "runs": 20, "seed": 11, "t_max_c": 75})
+    assert r.status_code == 202
+    done = wait_for_job(client, r.json()["id"])
+    assert done["status"] == "succeeded", done
+    phases = [e["data"]["phase"] for e in history(client, done["id"], kind="progress")]
+    assert phases[0].startswith("running the simulated campaign") and len(phases) == 2
+    model = client.get(f"/api/v1/thermal-models/{done['result']['thermal_model_id']}").json()
+    assert (model["name"], model["version"]) == ("rx90", 2)
+    assert model["model"]["t_max"]["value"] == [75.0] * len(model["model"]["point_names"])
+    assert model["report"]["runs"] == 20 and all(r2 > 0.5 for r2 in model["report"]["r2"])
+    # the seeded version 1 is still there, unchanged
+    assert client.get("/api/v1/thermal-models").json()[0]["version"] == 1
