@@ -8,7 +8,8 @@ from contextlib import asynccontextmanager
 from pathlib import Path
 
 from fastapi import APIRouter, FastAPI
-from fastapi.responses import JSONResponse
+from fastapi.openapi.docs import get_swagger_ui_html
+from fastapi.responses import HTMLResponse, JSONResponse
 from fastapi.routing import APIRoute
 from fastapi.staticfiles import StaticFiles
 
@@ -94,7 +95,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             if app.state.viewer is not None:
                 app.state.viewer.stop()
 
+    web = web_directory(settings)
+    # Swagger UI from the vendored copy: the default loads it from a CDN, out of reach of an air-gapped cell.
+    local_docs = web is not None and (web / "vendor" / "swagger-ui" / "swagger-ui-bundle.js").is_file()
     app = FastAPI(
+        docs_url=None if local_docs else "/docs",
+        redoc_url=None,
         title="thermopt",
         version="0.1.0",
         summary="Shortest robot-cell cycles under stabilised-temperature constraints (Rx90 cell).",
@@ -110,7 +116,18 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(api)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
 
-    web = web_directory(settings)
+    if local_docs:
+
+        @app.get("/docs", include_in_schema=False)
+        def swagger_ui() -> HTMLResponse:
+            return get_swagger_ui_html(
+                openapi_url=app.openapi_url or "/openapi.json",
+                title="thermopt API",
+                swagger_js_url="/vendor/swagger-ui/swagger-ui-bundle.js",
+                swagger_css_url="/vendor/swagger-ui/swagger-ui.css",
+                swagger_favicon_url="/vendor/swagger-ui/favicon-32x32.png",
+            )
+
     if web is not None:
         app.mount("/", StaticFiles(directory=web, html=True), name="web")
     else:

@@ -263,3 +263,10 @@ def test_simulated_identification_job_adds_a_model_version(client: TestClient):
     assert model["report"]["runs"] == 20 and all(r2 > 0.5 for r2 in model["report"]["r2"])
     # the seeded version 1 is still there, unchanged
     assert client.get("/api/v1/thermal-models").json()[0]["version"] == 1
+
+
+def test_api_docs_are_served_without_a_cdn(client: TestClient):
+    html = client.get("/docs").text
+    assert "/vendor/swagger-ui/swagger-ui-bundle.js" in html and "cdn." not in html
+    assert client.get("/vendor/swagger-ui/swagger-ui-bundle.js").status_code == 200
+    assert client.get("/vendor/swagger-ui/swagger-ui.css").status_code == 200
