@@ -84,7 +84,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         _prepare_store(settings)
-        runner = JobRunner(settings.database_path, settings.max_workers)
+        runner = JobRunner(
+            settings.database_path,
+            settings.max_workers,
+            executor=settings.executor,
+            executor_address=settings.executor_address,
+        )
         app.state.runner = runner
         runner.start()
         app.state.viewer = _start_viewer(settings)

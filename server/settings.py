@@ -30,8 +30,6 @@ class Settings(BaseSettings):
     viewer_public_url: str | None = None
     executor: Literal["local", "dask", "ray"] = "local"
     executor_address: str | None = None
-    # The URL remote job workers (dask/ray) post their events to; default http://<host>:<port>.
-    public_url: str | None = None
     web_dir: Path | None = None  # the dashboard's files; default: the ones installed with the package
     log_level: Literal["critical", "error", "warning", "info", "debug"] = "info"
 

@@ -9,17 +9,14 @@ it failed, with its exit code as the reason.
 from __future__ import annotations
 
 import logging
-import multiprocessing
-import os
 import threading
 from dataclasses import dataclass
-from multiprocessing.process import BaseProcess
 from pathlib import Path
 
 from ..store import jobs as jobstore
 from ..store.database import open_database
 from ..store.errors import Conflict, Superseded
-from .worker import run_job
+from .launchers import ClusterLauncher, Launched, Launcher, ProcessLauncher
 
 __all__ = ["JobRunner"]
 
@@ -28,18 +25,29 @@ log = logging.getLogger("thermopt.jobs")
 
 @dataclass
 class _Running:
-    process: BaseProcess
+    worker: Launched
     attempt: int
 
 
 class JobRunner:
     """Starts, watches and stops job workers for the store at ``db_path``."""
 
-    def __init__(self, db_path: Path, max_workers: int = 2, poll_s: float = 0.2) -> None:
+    def __init__(
+        self,
+        db_path: Path,
+        max_workers: int = 2,
+        poll_s: float = 0.2,
+        executor: str = "local",
+        executor_address: str | None = None,
+    ) -> None:
         self.db_path = Path(db_path)
         self.max_workers = max_workers
         self.poll_s = poll_s
-        self._ctx = multiprocessing.get_context("spawn")
+        self.executor, self.executor_address = executor, executor_address
+        # Identification jobs run here and map their runs onto the executor; optimisation jobs, one
+        # long sequential task each, go to the cluster when there is one.
+        self._local: Launcher = ProcessLauncher(executor, executor_address)
+        self._cluster: Launcher | None = None
         self._running: dict[int, _Running] = {}
         self._wake = threading.Event()
         self._stop = threading.Event()
@@ -48,6 +56,8 @@ class JobRunner:
 
     def start(self) -> list[int]:
         """Re-queue interrupted jobs, then start the loop; returns the ids re-queued."""
+        if self.executor != "local":
+            self._cluster = ClusterLauncher(self.executor, self.executor_address)
         db = open_database(self.db_path)
         try:
             resumed = jobstore.recover_interrupted(db)
@@ -91,27 +101,25 @@ class JobRunner:
             attempt = jobstore.claim_job(db, job_id)
             if attempt is None:
                 continue
-            proc = self._ctx.Process(
-                target=run_job,
-                args=(str(self.db_path), job_id, attempt, os.getpid()),
-                name=f"thermopt-job-{job_id}",
-                daemon=False,
+            (kind,) = db.execute("SELECT kind FROM jobs WHERE id = ?", [job_id]).fetchone()
+            launcher = (
+                self._cluster if (self._cluster is not None and kind == "optimisation") else self._local
             )
-            proc.start()
-            jobstore.set_worker_pid(db, job_id, proc.pid)
+            worker = launcher.launch(self.db_path, job_id, attempt)
+            jobstore.set_worker_pid(db, job_id, worker.pid)
             with self._lock:
-                self._running[job_id] = _Running(proc, attempt)
-            log.info("job %d attempt %d started in process %d", job_id, attempt, proc.pid)
+                self._running[job_id] = _Running(worker, attempt)
+            where = f"process {worker.pid}" if worker.pid else f"a {self.executor} cluster task"
+            log.info("job %d attempt %d started in %s", job_id, attempt, where)
 
     def _reap(self, db) -> None:
         with self._lock:
-            done = [(j, r) for j, r in self._running.items() if not r.process.is_alive()]
+            done = [(j, r) for j, r in self._running.items() if not r.worker.alive()]
         for job_id, r in done:
-            r.process.join()
-            code = r.process.exitcode
+            failure = r.worker.failure()
             row = db.execute("SELECT status, attempt FROM jobs WHERE id = ?", [job_id]).fetchone()
             if row is not None and row[0] == "running" and row[1] == r.attempt and not self._stop.is_set():
-                reason = f"the worker process exited with code {code} before finishing the job"
+                reason = f"{failure or 'the worker returned'} before finishing the job"
                 try:
                     jobstore.finish_job(db, job_id, r.attempt, "failed", reason, error=reason)
                 except (Conflict, Superseded):
@@ -130,9 +138,7 @@ class JobRunner:
             running = list(self._running.values())
             self._running.clear()
         for r in running:
-            r.process.terminate()
-        for r in running:
-            r.process.join(timeout_s)
-            if r.process.is_alive():
-                r.process.kill()
-                r.process.join()
+            r.worker.stop(timeout_s)
+        for launcher in (self._local, self._cluster):
+            if launcher is not None:
+                launcher.close()

@@ -13,6 +13,7 @@ import math
 import os
 import signal
 import sys
+import threading
 import time
 import traceback
 from dataclasses import fields
@@ -101,14 +102,23 @@ class _RecordingCell:
 class _Job:
     """What a worker knows of its job, and the questions it asks the store between cycles."""
 
-    def __init__(self, db: sqlite_utils.Database, job_id: int, attempt: int, parent_pid: int) -> None:
+    def __init__(
+        self,
+        db: sqlite_utils.Database,
+        job_id: int,
+        attempt: int,
+        parent_pid: int | None,
+        executor: str = "local",
+        executor_address: str | None = None,
+    ) -> None:
         self.db, self.job_id, self.attempt, self.parent_pid = db, job_id, attempt, parent_pid
+        self.executor, self.executor_address = executor, executor_address
         self.row = jobstore.get_job(db, job_id)
         self.spec = self.row["spec"]
 
     def orphaned(self) -> bool:
         # A server killed with -9 leaves its workers to init: they stop and the next server resumes.
-        return os.getppid() != self.parent_pid
+        return self.parent_pid is not None and os.getppid() != self.parent_pid
 
     def superseded(self) -> bool:
         row = self.db.execute("SELECT attempt FROM jobs WHERE id = ?", [self.job_id]).fetchone()
@@ -277,11 +287,17 @@ def run_identification(job: _Job) -> None:
         dataset = ThermalDataset.from_dict(get_dataset(job.db, int(spec["dataset_id"]))["data"])
         job.event("progress", {"phase": "dataset loaded", "progress": 0.2, "runs": dataset.n_runs})
     else:
+        from thermopt_core.executor import make_executor
         from thermopt_core.thermal.experiments import ExperimentSettings, run_experiments
 
-        job.event("progress", {"phase": "running the simulated campaign", "progress": 0.0})
+        job.event(
+            "progress",
+            {"phase": f"running the simulated campaign ({job.executor} executor)", "progress": 0.0},
+        )
         settings = ExperimentSettings(n_runs=int(spec["runs"]), seed=int(spec["seed"]))
-        dataset = run_experiments(settings).dataset
+        # The runs are split across the cluster when there is one; the result is the same bit for bit.
+        with make_executor(job.executor, job.executor_address) as executor:  # type: ignore[arg-type]
+            dataset = run_experiments(settings, executor=executor).dataset
         job.event("progress", {"phase": "campaign done", "progress": 0.8, "runs": dataset.n_runs})
     if job.should_stop():
         if job.cancelled():
@@ -315,13 +331,21 @@ def run_identification(job: _Job) -> None:
     )
 
 
-def run_job(db_path: str, job_id: int, attempt: int, parent_pid: int) -> None:
-    """The spawned process's entry point."""
-    # Ctrl-C on the server reaches the whole process group: the server stops its workers itself.
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+def run_job(
+    db_path: str,
+    job_id: int,
+    attempt: int,
+    parent_pid: int | None,
+    executor: str = "local",
+    executor_address: str | None = None,
+) -> None:
+    """A worker's entry point: a spawned process (``parent_pid`` the server) or a cluster task (None)."""
+    if threading.current_thread() is threading.main_thread():
+        # Ctrl-C on the server reaches the whole process group: the server stops its workers itself.
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
     db = open_database(db_path)
     try:
-        job = _Job(db, job_id, attempt, parent_pid)
+        job = _Job(db, job_id, attempt, parent_pid, executor, executor_address)
         with single_threaded_blas():
             try:
                 (run_optimisation if job.row["kind"] == "optimisation" else run_identification)(job)

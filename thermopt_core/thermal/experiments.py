@@ -16,9 +16,12 @@ from __future__ import annotations
 import functools
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from ..executor import Executor, LocalExecutor
 from ..robot import Payload, RobotModel, simulated_hardware_rx90
 from .identification import ThermalDataset
 from .plant import CycleLoad, ThermalPlant
@@ -205,6 +208,18 @@ def design_excitations(
     robot: RobotModel, settings: ExperimentSettings, rng: np.random.Generator
 ) -> list[ExcitationTrajectory]:
     """K trajectories within joint ranges, speeds ≤ 90 % of the limits and ``torque_margin``·peak torques."""
+    robots: dict[Payload, RobotModel] = {}
+    return [
+        _within_torque_limits(_carrying(robot, tr.payload, robots), tr, settings)
+        for tr in _draw_excitations(robot, settings, rng)
+    ]
+
+
+def _draw_excitations(
+    robot: RobotModel, settings: ExperimentSettings, rng: np.random.Generator
+) -> list[ExcitationTrajectory]:
+    """The random part of :func:`design_excitations` (every draw of ``rng``): trajectories within the joint
+    ranges, before their speeds are lowered under the torque limits (deterministic, per trajectory)."""
     n = robot.n_joints
     k = settings.n_runs
     u = latin_hypercube(k, 5 + 4 * n, rng)
@@ -213,7 +228,6 @@ def design_excitations(
     span = hi_q - lo_q
     vmax = robot.velocity_limit
     payloads = np.asarray(settings.payloads_kg, dtype=float)
-    robots: dict[Payload, RobotModel] = {}
     out = []
     for r in range(k):
         mass = float(payloads[min(int(u[r, 0] * payloads.size), payloads.size - 1)])
@@ -237,7 +251,7 @@ def design_excitations(
         traj = replace(traj, harmonics=harm)
         center = lo_q + u[r, 4 + 2 * n : 4 + 3 * n] * (span - traj.excursion)
         traj = replace(traj, center=center)
-        out.append(_within_torque_limits(_carrying(robot, payload, robots), traj, settings))
+        out.append(traj)
     return out
 
 
@@ -281,6 +295,8 @@ def run_experiments(
     robot: RobotModel | None = None,
     trajectories: Sequence[ExcitationTrajectory] | None = None,
     loads: Sequence[CycleLoad] | None = None,
+    executor: Executor | None = None,
+    chunk_size: int = 10,
 ) -> ExperimentResult:
     """Design (unless given) and run the campaign: each cycle repeated ``duration_s`` from ambient on the
     plant, the temperature then read with Gaussian noise of σ = ``noise_k``.
@@ -289,21 +305,49 @@ def run_experiments(
     friction the planner's catalogue model does not know); ``plant`` defaults to :func:`default_plant` of
     that robot (its gear losses are that robot's friction).
     ``trajectories`` and their ``loads`` from an earlier result replay the same campaign on another plant.
+
+    Every random number (the design's draws, the sensor noise) is drawn here. The per-trajectory work —
+    lowering its speeds under the torque limits, its inverse dynamics on the 4 ms grid (≈ 30 ms a run, 96 %
+    of a campaign) — runs in chunks of ``chunk_size`` trajectories mapped on ``executor`` (default: serially
+    in this process); the plant then simulates every run here in one batch (≈ 0.1 s per 100 runs: per
+    chunk it would cost the per-step overhead once per chunk, and its last bits would depend on the
+    chunking). Each chunk's work is deterministic and row by row, so the result for a seed is the same
+    to the bit whatever the executor and ``chunk_size``, given the same numpy, Pinocchio and CPU kind on
+    the workers.
     """
     settings = settings or ExperimentSettings()
+    if not (isinstance(chunk_size, int | np.integer) and chunk_size >= 1):
+        raise ValueError(f"chunk_size: must be an integer >= 1, got {chunk_size!r}")
     robot = robot or simulated_hardware_rx90()
     if plant is None:
         from .defaults import default_plant
 
         plant = default_plant(robot)
     design_seq, noise_seq = np.random.SeedSequence(settings.seed).spawn(2)
+    limit_torques = trajectories is None
     if trajectories is None:
-        trajectories = design_excitations(robot, settings, np.random.default_rng(design_seq))
-    if loads is None:
-        robots: dict[Payload, RobotModel] = {}
-        loads = [cycle_load(_carrying(robot, tr.payload, robots), tr, settings.dt) for tr in trajectories]
-    if len(loads) != len(trajectories):
+        trajectories = _draw_excitations(robot, settings, np.random.default_rng(design_seq))
+    trajectories = tuple(trajectories)
+    if not trajectories:
+        raise ValueError("trajectories: need at least one trajectory")
+    if loads is not None and len(loads) != len(trajectories):
         raise ValueError(f"loads: {len(loads)} loads for {len(trajectories)} trajectories")
+    if limit_torques or loads is None:
+        spec = _RobotSpec.of(robot)
+        chunks = [
+            _TrajectoryChunk(spec, settings, trajectories[i : i + chunk_size], limit_torques, loads is None)
+            for i in range(0, len(trajectories), chunk_size)
+        ]
+        if executor is None:
+            with LocalExecutor() as serial:
+                outs = serial.map(_run_chunk, chunks)
+        else:
+            outs = executor.map(_run_chunk, chunks)
+        if limit_torques:
+            trajectories = tuple(tr for out in outs for tr in out[0])
+        if loads is None:
+            loads = [ld for out in outs for ld in out[1]]
+    assert loads is not None
     t_amb = np.array([tr.t_amb_c for tr in trajectories])
     final = plant.simulate_batch(loads, t_amb, settings.duration_s, settings.step_s)
     t_true = plant.representative(final)
@@ -324,4 +368,67 @@ def run_experiments(
         },
     )
     noisy = clean.with_sensor_noise(settings.noise_k, np.random.default_rng(noise_seq))
-    return ExperimentResult(settings, tuple(trajectories), tuple(loads), t_true, noisy)
+    return ExperimentResult(settings, trajectories, tuple(loads), t_true, noisy)
+
+
+# ----- the chunks of a campaign, as shipped to an executor's workers ----------------------------------------
+@dataclass(frozen=True)
+class _RobotSpec:
+    """What rebuilds a :class:`RobotModel` in another process: the robot holds Pinocchio data and a thread
+    pool, which do not pickle; its Pinocchio model (serialised exactly), actuators and payload do."""
+
+    model: Any
+    urdf_path: Path
+    gear_ratio: np.ndarray
+    rated_torque: np.ndarray
+    payload: Payload
+    bare_flange_inertia: Any
+
+    @classmethod
+    def of(cls, robot: RobotModel) -> _RobotSpec:
+        return cls(
+            robot.model,
+            robot.urdf_path,
+            robot.gear_ratio,
+            robot.rated_torque,
+            robot.payload,
+            robot._bare_flange_inertia,
+        )
+
+    def build(self) -> RobotModel:
+        return RobotModel(
+            self.model.copy(),
+            self.urdf_path,
+            self.gear_ratio,
+            self.rated_torque,
+            self.payload,
+            self.bare_flange_inertia,
+        )
+
+
+@dataclass(frozen=True)
+class _TrajectoryChunk:
+    """Consecutive trajectories of a campaign, to bring under the torque limits (``limit_torques``) and/or
+    to turn into cycle loads by inverse dynamics on ``robot`` (``loads``)."""
+
+    robot: _RobotSpec
+    settings: ExperimentSettings
+    trajectories: tuple[ExcitationTrajectory, ...]
+    limit_torques: bool
+    loads: bool
+
+
+def _run_chunk(
+    chunk: _TrajectoryChunk,
+) -> tuple[tuple[ExcitationTrajectory, ...], tuple[CycleLoad, ...] | None]:
+    """The per-trajectory part of :func:`run_experiments` for one chunk (module-level: executors pickle it):
+    the trajectories (as given unless ``limit_torques``) and their loads (None unless ``loads``)."""
+    s = chunk.settings
+    robot = chunk.robot.build()
+    robots: dict[Payload, RobotModel] = {}
+    trajs = chunk.trajectories
+    if chunk.limit_torques:
+        trajs = tuple(_within_torque_limits(_carrying(robot, tr.payload, robots), tr, s) for tr in trajs)
+    if not chunk.loads:
+        return trajs, None
+    return trajs, tuple(cycle_load(_carrying(robot, tr.payload, robots), tr, s.dt) for tr in trajs)
