@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
@@ -33,14 +34,11 @@ def web_directory(settings: Settings) -> Path | None:
     checkout = Path(__file__).resolve().parents[1] / "web"
     if (checkout / "index.html").is_file():
         return checkout
-    try:
-        from importlib.resources import files
-
-        installed = Path(str(files("thermopt_web")))
-        if (installed / "index.html").is_file():
-            return installed
-    except ModuleNotFoundError:
-        pass
+    # Installed from the wheel: thermopt_web is a data-only (namespace) package.
+    spec = importlib.util.find_spec("thermopt_web")
+    for location in (spec.submodule_search_locations or []) if spec is not None else []:
+        if (Path(location) / "index.html").is_file():
+            return Path(location)
     return None
 
 
