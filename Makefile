@@ -4,7 +4,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.thermopt-installed
 
-.PHONY: serve test test-slow test-all lint bench clean
+.PHONY: serve test test-slow test-e2e test-all lint bench clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -17,6 +17,10 @@ test: $(STAMP)
 
 test-slow: $(STAMP)
 	$(PY) -m pytest -q -m slow || [ $$? -eq 5 ]
+
+# Browser and packaging tests: Debian's Chromium (/usr/bin/chromium) driven by Playwright, a built wheel.
+test-e2e: $(STAMP)
+	$(PY) -m pytest -q -m e2e || [ $$? -eq 5 ]
 
 test-all: $(STAMP)
 	$(PY) -m pytest -q -m ''
