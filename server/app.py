@@ -129,6 +129,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 swagger_js_url="/vendor/swagger-ui/swagger-ui-bundle.js",
                 swagger_css_url="/vendor/swagger-ui/swagger-ui.css",
                 swagger_favicon_url="/vendor/swagger-ui/favicon-32x32.png",
+                # the default validator badge fetches https://validator.swagger.io
+                swagger_ui_parameters={"validatorUrl": None},
             )
 
     if web is not None:

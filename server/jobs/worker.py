@@ -166,6 +166,19 @@ def _restore_nonfinite(report: dict[str, Any]) -> dict[str, Any]:
     return report
 
 
+def _best_cycle(job: _Job, result) -> dict[str, Any]:
+    """The cycle that measured the best feasible t_c, and what the model predicted of it (°C)."""
+    best = None
+    for r in _resume_reports(job.db, job.job_id):
+        feasible = r["executed"] == "candidate" and max(r["constraints"]) <= 0
+        if feasible and r["cycle_time_s"] == result.optimized_cycle_time_s:
+            best = r
+            break
+    if best is None:
+        return {"best_cycle": None, "best_predicted_temperature_c": None}
+    return {"best_cycle": best["cycle"], "best_predicted_temperature_c": best["predicted_temperature_c"]}
+
+
 def run_optimisation(job: _Job) -> None:
     spec = job.spec
     task, thermal, problem = _problem(spec)
@@ -259,7 +272,7 @@ def run_optimisation(job: _Job) -> None:
         if wait > 0:
             time.sleep(wait)
     result = opt.result()
-    out = result.to_dict() | {"descriptors": export_descriptors(problem, result)}
+    out = result.to_dict() | {"descriptors": export_descriptors(problem, result)} | _best_cycle(job, result)
     status = "cancelled" if opt.stop_reason == "cancelled" else "succeeded"
     reason = (
         "cancelled by request; the best feasible settings so far stand"

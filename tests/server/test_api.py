@@ -149,6 +149,9 @@ def test_optimisation_job_lifecycle(client: TestClient):
         c["cycle_time_s"] for c in cycles if max(c["constraints"]) <= 0
     )
     assert 0 < res["gain"] < 1 and res["descriptors"]
+    best = cycles[res["best_cycle"]]
+    assert best["cycle_time_s"] == res["optimized_cycle_time_s"]
+    assert res["best_predicted_temperature_c"] == best["predicted_temperature_c"]
     exp = client.get(result["exports"]["json"])
     assert exp.status_code == 200 and json.loads(exp.text)["result"]["gain"] == pytest.approx(res["gain"])
     csv = client.get(result["exports"]["csv"])
