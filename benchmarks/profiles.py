@@ -4,7 +4,9 @@ On every motion of the built-in task ``pick_and_place_9`` and the first motion o
 (planner robot ``default_rx90()``, the shipped identified thermal model):
 
 1. the median solve time of one 30-knot spline optimum (target: under 20 ms), and the same with
-   ``SplineOptions(gradient="finite-difference")`` (target: analytic at least 5× faster);
+   ``SplineOptions(gradient="finite-difference")`` (target: analytic at least 5× faster); the
+   calls are repeated on the same motion, so after the first one the motion's set-up comes from
+   ``spline_optimum``'s cache (the first call's time is printed too);
 2. toppra's time-optimal parametrisation of the same path under the joint velocity limits and the
    peak torques, then *derated*: the torque bounds scaled by one factor k ∈ (0, 1], found by
    bisection, until the thermal constraint of the motion alone holds on 1 ms traces — what an
@@ -261,6 +263,7 @@ class Row:
     derating: Derating
     t_derate: float
     t_call: float
+    t_first: float = 0.0  # wall time (s) of the motion's first solve: set-up not yet cached
 
 
 def _repeat(first_s: float, lo: int, hi: int) -> int:
@@ -320,6 +323,7 @@ def measure(label, path, robot, thermal) -> Row:
         der,
         t_derate,
         t_call,
+        first,
     )
 
 
@@ -399,6 +403,11 @@ def print_tables(rows: list[Row]) -> None:
         f"targets: one 30-knot optimum under 20 ms: {'met' if med_a < 20e-3 else 'NOT met'} "
         f"(median {med_a * 1e3:.1f} ms); analytic ≥ 5× faster than finite differences: "
         f"{'met' if med_ratio >= 5 else 'NOT met'} (median ratio {med_ratio:.1f}×)."
+    )
+    print(
+        "first solve of each motion (its set-up — knots, path coefficients, index arrays — not yet "
+        f"cached): median {statistics.median(r.t_first for r in rows) * 1e3:.1f} ms, "
+        f"range {min(r.t_first for r in rows) * 1e3:.1f}–{max(r.t_first for r in rows) * 1e3:.1f} ms."
     )
 
 

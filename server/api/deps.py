@@ -7,14 +7,19 @@ from collections.abc import Iterator
 from typing import Annotated
 
 import sqlite_utils
-from fastapi import Depends, Request
+from fastapi import Depends, Path, Query, Request
 
 from ..jobs import JobRunner
+from ..schemas.common import MAX_ID
 from ..settings import Settings
 from ..store.database import open_database
 from .errors import ApiError
 
-__all__ = ["SettingsDep", "DbDep", "RunnerDep", "require_write_token", "WriteAuth"]
+__all__ = ["SettingsDep", "DbDep", "RunnerDep", "require_write_token", "WriteAuth", "PathId", "Position"]
+
+# Ids in paths and log positions in queries: bounded like SQLite's 64-bit integers.
+PathId = Annotated[int, Path(ge=1, le=MAX_ID)]
+Position = Annotated[int, Query(ge=0, le=MAX_ID, description="return events after this position")]
 
 
 def get_settings(request: Request) -> Settings:

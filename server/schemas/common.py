@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
-from typing import Generic, TypeVar
+from typing import Annotated, Generic, TypeVar
 
 from pydantic import BaseModel, Field
 
-__all__ = ["FieldProblem", "Problem", "Page"]
+__all__ = ["FieldProblem", "MAX_ID", "Problem", "Page", "RowId"]
+
+# SQLite integers are 64-bit signed: a larger id can name no row and must not reach the driver.
+MAX_ID = 2**63 - 1
+RowId = Annotated[int, Field(ge=1, le=MAX_ID)]
 
 T = TypeVar("T")
 

@@ -6,6 +6,8 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from .common import RowId
+
 __all__ = [
     "CellCycleRequest",
     "CellMeasurement",
@@ -27,13 +29,13 @@ class OptimisationCreate(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     kind: Literal["optimisation"] = "optimisation"
-    task_id: int = Field(description="a stored task (GET /api/v1/tasks)")
+    task_id: RowId = Field(description="a stored task (GET /api/v1/tasks)")
     method: Literal["bzb", "two-level"] = Field(
         "bzb", description="bzb: accel/vel/decel % per motion; two-level: a thermal budget per motion"
     )
     penalty: Penalty = "augmented-lagrangian"
     solver: Solver = "newuoa"
-    thermal_model_id: int | None = Field(None, description="default: the newest stored model")
+    thermal_model_id: RowId | None = Field(None, description="default: the newest stored model")
     t_max_c: Temperature | list[Temperature] | None = Field(
         None, description="override T_max, one value or one per thermal point (°C)"
     )
@@ -57,7 +59,7 @@ class IdentificationCreate(BaseModel):
     kind: Literal["identification"] = "identification"
     name: str = Field("rx90", min_length=1, max_length=80, pattern=r"^[A-Za-z0-9_.\- ]+$")
     source: Literal["simulated", "dataset"] = "simulated"
-    dataset_id: int | None = Field(None, description="with source = dataset")
+    dataset_id: RowId | None = Field(None, description="with source = dataset")
     runs: int = Field(100, ge=13, le=2000, description="simulated runs (6 h each)")
     seed: int = Field(2006, ge=0, le=2**31 - 1)
     t_max_c: Temperature = 80.0
@@ -119,7 +121,7 @@ class CellMeasurement(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    cycle_index: int = Field(ge=0)
+    cycle_index: int = Field(ge=0, le=10**9)
     cycle_time_s: float = Field(gt=0, lt=3600)
     t_s: list[float] = Field(min_length=2, max_length=2_000_000, description="(N,) s from the cycle start")
     qd_rad_s: list[list[float]] = Field(min_length=2, description="(N, 6) rad/s")

@@ -273,3 +273,19 @@ def test_api_docs_are_served_without_a_cdn(client: TestClient):
     assert "/vendor/swagger-ui/swagger-ui-bundle.js" in html and "cdn." not in html
     assert client.get("/vendor/swagger-ui/swagger-ui-bundle.js").status_code == 200
     assert client.get("/vendor/swagger-ui/swagger-ui.css").status_code == 200
+
+
+@pytest.mark.parametrize(
+    "method, url, body, field",
+    [
+        ("GET", "/api/v1/jobs/99999999999999999999", None, "path.job_id"),
+        ("GET", "/api/v1/jobs?offset=99999999999999999999", None, "query.offset"),
+        ("GET", "/api/v1/jobs/1/history?after=99999999999999999999", None, "query.after"),
+        ("GET", "/api/v1/thermal-models/0", None, "path.thermal_model_id"),
+        ("GET", "/api/v1/datasets/99999999999999999999", None, "path.dataset_id"),
+        ("POST", "/api/v1/jobs", {"kind": "optimisation", "task_id": 2**64}, "body.task_id"),
+        ("POST", "/api/v1/viewer/replay", {"job_id": 2**70}, "body.job_id"),
+    ],
+)
+def test_ids_beyond_sqlite_integers_are_422_not_500(client: TestClient, method, url, body, field):
+    _problem(client.request(method, url, json=body), 422, field)

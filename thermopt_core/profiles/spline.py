@@ -14,7 +14,13 @@ from scipy.linalg import lapack
 
 from .base import TimeLaw
 
-__all__ = ["SplineTimeLaw", "knot_accelerations", "knot_acceleration_sensitivity", "local_time_law"]
+__all__ = [
+    "SplineTimeLaw",
+    "knot_accelerations",
+    "knot_acceleration_sensitivity",
+    "local_time_law",
+    "time_law_values",
+]
 
 
 def _solve_c(h: np.ndarray, rhs: np.ndarray) -> np.ndarray:
@@ -57,6 +63,22 @@ def knot_acceleration_sensitivity(knots: np.ndarray, h: np.ndarray, acc: np.ndar
     return _solve_c(h, rhs)
 
 
+def _values(hi, a0, a1, l0, l1, u, w) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """λ, λ̇, λ̈ of eq. (33) on pieces of length hi with knot accelerations a0, a1 at τ = w = 1 − u."""
+    lam = hi**2 * (u**3 * a0 + w**3 * a1) / 6 + (l1 - hi**2 * a1 / 6) * w + (l0 - hi**2 * a0 / 6) * u
+    lam_dot = hi * (w**2 * a1 - u**2 * a0) / 2 + (l1 - l0) / hi - hi * (a1 - a0) / 6
+    lam_ddot = u * a0 + w * a1
+    return lam, lam_dot, lam_ddot
+
+
+def time_law_values(
+    knots: np.ndarray, h: np.ndarray, acc: np.ndarray, piece: np.ndarray, tau: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """λ, λ̇, λ̈ (eq. 33) at fractions ``tau`` of pieces ``piece``, without the partials of
+    :func:`local_time_law` (the same arithmetic, so the same values to the last bit)."""
+    return _values(h[piece], acc[piece], acc[piece + 1], knots[piece], knots[piece + 1], 1.0 - tau, tau)
+
+
 @dataclass(frozen=True)
 class LocalTimeLaw:
     """λ, λ̇, λ̈ at points inside pieces and their partial derivatives (eq. 33).
@@ -84,9 +106,7 @@ def local_time_law(
     w = tau
     u = 1.0 - tau
     dl = l1 - l0
-    lam = hi**2 * (u**3 * a0 + w**3 * a1) / 6 + (l1 - hi**2 * a1 / 6) * w + (l0 - hi**2 * a0 / 6) * u
-    lam_dot = hi * (w**2 * a1 - u**2 * a0) / 2 + dl / hi - hi * (a1 - a0) / 6
-    lam_ddot = u * a0 + w * a1
+    lam, lam_dot, lam_ddot = _values(hi, a0, a1, l0, l1, u, w)
     dlam = (hi * (a0 * (u**3 - u) + a1 * (w**3 - w)) / 3, hi**2 * (u**3 - u) / 6, hi**2 * (w**3 - w) / 6)
     dlam_dot = (
         (w**2 * a1 - u**2 * a0) / 2 - dl / hi**2 - (a1 - a0) / 6,
@@ -123,5 +143,12 @@ class SplineTimeLaw(TimeLaw):
         t = np.clip(np.asarray(t, dtype=float), 0.0, self.duration)
         piece = np.clip(np.searchsorted(self.times, t, side="right") - 1, 0, self.h.size - 1)
         tau = (t - self.times[piece]) / self.h[piece]
-        loc = local_time_law(self.knots, self.h, self.acc, piece, tau)
-        return loc.lam, loc.lam_dot, loc.lam_ddot
+        return time_law_values(self.knots, self.h, self.acc, piece, tau)
+
+    def end_rates(self) -> np.ndarray:
+        """λ̇ at t = 0 and t = t_f exactly as :meth:`evaluate` computes it there (2,): zero by the
+        end conditions, up to rounding."""
+        last = self.h.size - 1
+        piece = np.array([0, last])
+        tau = np.array([0.0, (self.duration - self.times[last]) / self.h[last]])
+        return time_law_values(self.knots, self.h, self.acc, piece, tau)[1]

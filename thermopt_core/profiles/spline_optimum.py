@@ -21,10 +21,14 @@ computed only at the iterates SLSQP accepts, and BLAS runs on one thread during 
 
 from __future__ import annotations
 
+import collections
 import contextlib
+import copy
+import dataclasses
 import enum
 import functools
 import math
+import threading
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -372,16 +376,10 @@ class SplineProblem:
     ) -> None:
         self.robot = robot
         self.path = path
-        self.thermal = thermal
         self.options = opt = options or SplineOptions()
         self.knots = np.asarray(knots, dtype=float)
         n = self.knots.size
-        m = thermal.n_points if thermal is not None else 0
-        self.resource = np.zeros(m) if resource is None else np.asarray(resource, dtype=float)
-        if self.resource.shape != (m,):
-            raise ValueError(
-                f"resource: expected {m} values (one per thermal point), got {self.resource.shape}"
-            )
+        self._check_resource(thermal, resource)
 
         self.viscous = robot.viscous
         self.coulomb = robot.coulomb
@@ -404,11 +402,6 @@ class SplineProblem:
         self._inner_idx = np.flatnonzero(self._inner)
         self._gauss_w = np.tile(gw, n - 1)
         self.n_var = n - 1
-        self._blocks = self.constraint_blocks()
-        self._n_con = self._blocks["monotone"].stop
-        self._plans: dict[bytes, _RowPlan] = {}
-        self._q: np.ndarray | None = None
-        self._q_key: bytes | None = None
 
         # Eq. (34) as constant maps of h and of the slopes ΔΛ/h: d = D s, diag(C) = E h.
         self._dk = np.diff(self.knots)
@@ -454,9 +447,6 @@ class SplineProblem:
         qp = piece[self._quad]
         self._by_piece_t = np.zeros((qp.size, n - 1))  # sums over the points of each piece
         self._by_piece_t[np.arange(qp.size), qp] = 1.0
-        if thermal is not None:
-            self._ab = np.vstack([thermal.A.T, thermal.B.T])  # (2n, m)
-            self._budget = thermal.budget_rate
 
         # A straight path has constant Q' and Q'' = 0: precompute what depends on them only.
         self._const_path = None
@@ -466,6 +456,36 @@ class SplineProblem:
             self._coef = _PieceChebyshev(robot, path, self)
         else:
             self._coef = _CoefficientSplines(robot, path, opt.coefficient_grid)
+        self._bind(thermal, resource)
+
+    @staticmethod
+    def _check_resource(thermal: ThermalModel | None, resource: np.ndarray | None) -> np.ndarray:
+        m = thermal.n_points if thermal is not None else 0
+        out = np.zeros(m) if resource is None else np.asarray(resource, dtype=float)
+        if out.shape != (m,):
+            raise ValueError(f"resource: expected {m} values (one per thermal point), got {out.shape}")
+        return out
+
+    def _bind(self, thermal: ThermalModel | None, resource: np.ndarray | None) -> None:
+        """Set what depends on the thermal model and the resource (the rest depends on the
+        robot, the path, the knots and the options only)."""
+        self.thermal = thermal
+        self.resource = self._check_resource(thermal, resource)
+        if thermal is not None:
+            self._ab = np.vstack([thermal.A.T, thermal.B.T])  # (2n, m)
+            self._budget = thermal.budget_rate
+        self._blocks = self.constraint_blocks()
+        self._n_con = self._blocks["monotone"].stop
+        self._plans: dict[bytes, _RowPlan] = {}
+        self._q: np.ndarray | None = None
+        self._q_key: bytes | None = None
+
+    def rebound(self, thermal: ThermalModel | None, resource: np.ndarray | None = None) -> SplineProblem:
+        """The same problem (robot, path, knots, options) for another thermal model or resource,
+        sharing everything that does not depend on them (the path coefficients above all)."""
+        other = copy.copy(self)
+        other._bind(thermal, resource)
+        return other
 
     # ----- the model along the path at the check points -----------------------------------
     def _path_terms(self, dq: np.ndarray, ddq: np.ndarray | None):
@@ -718,20 +738,24 @@ class SplineProblem:
             coef_heat = (a_m @ sq[0], a_m @ sq[1], a_m @ sq[2] + b_m @ sq[5], a_m @ sq[3], a_m @ sq[4])
         torque_limits = self.options.torque_limits
 
-        def min_con(k: float) -> float:
-            out = ld_in * max(k * s.t_f, 1e-3) / k  # λ̇ ≥ 0 does not depend on k
+        def min_con(k):
+            """min c at the scale k (float), or at each scale of an array k (K,) at once."""
+            kk = np.asarray(k, dtype=float)
+            kc = kk.reshape(-1, 1)  # (K, 1)
+            out = ld_in * np.maximum(kc[:, 0] * s.t_f, 1e-3) / kc[:, 0]  # λ̇ ≥ 0 does not depend on k
             if coef_heat is not None:
                 e3, e2, e1, e0, em = coef_heat
-                heat = ((e3 / k + e2) / k + e1) / k + e0 + em * k
+                heat = ((e3 / kc + e2) / kc + e1) / kc + e0 + em * kc  # (K, m)
                 budget = self._budget
-                out = min(out, float(np.min((budget * k * s.t_f + self.resource - heat) / budget)))
+                out = np.minimum(out, np.min((budget * kc * s.t_f + self.resource - heat) / budget, axis=1))
             if kv is not None:
-                out = min(out, 1.0 - kv / k)
+                out = np.minimum(out, 1.0 - kv / kc[:, 0])
             if torque_limits:
-                ratio = (a / k + b) / k
+                kt = kc[:, :, None]
+                ratio = (a / kt + b) / kt
                 ratio += c0
-                out = min(out, 1.0 - float(np.max(np.abs(ratio))))
-            return out
+                out = np.minimum(out, 1.0 - np.abs(ratio).reshape(kk.size, -1).max(axis=1))
+            return float(out[0]) if kk.ndim == 0 else out
 
         return min_con
 
@@ -807,10 +831,52 @@ def _dichotomy(ok, rel_tol: float) -> tuple[float | None, float | None]:
     return lo, hi
 
 
+def _scale_search(min_con, rel_tol: float) -> tuple[float | None, float | None]:
+    """(lo, hi) around the smallest feasible time scale, like :func:`_dichotomy`, on batches.
+
+    ``min_con`` takes an array of scales: the powers of two that :func:`_dichotomy` would try
+    in turn are evaluated at once (eight at a time), and its bisection is replaced by geometric
+    grids of 32 points in the bracket until it is narrower than ``rel_tol``.
+    """
+    lo = hi = None
+    if min_con(1.0) >= 0:
+        hi = 1.0
+        for start in range(1, 61, 8):
+            ks = 2.0 ** -np.arange(start, min(start + 8, 61))
+            bad = np.flatnonzero(min_con(ks) < 0)
+            if bad.size:
+                lo = float(ks[bad[0]])
+                hi = 2 * lo
+                break
+            hi = float(ks[-1])
+    else:
+        lo = 1.0
+        for start in range(1, 46, 8):
+            ks = 2.0 ** np.arange(start, min(start + 8, 46))
+            good = np.flatnonzero(min_con(ks) >= 0)
+            if good.size:
+                hi = float(ks[good[0]])
+                lo = hi / 2
+                break
+            lo = float(ks[-1])
+    if hi is None or lo is None:
+        return lo, hi
+    while hi / lo > 1 + rel_tol:
+        ks = lo * (hi / lo) ** (np.arange(1, 32) / 32)
+        good = np.flatnonzero(min_con(ks) >= 0)
+        if good.size:
+            hi = float(ks[good[0]])
+            if good[0] > 0:
+                lo = float(ks[good[0] - 1])
+        else:
+            lo = float(ks[-1])
+    return lo, hi
+
+
 def _stretch_until_feasible(problem: SplineProblem, h0: np.ndarray) -> tuple[np.ndarray, int]:
     """Dichotomy of §4.2.2 on the time scale k: the shortest k·h0 that satisfies every constraint."""
     min_con = problem._scaled(problem._state(h0))
-    _, hi = _dichotomy(lambda k: min_con(k) >= 0, _STRETCH_REL_TOL)
+    _, hi = _scale_search(min_con, _STRETCH_REL_TOL)
     evals = 1
     if hi is not None:
         # The closed form is exact up to rounding: confirm on the problem itself.
@@ -836,7 +902,7 @@ def _stretch_until_feasible(problem: SplineProblem, h0: np.ndarray) -> tuple[np.
 
 def _raise_infeasible(problem: SplineProblem, h0: np.ndarray) -> None:
     """Explain why no stretch of the initial shape is feasible, with the smallest budget."""
-    limits_only = SplineProblem(problem.robot, problem.path, None, problem.knots, None, problem.options)
+    limits_only = problem.rebound(None)
     try:
         h_fast, _ = _stretch_until_feasible(limits_only, h0)
     except InfeasibleBudgetError:
@@ -883,6 +949,7 @@ class _Evaluator:
         self.rows = rows
         self.plan = problem._plan(rows)
         self.col_scale: np.ndarray | None = None
+        self.h_min: float | None = None
         self._key: bytes | None = None
         self._state: _State | None = None
         self._jac: tuple | None = None
@@ -895,6 +962,11 @@ class _Evaluator:
         return self._state
 
     def con(self, h: np.ndarray) -> np.ndarray:
+        if self.h_min is not None and h.min() < self.h_min:
+            # Outside the box h ≥ h_min, which SLSQP does not carry as bounds (they would add a
+            # row per variable to every QP sub-problem): far infeasible, so its line search
+            # steps back. The optimum is far inside (h_min is 1e-4 of the start's shortest h).
+            return np.full(self.plan.rows.size, -_OUTSIDE_BOX)
         return self.state(h).con.take(self.plan.rows)
 
     def eq(self, h: np.ndarray) -> np.ndarray:
@@ -934,10 +1006,12 @@ class _Evaluator:
 # Normalised slacks: velocity rows kept at a limit-bound start; all rows kept at a thermally
 # bound start; all rows kept at a limit-bound start (besides the λ̈-bounding torque rows);
 # rows added after a solve that violated some.
-_WORKING_SET_SLACK = 0.7
+_WORKING_SET_SLACK = 0.3
 _THERMAL_START_SLACK = 0.4
 _LIMIT_START_SLACK = 0.1
 _GROW_SLACK = 0.3
+# What the SQP sees of every constraint at a trial point outside the box h ≥ h_min.
+_OUTSIDE_BOX = 1e3
 
 
 def _sqp(ev: _Evaluator, h_start, h_min, opt):
@@ -948,6 +1022,7 @@ def _sqp(ev: _Evaluator, h_start, h_min, opt):
     scale = h_start.copy()
     t0 = float(scale.sum())
     ev.col_scale = scale
+    ev.h_min = h_min
 
     def fun(x):
         return float(x @ scale) / t0
@@ -975,7 +1050,6 @@ def _sqp(ev: _Evaluator, h_start, h_min, opt):
         np.ones_like(h_start),
         jac=grad,
         method="SLSQP",
-        bounds=[(h_min / hs, None) for hs in scale],
         constraints=constraints,
         options={"maxiter": opt.max_iter, "ftol": opt.tol},
     )
@@ -1023,9 +1097,15 @@ def _restore_feasibility(problem: SplineProblem, state: _State) -> np.ndarray | 
         lo, hi = hi, 4 * hi
         if hi > 100 * _RESTORE_MAX_VIOLATION:
             return None
-    while hi - lo > 1e-3 * hi:
-        mid = 0.5 * (lo + hi)
-        lo, hi = (lo, mid) if ok(1 + mid) else (mid, hi)
+    while hi - lo > 1e-3 * hi:  # grids of 32 stretches in the bracket (one batched call each)
+        mids = lo + (hi - lo) * np.arange(1, 32) / 32
+        good = np.flatnonzero(min_con(1 + mids) >= 0)
+        if good.size:
+            hi = float(mids[good[0]])
+            if good[0] > 0:
+                lo = float(mids[good[0] - 1])
+        else:
+            lo = float(mids[-1])
     for _ in range(4):  # the closed form is exact up to rounding: confirm
         h = (1 + hi) * state.h
         if problem.feasible(h):
@@ -1141,10 +1221,47 @@ def spline_optimum(
         return _spline_optimum(robot, path, thermal, resource, options)
 
 
+# The set-up of a motion's problem (the knots, the path coefficients at every point, the
+# index arrays) depends on the robot, the path, the knot count and the options only. A planner
+# solves the same motions again and again (other resources, other thermal models): the last
+# few set-ups are kept, each with strong references to its robot and path, so an entry is
+# found again only for those very objects (robots and paths are not modified in place).
+_SETUP_CACHE_SIZE = 32
+_setup_cache: collections.OrderedDict = collections.OrderedDict()
+_setup_lock = threading.Lock()
+
+
+def _structure_key(opt: SplineOptions) -> SplineOptions:
+    """``opt`` less the settings that do not change the problem's set-up."""
+    return dataclasses.replace(opt, solver="scipy", gradient="analytic", tol=0.0, max_iter=1, verify_dt=0.0)
+
+
+def _setup(robot, path, thermal, resource, opt: SplineOptions) -> tuple[SplineProblem, np.ndarray]:
+    """The problem of one motion and the equal intervals of its initial shape, from the cache."""
+    key = (id(robot), id(path), _structure_key(opt))
+    with _setup_lock:
+        hit = _setup_cache.get(key)
+        if hit is not None and hit[0] is robot and hit[1] is path:
+            _setup_cache.move_to_end(key)
+            template, h0 = hit[2], hit[3]
+        else:
+            hit = None
+    if hit is None:
+        knots, h0 = _initial_shape(robot, path, opt.knots)
+        template = SplineProblem(robot, path, None, knots, None, opt)
+        with _setup_lock:
+            _setup_cache[key] = (robot, path, template, h0)
+            while len(_setup_cache) > _SETUP_CACHE_SIZE:
+                _setup_cache.popitem(last=False)
+    problem = template.rebound(thermal, resource)
+    problem.options = opt
+    return problem, h0.copy()
+
+
 def _spline_optimum(robot, path, thermal, resource, options) -> SplineResult:
     opt = options or SplineOptions()
-    knots, h0 = _initial_shape(robot, path, opt.knots)
-    problem = SplineProblem(robot, path, thermal, knots, resource, opt)
+    problem, h0 = _setup(robot, path, thermal, resource, opt)
+    knots = problem.knots
     h_init, n_evals = _stretch_until_feasible(problem, h0)
     h_min = 1e-4 * h_init.min()
 
@@ -1300,9 +1417,7 @@ def _dense_ok(violation: dict[str, float]) -> bool:
 
 def _rest_ends_flipped(knots: np.ndarray, h: np.ndarray) -> bool:
     """Whether λ̇ at t = 0 or t = t_f, zero by the spline's end conditions, comes out ≤ 0."""
-    law = SplineTimeLaw(knots, h)
-    _, ld, _ = law.evaluate(np.array([0.0, law.duration]))
-    return bool(np.any(ld <= 0))
+    return bool(np.any(SplineTimeLaw(knots, h).end_rates() <= 0))
 
 
 def _unflipped(knots: np.ndarray, h: np.ndarray, stretch: float) -> float:
@@ -1326,7 +1441,8 @@ def _verify_and_stretch(robot, path, thermal, resource, knots, h, opt):
     repeated so nudged before a longer stretch is tried.
     """
     step = 1e-5
-    stretch = 1.0
+    # Nudged before the first check too: a check with flipped rest samples would fail by chance.
+    stretch = _unflipped(knots, h, 1.0)
     for _ in range(30):
         law = SplineTimeLaw(knots, h * stretch)
         violation = dense_violation(

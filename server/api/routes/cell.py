@@ -11,13 +11,13 @@ from fastapi.responses import JSONResponse, Response
 from ...schemas.jobs import CellCycleRequest, CellMeasurement
 from ...store import jobs as store
 from ...store.transactions import utc_now, write_transaction
-from ..deps import DbDep, WriteAuth
+from ..deps import DbDep, PathId, WriteAuth
 from ..errors import ApiError
 
 router = APIRouter(prefix="/jobs/{job_id}/cell", tags=["external cell"])
 
 
-def _external_job(db, job_id: int) -> dict[str, Any]:
+def _external_job(db, job_id: PathId) -> dict[str, Any]:
     job = store.get_job(db, job_id)
     if job["spec"].get("cell") != "external":
         raise ApiError(
@@ -32,7 +32,7 @@ def _external_job(db, job_id: int) -> dict[str, Any]:
     "/next-cycle",
     responses={200: {"model": CellCycleRequest}, 204: {"description": "no cycle is waiting for the cell"}},
 )
-def get_next_cell_cycle(job_id: int, db: DbDep) -> Response:
+def get_next_cell_cycle(job_id: PathId, db: DbDep) -> Response:
     """The oldest cycle requested and not yet measured; 204 when none waits (poll again)."""
     job = _external_job(db, job_id)
     row = db.execute(
@@ -53,7 +53,7 @@ def get_next_cell_cycle(job_id: int, db: DbDep) -> Response:
 
 
 @router.post("/measurements", status_code=status.HTTP_201_CREATED, dependencies=[WriteAuth])
-def post_cell_measurement(job_id: int, body: CellMeasurement, db: DbDep) -> JSONResponse:
+def post_cell_measurement(job_id: PathId, body: CellMeasurement, db: DbDep) -> JSONResponse:
     """The measured cycle; posting the same measurement again is harmless (200)."""
     job = _external_job(db, job_id)
     if job["status"] in store.TERMINAL:

@@ -10,6 +10,7 @@ import anyio
 from fastapi import APIRouter, Depends, Header, Query, Request
 from fastapi.sse import EventSourceResponse, ServerSentEvent
 
+from ...schemas.common import MAX_ID
 from ...settings import Settings
 from ...store import jobs as store
 from ...store.database import open_database
@@ -22,11 +23,13 @@ STREAM_POLL_S = 0.25
 
 def stream_start(
     last_event_id: Annotated[str | None, Header()] = None,
-    after: Annotated[int | None, Query(ge=0, description="events with id > after; default: from now")] = None,
+    after: Annotated[
+        int | None, Query(ge=0, le=MAX_ID, description="events with id > after; default: from now")
+    ] = None,
 ) -> int | None:
     if last_event_id is not None:
         try:
-            return max(int(last_event_id), 0)
+            return min(max(int(last_event_id), 0), MAX_ID)
         except ValueError:
             raise ApiError(
                 422,

@@ -13,6 +13,7 @@ from fastapi import APIRouter, Body, Depends, Header, Query, Request, status
 from fastapi.responses import JSONResponse, Response
 from fastapi.sse import EventSourceResponse, ServerSentEvent
 
+from ...schemas.common import MAX_ID
 from ...schemas.jobs import EventPublic, IdentificationCreate, JobCreate, JobPublic, OptimisationCreate
 from ...settings import Settings
 from ...store import datasets as dstore
@@ -21,7 +22,7 @@ from ...store import tasks as tstore
 from ...store import thermal_models as mstore
 from ...store.database import open_database
 from ...store.errors import NotFound
-from ..deps import DbDep, RunnerDep, WriteAuth
+from ..deps import DbDep, PathId, RunnerDep, WriteAuth
 from ..errors import ApiError
 from .tasks import check_task
 
@@ -146,7 +147,7 @@ def list_jobs(
     ] = None,
     kind: Annotated[str | None, Query(pattern="^(identification|optimisation)$")] = None,
     limit: Annotated[int, Query(ge=1, le=500)] = 50,
-    offset: Annotated[int, Query(ge=0)] = 0,
+    offset: Annotated[int, Query(ge=0, le=MAX_ID)] = 0,
 ) -> dict[str, Any]:
     """Newest first; ``items`` without results (GET the job for its result)."""
     rows, total = store.list_jobs(db, status_, kind, limit, offset)
@@ -159,12 +160,12 @@ def list_jobs(
 
 
 @router.get("/{job_id}")
-def get_job(job_id: int, db: DbDep) -> JobPublic:
+def get_job(job_id: PathId, db: DbDep) -> JobPublic:
     return job_public(store.get_job(db, job_id))
 
 
 @router.post("/{job_id}/cancel", status_code=status.HTTP_202_ACCEPTED, dependencies=[WriteAuth])
-def cancel_job(job_id: int, db: DbDep) -> JobPublic:
+def cancel_job(job_id: PathId, db: DbDep) -> JobPublic:
     """A queued job is cancelled at once; a running one before its next cycle."""
     return job_public(store.request_cancel(db, job_id))
 
@@ -175,9 +176,9 @@ def _event(r: dict[str, Any]) -> EventPublic:
 
 @router.get("/{job_id}/history")
 def get_job_history(
-    job_id: int,
+    job_id: PathId,
     db: DbDep,
-    after: Annotated[int, Query(ge=0, description="return events with seq > after")] = 0,
+    after: Annotated[int, Query(ge=0, le=MAX_ID, description="return events with seq > after")] = 0,
     limit: Annotated[int, Query(ge=1, le=1000)] = 200,
     kind: Annotated[str | None, Query(pattern="^(status|meta|cycle|progress)$")] = None,
 ) -> dict[str, Any]:
@@ -195,7 +196,7 @@ def get_job_history(
 def _position(last_event_id: str | None, after: int | None) -> int:
     if last_event_id is not None:
         try:
-            return max(int(last_event_id), 0)
+            return min(max(int(last_event_id), 0), MAX_ID)
         except ValueError:
             raise _unprocessable(
                 "header.Last-Event-ID", f"expected an event id (integer), got {last_event_id!r}"
@@ -203,7 +204,7 @@ def _position(last_event_id: str | None, after: int | None) -> int:
     return after or 0
 
 
-def _fetch_job_events(settings: Settings, job_id: int, after: int) -> tuple[list[dict[str, Any]], str]:
+def _fetch_job_events(settings: Settings, job_id: PathId, after: int) -> tuple[list[dict[str, Any]], str]:
     db = open_database(settings.database_path)
     try:
         rows = store.events_after(db, job_id, after, 500)
@@ -214,7 +215,7 @@ def _fetch_job_events(settings: Settings, job_id: int, after: int) -> tuple[list
 
 
 def job_stream_start(
-    job_id: int,
+    job_id: PathId,
     db: DbDep,
     last_event_id: Annotated[str | None, Header()] = None,
     after: Annotated[
@@ -228,7 +229,7 @@ def job_stream_start(
 
 @router.get("/{job_id}/events", response_class=EventSourceResponse)
 async def stream_job_events(
-    job_id: int, request: Request, pos: Annotated[int, Depends(job_stream_start)]
+    job_id: PathId, request: Request, pos: Annotated[int, Depends(job_stream_start)]
 ) -> AsyncIterator[ServerSentEvent]:
     """Server-Sent Events: one per log entry (``event`` = kind, ``id`` = seq); ends after a final status.
 
@@ -252,7 +253,7 @@ async def stream_job_events(
 
 
 @router.get("/{job_id}/result")
-def get_job_result(job_id: int, db: DbDep) -> dict[str, Any]:
+def get_job_result(job_id: PathId, db: DbDep) -> dict[str, Any]:
     """The outcome once the job has finished: for an optimisation, the best feasible settings."""
     job = store.get_job(db, job_id)
     if job["result"] is None:
@@ -274,7 +275,7 @@ def get_job_result(job_id: int, db: DbDep) -> dict[str, Any]:
     response_class=Response,
     responses={200: {"content": {"application/json": {}, "text/csv": {}}}},
 )
-def export_job_result(job_id: int, fmt: str, db: DbDep) -> Response:
+def export_job_result(job_id: PathId, fmt: str, db: DbDep) -> Response:
     """The result as a file: ``json`` (descriptors per motion) or ``csv`` (sampled trajectories)."""
     if fmt not in ("json", "csv"):
         raise _unprocessable("path.fmt", "choose json or csv")
@@ -289,7 +290,7 @@ def export_job_result(job_id: int, fmt: str, db: DbDep) -> Response:
 
 
 @router.get("/{job_id}/trajectories")
-def get_job_trajectories(job_id: int, db: DbDep) -> dict[str, Any]:
+def get_job_trajectories(job_id: PathId, db: DbDep) -> dict[str, Any]:
     """Measured traces of the nominal cycle and of the best feasible one (20 ms samples)."""
     store.get_job(db, job_id)
     out: dict[str, Any] = {"job_id": job_id}

@@ -15,7 +15,7 @@ from thermopt_core.thermal.defaults import default_thermal_model
 from ...schemas.common import FieldProblem
 from ...schemas.tasks import TaskPublic, TaskValidation
 from ...store import tasks as store
-from ..deps import DbDep, WriteAuth
+from ..deps import DbDep, PathId, WriteAuth
 from ..errors import ApiError
 
 router = APIRouter(prefix="/tasks", tags=["tasks"])
@@ -67,7 +67,7 @@ def list_tasks(db: DbDep) -> list[TaskPublic]:
 
 
 @router.get("/{task_id}")
-def get_task(task_id: int, db: DbDep) -> TaskPublic:
+def get_task(task_id: PathId, db: DbDep) -> TaskPublic:
     return _public(store.get_task(db, task_id))
 
 
@@ -78,14 +78,14 @@ def create_task(db: DbDep, definition: dict[str, Any] = TaskBody) -> TaskPublic:
 
 
 @router.put("/{task_id}", dependencies=[WriteAuth])
-def update_task(task_id: int, db: DbDep, definition: dict[str, Any] = TaskBody) -> TaskPublic:
+def update_task(task_id: PathId, db: DbDep, definition: dict[str, Any] = TaskBody) -> TaskPublic:
     store.get_task(db, task_id)
     store.update_task(db, task_id, _valid(definition))
     return _public(store.get_task(db, task_id))
 
 
 @router.delete("/{task_id}", status_code=status.HTTP_204_NO_CONTENT, dependencies=[WriteAuth])
-def delete_task(task_id: int, db: DbDep) -> Response:
+def delete_task(task_id: PathId, db: DbDep) -> Response:
     store.delete_task(db, task_id)
     return Response(status_code=204)
 

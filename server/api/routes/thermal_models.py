@@ -20,7 +20,7 @@ from ...schemas.thermal_models import (
 from ...store import datasets as dstore
 from ...store import robots as rstore
 from ...store import thermal_models as store
-from ..deps import DbDep, WriteAuth
+from ..deps import DbDep, PathId, WriteAuth
 from ..errors import ApiError
 
 router = APIRouter(tags=["thermal models"])
@@ -32,7 +32,7 @@ def list_thermal_models(db: DbDep) -> list[ThermalModelPublic]:
 
 
 @router.get("/thermal-models/{thermal_model_id}")
-def get_thermal_model(thermal_model_id: int, db: DbDep) -> ThermalModelDetail:
+def get_thermal_model(thermal_model_id: PathId, db: DbDep) -> ThermalModelDetail:
     """The model and its identification report (parameters with 95 % intervals, residuals)."""
     return ThermalModelDetail(**store.get_thermal_model(db, thermal_model_id))
 
@@ -42,7 +42,7 @@ def get_thermal_model(thermal_model_id: int, db: DbDep) -> ThermalModelDetail:
     response_class=Response,
     responses={200: {"content": {"application/json": {}}}},
 )
-def export_thermal_model(thermal_model_id: int, db: DbDep) -> Response:
+def export_thermal_model(thermal_model_id: PathId, db: DbDep) -> Response:
     """The ThermalModel JSON file, as ``thermopt identify --save-model`` writes it."""
     row = store.get_thermal_model(db, thermal_model_id)
     name = f"{row['name']}-v{row['version']}.json".replace(" ", "_")
@@ -73,7 +73,7 @@ def list_datasets(db: DbDep) -> list[DatasetPublic]:
 
 
 @router.get("/datasets/{dataset_id}")
-def get_dataset(dataset_id: int, db: DbDep) -> dict:
+def get_dataset(dataset_id: PathId, db: DbDep) -> dict:
     """The dataset as stored (JSON dataset format)."""
     return dstore.get_dataset(db, dataset_id)
 

@@ -8,6 +8,7 @@ from typing import Any
 from fastapi import APIRouter, Request
 from pydantic import BaseModel, ConfigDict, Field
 
+from ...schemas.common import RowId
 from ...store import jobs as store
 from ..deps import DbDep, WriteAuth
 from ..errors import ApiError
@@ -18,7 +19,7 @@ router = APIRouter(prefix="/viewer", tags=["viewer"])
 class ReplayRequest(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
-    job_id: int = Field(description="an optimisation job with stored traces")
+    job_id: RowId = Field(description="an optimisation job with stored traces")
 
 
 def _url(request: Request) -> str | None:
