@@ -14,6 +14,7 @@ from fastapi.responses import HTMLResponse, JSONResponse
 from fastapi.routing import APIRoute
 from fastapi.staticfiles import StaticFiles
 
+from .api.deps import ConnectionPool
 from .api.errors import install_error_handlers
 from .api.routes import cell, events, health, jobs, robots, tasks, thermal_models, viewer
 from .jobs import JobRunner
@@ -91,9 +92,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.runner = runner
         runner.start()
         app.state.viewer = _start_viewer(settings)
+        app.state.db_pool = ConnectionPool(settings.database_path)
         try:
             yield
         finally:
+            app.state.db_pool.close()
             runner.stop()
             if app.state.viewer is not None:
                 app.state.viewer.stop()
@@ -112,6 +115,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     app.state.settings = settings
     app.state.viewer = None
+    app.state.model_cache = {}
     install_error_handlers(app)
     api = APIRouter(prefix="/api/v1")
     for module in (health, robots, thermal_models, tasks, jobs, cell, events, viewer):

@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import hmac
-from collections.abc import Iterator
+import queue
+from collections.abc import AsyncIterator
 from typing import Annotated
 
 import sqlite_utils
@@ -26,12 +27,46 @@ def get_settings(request: Request) -> Settings:
     return request.app.state.settings
 
 
-def get_db(request: Request) -> Iterator[sqlite_utils.Database]:
-    db = open_database(request.app.state.settings.database_path)
+class ConnectionPool:
+    """Open store connections kept for reuse: one request holds one at a time.
+
+    Opening a connection (and its PRAGMAs) costs about 0.5 ms, a third of a small GET.
+    """
+
+    def __init__(self, path, size: int = 32) -> None:
+        self.path, self.size = path, size
+        self._free: queue.SimpleQueue[sqlite_utils.Database] = queue.SimpleQueue()
+
+    def acquire(self) -> sqlite_utils.Database:
+        try:
+            return self._free.get_nowait()
+        except queue.Empty:
+            return open_database(self.path)
+
+    def release(self, db: sqlite_utils.Database) -> None:
+        if db.conn.in_transaction:  # a request that failed mid-transaction
+            db.conn.rollback()
+        if self._free.qsize() < self.size:
+            self._free.put(db)
+        else:
+            db.close()
+
+    def close(self) -> None:
+        while True:
+            try:
+                self._free.get_nowait().close()
+            except queue.Empty:
+                return
+
+
+async def get_db(request: Request) -> AsyncIterator[sqlite_utils.Database]:
+    # async: taking and returning a pooled connection needs no trip through the thread pool
+    pool: ConnectionPool = request.app.state.db_pool
+    db = pool.acquire()
     try:
         yield db
     finally:
-        db.close()
+        pool.release(db)
 
 
 def get_runner(request: Request) -> JobRunner:

@@ -13,7 +13,6 @@ import math
 import os
 import signal
 import sys
-import threading
 import time
 import traceback
 from dataclasses import fields
@@ -37,6 +36,7 @@ from .external_cell import CellCancelled, CellTimeout, ExternalCell
 
 __all__ = ["run_job", "jsonable"]
 
+WORKER_NICENESS = 10
 TRACE_PERIOD_S = 0.02  # the stored traces of the nominal and best cycles (plots, 3D replay)
 
 
@@ -353,9 +353,11 @@ def run_job(
     executor_address: str | None = None,
 ) -> None:
     """A worker's entry point: a spawned process (``parent_pid`` the server) or a cluster task (None)."""
-    if threading.current_thread() is threading.main_thread():
+    if parent_pid is not None:
         # Ctrl-C on the server reaches the whole process group: the server stops its workers itself.
         signal.signal(signal.SIGINT, signal.SIG_IGN)
+        # The API answers operators and PLCs while jobs compute: jobs yield the CPU to it.
+        os.nice(WORKER_NICENESS)
     db = open_database(db_path)
     try:
         job = _Job(db, job_id, attempt, parent_pid, executor, executor_address)

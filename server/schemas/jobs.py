@@ -12,6 +12,7 @@ __all__ = [
     "CellCycleRequest",
     "CellMeasurement",
     "EventPublic",
+    "HistoryPage",
     "IdentificationCreate",
     "JobCreate",
     "JobPublic",
@@ -104,6 +105,13 @@ class EventPublic(BaseModel):
     kind: Literal["status", "meta", "cycle", "progress"]
     data: dict[str, Any]
     created_at: str
+
+
+class HistoryPage(BaseModel):
+    items: list[EventPublic]
+    next_after: int = Field(description="pass back as ``after`` for the next page")
+    complete: bool = Field(description="the job has finished and this page reaches the end of its log")
+    job_status: str
 
 
 class CellCycleRequest(BaseModel):

@@ -45,11 +45,22 @@ def _job(r: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def get_job(db: sqlite_utils.Database, job_id: int) -> dict[str, Any]:
-    rows = list(db["jobs"].rows_where("id = ?", [job_id]))
-    if not rows:
+_COLUMNS = (
+    "id, kind, status, {spec} AS spec, label, created_at, started_at, finished_at, updated_at, attempt, "
+    "cancel_requested, idempotency_key, request_hash, progress, cycles, error, {result} AS result, worker_pid"
+)
+# What clients see of a spec: the request, without the copies of the task and model the job runs on.
+_PUBLIC_SPEC = "json_remove(spec, '$.task', '$.thermal_model')"
+_NAMES = [c.split(" AS ")[-1].strip() for c in _COLUMNS.split(", ")]
+
+
+def get_job(db: sqlite_utils.Database, job_id: int, public: bool = False) -> dict[str, Any]:
+    """One job; ``public``: its spec without the resolved copies (cheaper to read)."""
+    cols = _COLUMNS.format(spec=_PUBLIC_SPEC if public else "spec", result="result")
+    row = db.execute(f"SELECT {cols} FROM jobs WHERE id = ?", [job_id]).fetchone()
+    if row is None:
         raise NotFound(f"job {job_id} not found; GET /api/v1/jobs lists them", field="job_id")
-    return _job(rows[0])
+    return _job(dict(zip(_NAMES, row, strict=True)))
 
 
 def list_jobs(
@@ -66,18 +77,16 @@ def list_jobs(
     if kind is not None:
         where.append("kind = ?")
         args.append(kind)
-    clause = " AND ".join(where) or None
-    total = db["jobs"].count_where(clause or "1", args)
-    rows = db["jobs"].rows_where(
-        clause,
-        args,
-        order_by="id desc",
-        limit=limit,
-        offset=offset,
-        select="id, kind, status, spec, label, created_at, started_at, finished_at, updated_at, attempt, "
-        "cancel_requested, idempotency_key, request_hash, progress, cycles, error, NULL AS result, "
-        "worker_pid",
-    )
+    clause = " AND ".join(where) or "1"
+    (total,) = db.execute(f"SELECT COUNT(*) FROM jobs WHERE {clause}", args).fetchone()
+    cols = _COLUMNS.format(spec=_PUBLIC_SPEC, result="NULL")
+    rows = [
+        dict(zip(_NAMES, r, strict=True))
+        for r in db.execute(
+            f"SELECT {cols} FROM jobs WHERE {clause} ORDER BY id DESC LIMIT ? OFFSET ?",
+            [*args, limit, offset],
+        ).fetchall()
+    ]
     return [_job(r) for r in rows], total
 
 

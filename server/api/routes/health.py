@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from importlib.metadata import PackageNotFoundError, version
 from typing import Any
 
@@ -12,6 +13,7 @@ from ..deps import DbDep, RunnerDep
 router = APIRouter(tags=["health"])
 
 
+@functools.cache
 def _version() -> str:
     try:
         return version("thermopt")

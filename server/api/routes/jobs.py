@@ -14,7 +14,14 @@ from fastapi.responses import JSONResponse, Response
 from fastapi.sse import EventSourceResponse, ServerSentEvent
 
 from ...schemas.common import MAX_ID
-from ...schemas.jobs import EventPublic, IdentificationCreate, JobCreate, JobPublic, OptimisationCreate
+from ...schemas.jobs import (
+    EventPublic,
+    HistoryPage,
+    IdentificationCreate,
+    JobCreate,
+    JobPublic,
+    OptimisationCreate,
+)
 from ...settings import Settings
 from ...store import datasets as dstore
 from ...store import jobs as store
@@ -161,7 +168,7 @@ def list_jobs(
 
 @router.get("/{job_id}")
 def get_job(job_id: PathId, db: DbDep) -> JobPublic:
-    return job_public(store.get_job(db, job_id))
+    return job_public(store.get_job(db, job_id, public=True))
 
 
 @router.post("/{job_id}/cancel", status_code=status.HTTP_202_ACCEPTED, dependencies=[WriteAuth])
@@ -174,23 +181,34 @@ def _event(r: dict[str, Any]) -> EventPublic:
     return EventPublic(**{**r, "data": json.loads(r["data"])})
 
 
-@router.get("/{job_id}/history")
+@router.get("/{job_id}/history", response_model=HistoryPage)
 def get_job_history(
     job_id: PathId,
     db: DbDep,
     after: Annotated[int, Query(ge=0, le=MAX_ID, description="return events with seq > after")] = 0,
     limit: Annotated[int, Query(ge=1, le=1000)] = 200,
     kind: Annotated[str | None, Query(pattern="^(status|meta|cycle|progress)$")] = None,
-) -> dict[str, Any]:
+) -> Response:
     """The job's event log, a page at a time: pass ``next_after`` back as ``after``."""
-    job = store.get_job(db, job_id)
+    (st,) = db.execute("SELECT status FROM jobs WHERE id = ?", [job_id]).fetchone() or (None,)
+    if st is None:
+        store.get_job(db, job_id)  # raises the 404
     rows = store.events_after(db, job_id, after, limit, kind)
-    return {
-        "items": [_event(r).model_dump(mode="json") for r in rows],
-        "next_after": rows[-1]["seq"] if rows else after,
-        "complete": len(rows) < limit and job["status"] in store.TERMINAL,
-        "job_status": job["status"],
-    }
+    # The stored event JSON goes out as it is: no parse, no model, no re-encoding (the SSE stream
+    # sends the same bytes).
+    items = ",".join(
+        f'{{"id":{r["id"]},"job_id":{r["job_id"]},"seq":{r["seq"]},"kind":{json.dumps(r["kind"])},'
+        f'"data":{r["data"]},"created_at":{json.dumps(r["created_at"])}}}'
+        for r in rows
+    )
+    tail = json.dumps(
+        {
+            "next_after": rows[-1]["seq"] if rows else after,
+            "complete": len(rows) < limit and st in store.TERMINAL,
+            "job_status": st,
+        }
+    )
+    return Response(f'{{"items":[{items}],{tail[1:]}', media_type="application/json")
 
 
 def _position(last_event_id: str | None, after: int | None) -> int:

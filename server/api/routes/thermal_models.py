@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from fastapi import APIRouter, status
+from fastapi import APIRouter, Request, status
 from fastapi.responses import Response
 
 from thermopt_core.thermal import ThermalModel
@@ -31,10 +31,16 @@ def list_thermal_models(db: DbDep) -> list[ThermalModelPublic]:
     return [ThermalModelPublic(**r) for r in store.list_thermal_models(db)]
 
 
-@router.get("/thermal-models/{thermal_model_id}")
-def get_thermal_model(thermal_model_id: PathId, db: DbDep) -> ThermalModelDetail:
+@router.get("/thermal-models/{thermal_model_id}", response_model=ThermalModelDetail)
+def get_thermal_model(thermal_model_id: PathId, db: DbDep, request: Request) -> Response:
     """The model and its identification report (parameters with 95 % intervals, residuals)."""
-    return ThermalModelDetail(**store.get_thermal_model(db, thermal_model_id))
+    # A stored version never changes: its JSON (~80 kB with the report) is built once.
+    cache: dict[int, bytes] = request.app.state.model_cache
+    body = cache.get(thermal_model_id)
+    if body is None:
+        detail = ThermalModelDetail(**store.get_thermal_model(db, thermal_model_id))
+        body = cache[thermal_model_id] = detail.model_dump_json().encode()
+    return Response(body, media_type="application/json")
 
 
 @router.get(
