@@ -4,21 +4,25 @@ from __future__ import annotations
 
 import importlib.util
 import logging
+import re
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from pathlib import Path
 
-from fastapi import APIRouter, FastAPI
+from fastapi import APIRouter, FastAPI, Request
 from fastapi.openapi.docs import get_swagger_ui_html
 from fastapi.responses import HTMLResponse, JSONResponse
 from fastapi.routing import APIRoute
 from fastapi.staticfiles import StaticFiles
+from starlette.routing import compile_path
 
 from .api.deps import ConnectionPool
 from .api.errors import install_error_handlers
+from .api.errors import problem as problem_response
 from .api.routes import cell, events, health, jobs, robots, tasks, thermal_models, viewer
 from .jobs import JobRunner
 from .limits import BodySizeLimit
+from .schemas.common import Problem
 from .seed import seed_demo_data
 from .settings import Settings
 from .store import migrate, open_database
@@ -72,6 +76,37 @@ def _start_viewer(settings: Settings):
         return None
 
 
+def _add_api_fallback(app: FastAPI) -> None:
+    """Unmatched /api paths: 405 with the real ``Allow`` when the path exists, else 404.
+
+    Without it the dashboard's mount at ``/`` answers them (a static-file 404 or 405).
+    """
+    known: list[tuple[re.Pattern, set[str]]] = []
+
+    def methods_for(path: str) -> list[str]:
+        if not known:  # the API's own description of itself, built once
+            for template, ops in app.openapi()["paths"].items():
+                regex = compile_path(template)[0]
+                known.append((regex, {m.upper() for m in ops}))
+        return sorted({m for regex, ms in known if regex.match(path) for m in ms})
+
+    @app.api_route(
+        "/api/{rest:path}",
+        methods=["GET", "POST", "PUT", "PATCH", "DELETE", "OPTIONS", "HEAD"],
+        include_in_schema=False,
+    )
+    def api_fallback(request: Request, rest: str) -> JSONResponse:
+        allowed = methods_for(request.url.path)
+        if allowed:
+            return problem_response(
+                405,
+                f"{request.method} is not allowed on {request.url.path}; use {', '.join(allowed)}",
+                request,
+                headers={"Allow": ", ".join(allowed)},
+            )
+        return problem_response(404, f"no resource at {request.url.path}; see /docs", request)
+
+
 def _operation_id(route: APIRoute) -> str:
     return route.name
 
@@ -104,7 +139,13 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     web = web_directory(settings)
     # Swagger UI from the vendored copy: the default loads it from a CDN, out of reach of an air-gapped cell.
     local_docs = web is not None and (web / "vendor" / "swagger-ui" / "swagger-ui-bundle.js").is_file()
+    problem = {"model": Problem, "content": {"application/problem+json": {}}}
     app = FastAPI(
+        responses={
+            404: problem | {"description": "no such resource (the field names it)"},
+            409: problem | {"description": "contradicts what is stored"},
+            422: problem | {"description": "invalid input: each problem names its field"},
+        },
         docs_url=None if local_docs else "/docs",
         redoc_url=None,
         title="thermopt",
@@ -121,6 +162,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     for module in (health, robots, thermal_models, tasks, jobs, cell, events, viewer):
         api.include_router(module.router)
     app.include_router(api)
+    _add_api_fallback(app)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
 
     if local_docs:

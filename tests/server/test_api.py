@@ -289,3 +289,15 @@ def test_api_docs_are_served_without_a_cdn(client: TestClient):
 )
 def test_ids_beyond_sqlite_integers_are_422_not_500(client: TestClient, method, url, body, field):
     _problem(client.request(method, url, json=body), 422, field)
+
+
+def test_wrong_methods_on_api_paths_are_405_with_allow(client: TestClient):
+    r = client.get("/api/v1/viewer/replay")
+    assert r.status_code == 405 and r.headers["allow"] == "POST"
+    r = client.delete("/api/v1/jobs")
+    assert r.status_code == 405 and set(r.headers["allow"].split(", ")) == {"GET", "POST"}
+    _problem(client.get("/api/v1/nothing/here"), 404)
+    spec = client.get("/openapi.json").json()
+    responses = spec["paths"]["/api/v1/jobs/{job_id}"]["get"]["responses"]
+    assert "application/problem+json" in responses["404"]["content"]
+    assert "application/problem+json" in responses["422"]["content"]
