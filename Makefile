@@ -32,9 +32,10 @@ lint: $(STAMP)
 bench: $(STAMP)
 	$(PY) benchmarks/run_all.py
 
-# The dashboard on http://127.0.0.1:8000 (THERMOPT_HOST / THERMOPT_PORT); first start seeds ./data.
+# The dashboard on http://127.0.0.1:8000 (THERMOPT_HOST / THERMOPT_PORT); first start seeds ./data
+# and queues a demo optimisation (THERMOPT_DEMO_JOB=false to skip it).
 serve: $(STAMP)
-	$(VENV)/bin/thermopt serve
+	THERMOPT_DEMO_JOB=$${THERMOPT_DEMO_JOB:-true} $(VENV)/bin/thermopt serve
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache .ruff_cache

@@ -23,7 +23,7 @@ from .api.routes import cell, events, health, jobs, robots, tasks, thermal_model
 from .jobs import JobRunner
 from .limits import BodySizeLimit
 from .schemas.common import Problem
-from .seed import seed_demo_data
+from .seed import queue_demo_job, seed_demo_data
 from .settings import Settings
 from .store import migrate, open_database
 
@@ -58,6 +58,9 @@ def _prepare_store(settings: Settings) -> None:
                 "store %s: seeded the demo data (Rx90, its thermal model, built-in tasks)",
                 settings.database_path,
             )
+            if settings.demo_job:
+                job_id = queue_demo_job(db)
+                log.info("queued demo job %d: the simple task, bang-zero-bang tuning", job_id)
     finally:
         db.close()
 

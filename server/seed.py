@@ -13,7 +13,7 @@ from thermopt_core.thermal.defaults import default_identification_report, defaul
 
 from .store import robots, tasks, thermal_models
 
-__all__ = ["seed_demo_data"]
+__all__ = ["queue_demo_job", "seed_demo_data"]
 
 RX90 = "rx90"
 
@@ -36,3 +36,18 @@ def seed_demo_data(db: sqlite_utils.Database) -> bool:
     for name in BUILTIN_TASKS:
         tasks.create_task(db, builtin_task(name).model_dump(mode="json"), builtin=True)
     return True
+
+
+def queue_demo_job(db: sqlite_utils.Database) -> int:
+    """A short optimisation of the report's simple task, so a first look finds a job to inspect."""
+    from .api.routes.jobs import resolve_optimisation
+    from .schemas.jobs import OptimisationCreate
+    from .store import jobs
+
+    (task_id,) = db.execute("SELECT id FROM tasks WHERE name = 'simple'").fetchone()
+    body = OptimisationCreate(
+        task_id=task_id, method="bzb", max_cycles=60, pace_s=0.1, label="demo: simple · bzb · 60 cycles"
+    )
+    spec, label = resolve_optimisation(db, body)
+    job_id, _ = jobs.create_job(db, "optimisation", spec, label)
+    return job_id

@@ -23,6 +23,7 @@ class Settings(BaseSettings):
     max_workers: int = Field(2, ge=1, le=64)  # jobs running at once; more are queued
     max_body_bytes: int = Field(32 * 1024 * 1024, ge=1024)  # a measured cycle is ~1 MB of JSON
     seed_demo: bool = True  # first start: the Rx90, its identified model, the built-in tasks
+    demo_job: bool = False  # first start also queues a short optimisation to look at (make serve sets it)
     viewer_enabled: bool = True
     viewer_host: str = "127.0.0.1"
     viewer_port: int = Field(8080, ge=0, le=65535)

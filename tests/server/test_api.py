@@ -301,3 +301,13 @@ def test_wrong_methods_on_api_paths_are_405_with_allow(client: TestClient):
     responses = spec["paths"]["/api/v1/jobs/{job_id}"]["get"]["responses"]
     assert "application/problem+json" in responses["404"]["content"]
     assert "application/problem+json" in responses["422"]["content"]
+
+
+def test_demo_job_is_queued_on_first_start_only(tmp_path):
+    settings = Settings(data_dir=tmp_path / "data", viewer_enabled=False, demo_job=True)
+    with TestClient(create_app(settings)) as client:
+        jobs = client.get("/api/v1/jobs").json()
+        assert jobs["total"] == 1 and jobs["items"][0]["label"].startswith("demo")
+        assert wait_for_job(client, jobs["items"][0]["id"])["status"] == "succeeded"
+    with TestClient(create_app(settings)) as client:  # a restart seeds nothing more
+        assert client.get("/api/v1/jobs").json()["total"] == 1

@@ -60,7 +60,8 @@ def _unprocessable(field: str, message: str) -> ApiError:
     return ApiError(422, f"{field}: {message}", [(field, message)])
 
 
-def _resolve_optimisation(db, body: OptimisationCreate) -> tuple[dict[str, Any], str]:
+def resolve_optimisation(db, body: OptimisationCreate) -> tuple[dict[str, Any], str]:
+    """The job's spec: the request with copies of the task and thermal model it will run on."""
     try:
         task_row = tstore.get_task(db, body.task_id)
     except NotFound as exc:
@@ -131,7 +132,7 @@ def create_job(
                 [("header.Idempotency-Key", "reused with a different request")],
             )
     if isinstance(body, OptimisationCreate):
-        spec, label = _resolve_optimisation(db, body)
+        spec, label = resolve_optimisation(db, body)
     else:
         spec, label = _resolve_identification(db, body)
     job_id, created = store.create_job(db, body.kind, spec, label, idempotency_key, digest)
