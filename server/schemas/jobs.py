@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
@@ -150,11 +151,12 @@ class CellMeasurement(BaseModel):
                 raise ValueError(f"{name}: every sample needs 6 joint values")
         if any(b <= a for a, b in zip(self.t_s, self.t_s[1:], strict=False)):
             raise ValueError("t_s: must increase strictly")
-        import math
 
-        for name in ("t_s", "qd_rad_s", "torque_nm"):
+        for name in ("t_s", "qd_rad_s", "torque_nm", "q_rad", "motion_durations_s"):
             v = getattr(self, name)
-            flat = v if name == "t_s" else [x for r in v for x in r]
+            if v is None:
+                continue
+            flat = v if name in ("t_s", "motion_durations_s") else [x for r in v for x in r]
             if not all(math.isfinite(x) for x in flat):
                 raise ValueError(f"{name}: values must be finite")
         return self

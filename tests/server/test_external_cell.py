@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 import time
@@ -83,6 +84,12 @@ def test_measurements_are_validated(live_server: LiveServer):
         assert r.status_code == 422 and r.json()["errors"][0]["field"] == "body.torque_nm"
         r = c.post(f"{base}/measurements", json=ok | {"t_s": [0.0, 1.0, 0.5]})
         assert r.status_code == 422 and r.json()["errors"][0]["field"] == "body.t_s"
+        r = c.post(
+            f"{base}/measurements",
+            content=json.dumps(ok | {"q_rad": [[float("nan")] * 6] * 3}),
+            headers={"content-type": "application/json"},
+        )
+        assert r.status_code == 422 and r.json()["errors"][0]["field"] == "body.q_rad"
         r = c.post(f"{base}/measurements", json=ok | {"cycle_index": 7})
         assert r.status_code == 409 and r.json()["errors"][0]["field"] == "body.cycle_index"
         assert c.post(f"{base}/measurements", json=ok).status_code == 201
