@@ -44,6 +44,12 @@ def serve(args: argparse.Namespace) -> int:
     )
     # One worker: the job runner and the store's writers live in this one process.
     uvicorn.run(
-        create_app(settings), host=settings.host, port=settings.port, workers=1, log_level=settings.log_level
+        create_app(settings),
+        host=settings.host,
+        port=settings.port,
+        workers=1,
+        log_level=settings.log_level,
+        # Event streams never end by themselves: without a bound a stop waits for every browser.
+        timeout_graceful_shutdown=5,
     )
     return 0

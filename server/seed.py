@@ -46,7 +46,12 @@ def queue_demo_job(db: sqlite_utils.Database) -> int:
 
     (task_id,) = db.execute("SELECT id FROM tasks WHERE name = 'simple'").fetchone()
     body = OptimisationCreate(
-        task_id=task_id, method="bzb", max_cycles=60, pace_s=0.1, label="demo: simple · bzb · 60 cycles"
+        kind="optimisation",
+        task_id=task_id,
+        method="bzb",
+        max_cycles=60,
+        pace_s=0.1,
+        label="demo: simple · bzb · 60 cycles",
     )
     spec, label = resolve_optimisation(db, body)
     job_id, _ = jobs.create_job(db, "optimisation", spec, label)

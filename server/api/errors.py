@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import sqlite3
 
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
@@ -67,6 +68,19 @@ def _loc(loc: tuple) -> str:
             out += f"[{part}]"
         elif part in ("optimisation", "identification") and out == "body":
             continue  # the discriminator tag of the job union
+        elif isinstance(part, str) and (
+            part.startswith(("list[", "constrained-", "function-"))
+            or part
+            in (
+                "float",
+                "int",
+                "str",
+                "bool",
+                "dict",
+                "list",
+            )
+        ):
+            continue  # the branch of a union (float | list[float]) pydantic tried
         else:
             out += f".{part}" if out else str(part)
     return out
@@ -75,7 +89,7 @@ def _loc(loc: tuple) -> str:
 def install_error_handlers(app: FastAPI) -> None:
     @app.exception_handler(RequestValidationError)
     async def _validation(request: Request, exc: RequestValidationError) -> JSONResponse:
-        errors = []
+        errors: list[tuple[str, str]] = []
         for e in exc.errors():
             msg = str(e.get("msg", "invalid")).removeprefix("Value error, ")
             loc = _loc(tuple(e.get("loc", ())))
@@ -83,7 +97,8 @@ def install_error_handlers(app: FastAPI) -> None:
             if ": " in msg and e.get("type") == "value_error":
                 field, msg = msg.split(": ", 1)
                 loc = f"{loc}.{field}" if loc else field
-            errors.append((loc, msg))
+            if (loc, msg) not in errors:
+                errors.append((loc, msg))
         detail = "; ".join(f"{f}: {m}" for f, m in errors) or "invalid request"
         return problem(422, detail, request, errors)
 
@@ -102,6 +117,18 @@ def install_error_handlers(app: FastAPI) -> None:
         if exc.status_code == 404 and detail == "Not Found":
             detail = f"no resource at {request.url.path}; the API is under /api/v1 (see /docs)"
         return problem(exc.status_code, detail, request, headers=getattr(exc, "headers", None))
+
+    @app.exception_handler(sqlite3.OperationalError)
+    async def _busy(request: Request, exc: sqlite3.OperationalError) -> JSONResponse:
+        if "locked" in str(exc) or "busy" in str(exc):
+            return problem(
+                503,
+                "the store is busy (locked by another writer); retry shortly",
+                request,
+                headers={"Retry-After": "2"},
+            )
+        log.exception("store error on %s %s", request.method, request.url.path)
+        return problem(500, f"store error ({exc}); the server log has the details", request)
 
     @app.exception_handler(Exception)
     async def _unexpected(request: Request, exc: Exception) -> JSONResponse:  # pragma: no cover

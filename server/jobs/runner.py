@@ -105,7 +105,13 @@ class JobRunner:
             launcher = (
                 self._cluster if (self._cluster is not None and kind == "optimisation") else self._local
             )
-            worker = launcher.launch(self.db_path, job_id, attempt)
+            try:
+                worker = launcher.launch(self.db_path, job_id, attempt)
+            except Exception as exc:  # a job nobody runs must not stay "running"
+                reason = f"could not start the worker: {type(exc).__name__}: {exc}"
+                log.exception("job %d: %s", job_id, reason)
+                jobstore.finish_job(db, job_id, attempt, "failed", reason, error=reason)
+                continue
             jobstore.set_worker_pid(db, job_id, worker.pid)
             with self._lock:
                 self._running[job_id] = _Running(worker, attempt)

@@ -12,6 +12,7 @@ import json
 import math
 import os
 import signal
+import sqlite3
 import sys
 import time
 import traceback
@@ -75,6 +76,21 @@ def trace(m: CycleMeasurement, cycle: int, period_s: float = TRACE_PERIOD_S) -> 
             {"kind": s.kind, "label": s.label, "start_s": s.start_s, "end_s": s.end_s} for s in m.segments
         ],
     }
+
+
+def _retry_when_locked(fn, *args, patience_s: float = 300.0):
+    """``fn(*args)``, again after a pause while the store stays locked (a backup, a long writer):
+    a job waits for its store rather than failing over a lock."""
+    deadline = time.monotonic() + patience_s
+    delay = 0.5
+    while True:
+        try:
+            return fn(*args)
+        except sqlite3.OperationalError as exc:
+            if ("locked" not in str(exc) and "busy" not in str(exc)) or time.monotonic() > deadline:
+                raise
+            time.sleep(delay)
+            delay = min(2 * delay, 10.0)
 
 
 class _RecordingCell:
@@ -207,6 +223,8 @@ def run_optimisation(job: _Job) -> None:
         opt = CellOptimisation.resume(rec, problem, checkpoint)
     else:
         opt = CellOptimisation(rec, problem, config)
+    if not jobstore.events_after(job.db, job.job_id, 0, limit=1, kind="meta"):
+        # once per job: a restart before the first checkpoint must not describe the job twice
         job.event(
             "meta",
             {
@@ -257,7 +275,8 @@ def run_optimisation(job: _Job) -> None:
             "eta_s": eta,
             "max_cycles": config.max_cycles,
         }
-        jobstore.record_cycle(
+        _retry_when_locked(
+            jobstore.record_cycle,
             job.db,
             job.job_id,
             job.attempt,
@@ -323,9 +342,21 @@ def run_identification(job: _Job) -> None:
         t_amb_c=T_AMB_C,
         provenance={"job": job.job_id, "source": spec["source"]},
     )
-    model_id = add_thermal_model(
-        job.db, spec["name"], "rx90", report.model.to_dict(), jsonable(report.to_dict()), job.job_id
-    )
+    existing = job.db.execute(
+        "SELECT id FROM thermal_models WHERE source_job_id = ?", [job.job_id]
+    ).fetchone()
+    if existing is not None:  # an earlier attempt stored it before the restart: one version per job
+        model_id = int(existing[0])
+    else:
+        model_id = add_thermal_model(
+            job.db,
+            spec["name"],
+            "rx90",
+            report.model.to_dict(),
+            jsonable(report.to_dict()),
+            job.job_id,
+            hold=(job.job_id, job.attempt),
+        )
     row = job.db.execute("SELECT version FROM thermal_models WHERE id = ?", [model_id]).fetchone()
     job.finish(
         "succeeded",

@@ -22,7 +22,7 @@ __all__ = [
 
 Penalty = Literal["quadratic", "exponential", "exact-l1", "augmented-lagrangian"]
 Solver = Literal["newuoa", "newuoa-bound", "bobyqa", "cobyla", "cobyqa"]
-Temperature = Annotated[float, Field(gt=-50, lt=250)]
+Temperature = Annotated[float, Field(gt=-50, lt=250, allow_inf_nan=False)]
 
 
 class OptimisationCreate(BaseModel):
@@ -30,7 +30,7 @@ class OptimisationCreate(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    kind: Literal["optimisation"] = "optimisation"
+    kind: Literal["optimisation"]
     task_id: RowId = Field(description="a stored task (GET /api/v1/tasks)")
     method: Literal["bzb", "two-level"] = Field(
         "bzb", description="bzb: accel/vel/decel % per motion; two-level: a thermal budget per motion"
@@ -58,7 +58,7 @@ class IdentificationCreate(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    kind: Literal["identification"] = "identification"
+    kind: Literal["identification"]
     name: str = Field("rx90", min_length=1, max_length=80, pattern=r"^[A-Za-z0-9_.\- ]+$")
     source: Literal["simulated", "dataset"] = "simulated"
     dataset_id: RowId | None = Field(None, description="with source = dataset")

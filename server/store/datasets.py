@@ -17,7 +17,7 @@ def add_dataset(db: sqlite_utils.Database, name: str, data: dict[str, Any], runs
     with write_transaction(db):
         cur = db.execute(
             "INSERT INTO datasets (name, runs, points, data, created_at) VALUES (?, ?, ?, ?, ?)",
-            [name, runs, points, json.dumps(data), utc_now()],
+            [name, runs, points, json.dumps(data, allow_nan=False), utc_now()],
         )
         return int(cur.lastrowid)
 

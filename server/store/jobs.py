@@ -147,7 +147,7 @@ def create_job(
                 "INSERT INTO jobs (kind, status, spec, label, created_at, updated_at, attempt, "
                 "cancel_requested, idempotency_key, request_hash, progress, cycles) "
                 "VALUES (?, 'queued', ?, ?, ?, ?, 0, 0, ?, ?, 0, 0)",
-                [kind, json.dumps(spec), label, now, now, idempotency_key, request_hash],
+                [kind, json.dumps(spec, allow_nan=False), label, now, now, idempotency_key, request_hash],
             )
         except sqlite3.IntegrityError:  # pragma: no cover - the SELECT above holds the write lock
             raise Conflict(
@@ -201,7 +201,7 @@ def record_cycle(
                 "INSERT INTO checkpoints (job_id, seq, data, updated_at) VALUES (?, ?, ?, ?)"
                 " ON CONFLICT(job_id) DO UPDATE SET seq = excluded.seq, data = excluded.data,"
                 " updated_at = excluded.updated_at",
-                [job_id, seq, json.dumps(checkpoint), now],
+                [job_id, seq, json.dumps(checkpoint, allow_nan=False), now],
             )
         for name, value in (artifacts or {}).items():
             _put_artifact(db, job_id, name, value, now)

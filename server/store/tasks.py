@@ -36,7 +36,7 @@ def create_task(db: sqlite_utils.Database, definition: dict[str, Any], builtin: 
             cur = db.execute(
                 "INSERT INTO tasks (name, definition, builtin, revision, created_at, updated_at)"
                 " VALUES (?, ?, ?, 1, ?, ?)",
-                [definition["name"], json.dumps(definition), int(builtin), now, now],
+                [definition["name"], json.dumps(definition, allow_nan=False), int(builtin), now, now],
             )
             return int(cur.lastrowid)
     except sqlite3.IntegrityError:
@@ -63,7 +63,7 @@ def update_task(db: sqlite_utils.Database, task_id: int, definition: dict[str, A
             db.execute(
                 "UPDATE tasks SET name = ?, definition = ?, revision = revision + 1, updated_at = ?"
                 " WHERE id = ?",
-                [definition["name"], json.dumps(definition), utc_now(), task_id],
+                [definition["name"], json.dumps(definition, allow_nan=False), utc_now(), task_id],
             )
     except sqlite3.IntegrityError:
         raise Conflict(

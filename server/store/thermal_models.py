@@ -7,7 +7,7 @@ from typing import Any
 
 import sqlite_utils
 
-from .errors import NotFound
+from .errors import NotFound, Superseded
 from .transactions import utc_now, write_transaction
 
 __all__ = ["add_thermal_model", "get_thermal_model", "list_thermal_models", "latest_thermal_model"]
@@ -37,9 +37,17 @@ def add_thermal_model(
     model: dict[str, Any],
     report: dict[str, Any] | None = None,
     source_job_id: int | None = None,
+    hold: tuple[int, int] | None = None,
 ) -> int:
-    """Store ``model`` (ThermalModel.to_dict()) as the next version of ``name``; returns its id."""
+    """Store ``model`` (ThermalModel.to_dict()) as the next version of ``name``; returns its id.
+
+    ``hold`` = (job id, attempt): only while that job is still at that attempt (a worker's lease).
+    """
     with write_transaction(db):
+        if hold is not None:
+            (attempt,) = db.execute("SELECT attempt FROM jobs WHERE id = ?", [hold[0]]).fetchone()
+            if attempt != hold[1]:
+                raise Superseded(f"job {hold[0]} is at attempt {attempt}, this worker holds {hold[1]}")
         (last,) = db.execute(
             "SELECT COALESCE(MAX(version), 0) FROM thermal_models WHERE name = ?", [name]
         ).fetchone()
@@ -50,8 +58,8 @@ def add_thermal_model(
                 name,
                 last + 1,
                 robot_id,
-                json.dumps(model),
-                None if report is None else json.dumps(report),
+                json.dumps(model, allow_nan=False),
+                None if report is None else json.dumps(report, allow_nan=False),
                 json.dumps(model.get("provenance", {})),
                 source_job_id,
                 utc_now(),

@@ -311,3 +311,44 @@ def test_demo_job_is_queued_on_first_start_only(tmp_path):
         assert wait_for_job(client, jobs["items"][0]["id"])["status"] == "succeeded"
     with TestClient(create_app(settings)) as client:  # a restart seeds nothing more
         assert client.get("/api/v1/jobs").json()["total"] == 1
+
+
+def test_non_finite_numbers_are_refused_by_field(client: TestClient):
+    task = {
+        "name": "inf",
+        "start": [0, 0, 0, 0, 0, 0],
+        "cycle": [
+            {"kind": "pause", "duration_s": "__INF__"},
+            {"kind": "motion", "target": [1, 0, 0, 0, 0, 0]},
+        ],
+    }
+    raw = json.dumps(task).replace('"__INF__"', "Infinity")
+    r = client.post("/api/v1/tasks", content=raw, headers={"content-type": "application/json"})
+    body = _problem(r, 422)
+    assert any(e["field"].startswith("body.cycle[0]") for e in body["errors"]), body
+    nan = '{"kind": "optimisation", "task_id": 1, "t_max_c": NaN}'
+    body = _problem(
+        client.post("/api/v1/jobs", content=nan, headers={"content-type": "application/json"}), 422
+    )
+    assert {e["field"] for e in body["errors"]} == {"body.t_max_c"}
+    assert client.get("/api/v1/jobs").status_code == 200
+
+
+def test_job_kind_is_required_and_idempotency_keys_are_not_empty(client: TestClient):
+    _problem(client.post("/api/v1/jobs", json={"task_id": 1}), 422)
+    body = {"kind": "optimisation", "task_id": 1, "max_cycles": 2}
+    _problem(
+        client.post("/api/v1/jobs", json=body, headers={"Idempotency-Key": ""}), 422, "header.idempotency-key"
+    )
+
+
+def test_chunked_bodies_over_the_limit_are_413(tmp_path):
+    settings = Settings(data_dir=tmp_path / "data", viewer_enabled=False, max_body_bytes=2048)
+    with TestClient(create_app(settings)) as client:
+
+        def chunks():
+            for _ in range(10):
+                yield b" " * 1000
+
+        r = client.post("/api/v1/datasets", content=chunks(), headers={"content-type": "application/json"})
+        _problem(r, 413)

@@ -49,7 +49,8 @@ class TaskError(ValueError):
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # No NaN or infinity anywhere in a task: an infinite pause is no cycle, and JSON cannot hold it.
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class Descriptor(_Strict):

@@ -64,6 +64,9 @@ def post_cell_measurement(job_id: PathId, body: CellMeasurement, db: DbDep) -> J
         )
     data = json.dumps(body.model_dump(mode="json", exclude={"cycle_index"}))
     with write_transaction(db):
+        (st,) = db.execute("SELECT status FROM jobs WHERE id = ?", [job_id]).fetchone()
+        if st in store.TERMINAL:  # finished between the check above and this transaction
+            raise ApiError(409, f"job {job_id} is {st}; it takes no more measurements", [("job_id", st)])
         row = db.execute(
             "SELECT measurement FROM cell_cycles WHERE job_id = ? AND cycle_index = ?",
             [job_id, body.cycle_index],

@@ -28,7 +28,7 @@ from ...store import jobs as store
 from ...store import tasks as tstore
 from ...store import thermal_models as mstore
 from ...store.database import open_database
-from ...store.errors import NotFound
+from ...store.errors import Conflict, NotFound
 from ..deps import DbDep, PathId, RunnerDep, WriteAuth
 from ..errors import ApiError
 from .tasks import check_task
@@ -112,7 +112,7 @@ def create_job(
     db: DbDep,
     runner: RunnerDep,
     body: Annotated[JobCreate, Body()],
-    idempotency_key: Annotated[str | None, Header(max_length=200)] = None,
+    idempotency_key: Annotated[str | None, Header(min_length=1, max_length=200)] = None,
 ) -> JSONResponse:
     """Queue a job. Retrying with the same ``Idempotency-Key`` returns the same job."""
     payload = body.model_dump(mode="json")
@@ -135,7 +135,14 @@ def create_job(
         spec, label = resolve_optimisation(db, body)
     else:
         spec, label = _resolve_identification(db, body)
-    job_id, created = store.create_job(db, body.kind, spec, label, idempotency_key, digest)
+    try:
+        job_id, created = store.create_job(db, body.kind, spec, label, idempotency_key, digest)
+    except Conflict:  # a concurrent request took the key with another body
+        raise ApiError(
+            422,
+            "header.Idempotency-Key: already used for a different request; use a new key per job",
+            [("header.Idempotency-Key", "reused with a different request")],
+        ) from None
     runner.wake()
     return _accepted(store.get_job(db, job_id), replayed=not created)
 
@@ -226,8 +233,10 @@ def _position(last_event_id: str | None, after: int | None) -> int:
 def _fetch_job_events(settings: Settings, job_id: PathId, after: int) -> tuple[list[dict[str, Any]], str]:
     db = open_database(settings.database_path)
     try:
-        rows = store.events_after(db, job_id, after, 500)
+        # The status first: events committed after this read are in the rows, so a terminal
+        # status seen here always comes with its final event (or that event was sent before).
         (st,) = db.execute("SELECT status FROM jobs WHERE id = ?", [job_id]).fetchone()
+        rows = store.events_after(db, job_id, after, 500)
         return rows, st
     finally:
         db.close()
@@ -238,7 +247,7 @@ def job_stream_start(
     db: DbDep,
     last_event_id: Annotated[str | None, Header()] = None,
     after: Annotated[
-        int | None, Query(ge=0, description="like Last-Event-ID: events with seq > after")
+        int | None, Query(ge=0, le=MAX_ID, description="like Last-Event-ID: events with seq > after")
     ] = None,
 ) -> int:
     """Checked before the stream starts, so an unknown job is a 404, not a broken stream."""
