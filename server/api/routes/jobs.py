@@ -102,6 +102,15 @@ def _resolve_identification(db, body: IdentificationCreate) -> tuple[dict[str, A
     return body.model_dump(mode="json"), label
 
 
+def _key_reused(job: str) -> ApiError:
+    # As draft-ietf-httpapi-idempotency-key-header says: a key reused with another payload is a 422.
+    return ApiError(
+        422,
+        f"header.Idempotency-Key: already used for {job} with a different request; use a new key per job",
+        [("header.Idempotency-Key", "reused with a different request")],
+    )
+
+
 @router.post(
     "",
     status_code=status.HTTP_202_ACCEPTED,
@@ -124,13 +133,7 @@ def create_job(
         if row is not None and row[1] == digest:
             return _accepted(store.get_job(db, int(row[0])), replayed=True)
         if row is not None:
-            # As draft-ietf-httpapi-idempotency-key-header says: a reused key with another payload.
-            raise ApiError(
-                422,
-                f"header.Idempotency-Key: already used for job {row[0]} with a different request; "
-                "use a new key per job",
-                [("header.Idempotency-Key", "reused with a different request")],
-            )
+            raise _key_reused(f"job {row[0]}")
     if isinstance(body, OptimisationCreate):
         spec, label = resolve_optimisation(db, body)
     else:
@@ -138,11 +141,7 @@ def create_job(
     try:
         job_id, created = store.create_job(db, body.kind, spec, label, idempotency_key, digest)
     except Conflict:  # a concurrent request took the key with another body
-        raise ApiError(
-            422,
-            "header.Idempotency-Key: already used for a different request; use a new key per job",
-            [("header.Idempotency-Key", "reused with a different request")],
-        ) from None
+        raise _key_reused("another job") from None
     runner.wake()
     return _accepted(store.get_job(db, job_id), replayed=not created)
 
