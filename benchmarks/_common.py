@@ -7,6 +7,7 @@ import platform
 import statistics
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 from threadpoolctl import threadpool_limits
 
@@ -38,3 +39,16 @@ def median_time(fn: Callable[[], object], repeat: int = 50, warmup: int = 3) -> 
         fn()
         times.append(time.perf_counter() - t0)
     return statistics.median(times)
+
+
+def replace_section(heading: str, section: str, path: Path | None = None) -> None:
+    """Put ``section`` (starting with ``heading``) in BENCHMARKS.md in place of the old one, or at the end."""
+    path = path or Path(__file__).resolve().parents[1] / "BENCHMARKS.md"
+    text = path.read_text()
+    start = text.find(heading)
+    if start < 0:
+        text = text.rstrip("\n") + "\n\n" + section
+    else:
+        nxt = text.find("\n## ", start + len(heading))
+        text = text[:start] + section + ("" if nxt < 0 else "\n" + text[nxt + 1 :])
+    path.write_text(text)

@@ -40,7 +40,7 @@ from pathlib import Path
 
 import httpx
 import numpy as np
-from _common import machine
+from _common import machine, replace_section
 
 ROOT = Path(__file__).resolve().parents[1]
 SECTION = "## Service: GET latency under load (issue 7)"
@@ -508,15 +508,7 @@ def render(phases: dict[tuple[str, str], Phase], meta: dict) -> str:
 
 
 def update_benchmarks_md(section: str) -> None:
-    path = ROOT / "BENCHMARKS.md"
-    text = path.read_text()
-    start = text.find(SECTION)
-    if start < 0:
-        text = text.rstrip("\n") + "\n\n" + section
-    else:
-        nxt = text.find("\n## ", start + len(SECTION))
-        text = text[:start] + section + ("" if nxt < 0 else "\n" + text[nxt + 1 :])
-    path.write_text(text)
+    replace_section(SECTION, section, ROOT / "BENCHMARKS.md")
 
 
 def commit() -> str:

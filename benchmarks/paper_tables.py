@@ -39,7 +39,7 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from _common import machine  # noqa: E402
+from _common import machine, replace_section  # noqa: E402
 from _paper_runs import RunSpec, execute_run, summarise  # noqa: E402
 
 ROOT = HERE.parent
@@ -601,15 +601,7 @@ def render(runs, refs, meta: dict[str, Any]) -> str:
 
 
 def update_benchmarks_md(section: str) -> None:
-    path = ROOT / "BENCHMARKS.md"
-    text = path.read_text()
-    start = text.find(SECTION)
-    if start < 0:
-        text = text.rstrip("\n") + "\n\n" + section
-    else:
-        nxt = text.find("\n## ", start + len(SECTION))
-        text = text[:start] + section + ("" if nxt < 0 else "\n" + text[nxt + 1 :])
-    path.write_text(text)
+    replace_section(SECTION, section, ROOT / "BENCHMARKS.md")
 
 
 def _publish(runs, refs, meta: dict[str, Any], write: bool) -> None:
