@@ -22,7 +22,7 @@ def _version() -> str:
 
 
 @router.get("/health")
-def get_health(request: Request, db: DbDep, runner: RunnerDep) -> dict[str, Any]:
+async def get_health(request: Request, db: DbDep, runner: RunnerDep) -> dict[str, Any]:
     """Liveness and readiness: 200 when the store answers."""
     (queued,) = db.execute("SELECT COUNT(*) FROM jobs WHERE status = 'queued'").fetchone()
     viewer = getattr(request.app.state, "viewer", None)

@@ -154,7 +154,7 @@ def _accepted(row: dict[str, Any], replayed: bool) -> JSONResponse:
 
 
 @router.get("")
-def list_jobs(
+async def list_jobs(
     db: DbDep,
     status_: Annotated[
         str | None, Query(alias="status", pattern="^(queued|running|succeeded|failed|cancelled|interrupted)$")
@@ -174,7 +174,7 @@ def list_jobs(
 
 
 @router.get("/{job_id}")
-def get_job(job_id: PathId, db: DbDep) -> JobPublic:
+async def get_job(job_id: PathId, db: DbDep) -> JobPublic:
     return job_public(store.get_job(db, job_id, public=True))
 
 
@@ -189,7 +189,7 @@ def _event(r: dict[str, Any]) -> EventPublic:
 
 
 @router.get("/{job_id}/history", response_model=HistoryPage)
-def get_job_history(
+async def get_job_history(
     job_id: PathId,
     db: DbDep,
     after: Annotated[int, Query(ge=0, le=MAX_ID, description="return events with seq > after")] = 0,

@@ -17,12 +17,12 @@ def _public(r: dict) -> RobotPublic:
 
 
 @router.get("")
-def list_robots(db: DbDep) -> list[RobotPublic]:
+async def list_robots(db: DbDep) -> list[RobotPublic]:
     return [_public(r) for r in store.list_robots(db)]
 
 
 @router.get("/{robot_id}")
-def get_robot(robot_id: str, db: DbDep) -> RobotPublic:
+async def get_robot(robot_id: str, db: DbDep) -> RobotPublic:
     return _public(store.get_robot(db, robot_id))
 
 

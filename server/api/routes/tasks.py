@@ -62,12 +62,12 @@ def _valid(definition: Any) -> dict[str, Any]:
 
 
 @router.get("")
-def list_tasks(db: DbDep) -> list[TaskPublic]:
+async def list_tasks(db: DbDep) -> list[TaskPublic]:
     return [_public(r) for r in store.list_tasks(db)]
 
 
 @router.get("/{task_id}")
-def get_task(task_id: PathId, db: DbDep) -> TaskPublic:
+async def get_task(task_id: PathId, db: DbDep) -> TaskPublic:
     return _public(store.get_task(db, task_id))
 
 

@@ -27,12 +27,12 @@ router = APIRouter(tags=["thermal models"])
 
 
 @router.get("/thermal-models")
-def list_thermal_models(db: DbDep) -> list[ThermalModelPublic]:
+async def list_thermal_models(db: DbDep) -> list[ThermalModelPublic]:
     return [ThermalModelPublic(**r) for r in store.list_thermal_models(db)]
 
 
 @router.get("/thermal-models/{thermal_model_id}", response_model=ThermalModelDetail)
-def get_thermal_model(thermal_model_id: PathId, db: DbDep, request: Request) -> Response:
+async def get_thermal_model(thermal_model_id: PathId, db: DbDep, request: Request) -> Response:
     """The model and its identification report (parameters with 95 % intervals, residuals)."""
     # A stored version never changes: its JSON (~80 kB with the report) is built once.
     cache: dict[int, bytes] = request.app.state.model_cache
