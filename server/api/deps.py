@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import hmac
 import queue
-from collections.abc import AsyncIterator
+from collections.abc import AsyncIterator, Iterator
+from contextlib import contextmanager
 from typing import Annotated
 
 import sqlite_utils
@@ -16,7 +17,20 @@ from ..settings import Settings
 from ..store.database import open_database
 from .errors import ApiError
 
-__all__ = ["SettingsDep", "DbDep", "RunnerDep", "require_write_token", "WriteAuth", "PathId", "Position"]
+__all__ = [
+    "DbDep",
+    "PathId",
+    "Position",
+    "RunnerDep",
+    "STREAM_POLL_S",
+    "SettingsDep",
+    "WriteAuth",
+    "last_event_position",
+    "pooled_db",
+    "require_write_token",
+]
+
+STREAM_POLL_S = 0.25  # how often an event stream looks for new rows
 
 # Ids in paths and log positions in queries: bounded like SQLite's 64-bit integers.
 PathId = Annotated[int, Path(ge=1, le=MAX_ID)]
@@ -57,6 +71,31 @@ class ConnectionPool:
                 self._free.get_nowait().close()
             except queue.Empty:
                 return
+
+
+@contextmanager
+def pooled_db(request: Request) -> Iterator[sqlite_utils.Database]:
+    """A pooled connection for code that is not a route dependency (an event stream's polls)."""
+    pool: ConnectionPool = request.app.state.db_pool
+    db = pool.acquire()
+    try:
+        yield db
+    finally:
+        pool.release(db)
+
+
+def last_event_position(last_event_id: str | None) -> int | None:
+    """The ``Last-Event-ID`` header as a log position (None when absent), or a 422 naming it."""
+    if last_event_id is None:
+        return None
+    try:
+        return min(max(int(last_event_id), 0), MAX_ID)
+    except ValueError:
+        raise ApiError(
+            422,
+            f"header.Last-Event-ID: expected an event id (integer), got {last_event_id!r}",
+            [("header.Last-Event-ID", "expected an integer")],
+        ) from None
 
 
 async def get_db(request: Request) -> AsyncIterator[sqlite_utils.Database]:

@@ -146,11 +146,16 @@ class _Job:
     def should_stop(self) -> bool:
         return self.orphaned() or self.superseded() or self.cancelled()
 
+    # Every write of a worker waits out a locked store (_retry_when_locked), not just the cycles.
     def event(self, kind: str, data: dict[str, Any]) -> int:
-        return jobstore.append_event(self.db, self.job_id, kind, jsonable(data), attempt=self.attempt)
+        return _retry_when_locked(
+            jobstore.append_event, self.db, self.job_id, kind, jsonable(data), self.attempt
+        )
 
     def finish(self, status: str, reason: str, **kw: Any) -> None:
-        jobstore.finish_job(self.db, self.job_id, self.attempt, status, reason, **kw)
+        _retry_when_locked(
+            lambda: jobstore.finish_job(self.db, self.job_id, self.attempt, status, reason, **kw)
+        )
 
 
 def _problem(spec: dict[str, Any]):
@@ -348,14 +353,11 @@ def run_identification(job: _Job) -> None:
     if existing is not None:  # an earlier attempt stored it before the restart: one version per job
         model_id = int(existing[0])
     else:
-        model_id = add_thermal_model(
-            job.db,
-            spec["name"],
-            "rx90",
-            report.model.to_dict(),
-            jsonable(report.to_dict()),
-            job.job_id,
-            hold=(job.job_id, job.attempt),
+        model, report_json = report.model.to_dict(), jsonable(report.to_dict())
+        model_id = _retry_when_locked(
+            lambda: add_thermal_model(
+                job.db, spec["name"], "rx90", model, report_json, job.job_id, hold=(job.job_id, job.attempt)
+            )
         )
     row = job.db.execute("SELECT version FROM thermal_models WHERE id = ?", [model_id]).fetchone()
     job.finish(

@@ -20,17 +20,21 @@ from .transactions import utc_now, write_transaction
 __all__ = [
     "TERMINAL",
     "append_event",
+    "cancel_requested",
     "claim_job",
     "create_job",
     "events_after",
     "finish_job",
-    "get_checkpoint",
     "get_artifact",
+    "get_checkpoint",
     "get_job",
+    "last_event_id",
     "list_jobs",
+    "queued_jobs",
     "record_cycle",
     "recover_interrupted",
     "request_cancel",
+    "set_worker_pid",
     "stream_after",
 ]
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import time
 
 import numpy as np
 import pytest
@@ -191,8 +192,10 @@ def test_cancel_running_and_queued_jobs(tmp_path):
         assert client.get(f"/api/v1/jobs/{queued}").json()["status"] == "queued"
         c = client.post(f"/api/v1/jobs/{queued}/cancel")
         assert c.status_code == 202 and c.json()["status"] == "cancelled"
+        deadline = time.monotonic() + 60
         while client.get(f"/api/v1/jobs/{running}").json()["cycles"] < 3:
-            pass
+            assert time.monotonic() < deadline, "the running job made no 3 cycles in 60 s"
+            time.sleep(0.05)
         client.post(f"/api/v1/jobs/{running}/cancel")
         job = wait_for_job(client, running, timeout_s=30)
         assert job["status"] == "cancelled" and job["cycles"] < 200

@@ -8,7 +8,6 @@ import json
 from collections.abc import AsyncIterator
 from typing import Annotated, Any
 
-import anyio
 from fastapi import APIRouter, Body, Depends, Header, Query, Request, status
 from fastapi.responses import JSONResponse, Response
 from fastapi.sse import EventSourceResponse, ServerSentEvent
@@ -22,21 +21,18 @@ from ...schemas.jobs import (
     JobPublic,
     OptimisationCreate,
 )
-from ...settings import Settings
 from ...store import datasets as dstore
 from ...store import jobs as store
 from ...store import tasks as tstore
 from ...store import thermal_models as mstore
-from ...store.database import open_database
 from ...store.errors import Conflict, NotFound
-from ..deps import DbDep, PathId, RunnerDep, WriteAuth
+from ..deps import STREAM_POLL_S, DbDep, PathId, RunnerDep, WriteAuth, last_event_position, pooled_db
 from ..errors import ApiError
 from .tasks import check_task
 
 router = APIRouter(prefix="/jobs", tags=["jobs"])
 
 RESOLVED_KEYS = ("task", "thermal_model")  # copies a job keeps of what it runs on; not echoed back
-STREAM_POLL_S = 0.25
 
 
 def job_public(row: dict[str, Any]) -> JobPublic:
@@ -218,27 +214,12 @@ async def get_job_history(
     return Response(f'{{"items":[{items}],{tail[1:]}', media_type="application/json")
 
 
-def _position(last_event_id: str | None, after: int | None) -> int:
-    if last_event_id is not None:
-        try:
-            return min(max(int(last_event_id), 0), MAX_ID)
-        except ValueError:
-            raise _unprocessable(
-                "header.Last-Event-ID", f"expected an event id (integer), got {last_event_id!r}"
-            ) from None
-    return after or 0
-
-
-def _fetch_job_events(settings: Settings, job_id: PathId, after: int) -> tuple[list[dict[str, Any]], str]:
-    db = open_database(settings.database_path)
-    try:
+def _fetch_job_events(request: Request, job_id: int, after: int) -> tuple[list[dict[str, Any]], str]:
+    with pooled_db(request) as db:
         # The status first: events committed after this read are in the rows, so a terminal
         # status seen here always comes with its final event (or that event was sent before).
         (st,) = db.execute("SELECT status FROM jobs WHERE id = ?", [job_id]).fetchone()
-        rows = store.events_after(db, job_id, after, 500)
-        return rows, st
-    finally:
-        db.close()
+        return store.events_after(db, job_id, after, 500), st
 
 
 def job_stream_start(
@@ -251,7 +232,8 @@ def job_stream_start(
 ) -> int:
     """Checked before the stream starts, so an unknown job is a 404, not a broken stream."""
     store.get_job(db, job_id)
-    return _position(last_event_id, after)
+    position = last_event_position(last_event_id)
+    return (after or 0) if position is None else position
 
 
 @router.get("/{job_id}/events", response_class=EventSourceResponse)
@@ -262,10 +244,9 @@ async def stream_job_events(
 
     Reconnecting with ``Last-Event-ID`` resumes after that event, without gap or duplicate.
     """
-    settings: Settings = request.app.state.settings
     yield ServerSentEvent(comment="thermopt job events", retry=2000)
     while True:
-        rows, st = await anyio.to_thread.run_sync(_fetch_job_events, settings, job_id, pos)
+        rows, st = _fetch_job_events(request, job_id, pos)  # a read on the event loop (deps.py)
         for r in rows:
             pos = r["seq"]
             yield ServerSentEvent(id=str(r["seq"]), event=r["kind"], raw_data=r["data"])
