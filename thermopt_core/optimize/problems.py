@@ -15,6 +15,7 @@ with T_pred from the identified model applied to the measured torques and veloci
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
@@ -27,7 +28,14 @@ from ..profiles import HARDWARE_MAX_PERCENT, InfeasibleBudgetError, Profile, Spl
 from ..robot import RobotModel
 from ..thermal import ThermalModel
 
-__all__ = ["CellProblem", "BangZeroBangTuning", "TwoLevelResources", "Prediction", "measured_constraints"]
+__all__ = [
+    "CellProblem",
+    "BangZeroBangTuning",
+    "TwoLevelResources",
+    "Prediction",
+    "measured_constraints",
+    "motion_peak_torques",
+]
 
 # Lowest descriptor percentages the tuning may try (a crawl; the nominal is far above).
 _MIN_PERCENT = {"accel": 5.0, "vel": 5.0, "decel": 5.0}
@@ -46,6 +54,28 @@ def measured_constraints(thermal: ThermalModel, m: CycleMeasurement) -> tuple[np
     """Eq. (7) from measured traces, normalised by t_c and the budgets; and the predicted T (°C)."""
     temperature = thermal.predict_cycle(m.t, m.torque, m.qd)
     return (temperature - thermal.t_max_c) / thermal.budget_rate, temperature
+
+
+def motion_peak_torques(m: CycleMeasurement, peak_torque: np.ndarray, n_motions: int) -> np.ndarray:
+    """(n_motions,) max over each motion's window of the 5-sample (20 ms) mean of |Γ_j|/Γ_peak,j."""
+    kernel = np.ones(5) / 5
+    ratio = np.abs(m.torque) / np.asarray(peak_torque)
+    # The cycle repeats: the samples before its start are the end of the previous cycle.
+    padded = np.pad(ratio, ((2, 2), (0, 0)), mode="wrap")
+    smooth = np.stack([np.convolve(padded[:, j], kernel, mode="valid") for j in range(ratio.shape[1])], 1)
+    dt = float(m.t[1] - m.t[0]) if m.t.size > 1 else 1.0
+    out = np.full(n_motions, -np.inf)
+    for seg in m.segments:
+        if seg.kind != "motion" or seg.motion_index is None:
+            continue
+        i0 = int(round(seg.start_s / dt))
+        i1 = max(i0 + 1, int(round(seg.end_s / dt)))
+        out[seg.motion_index] = max(out[seg.motion_index], float(np.max(smooth[i0 : i1 + 1])))
+    if np.any(np.isinf(out)):
+        raise ValueError(
+            f"segments: the measurement has {int(np.sum(~np.isinf(out)))} of {n_motions} motions"
+        )
+    return out
 
 
 class CellProblem(ABC):
@@ -76,6 +106,17 @@ class CellProblem(ABC):
     def measured_extra(self, m: CycleMeasurement) -> np.ndarray:
         """The problem's other constraints as an executed cycle measured them."""
         return np.zeros(0)
+
+    def noise_allowance(self) -> np.ndarray:
+        """(n_constraints,) how far inside each limit the safety screen wants a candidate, so
+        that one predicted at the limit does not measure over it by sensor noise alone. The
+        thermal constraints are means over thousands of noisy samples: their spread on a
+        repeated command is σ ≈ 1.1–1.3e-3 of the budget at the bound point of the two-level
+        ``simple`` and ``pick_and_place_9`` (40 cycles each), 0.004 ≈ 3.3σ. (Tasks with long
+        jittery PLC waits spread more: load_unload σ ≈ 0.02, its optimum is torque-bound.)"""
+        allowance = np.zeros(self.n_constraints)
+        allowance[: self.thermal.n_points] = 0.004
+        return allowance
 
     def measured(self, m: CycleMeasurement, command: CycleCommand) -> tuple[np.ndarray, np.ndarray]:
         """Constraints of an executed cycle (thermal, then the problem's others), all measured,
@@ -153,27 +194,35 @@ class BangZeroBangTuning(CellProblem):
 
     @property
     def constraint_names(self) -> list[str]:
-        return super().constraint_names + ["peak_torque"]
+        return super().constraint_names + [f"peak_torque:{m.label}" for m in self.motions]
 
     def extra_constraints(self, profiles: list[Profile]) -> np.ndarray:
-        """max |Γ|/Γ_peak − 1 over the cycle by the planner's model. The bang-zero-bang generator
+        """max |Γ|/Γ_peak − 1 of every motion by the planner's model. The bang-zero-bang generator
         scales accelerations only, so fast descriptors can ask more than the drives' peak torque."""
-        worst = 0.0
+        out = np.empty(len(profiles))
         for k, prof in enumerate(profiles):
-            s = prof.sample(prof.time_law.grid(0.004))
+            # The controller's ticks, as the cell runs them: not the end instant, where q̇ = 0
+            # with the deceleration still on drops the Coulomb term (a one-sample torque step).
+            s = prof.sample(np.arange(max(1, math.ceil(prof.duration / 0.004 - 1e-9))) * 0.004)
             peak = self.planner.robot_for(self.motions[k]).peak_torque
-            worst = max(worst, float(np.max(np.abs(s.torque) / peak)))
-        return np.array([worst - 1.0])
+            out[k] = float(np.max(np.abs(s.torque) / peak)) - 1.0
+        return out
 
     def measured_extra(self, m: CycleMeasurement) -> np.ndarray:
-        """The same from the measured torques (it sees an undeclared payload), averaged over 5
-        samples (20 ms) so sensor noise does not read as a torque peak."""
-        kernel = np.ones(5) / 5
-        smooth = np.stack(
-            [np.convolve(m.torque[:, j], kernel, mode="valid") for j in range(m.torque.shape[1])], 1
-        )
-        peak = self.planner.robot.peak_torque
-        return np.array([float(np.max(np.abs(smooth) / peak)) - 1.0])
+        """The same from the measured torques of each motion's time window (they see an
+        undeclared payload), averaged over 5 samples (20 ms) so sensor noise does not read as a
+        torque peak. One constraint per motion, not one per cycle: the offset between model and
+        measurement is then each motion's own (its payload, its configuration), which is what
+        the modifier of the safety screen and the model-based start learns."""
+        return motion_peak_torques(m, self.planner.robot.peak_torque, len(self.motions)) - 1.0
+
+    def noise_allowance(self) -> np.ndarray:
+        """The thermal points' allowance, and 0.008 for each motion's peak torque: a maximum of
+        noisy samples, whose spread on a repeated command is σ ≈ 0.0015–0.0024 (range up to
+        0.011 over 60 cycles of pick_and_place), 0.008 ≈ 3.5σ."""
+        base = super().noise_allowance()
+        base[self.thermal.n_points :] = 0.008
+        return base
 
     @property
     def labels(self) -> list[str]:

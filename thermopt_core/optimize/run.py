@@ -51,9 +51,17 @@ class OptimisationConfig:
     safety_screen: bool = True
     screen_margin: float = 0.0  # screen candidates whose corrected prediction exceeds this
     model_start: bool = True  # start from the optimum of the corrected model (no cell cycles)
-    # The model-based start aims this far inside the limit (fraction of the thermal budget): the
-    # offset learnt on the slow nominal cycle is not yet the offset at the fast optimum.
-    model_start_margin: float = 0.02
+    # The model-based start aims this far inside every limit (fraction of the thermal budget or
+    # of the peak torque): the offset learnt on the slow nominal cycle is not yet the offset at
+    # the fast optimum (an undeclared 6 kg part: ~0.065 of a joint's peak torque there).
+    model_start_margin: float = 0.1
+    # Modifier adaptation of the start: after the model-based start has run, the model is
+    # corrected by the offset measured *there* and solved again (COBYLA, no cycle), and the
+    # result runs; up to this many cycles, fewer once the re-solved point stops moving.
+    start_refinements: int = 3
+    # The re-solved starts aim this far inside each limit beyond the problem's noise allowance
+    # (the safety screen's): the next candidates can still close the gap.
+    refine_margin: float = 0.002
     # Stop when the best feasible t_c has not improved for this many cycles after NEWUOA's
     # initial 2n+1 design points (None: 60).
     stagnation_cycles: int | None = None
@@ -146,9 +154,13 @@ class CellOptimisation:
         self.config = cfg = config or OptimisationConfig()
         self.lower, self.upper = problem.bounds()
         self.nominal_x = problem.nominal()
-        # A warm start (x0 from an earlier run, the task since changed) is first checked on the
-        # cell and backed off towards the problem's safe point until a cycle measures feasible.
-        self._backoff: np.ndarray | None = None if x0 is None else np.asarray(x0, dtype=float).copy()
+        # A warm start (x0 from an earlier run, the task since changed): with the model-based
+        # start, the corrected model is solved from x0 instead of the nominal; without it, x0 is
+        # checked on the cell and backed off towards the problem's safe point until a cycle
+        # measures feasible.
+        self._backoff: np.ndarray | None = (
+            None if (x0 is None or cfg.model_start) else np.asarray(x0, dtype=float).copy()
+        )
         self.x0 = np.clip(
             np.asarray(self.nominal_x if x0 is None else x0, dtype=float), self.lower, self.upper
         )
@@ -177,6 +189,9 @@ class CellOptimisation:
         self._requests: queue.Queue = queue.Queue()
         self._answers: queue.Queue = queue.Queue()
         self._start_point: np.ndarray | None = None
+        # The start's modifier adaptation: the next point to run and the cycles it may still use.
+        self._refine_x: np.ndarray | None = None
+        self._refine_left = cfg.start_refinements + 1 if cfg.model_start else 0
         self._thread: threading.Thread | None = None
         self._cancelled = False
         self._finished = False
@@ -219,7 +234,7 @@ class CellOptimisation:
         self._solver_stop = ""
         self._solver_error: BaseException | None = None
         if self._start_point is None:
-            self._start_point = self._model_start() if self.config.model_start else self.x0
+            self._start_point = self.x0.copy()
         start = self._start_point
         self._thread = threading.Thread(target=self._solver_main, args=(start,), daemon=True)
         self._thread.start()
@@ -229,33 +244,59 @@ class CellOptimisation:
         pred = self.problem.predict(x)
         return pred.cycle_time_s + self._bias_t, pred.constraints + self._bias_c
 
-    def _model_start(self) -> np.ndarray:
-        """The optimum of the (uncorrected) model from x0: a good start costs no cycle."""
-        from .penalties import AugmentedLagrangian
+    def _refined_start(
+        self, x: np.ndarray, margin: float | np.ndarray | None = None, evaluations: int | None = None
+    ) -> np.ndarray:
+        """The corrected model's optimum near x (modifier adaptation: the offset is x's own).
 
-        strategy = AugmentedLagrangian(self.problem.n_constraints)
-        inner = InnerSolverSettings(
-            solver="newuoa", rho_begin=self.config.rho_begin, rho_end=1e-3, max_inner_evals=300
-        )
-        margin = self.config.model_start_margin
-
-        def predicted(x: np.ndarray) -> tuple[float, np.ndarray]:
-            f, c = self._corrected_prediction(x)
-            return f, c + margin
-
+        COBYLA sees the constraints itself, so from a point the offset says is infeasible it
+        returns to the boundary instead of trading a small violation against time, as a
+        penalty merit would.
+        """
+        if margin is None:
+            margin = self.problem.noise_allowance() + self.config.refine_margin
+        evaluations = 10 * self.x0.size + 20 if evaluations is None else evaluations
+        inner = InnerSolverSettings(solver="cobyla", rho_begin=0.05, rho_end=1e-4)
         res = penalty_method(
-            predicted,
-            self.x0,
+            lambda y: (lambda f, c: (f, c + margin))(*self._corrected_prediction(y)),
+            x,
             self.lower,
             self.upper,
-            strategy,
+            make_strategy("augmented-lagrangian", self.problem.n_constraints),
             inner,
-            # Model evaluations cost no cycle but do cost time: a two-level prediction solves one
-            # spline SQP per motion.
-            max_evaluations=min(self.problem.model_start_evaluations, 30 * self.x0.size + 60),
-            max_outer=8,
+            max_evaluations=min(self.problem.model_start_evaluations, evaluations),
         )
-        return res.x_best if res.x_best is not None else self.x0
+        return res.x_best if res.x_best is not None else x
+
+    def _refinement_cycle(self) -> CycleReport:
+        """Run the current start candidate, learn the offset there, re-solve the corrected model."""
+        cfg = self.config
+        if self._refine_x is None:
+            # The first start: the offset is still the nominal cycle's, far from here.
+            self._refine_x = self._refined_start(
+                self.x0, margin=cfg.model_start_margin, evaluations=30 * self.x0.size + 60
+            )
+        x = self._refine_x
+        command = self.problem.command(x)
+        m = self.cell.execute(command)
+        c, temperature = self.problem.measured(m, command)
+        self._update_bias(None, m.cycle_time_s, c, command=command, local=True)
+        if self._keeps(c) and m.cycle_time_s < self.best_t:
+            if m.cycle_time_s < self.best_t - cfg.stagnation_tol_s:
+                self.best_cycle = self.cycle
+            self.best_x, self.best_t, self.best_truth = x.copy(), m.cycle_time_s, m.truth
+        if np.max(c) > 0:
+            self.violations += 1
+        self._refine_left -= 1
+        nxt = self._refined_start(x) if self._refine_left > 0 else x
+        span = self.upper - self.lower
+        if self._refine_left <= 0 or np.max(np.abs(nxt - x) / span) < 1e-3:
+            # Settled (or out of cycles): the solver starts from the best feasible point run.
+            self._refine_left = 0
+            self._start_point = (self.best_x if self.best_x is not None else nxt).copy()
+        self._refine_x = nxt
+        self.log.append({"refine": True, "x": x.tolist(), "f": m.cycle_time_s, "c": c.tolist()})
+        return self._report(x, "candidate", m, c, temperature, m.cycle_time_s, c, False)
 
     # ----- the cell side (caller's thread) ---------------------------------------------------
     def step(self) -> CycleReport | None:
@@ -269,6 +310,8 @@ class CellOptimisation:
             return self._finish(f"cycle budget of {cfg.max_cycles} used")
         if self._backoff is not None:
             return self._backoff_cycle()
+        if self._refine_left > 0:
+            return self._refinement_cycle()
         if self._thread is None:
             self._start_solver()
         window = 60 if cfg.stagnation_cycles is None else cfg.stagnation_cycles
@@ -291,7 +334,7 @@ class CellOptimisation:
         screened = False
         if cfg.safety_screen and self._n_bias > 0:
             f_model, c_model = self._corrected_prediction(x)
-            screened = bool(np.max(c_model) > cfg.screen_margin)
+            screened = bool(np.max(c_model + self.problem.noise_allowance()) > cfg.screen_margin)
         if screened:
             # The cell keeps producing with the best feasible settings known (or the task's own).
             command = self.problem.command(self.best_x) if self.best_x is not None else self._fallback
@@ -307,9 +350,9 @@ class CellOptimisation:
             f_answer, c_answer = self._corrected_prediction(x)
         else:
             f_answer, c_answer = m.cycle_time_s, c
-            if np.all(c <= 0) and m.cycle_time_s < self.best_t - cfg.stagnation_tol_s:
+            if self._keeps(c) and m.cycle_time_s < self.best_t - cfg.stagnation_tol_s:
                 self.best_cycle = self.cycle
-            if np.all(c <= 0) and m.cycle_time_s < self.best_t:
+            if self._keeps(c) and m.cycle_time_s < self.best_t:
                 self.best_x, self.best_t = x.copy(), m.cycle_time_s
                 self.best_truth = m.truth
         if np.max(c) > 0:
@@ -323,6 +366,11 @@ class CellOptimisation:
         self._answers.put((float(f_answer), np.asarray(c_answer, dtype=float)))
         return report
 
+    def _keeps(self, c: np.ndarray) -> bool:
+        """Whether a measured cycle may become the best feasible point: inside every limit by
+        the noise allowance, so that running it again (screened cycles do) stays inside."""
+        return bool(np.all(np.asarray(c) + self.problem.noise_allowance() <= 0))
+
     def _backoff_cycle(self) -> CycleReport:
         """Run the warm-start candidate; if it measures infeasible, move it 30 % towards safety."""
         x = np.clip(self._backoff, self.lower, self.upper)
@@ -330,7 +378,7 @@ class CellOptimisation:
         m = self.cell.execute(command)
         c, temperature = self.problem.measured(m, command)
         self._update_bias(None, m.cycle_time_s, c, command=command)
-        if np.all(c <= 0):
+        if self._keeps(c):
             self._start_point = x.copy()
             self._backoff = None
             if m.cycle_time_s < self.best_t:
@@ -359,9 +407,13 @@ class CellOptimisation:
         self.log.append({"nominal": True, "f": m.cycle_time_s, "c": c.tolist()})
         return self._report(self.nominal_x, "candidate", m, c, temperature, m.cycle_time_s, c, False)
 
-    def _update_bias(self, x, t_measured: float, c_measured: np.ndarray, command=None) -> None:
+    def _update_bias(
+        self, x, t_measured: float, c_measured: np.ndarray, command=None, local: bool = False
+    ) -> None:
         pred = self.problem.predict_command(command) if command is not None else self.problem.predict(x)
         # A running mean: the cell's offset from the model is what the measurements teach.
+        # ``local``: the offset at this point replaces what was learnt farther away (the nominal).
+        self._n_bias = 0 if local else self._n_bias
         self._n_bias += 1
         w = 1.0 / min(self._n_bias, 10)
         self._bias_t += w * ((t_measured - pred.cycle_time_s) - self._bias_t)
@@ -448,6 +500,10 @@ class CellOptimisation:
             "x0": self.x0.tolist(),
             "start": None if self._start_point is None else self._start_point.tolist(),
             "backoff": None if self._backoff is None else self._backoff.tolist(),
+            "refine": {
+                "x": None if self._refine_x is None else self._refine_x.tolist(),
+                "left": self._refine_left,
+            },
             "log": [dict(e) for e in self.log],
             "cell": cell_cp,
             "bias": {"t": self._bias_t, "c": self._bias_c.tolist(), "n": self._n_bias},
@@ -477,7 +533,10 @@ class CellOptimisation:
             cell.restore(checkpoint["cell"])
         log = checkpoint["log"]
         run.log = [dict(e) for e in log]
-        run._replay = [dict(e) for e in log if not (e.get("nominal") or e.get("backoff"))]
+        run._replay = [dict(e) for e in log if not (e.get("nominal") or e.get("backoff") or e.get("refine"))]
+        refine = checkpoint.get("refine") or {"x": None, "left": 0}
+        run._refine_x = None if refine["x"] is None else np.asarray(refine["x"], dtype=float)
+        run._refine_left = int(refine["left"])
         run._backoff = (
             None if checkpoint.get("backoff") is None else np.asarray(checkpoint["backoff"], dtype=float)
         )

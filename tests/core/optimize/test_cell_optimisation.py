@@ -61,7 +61,8 @@ def test_safety_screen_keeps_executed_cycles_cooler(thermal):
     assert raw.screened == 0 and screened.screened > 0
 
 
-def test_resumed_run_continues_bit_identically(thermal):
+@pytest.mark.parametrize("stop_at", [2, 30])  # inside the start's refinement cycles; in NEWUOA's
+def test_resumed_run_continues_bit_identically(thermal, stop_at):
     task = builtin_task("simple")
 
     def make():
@@ -71,8 +72,10 @@ def test_resumed_run_continues_bit_identically(thermal):
 
     cell, problem = make()
     a = CellOptimisation(cell, problem, OptimisationConfig(max_cycles=80))
-    for _ in range(30):
+    for _ in range(stop_at):
         a.step()
+    if stop_at == 2:
+        assert a._refine_left > 0  # the checkpoint falls within the refinement
     cp = json.loads(json.dumps(a.checkpoint()))
     after_a = [a.step() for _ in range(15)]
     cell_b, problem_b = make()
@@ -131,10 +134,12 @@ def _cycles_to_reach(reports, target_s):
 
 @pytest.mark.slow
 def test_warm_start_after_a_payload_change_converges_faster(thermal):
+    """The report's method (no model-based start): a warm start from the unloaded optimum
+    reaches the loaded optimum in fewer cycles than a cold start from the nominal."""
     robot = default_rx90()
     light = builtin_task("pick_and_place")
     heavy = builtin_task("pick_and_place_6kg")
-    cfg = OptimisationConfig(max_cycles=80)
+    cfg = OptimisationConfig(max_cycles=80, model_start=False)
     first = CellOptimisation(
         SimulatedCell(light, thermal_model=thermal, seed=1), BangZeroBangTuning(light, robot, thermal), cfg
     )
@@ -146,12 +151,44 @@ def test_warm_start_after_a_payload_change_converges_faster(thermal):
     warm = CellOptimisation(
         SimulatedCell(heavy, thermal_model=thermal, seed=2),
         BangZeroBangTuning(heavy, robot, thermal),
-        OptimisationConfig(max_cycles=80, model_start=False),
+        cfg,
         x0=np.asarray(first_res.x_best),
     )
     warm_res = warm.run()
     target = 1.01 * min(cold_res.optimized_cycle_time_s, warm_res.optimized_cycle_time_s)
     assert _cycles_to_reach(warm.reports, target) < _cycles_to_reach(cold.reports, target)
+
+
+@pytest.mark.slow
+def test_modifier_adapted_start_finds_the_loaded_optimum_in_a_few_cycles(thermal):
+    """Default method: the model corrected by what each start cycle measured is re-solved, so
+    the undeclared 6 kg part is learnt in a few cycles, cold or warm, with no cycle over."""
+    robot = default_rx90()
+    light = builtin_task("pick_and_place")
+    heavy = builtin_task("pick_and_place_6kg")
+    cfg = OptimisationConfig(max_cycles=12)
+    first_res = CellOptimisation(
+        SimulatedCell(light, thermal_model=thermal, seed=1), BangZeroBangTuning(light, robot, thermal), cfg
+    ).run()
+    reference = CellOptimisation(
+        SimulatedCell(heavy, thermal_model=thermal, seed=2),
+        BangZeroBangTuning(heavy, robot, thermal),
+        OptimisationConfig(max_cycles=80, model_start=False),
+        x0=np.asarray(first_res.x_best),
+    ).run()
+    for x0 in (None, np.asarray(first_res.x_best)):
+        opt = CellOptimisation(
+            SimulatedCell(heavy, thermal_model=thermal, seed=2),
+            BangZeroBangTuning(heavy, robot, thermal),
+            cfg,
+            x0=x0,
+        )
+        res = opt.run()
+        assert res.violations == 0
+        # Faster than the reference method's warm start after 80 cycles, within 4 cycles.
+        assert _cycles_to_reach(opt.reports, reference.optimized_cycle_time_s) <= 4
+        refine = [e for e in opt.log if e.get("refine")]
+        assert 2 <= len(refine) <= 1 + cfg.start_refinements
 
 
 def test_two_level_keeps_true_torques_under_their_peaks(thermal):
@@ -170,3 +207,43 @@ def test_two_level_keeps_true_torques_under_their_peaks(thermal):
         tight.command(tight.bounds()[1])
     )
     assert any("torque above its peak" in e for e in m.events)  # what the margin is for
+
+
+def test_peak_torque_constraints_are_per_motion_and_measured_in_each_window(thermal):
+    """One constraint per motion: the model's and the measurement's agree motion by motion on a
+    noiseless cell with the planner's own robot, and each reads only its motion's samples."""
+    from thermopt_core.cell import CellSettings
+    from thermopt_core.optimize.problems import motion_peak_torques
+
+    task = builtin_task("pick_and_place")
+    robot = default_rx90()
+    problem = BangZeroBangTuning(task, robot, thermal)
+    names = problem.constraint_names
+    assert names[-len(problem.motions) :] == [f"peak_torque:{m.label}" for m in problem.motions]
+    x = problem.nominal() * 2.5
+    cell = SimulatedCell(
+        task, planner_robot=robot, true_robot=robot, thermal_model=thermal, settings=CellSettings(noise=False)
+    )
+    m = cell.execute(problem.command(x))
+    measured = problem.measured(m, problem.command(x))[0][-len(problem.motions) :]
+    predicted = problem.predict(x).constraints[-len(problem.motions) :]
+    # 20 ms smoothing of the measurement lowers sharp peaks a little; never raises them.
+    assert np.all(measured <= predicted + 1e-9)
+    raw = [
+        np.max(np.abs(m.torque[round(s.start_s / 0.004) : round(s.end_s / 0.004)]) / robot.peak_torque)
+        for s in m.segments
+        if s.kind == "motion"
+    ]
+    np.testing.assert_allclose(np.array(raw) - 1, predicted, atol=1e-6)  # the windows are the motions'
+    assert np.all(measured >= predicted - 0.1)
+    # A spike inside one motion's window shows in that motion's constraint only.
+    k = 2
+    seg = next(s for s in m.segments if s.motion_index == k)
+    i = int(round(0.5 * (seg.start_s + seg.end_s) / 0.004))
+    spiked = m.torque.copy()
+    spiked[i - 3 : i + 4, 1] = 10 * robot.peak_torque[1]
+    from dataclasses import replace
+
+    before = motion_peak_torques(m, robot.peak_torque, len(problem.motions))
+    after = motion_peak_torques(replace(m, torque=spiked), robot.peak_torque, len(problem.motions))
+    assert after[k] > 5 and np.array_equal(np.delete(after, k), np.delete(before, k))
