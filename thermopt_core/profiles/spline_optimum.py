@@ -40,6 +40,7 @@ from scipy.optimize import minimize, minimize_scalar
 from ..path import JointPath, LinearPath, ViaPointPath, path_coefficients
 from ..robot import RobotModel
 from ..thermal import ThermalModel
+from . import _sqp as own_sqp
 from .bang_zero_bang import MotionDescriptor, bang_zero_bang
 from .base import Profile
 from .spline import SplineTimeLaw
@@ -90,7 +91,7 @@ class SplineOptions:
     velocity_limits: bool = True
     torque_limits: bool = True
     limit_margin: float = 1e-3  # fraction of each velocity/torque limit kept free between check points
-    solver: Literal["scipy", "nlopt"] = "scipy"
+    solver: Literal["sqp", "scipy", "nlopt"] = "sqp"
     gradient: Literal["analytic", "finite-difference"] = "analytic"
     tol: float = 1e-7  # SLSQP ftol on t_f relative to the start of each SQP run (t_f to ~2e-7)
     max_iter: int = 300
@@ -102,8 +103,8 @@ class SplineOptions:
             raise ValueError(f"knots: between 3 and 400, got {self.knots}")
         if self.quadrature not in ("gauss", "trapezoid"):
             raise ValueError(f"quadrature: 'gauss' or 'trapezoid', got {self.quadrature!r}")
-        if self.solver not in ("scipy", "nlopt"):
-            raise ValueError(f"solver: 'scipy' or 'nlopt', got {self.solver!r}")
+        if self.solver not in ("sqp", "scipy", "nlopt"):
+            raise ValueError(f"solver: 'sqp', 'scipy' or 'nlopt', got {self.solver!r}")
         if self.gradient not in ("analytic", "finite-difference"):
             raise ValueError(f"gradient: 'analytic' or 'finite-difference', got {self.gradient!r}")
 
@@ -320,7 +321,7 @@ class _State:
     __slots__ = (
         "h", "t_f", "t_scale", "acc", "diag", "hi", "s_lam", "s_ld", "lam", "ld", "ldd", "coef_aux", "m",
         "c", "tau_c", "dq", "ddq", "visc_dq", "qd", "torque", "kappa", "dkappa", "weights", "heat", "con",
-        "eq",
+        "eq", "partials",
     )  # fmt: skip
 
 
@@ -447,6 +448,11 @@ class SplineProblem:
         qp = piece[self._quad]
         self._by_piece_t = np.zeros((qp.size, n - 1))  # sums over the points of each piece
         self._by_piece_t[np.arange(qp.size), qp] = 1.0
+        self._by_piece = np.ascontiguousarray(self._by_piece_t.T)
+        # Piece i's point values depend on (h_i, a0 = Λ̈_i, a1 = Λ̈_{i+1}): positions n + i, i,
+        # i + 1 of u = [Λ̈; h]; the flat indices of their 3 × 3 blocks in a (2n−1)² matrix.
+        lifted = np.stack([n + pieces, pieces, pieces + 1], axis=1)
+        self._lifted_flat = (lifted[:, :, None] * (2 * n - 1) + lifted[:, None, :]).ravel()
 
         # A straight path has constant Q' and Q'' = 0: precompute what depends on them only.
         self._const_path = None
@@ -646,6 +652,7 @@ class SplineProblem:
         tq_x = g_lam[:, None, :] * lam_x  # (n, 3, P)
         tq_x += g_ld[:, None, :] * ld_x
         tq_x[:, 1:] += s.m[:, None, :] * self._ldd_x[1:]
+        s.partials = (dacc, lam_x, ld_x, tq_x)
 
         n = self.knots.size
         w = np.zeros((plan.n_rows, 2 * n))
@@ -713,6 +720,37 @@ class SplineProblem:
             z[:, 0] += (vq * vq) @ self._dweights_t
             y += (plan.heat_b @ z.reshape(n, -1)).reshape(-1, 3, z.shape[2])
         return y
+
+    def _gauss_newton(
+        self, s: _State, a: np.ndarray, b: np.ndarray, col_scale: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Σ_p w_p Σ_j (2a_j ∇Γ_jp ∇Γ_jpᵀ + 2b_j ∇q̇_jp ∇q̇_jpᵀ) over the quadrature points, in h
+        (its rows and columns times ``col_scale`` if given); at a state :meth:`_jacobian` has seen.
+
+        With a_j = Σ_k λ_k A_kj / budget_k and b_j likewise for the multipliers λ of the thermal
+        rows, this is the Gauss–Newton part of the Lagrangian's Hessian: the heat integral is a
+        weighted sum of squares, and the part left out (the squares' own curvature, the
+        weights' dependence on h) is what the SQP's BFGS correction learns. Every point's
+        gradient lies in the span of its piece's (h_i, a0, a1): the sum is assembled as 3 × 3
+        blocks per piece, then mapped through Q = [∂Λ̈/∂h; I].
+        """
+        dacc, lam_x, ld_x, tq_x = s.partials
+        q = self._quad
+        n = self.knots.size
+        vq_x = s.dq[:, None, q] * ld_x[None, :, q]
+        if s.ddq is not None:
+            vq_x = vq_x + s.ddq[:, None, q] * (s.ld[q] * lam_x[:, q])[None]
+        z = np.concatenate([tq_x[:, :, q], vq_x])  # (2n_j, 3, P_q)
+        coef = np.concatenate([a, b])[:, None] * (2 * s.weights)[None, :]  # (2n_j, P_q)
+        zt = z.transpose(2, 0, 1)  # (P_q, 2n_j, 3)
+        blocks = np.matmul((zt * coef.T[:, :, None]).transpose(0, 2, 1), zt)  # (P_q, 3, 3)
+        per_piece = self._by_piece @ blocks.reshape(-1, 9)  # (n − 1, 9)
+        big = np.bincount(self._lifted_flat, weights=per_piece.ravel(), minlength=(2 * n - 1) ** 2)
+        big = big.reshape(2 * n - 1, 2 * n - 1)
+        lift = np.vstack([dacc, self._eye])
+        if col_scale is not None:
+            lift = lift * col_scale
+        return lift.T @ big @ lift
 
     def _scaled(self, s: _State):
         """min c(k) over every c of :meth:`evaluate` for the time-scaled intervals k·h, in closed form.
@@ -982,22 +1020,49 @@ class _Evaluator:
         return self._jac
 
     def _fd_jacobian(self, s: _State, step: float = 1e-7) -> tuple[np.ndarray, np.ndarray | None]:
+        """Forward differences; the torques' and joint velocities' differences at the quadrature
+        points are kept too (``s.partials``), for :meth:`gauss_newton`."""
         h, rows = s.h, self.plan.rows
         jac = np.empty((rows.size, h.size))
         jac_eq = np.empty((2, h.size)) if s.eq is not None else None
         c0 = s.con.take(rows)
+        q = self.problem._quad
+        tq0, vq0 = s.torque[:, q], s.qd[:, q]
+        d_tq = np.empty((*tq0.shape, h.size))
+        d_vq = np.empty((*vq0.shape, h.size))
         for k in range(h.size):
             e = np.zeros_like(h)
             e[k] = step * max(1.0, abs(h[k]))
             p = self.problem._state(h + e)
             jac[:, k] = (p.con.take(rows) - c0) / e[k]
+            d_tq[:, :, k] = (p.torque[:, q] - tq0) / e[k]
+            d_vq[:, :, k] = (p.qd[:, q] - vq0) / e[k]
             if jac_eq is not None:
                 jac_eq[:, k] = (p.eq - s.eq) / e[k]
         if self.col_scale is not None:
             jac *= self.col_scale
+            d_tq *= self.col_scale
+            d_vq *= self.col_scale
             if jac_eq is not None:
                 jac_eq *= self.col_scale
+        s.partials = ("finite-difference", d_tq, d_vq)
         return jac, jac_eq
+
+    def gauss_newton(self, h: np.ndarray, lam_thermal: np.ndarray) -> np.ndarray:
+        """:meth:`SplineProblem._gauss_newton` at h (after :meth:`jacobian` there) for the
+        multipliers of the plan's thermal rows, columns times ``col_scale``; by differences when
+        the Jacobian was."""
+        s = self.state(h)
+        plan = self.plan
+        a = -(lam_thermal @ plan.heat_a)  # Σ_k λ_k A_kj / budget_k
+        b = -(lam_thermal @ plan.heat_b)
+        if not isinstance(s.partials[0], str):
+            return self.problem._gauss_newton(s, a, b, self.col_scale)
+        _, d_tq, d_vq = s.partials
+        w2 = 2 * s.weights
+        z = np.concatenate([d_tq, d_vq]).reshape(-1, h.size)
+        coef = (np.concatenate([a, b])[:, None] * w2[None, :]).reshape(-1, 1)
+        return z.T @ (z * coef)
 
 
 # Only constraints near activity enter the SQP's working set: thousands of far-from-active
@@ -1012,6 +1077,97 @@ _LIMIT_START_SLACK = 0.1
 _GROW_SLACK = 0.3
 # What the SQP sees of every constraint at a trial point outside the box h ≥ h_min.
 _OUTSIDE_BOX = 1e3
+
+
+class _SplineNLP:
+    """The spline problem as :func:`own_sqp.sqp` sees it: x = h / h_start, f = t_f / t_start,
+    c on a working set of rows that grows when an accepted iterate violates others."""
+
+    def __init__(self, problem: SplineProblem, gradient: str, rows: np.ndarray, h_start: np.ndarray) -> None:
+        self.problem, self.gradient = problem, gradient
+        self.scale = h_start.copy()
+        self._grad = self.scale / float(self.scale.sum())
+        self.ev = self._evaluator(rows)
+        self.grew = 0
+
+    def _evaluator(self, rows: np.ndarray) -> _Evaluator:
+        ev = _Evaluator(self.problem, self.gradient, rows)
+        ev.col_scale = self.scale
+        return ev
+
+    def objective(self, x: np.ndarray) -> tuple[float, np.ndarray]:
+        return float(x @ self._grad), self._grad
+
+    def constraints(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        h = x * self.scale
+        return self.ev.con(h), self.ev.eq(h)
+
+    def jacobians(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        return self.ev.jacobian(x * self.scale)
+
+    def thermal_multipliers(self, x: np.ndarray) -> np.ndarray:
+        """A first multiplier estimate: ∇f projected on the most active thermal row's gradient.
+
+        The thermal budget is active at every optimum of the benchmark motions but not always at
+        the start (a torque limit binds there first), when the first QP gives it no multiplier.
+        """
+        c, _ = self.constraints(x)
+        jac, _ = self.jacobians(x)
+        n_th = self.ev.plan.thermal.size
+        k = int(np.argmin(c[:n_th]))
+        lam = np.zeros(c.size)
+        gk = jac[k]
+        lam[k] = max(float(self._grad @ gk) / float(gk @ gk), 0.0)
+        return lam
+
+    def curvature(self, x: np.ndarray, lam: np.ndarray) -> np.ndarray:
+        """The thermal rows' Gauss–Newton part of the Lagrangian's Hessian (in x)."""
+        return self.ev.gauss_newton(x * self.scale, lam[: self.ev.plan.thermal.size])
+
+    def grow(self, x: np.ndarray) -> np.ndarray | None:
+        state = self.ev.state(x * self.scale)
+        rows = self.ev.rows
+        if np.all(rows | (state.con >= 0)):
+            return None
+        grown = rows | _grown_working_set(self.problem, state)
+        ev = self._evaluator(grown)
+        ev._key, ev._state = self.ev._key, self.ev._state  # the values at x, already computed
+        self.ev = ev
+        self.grew += 1
+        return np.searchsorted(np.flatnonzero(grown), np.flatnonzero(rows))
+
+
+# The SQP's tolerances: feasibility as the acceptance of a result; the objective's predicted
+# decrease and the complementarity relative to t_f, at most SplineOptions.tol.
+_SQP_FEAS_TOL = 1e-10
+# The SQP's first steps change each interval by at most this fraction of its start value (the
+# bound doubles after every full step that reaches it): the first QP step from the stretched
+# bang-zero-bang shape overshoots otherwise, and the line search cuts it to a tenth.
+_SQP_MAX_STEP = 0.3
+
+
+def _solve_own(problem: SplineProblem, rows: np.ndarray, h_start, h_min, opt):
+    """The SQP of :mod:`._sqp` with the thermal Gauss–Newton curvature; the working set grows inside."""
+    nlp = _SplineNLP(problem, opt.gradient, rows, h_start)
+    x0 = np.ones_like(h_start)
+    thermal = nlp.ev.plan.thermal.size > 0
+    res = own_sqp.sqp(
+        nlp,
+        x0,
+        lower=np.full(h_start.size, h_min) / h_start,
+        curvature=nlp.curvature if thermal else None,
+        multipliers0=nlp.thermal_multipliers(x0) if thermal else None,
+        tol=opt.tol,
+        feas_tol=_SQP_FEAS_TOL,
+        max_iter=opt.max_iter,
+        multiplier_passes=1,
+        max_step=_SQP_MAX_STEP,
+    )
+    status = {
+        own_sqp.SQPStatus.OPTIMAL: SolveStatus.OPTIMAL,
+        own_sqp.SQPStatus.ITERATION_LIMIT: SolveStatus.ITERATION_LIMIT,
+    }.get(res.status, SolveStatus.SOLVER_STOPPED)
+    return res.x * h_start, res.iterations, res.evaluations, status, res.message, nlp.ev
 
 
 def _sqp(ev: _Evaluator, h_start, h_min, opt):
@@ -1272,8 +1428,12 @@ def _spline_optimum(robot, path, thermal, resource, options) -> SplineResult:
     rounds: list[tuple[int, int, int, float]] = []
     restored = None
     for _ in range(8):
-        ev = _Evaluator(problem, opt.gradient, working)
-        h, nit, nfev, status, message = _sqp(ev, h, h_min, opt)
+        if opt.solver == "sqp":
+            h, nit, nfev, status, message, ev = _solve_own(problem, working, h, h_min, opt)
+            working = ev.rows
+        else:
+            ev = _Evaluator(problem, opt.gradient, working)
+            h, nit, nfev, status, message = _sqp(ev, h, h_min, opt)
         rounds.append((int(working.sum()), nit, nfev, float(h.sum())))
         iterations += nit
         n_evals += nfev
