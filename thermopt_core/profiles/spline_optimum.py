@@ -315,6 +315,10 @@ class _PieceChebyshev:
         return self._assemble(self._knot_derivatives, vander, self._dc)
 
 
+# Row and column of each entry of a flattened 3 × 3 block.
+_BLOCK_ROWS, _BLOCK_COLS = np.divmod(np.arange(9), 3)
+
+
 class _State:
     """Everything :class:`SplineProblem` computed at one h, kept for the Jacobian."""
 
@@ -742,10 +746,10 @@ class SplineProblem:
             vq_x = vq_x + s.ddq[:, None, q] * (s.ld[q] * lam_x[:, q])[None]
         z = np.concatenate([tq_x[:, :, q], vq_x])  # (2n_j, 3, P_q)
         coef = np.concatenate([a, b])[:, None] * (2 * s.weights)[None, :]  # (2n_j, P_q)
-        zt = z.transpose(2, 0, 1)  # (P_q, 2n_j, 3)
-        blocks = np.matmul((zt * coef.T[:, :, None]).transpose(0, 2, 1), zt)  # (P_q, 3, 3)
-        per_piece = self._by_piece @ blocks.reshape(-1, 9)  # (n − 1, 9)
-        big = np.bincount(self._lifted_flat, weights=per_piece.ravel(), minlength=(2 * n - 1) ** 2)
+        # The 3 × 3 blocks per point, entries (r, c) in the order of _BLOCK_ROWS/_BLOCK_COLS.
+        blocks = np.einsum("jkp,jkp->kp", (z * coef[:, None, :])[:, _BLOCK_ROWS], z[:, _BLOCK_COLS])
+        per_piece = blocks @ self._by_piece_t  # (9, n − 1)
+        big = np.bincount(self._lifted_flat, weights=per_piece.T.ravel(), minlength=(2 * n - 1) ** 2)
         big = big.reshape(2 * n - 1, 2 * n - 1)
         lift = np.vstack([dacc, self._eye])
         if col_scale is not None:
@@ -1137,9 +1141,6 @@ class _SplineNLP:
         return np.searchsorted(np.flatnonzero(grown), np.flatnonzero(rows))
 
 
-# The SQP's tolerances: feasibility as the acceptance of a result; the objective's predicted
-# decrease and the complementarity relative to t_f, at most SplineOptions.tol.
-_SQP_FEAS_TOL = 1e-10
 # The SQP's first steps change each interval by at most this fraction of its start value (the
 # bound doubles after every full step that reaches it): the first QP step from the stretched
 # bang-zero-bang shape overshoots otherwise, and the line search cuts it to a tenth.
@@ -1158,7 +1159,7 @@ def _solve_own(problem: SplineProblem, rows: np.ndarray, h_start, h_min, opt):
         curvature=nlp.curvature if thermal else None,
         multipliers0=nlp.thermal_multipliers(x0) if thermal else None,
         tol=opt.tol,
-        feas_tol=_SQP_FEAS_TOL,
+        feas_tol=_FEASIBILITY_TOL,  # what a result is accepted with
         max_iter=opt.max_iter,
         multiplier_passes=1,
         max_step=_SQP_MAX_STEP,
