@@ -31,10 +31,11 @@ from typing import Protocol
 
 import numpy as np
 
-__all__ = ["NLP", "SQPStatus", "SQPResult", "solve_qp", "damped_bfgs", "sqp"]
+__all__ = ["NLP", "SQPStatus", "SQPResult", "solve_qp", "solve_elastic_qp", "damped_bfgs", "sqp"]
 
 _INF = 1e30  # DAQP's "no bound"
 _PRIMAL_TOL = 1e-12  # DAQP: violation accepted in a sub-problem (its default, 1e-6, stalls the SQP)
+_MAX_VIOLATION = 1.0  # a trial point may violate a constraint by this (or 10× the current), no more
 _ARMIJO = 0.1  # sufficient decrease of the merit function, fraction of its directional derivative
 
 
@@ -126,6 +127,32 @@ def solve_qp(
     if flag not in (1, 2):
         return None, np.zeros(m), np.zeros(p), int(flag), int(info["iterations"])
     return np.asarray(d, dtype=float), lam[:m], lam[m:], int(flag), int(info["iterations"])
+
+
+def solve_elastic_qp(
+    hessian: np.ndarray,
+    g: np.ndarray,
+    jac: np.ndarray,
+    c: np.ndarray,
+    jac_eq: np.ndarray | None = None,
+    eq: np.ndarray | None = None,
+    lower: np.ndarray | None = None,
+    upper: np.ndarray | None = None,
+    weight: float = 1e3,
+) -> tuple[np.ndarray | None, np.ndarray, np.ndarray, int, int]:
+    """:func:`solve_qp` with the inequalities relaxed by one slack t ≥ 0 (J d + t ≥ −c), t
+    costing ``weight``·t + ½t²: always feasible without equalities, for an inconsistent
+    linearisation. Returns the same as :func:`solve_qp`, d without t."""
+    n = g.size
+    h = np.zeros((n + 1, n + 1))
+    h[:n, :n] = hessian
+    h[n, n] = 1.0
+    ja = np.hstack([jac, np.ones((c.size, 1))])
+    ja_eq = None if jac_eq is None else np.hstack([jac_eq, np.zeros((jac_eq.shape[0], 1))])
+    lo = np.concatenate([np.full(n, -_INF) if lower is None else lower, [0.0]])
+    up = np.concatenate([np.full(n, _INF) if upper is None else upper, [_INF]])
+    d, lam, lam_e, flag, iters = solve_qp(h, np.append(g, weight), ja, c, ja_eq, eq, lo, None, up)
+    return (None if d is None else d[:n]), lam, lam_e, flag, iters
 
 
 def damped_bfgs(b: np.ndarray, s: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -241,9 +268,8 @@ def sqp(
             low = -box if low is None else np.maximum(low, -box)
         d, lam_qp, lam_e_qp, flag, qi = solve_qp(b, g, jac, c, jac_e, e, low, active, box)
         qp_iters += qi
-        if d is None:  # retry from a cold working set with a fresh B
-            b = _regularised(cur) if curvature is not None else np.eye(n) * np.mean(np.diag(b))
-            d, lam_qp, lam_e_qp, flag, qi = solve_qp(b, g, jac, c, jac_e, e, low)
+        if d is None:  # an inconsistent linearisation (or a failure): relax it
+            d, lam_qp, lam_e_qp, flag, qi = solve_elastic_qp(b, g, jac, c, jac_e, e, low, box)
             qp_iters += qi
             if d is None:
                 status, message = SQPStatus.QP_FAILED, f"QP sub-problem failed (DAQP exit flag {flag})"
@@ -260,6 +286,7 @@ def sqp(
         if rho_e.size:
             rho_e = np.maximum(np.abs(lam_e), 0.5 * (rho_e + np.abs(lam_e)))
         pen0 = _penalty(c, e, rho, rho_e)
+        viol0 = _violation(c, e)
         merit0 = f + pen0
         slope = min(gd - pen0, -1e-300)  # the merit's directional derivative along d (< 0)
         alpha, accepted = 1.0, False
@@ -269,7 +296,10 @@ def sqp(
             c_t, e_t = nlp.constraints(x_t)
             n_eval += 1
             merit = f_t + _penalty(c_t, e_t, rho, rho_e)
-            if merit <= merit0 + _ARMIJO * alpha * slope:
+            # Rows without a multiplier cost nothing in the merit: a cap on the violation keeps
+            # the line search from trading them for the objective wholesale.
+            capped = _violation(c_t, e_t) <= max(_MAX_VIOLATION, 10 * viol0)
+            if capped and merit <= merit0 + _ARMIJO * alpha * slope:
                 accepted = True
                 break
             # Minimiser of the quadratic through merit0, slope and merit, within [0.1, 0.5]·alpha.

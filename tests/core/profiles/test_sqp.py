@@ -1,0 +1,172 @@
+"""The SQP of thermopt_core.profiles._sqp on small problems, and as the spline optimum's solver."""
+
+import sys
+
+import numpy as np
+import pytest
+
+from thermopt_core.path import ViaPointPath
+from thermopt_core.profiles import SolveStatus, SplineOptions, spline_optimum
+from thermopt_core.profiles._sqp import SQPStatus, damped_bfgs, solve_elastic_qp, solve_qp, sqp
+from thermopt_core.profiles.spline_optimum import (
+    _Evaluator,
+    _initial_shape,
+    _initial_working_set,
+    _SplineNLP,
+    _stretch_until_feasible,
+)
+from thermopt_core.robot import Payload
+
+from .conftest import single_axis_model
+
+so = sys.modules["thermopt_core.profiles.spline_optimum"]
+
+
+class Circle:
+    """min x0 + x1 s.t. 2 − x0² − x1² ≥ 0 (optimum (−1, −1), λ = ½), optionally x0 − x1 = e_shift."""
+
+    def __init__(self, equality: float | None = None) -> None:
+        self.equality = equality
+
+    def objective(self, x):
+        return float(x[0] + x[1]), np.ones(2)
+
+    def constraints(self, x):
+        e = None if self.equality is None else np.array([x[0] - x[1] - self.equality])
+        return np.array([2.0 - x @ x]), e
+
+    def jacobians(self, x):
+        je = None if self.equality is None else np.array([[1.0, -1.0]])
+        return -2.0 * x[None, :], je
+
+    def grow(self, x):
+        return None
+
+
+def test_qp_with_bounds_equalities_and_multipliers():
+    # min ½|d|² − d0 − d1 s.t. d0 + d1 ≤ 1 (as −d0 − d1 ≥ −1), d0 − d1 = 0.2, d ≥ −1
+    h, g = np.eye(2), np.array([-1.0, -1.0])
+    jac, c = np.array([[-1.0, -1.0]]), np.array([1.0])
+    jac_eq, eq = np.array([[1.0, -1.0]]), np.array([-0.2])
+    d, lam, lam_e, flag, _ = solve_qp(h, g, jac, c, jac_eq, eq, np.full(2, -1.0))
+    assert flag == 1
+    np.testing.assert_allclose(d, [0.6, 0.4], atol=1e-12)
+    assert lam[0] == pytest.approx(0.5, abs=1e-12)  # ≥ 0 for an active J d ≥ −c
+    # stationarity: H d + g = Jᵀλ + J_eᵀλ_e
+    np.testing.assert_allclose(h @ d + g, jac.T @ lam + jac_eq.T @ lam_e, atol=1e-12)
+
+
+def test_inconsistent_qp_fails_and_the_elastic_one_does_not():
+    h, g = np.eye(1), np.zeros(1)
+    jac, c = np.array([[1.0], [-1.0]]), np.array([-2.0, -2.0])  # d ≥ 2 and d ≤ −2
+    d, *_ = solve_qp(h, g, jac, c)
+    assert d is None
+    d, lam, _, flag, _ = solve_elastic_qp(h, g, jac, c)
+    assert d is not None and flag in (1, 2)
+    assert d[0] == pytest.approx(0.0, abs=1e-9)  # the slack spreads the violation evenly
+
+
+def test_damped_bfgs_keeps_positive_definite_and_meets_the_secant():
+    b = np.eye(3)
+    s, y = np.array([1.0, 0.0, 0.0]), np.array([2.0, 1.0, 0.0])
+    b1 = damped_bfgs(b, s, y)
+    np.testing.assert_allclose(b1 @ s, y, atol=1e-12)  # sᵀy > 0.2 sᵀBs: undamped, secant exact
+    b2 = damped_bfgs(b, s, -y)  # negative curvature: damped
+    assert np.all(np.linalg.eigvalsh(b2) > 0)
+
+
+@pytest.mark.parametrize("equality", [None, 0.0])
+def test_small_nlp_reaches_its_known_optimum(equality):
+    res = sqp(Circle(equality), np.array([0.5, 0.2]), tol=1e-12, feas_tol=1e-12)
+    assert res.status is SQPStatus.OPTIMAL
+    np.testing.assert_allclose(res.x, [-1.0, -1.0], atol=1e-7)
+    assert res.multipliers[0] == pytest.approx(0.5, abs=1e-6)
+
+
+def test_curvature_callback_gives_newton_steps():
+    # The exact Lagrangian Hessian 2λI as the known part: quadratic convergence, few iterations.
+    res = sqp(Circle(), np.array([0.5, 0.2]), curvature=lambda x, lam: 2 * lam[0] * np.eye(2), tol=1e-12)
+    plain = sqp(Circle(), np.array([0.5, 0.2]), tol=1e-12)
+    assert res.status is SQPStatus.OPTIMAL
+    np.testing.assert_allclose(res.x, [-1.0, -1.0], atol=1e-8)
+    assert res.iterations <= plain.iterations
+
+
+def test_iteration_limit_is_reported():
+    res = sqp(Circle(), np.array([0.5, 0.2]), tol=1e-14, max_iter=2)
+    assert res.status is SQPStatus.ITERATION_LIMIT and res.iterations == 2
+
+
+def test_spline_optimum_reports_the_iteration_limit(rx90, six_dof_path, casing_model):
+    res = spline_optimum(rx90, six_dof_path, casing_model, options=SplineOptions(max_iter=2))
+    assert res.status is SolveStatus.ITERATION_LIMIT
+    # the best feasible point so far (here the start), densely re-checked (and stretched if needed)
+    assert res.duration <= res.initial_duration * 1.01
+
+
+def _via(path):
+    return ViaPointPath(np.vstack([path.start, [0.2, 0.0, -1.1, -0.1, 0.9, 0.4], path.end]))
+
+
+@pytest.mark.parametrize(
+    ("case", "options"),
+    [
+        ("six_dof", {"knots": 10}),
+        ("six_dof", {"knots": 30}),
+        ("six_dof", {"knots": 60}),
+        ("six_dof", {"zero_end_acceleration": True}),
+        ("six_dof", {"quadrature": "trapezoid"}),
+        ("six_dof_6kg", {}),
+        ("via", {}),
+        ("no_thermal", {}),
+        ("axis1", {"knots": 100, "velocity_limits": False, "torque_limits": False}),
+    ],
+)
+def test_own_sqp_matches_slsqp(rx90, six_dof_path, axis1_path, casing_model, case, options):
+    robot, path, thermal = rx90, six_dof_path, casing_model
+    if case == "six_dof_6kg":
+        robot = rx90.with_payload(Payload.point_mass(6.0))
+    elif case == "via":
+        path = _via(six_dof_path)
+    elif case == "no_thermal":
+        thermal = None
+    elif case == "axis1":
+        path, thermal = axis1_path, single_axis_model()
+    ours = spline_optimum(robot, path, thermal, options=SplineOptions(**options))
+    ref = spline_optimum(robot, path, thermal, options=SplineOptions(solver="scipy", **options))
+    assert ours.status is SolveStatus.OPTIMAL, ours.info
+    # equal within 1e-6, or shorter (both are densely re-checked feasible)
+    assert ours.duration <= ref.duration * (1 + 1e-6)
+    assert ours.duration >= ref.duration * (1 - 1e-5)
+    assert ours.iterations <= ref.iterations + 5
+
+
+def test_finite_difference_gauss_newton_matches_the_analytic_one(rx90, six_dof_path, casing_model):
+    opt = SplineOptions()
+    problem, h0 = so._setup(rx90, six_dof_path, casing_model, None, opt)
+    h, _ = _stretch_until_feasible(problem, h0)
+    rows = _initial_working_set(problem, problem._state(h))
+    out = {}
+    for gradient in ("analytic", "finite-difference"):
+        ev = _Evaluator(problem, gradient, rows)
+        ev.col_scale = h
+        ev.jacobian(h)
+        lam = np.linspace(0.2, 1.0, ev.plan.thermal.size)
+        out[gradient] = ev.gauss_newton(h, lam)
+    a, f = out["analytic"], out["finite-difference"]
+    assert np.all(np.linalg.eigvalsh(a) >= -1e-12 * np.abs(a).max())  # a sum of squares
+    np.testing.assert_allclose(f, a, atol=1e-5 * np.abs(a).max())
+
+
+def test_working_set_grows_inside_the_sqp(rx90, six_dof_path, casing_model):
+    knots, h0 = _initial_shape(rx90, six_dof_path, 30)
+    problem = so.SplineProblem(rx90, six_dof_path, casing_model, knots, None, SplineOptions())
+    h, _ = _stretch_until_feasible(problem, h0)
+    rows = np.zeros(problem._n_con, dtype=bool)
+    rows[problem._blocks["thermal"]] = True  # thermal rows only: the limits must join
+    nlp = _SplineNLP(problem, "analytic", rows, h)
+    x0 = np.ones(h.size)
+    res = sqp(nlp, x0, lower=np.full(h.size, 1e-4), curvature=nlp.curvature, tol=1e-9, feas_tol=1e-9)
+    assert res.status is SQPStatus.OPTIMAL
+    assert nlp.grew >= 1 and nlp.ev.rows.sum() > rows.sum()
+    assert problem._state(res.x * h).con.min() >= -1e-9  # every constraint, not only the set's
