@@ -14,9 +14,14 @@ exact for the interpolant. The first iterate is the bang-zero-bang shape stretch
 dichotomy until every constraint holds (§4.2.2); the dichotomy runs on the closed form of the
 constraints under a uniform time scaling, from a single evaluation.
 
-Speed (a 30-knot 6-DOF motion solves in a few tens of milliseconds): only the constraints
-near activity enter the SQP (a working set, grown if others end violated), the Jacobian is
-computed only at the iterates SLSQP accepts, and BLAS runs on one thread during a solve.
+Speed (a 30-knot 6-DOF motion solves in ~13–17 ms): the default solver is the SQP of
+:mod:`._sqp` (DAQP sub-problems; the Hessian is the Gauss–Newton part of the thermal rows'
+Hessian, Σ w_p (AΓ² + Bq̇²) being a sum of squares whose Jacobians the constraint Jacobian
+already forms, plus a damped BFGS correction), which needs 8–11 iterations where SLSQP, its
+BFGS starting from the identity, needs 19–35. Only the constraints near activity enter the
+SQP (a working set, grown inside the SQP when an iterate violates others), the Jacobian is
+computed only at accepted iterates, and BLAS runs on one thread during a solve. SciPy's and
+NLopt's SLSQP stay selectable (``SplineOptions.solver``).
 """
 
 from __future__ import annotations
@@ -93,7 +98,9 @@ class SplineOptions:
     limit_margin: float = 1e-3  # fraction of each velocity/torque limit kept free between check points
     solver: Literal["sqp", "scipy", "nlopt"] = "sqp"
     gradient: Literal["analytic", "finite-difference"] = "analytic"
-    tol: float = 1e-7  # SLSQP ftol on t_f relative to the start of each SQP run (t_f to ~2e-7)
+    # "sqp": the QP-predicted decrease and the complementarity, relative to t_f; SLSQP: its
+    # ftol on t_f relative to the start of each run (t_f to ~2e-7)
+    tol: float = 1e-7
     max_iter: int = 300
     coefficient_grid: int = 401  # λ grid of the cubic interpolant of m, c, g (paths other than straight)
     verify_dt: float = 1e-3  # dense re-check of the result (s); 0 disables
