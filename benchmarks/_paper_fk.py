@@ -7,13 +7,17 @@ sums over motions of ∫Γ², ∫q̇², ∫|q̇| — so per-motion tables over p
 
 For each motion we solve the spline sub-problem on a grid of resources (the library's own
 ``MotionPlanner``), store d_i and the integrals, interpolate them (PCHIP) and solve the N-variable
-problem min t_c s.t. T(p) ≤ T_max with SLSQP. Three versions:
+problem min t_c s.t. T(p) ≤ T_max with SLSQP. Four versions:
 
 * **model**: the controller's planner (catalogue robot, identified model) and its own
   prediction of the cycle (what the model-based start aims at);
 * **cell**: the same profiles, torques of the *true* robot, identified model (what the complete
   algorithm's measured constraint converges to, without sensor noise);
-* **full knowledge**: the planner *is* the true robot and its thermal model is the true plant
+* **report's definition** (the report's "truly optimal velocity profiles", Table 8): the planner
+  *is* the true robot (true friction and payloads), the constraint the identified thermal model
+  on its torques — full knowledge of the robot and the cell under the constraint the report
+  optimises (it had no truth beyond its models); what the complete algorithm can reach at best;
+* **full knowledge**, stricter: the planner *is* the true robot and its thermal model is the true plant
   linearised at the operating point (A = ∂T/∂I, B = ∂T/∂V at fixed mean |q̇|, γ matching the
   plant's stabilised temperature there), re-linearised at the optimum and solved again; the
   constraint is the plant's own stabilised temperature (all non-linearities). ∫|q̇_j| dt is the
@@ -330,6 +334,30 @@ def reference_optima(
         }
         if kind == "cell":
             operating = cm.load(m)
+
+    # The report's "truly optimal profiles": computed with full knowledge of the robot and the
+    # cell (the true robot plans, true payloads, PLC waits at their mean) under the constraint
+    # the report optimises, the identified thermal model on those torques.
+    rd_problem = TwoLevelResources(task, robots.base, identified)
+    rd = CycleModel(rd_problem, fractions, robots, plant)
+    out["solves"] += rd.solves
+    u = optimise(rd, "cell", identified, t_max)
+    u, m, errors = settle(rd, u, "cell", identified, t_max)
+    x = rd.x_of(u)
+    ran = run_on_cell(task, rd_problem, x, robots.base)
+    c, temp = rd_problem.measured(ran["measurement"], ran["command"])
+    out["report_definition"] = {
+        "x": x.tolist(),
+        "cycle_time_continuous_s": rd.cycle_time(m),
+        "predicted_c": rd.temperature(m, "cell", identified).tolist(),
+        "true_stab_continuous_c": rd.temperature(m, "truth", identified).tolist(),
+        "settle_errors_k": errors,
+        "cell_cycle_time_s": ran["cycle_time_s"],
+        "cell_measured_max_c": float(np.max(c)),
+        "cell_measured_temperature_c": temp.tolist(),
+        "cell_true_stab_c": ran["true_stab_c"],
+        "cell_events": ran["events"],
+    }
 
     # Full knowledge: the true robot plans, with the plant linearised where the cycle runs.
     history = []

@@ -265,10 +265,12 @@ def table7(runs: dict[str, dict[str, Any]]) -> list[str]:
 
 def table8(runs: dict[str, dict[str, Any]], refs: dict[str, dict[str, Any]]) -> list[str]:
     lines = [
-        "| task | nominal (report) | optimised bang-zero-bang (report) | optimal profile, full knowledge:"
-        " cell / continuous (report) | complete algorithm (report) | complete vs full knowledge |"
+        "| task | nominal (report) | optimised bang-zero-bang (report) | optimal profile, full knowledge"
+        " of robot and cell, identified thermal model (report's definition): cell / continuous (report) |"
+        " optimal profile, full knowledge and the true plant: cell / continuous | complete algorithm"
+        " (report) | complete vs full knowledge: report's definition / true plant |"
         " true stabilised at the complete algorithm's best |",
-        "|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|",
     ]
     rows = [
         ("simple", "cmp_simple_al___newuoa", "ref_simple", "t8_simple_two_level", "simple"),
@@ -285,20 +287,31 @@ def table8(runs: dict[str, dict[str, Any]], refs: dict[str, dict[str, Any]]) -> 
         b = runs.get(bzb, {}).get("summary")
         t = runs.get(two, {}).get("summary")
         fk = refs.get(ref, {}).get("full_knowledge")
+        rd = refs.get(ref, {}).get("report_definition")
         nominal = b["nominal_s"] if b else (t["nominal_s"] if t else None)
-        fk_cell = None if fk is None else fk["cell_cycle_time_s"]
-        ratio = "–" if (fk is None or t is None) else f"{100 * (t['optimised_s'] / fk_cell - 1):+.2f} %"
+
+        def gap(o, t=t):
+            return (
+                "–"
+                if (o is None or t is None)
+                else f"{100 * (t['optimised_s'] / o['cell_cycle_time_s'] - 1):+.2f} %"
+            )
+
+        def both(o):
+            return f"{_s(o and o['cell_cycle_time_s'])} / {_s(o and o['cycle_time_continuous_s'])} s"
+
         lines.append(
             f"| {task} | {_s(nominal)} s ({r[0]:.2f} s) | {_s(b and b['optimised_s'])} s ({r[1]:.2f} s) | "
-            f"{_s(fk_cell)} / {_s(fk and fk['cycle_time_continuous_s'])} s ({r[2]:.2f} s) | "
-            f"{_s(t and t['optimised_s'])} s ({r[3]:.2f} s) | {ratio} | {_hot(t) if t else '–'} |"
+            f"{both(rd)} ({r[2]:.2f} s) | {both(fk)} | "
+            f"{_s(t and t['optimised_s'])} s ({r[3]:.2f} s) | {gap(rd)} / {gap(fk)} | "
+            f"{_hot(t) if t else '–'} |"
         )
     if "t6_pick_and_place" in runs:
         s = runs["t6_pick_and_place"]["summary"]
         r = REPORT_T8["pick_and_place"]
         lines.append(
             f"| pick_and_place (4 motions, reference) | {s['nominal_s']:.3f} s ({r[0]:.2f} s) | "
-            f"{s['optimised_s']:.3f} s ({r[1]:.2f} s) | – ({r[2]:.2f} s) | – ({r[3]:.2f} s) | – | – |"
+            f"{s['optimised_s']:.3f} s ({r[1]:.2f} s) | – ({r[2]:.2f} s) | – | – ({r[3]:.2f} s) | – | – |"
         )
     return lines
 
@@ -320,8 +333,13 @@ def table8_detail(runs: dict[str, dict[str, Any]], refs: dict[str, dict[str, Any
             "catalogue, identified",
             "identified model, true torques",
         ),
+        "report_definition": (
+            "full knowledge of robot and cell (the report's definition)",
+            "true robot, identified",
+            "identified model, true torques",
+        ),
         "full_knowledge": (
-            "full knowledge",
+            "full knowledge and the true plant",
             "true robot, plant linearised at the optimum",
             "the plant itself",
         ),
@@ -331,6 +349,8 @@ def table8_detail(runs: dict[str, dict[str, Any]], refs: dict[str, dict[str, Any
             continue
         out = refs[ref]
         for kind, (label, planner, cons) in what.items():
+            if kind not in out:
+                continue
             o = out[kind]
             stab = o["cell_true_stab_c"]
             k = max(range(len(stab)), key=lambda i: stab[i] - out["t_max_c"][i])
@@ -459,16 +479,32 @@ def targets(runs: dict[str, dict[str, Any]], refs: dict[str, dict[str, Any]]) ->
         ss = _seeds(runs, base)
         if ref is None or not ss:
             continue
-        fk = ref["full_knowledge"]["cell_cycle_time_s"]
-        gaps = [
-            None if x["optimised_s"] != x["optimised_s"] else 100 * (x["optimised_s"] / fk - 1) for x in ss
-        ]
-        text = " / ".join("no feasible cycle" if g is None else f"{g:+.2f} %" for g in gaps)
-        ok = all(g is not None and g <= 0.5 for g in gaps)
-        lines.append(
-            f"| {task}: complete algorithm within 0.5 % of the full-knowledge optimum ({fk:.3f} s) "
-            f"| {text} | {'yes' if ok else 'no'} |"
-        )
+        for kind, label, judged in (
+            (
+                "report_definition",
+                "full knowledge of robot and cell, identified thermal model (report's definition)",
+                True,
+            ),
+            (
+                "full_knowledge",
+                "full knowledge and the true plant (the identified model's error included)",
+                False,
+            ),
+        ):
+            if kind not in ref:
+                continue
+            fk = ref[kind]["cell_cycle_time_s"]
+            gaps = [
+                None if x["optimised_s"] != x["optimised_s"] else 100 * (x["optimised_s"] / fk - 1)
+                for x in ss
+            ]
+            text = " / ".join("no feasible cycle" if g is None else f"{g:+.2f} %" for g in gaps)
+            ok = all(g is not None and g <= 0.5 for g in gaps)
+            verdict = ("yes" if ok else "no") if judged else f"{'yes' if ok else 'no'} (not the target)"
+            lines.append(
+                f"| {task}: complete algorithm within 0.5 % of the optimum with {label} ({fk:.3f} s) "
+                f"| {text} | {verdict} |"
+            )
     for task, (_, report_cycles, _) in REPORT_T6.items():
         ss = _seeds(runs, f"t6_{task}")
         if not ss:
@@ -555,11 +591,19 @@ def render(runs, refs, meta: dict[str, Any]) -> str:
         " complete algorithm",
         *table8(runs, refs),
         "",
-        "Full knowledge = the two-level scheme at its best when the controller knows the truth: the planner"
+        "Two references. **Report's definition** (the target's): the report's \"truly optimal velocity"
+        ' profiles" were computed from its models, the thermal constraint being the identified model'
+        " (the report had no other truth); our analogue is the two-level optimum when the planner knows"
+        " the robot and the cell exactly (true friction, true payloads, PLC waits at their mean) under"
+        " that same constraint, the identified model on the true torques — the best the complete"
+        " algorithm can reach, since the identified model *is* its constraint (eq. 7). **Full knowledge"
+        " and the true plant** (stricter, not the report's): the planner"
         " is the true robot (hardware friction, true payloads) and plans with the true plant linearised at"
         " the operating point (A = ∂T/∂I, B = ∂T/∂V at fixed mean |q̇|, γ matching the plant there;"
         " re-linearised at the optimum once), and the resources are optimised against the plant's own"
-        " stabilised temperature. `cell` = one noiseless cycle on the cell's 4 ms ticks (every motion is"
+        " stabilised temperature; the gap to it is the price of the identified model's error, which no"
+        " measurement the optimiser has (torques, velocities, cycle times) can reveal."
+        " `cell` = one noiseless cycle on the cell's 4 ms ticks (every motion is"
         " rounded up to whole ticks: +2 ms per motion on average, what the complete algorithm measures);"
         " `continuous` = the sum of the exact durations.",
         "",

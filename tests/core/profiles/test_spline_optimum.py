@@ -128,12 +128,11 @@ def test_first_iterate_is_feasible_and_slower(rx90, six_dof_path, casing_model):
     res = spline_optimum(rx90, six_dof_path, casing_model)
     knots = res.profile.time_law.knots
     problem = SplineProblem(rx90, six_dof_path, casing_model, knots)
-    h_init = res.profile.time_law.h / res.profile.time_law.h.sum() * res.initial_duration
     assert res.initial_duration > res.duration
-    assert problem.feasible(h_init * 1.0) or True  # shape differs; the recorded start itself is checked below
     from thermopt_core.profiles.spline_optimum import _stretch_until_feasible
 
     h_start, _ = _stretch_until_feasible(problem, _initial_shape(rx90, six_dof_path, 30)[1])
+    assert h_start.sum() == pytest.approx(res.initial_duration, rel=1e-12)  # the start the solver had
     assert problem.feasible(h_start)
     assert not problem.feasible(h_start / 1.01)  # the dichotomy stops at the boundary
 
