@@ -17,16 +17,18 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..cell import CycleCommand, CycleMeasurement, MotionPlanner, Task
 from ..cell.protocol import MotionCommand
-from ..cell.task import Descriptor
+from ..cell.task import Descriptor, PlcWait
 from ..profiles import HARDWARE_MAX_PERCENT, InfeasibleBudgetError, Profile, SplineOptions, spline_optimum
 from ..robot import RobotModel
 from ..thermal import ThermalModel
+from ..thermal.model import cycle_integrals
 
 __all__ = [
     "CellProblem",
@@ -50,9 +52,37 @@ class Prediction:
     temperature_c: np.ndarray
 
 
-def measured_constraints(thermal: ThermalModel, m: CycleMeasurement) -> tuple[np.ndarray, np.ndarray]:
-    """Eq. (7) from measured traces, normalised by t_c and the budgets; and the predicted T (°C)."""
-    temperature = thermal.predict_cycle(m.t, m.torque, m.qd)
+def measured_constraints(
+    thermal: ThermalModel, m: CycleMeasurement, wait_means_s: Sequence[float] | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Eq. (7) from measured traces, normalised by t_c and the budgets; and the predicted T (°C).
+
+    ``wait_means_s``: the mean duration of each PLC wait, in cycle order. Each measured wait is
+    then counted at its mean (its hold's ∫Γ², ∫q̇² scaled, t_c shifted): the plant's hours-long
+    time constants average the waits of hundreds of cycles, so the stabilised temperature the
+    limit is about is the mean cycle's, while a single cycle's jitter (a long wait cools, a
+    short one heats) is noise of up to 0.02 of the budget on ``load_unload``.
+    """
+    if not wait_means_s:
+        temperature = thermal.predict_cycle(m.t, m.torque, m.qd)
+    else:
+        i2, v2, tc = cycle_integrals(m.t, m.torque, m.qd)
+        waits = [seg for seg in m.segments if seg.kind == "plc_wait"]
+        if len(waits) != len(wait_means_s):
+            raise ValueError(
+                f"segments: the measurement has {len(waits)} PLC waits, the task {len(wait_means_s)}"
+            )
+        dt = float(m.t[1] - m.t[0])
+        for seg, mean in zip(waits, wait_means_s, strict=True):
+            i0, i1 = int(round(seg.start_s / dt)), int(round(seg.end_s / dt))
+            # The robot holds still: the wait's samples give its rates of Γ² and q̇² (a wait
+            # drawn as zero ticks has none; the sample where it would start stands in).
+            rows = slice(i0, max(i1, i0 + 1))
+            extra = mean - (seg.end_s - seg.start_s)
+            i2 = i2 + np.mean(m.torque[rows] ** 2, axis=0) * extra
+            v2 = v2 + np.mean(m.qd[rows] ** 2, axis=0) * extra
+            tc += extra
+        temperature = thermal.predict(i2 / tc, v2 / tc)
     return (temperature - thermal.t_max_c) / thermal.budget_rate, temperature
 
 
@@ -89,6 +119,8 @@ class CellProblem(ABC):
         self.thermal = thermal
         self.planner = MotionPlanner(planner_robot, thermal)
         self.motions = task.resolve(planner_robot)
+        # The PLC waits' means (the task's declaration), for the mean cycle's temperature.
+        self._wait_means_s = [max(w.mean_s, w.min_s) for w in task.cycle if isinstance(w, PlcWait)]
 
     @property
     def n_constraints(self) -> int:
@@ -121,7 +153,7 @@ class CellProblem(ABC):
     def measured(self, m: CycleMeasurement, command: CycleCommand) -> tuple[np.ndarray, np.ndarray]:
         """Constraints of an executed cycle (thermal, then the problem's others), all measured,
         and the identified model's stabilised temperature on the measured traces (°C)."""
-        c, temperature = measured_constraints(self.thermal, m)
+        c, temperature = measured_constraints(self.thermal, m, self._wait_means_s)
         return np.concatenate([c, self.measured_extra(m)]), temperature
 
     @property

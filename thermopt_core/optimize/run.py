@@ -273,9 +273,8 @@ class CellOptimisation:
         cfg = self.config
         if self._refine_x is None:
             # The first start: the offset is still the nominal cycle's, far from here.
-            self._refine_x = self._refined_start(
-                self.x0, margin=cfg.model_start_margin, evaluations=30 * self.x0.size + 60
-            )
+            margin = np.maximum(cfg.model_start_margin, self.problem.noise_allowance())
+            self._refine_x = self._refined_start(self.x0, margin=margin, evaluations=30 * self.x0.size + 60)
         x = self._refine_x
         command = self.problem.command(x)
         m = self.cell.execute(command)
@@ -333,7 +332,7 @@ class CellOptimisation:
             return self._finish(reason)
         screened = False
         if cfg.safety_screen and self._n_bias > 0:
-            f_model, c_model = self._corrected_prediction(x)
+            _, c_model = self._corrected_prediction(x)
             screened = bool(np.max(c_model + self.problem.noise_allowance()) > cfg.screen_margin)
         if screened:
             # The cell keeps producing with the best feasible settings known (or the task's own).
@@ -350,9 +349,10 @@ class CellOptimisation:
             f_answer, c_answer = self._corrected_prediction(x)
         else:
             f_answer, c_answer = m.cycle_time_s, c
-            if self._keeps(c) and m.cycle_time_s < self.best_t - cfg.stagnation_tol_s:
+            kept = self._keeps(c)
+            if kept and m.cycle_time_s < self.best_t - cfg.stagnation_tol_s:
                 self.best_cycle = self.cycle
-            if self._keeps(c) and m.cycle_time_s < self.best_t:
+            if kept and m.cycle_time_s < self.best_t:
                 self.best_x, self.best_t = x.copy(), m.cycle_time_s
                 self.best_truth = m.truth
         if np.max(c) > 0:

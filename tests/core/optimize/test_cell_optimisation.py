@@ -124,6 +124,32 @@ def test_measured_constraint_is_eq_7_normalised(thermal):
     np.testing.assert_allclose(c, residual / (thermal.budget_rate * m.cycle_time_s), rtol=1e-10)
 
 
+def test_measured_constraint_counts_each_plc_wait_at_its_mean(thermal):
+    """The jittered cycles of a noiseless cell measure the mean cycle's constraint: the same as
+    a cell whose waits all last their mean (whole ticks here), and nothing like cycle to cycle."""
+    from thermopt_core.cell import CellSettings
+
+    task = builtin_task("load_unload")
+    waits = [w for w in task.cycle if w.kind == "plc_wait"]
+    assert waits and all(w.std_s > 0 for w in waits)
+    problem = BangZeroBangTuning(task, default_rx90(), thermal)
+    means = [max(w.mean_s, w.min_s) for w in waits]
+    assert all(abs(m / 0.004 - round(m / 0.004)) < 1e-9 for m in means)  # whole controller ticks
+    cmd = problem.command(problem.nominal() * 2)
+    fixed = SimulatedCell(task, thermal_model=thermal, settings=CellSettings(noise=False, plc_jitter=False))
+    reference = problem.measured(fixed.execute(cmd), cmd)[0]
+    jittered = SimulatedCell(task, thermal_model=thermal, settings=CellSettings(noise=False), seed=3)
+    raw, mean_cycle, times = [], [], []
+    for _ in range(6):
+        m = jittered.execute(cmd)
+        times.append(m.cycle_time_s)
+        raw.append(measured_constraints(thermal, m)[0])
+        mean_cycle.append(problem.measured(m, cmd)[0])
+    assert np.ptp(times) > 0.1  # the waits did vary
+    np.testing.assert_allclose(np.array(mean_cycle), np.tile(reference, (6, 1)), atol=1e-9)
+    assert np.ptp(np.array(raw)[:, 0]) > 1e-3  # what a single cycle's eq. (7) would have said
+
+
 def _cycles_to_reach(reports, target_s):
     """The first cycle whose best feasible cycle time is within ``target_s``."""
     for r in reports:
