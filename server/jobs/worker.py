@@ -216,6 +216,8 @@ def run_optimisation(job: _Job) -> None:
         max_cycles=int(spec["max_cycles"]),
         safety_screen=bool(spec["safety_screen"]),
         model_start=bool(spec["model_start"]),
+        # Jobs stored before the field existed ran with its default.
+        start_refinements=int(spec.get("start_refinements", 3)),
     )
     saved = jobstore.get_checkpoint(job.db, job.job_id)
     elapsed0 = 0.0

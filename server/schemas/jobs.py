@@ -45,6 +45,13 @@ class OptimisationCreate(BaseModel):
     seed: int = Field(0, ge=0, le=2**31 - 1, description="seed of the simulated cell")
     safety_screen: bool = True
     model_start: bool = True
+    start_refinements: int = Field(
+        3,
+        ge=0,
+        le=20,
+        description="cycles re-solving the model corrected by the offset measured at the start point"
+        " (modifier adaptation); 0: the model-based start alone",
+    )
     cell: Literal["simulated", "external"] = Field(
         "simulated", description="external: a supervisory system runs each cycle (…/cell/next-cycle)"
     )

@@ -87,3 +87,8 @@ def test_optimize_json_and_export(tmp_path):
 def test_optimize_bad_cycles():
     r = _run("optimize", "--task", "simple", "--max-cycles", "0")
     assert r.returncode == 2 and "--max-cycles" in r.stderr
+
+
+def test_optimize_bad_start_refinements():
+    r = _run("optimize", "--task", "simple", "--start-refinements", "-1")
+    assert r.returncode == 2 and "--start-refinements" in r.stderr and "Traceback" not in r.stderr

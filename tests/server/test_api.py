@@ -98,6 +98,11 @@ def test_job_requests_are_validated_by_field(client: TestClient):
     )
     _problem(client.post("/api/v1/jobs", json={"kind": "optimisation", "task_id": 99}), 422, "body.task_id")
     _problem(
+        client.post("/api/v1/jobs", json={"kind": "optimisation", "task_id": 1, "start_refinements": -1}),
+        422,
+        "body.start_refinements",
+    )
+    _problem(
         client.post("/api/v1/jobs", json={"kind": "optimisation", "task_id": 1, "t_max_c": [80, 80]}),
         422,
         "body.t_max_c",

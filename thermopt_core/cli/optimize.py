@@ -41,6 +41,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-screen", action="store_true", help="run every candidate, even predicted too hot")
     p.add_argument("--pure", action="store_true", help="the report's method: no model-based start, no screen")
     p.add_argument(
+        "--start-refinements",
+        type=int,
+        default=3,
+        help="start cycles re-solving the model corrected by what each measured (default 3; 0: none)",
+    )
+    p.add_argument(
         "--export", type=Path, default=None, help="write <stem>.json and <stem>.csv with the result"
     )
     p.add_argument("--json", action="store_true", help="print one JSON object")
@@ -50,6 +56,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     if args.max_cycles < 2:
         raise UsageError(f"--max-cycles: must be >= 2, got {args.max_cycles}")
+    if args.start_refinements < 0:
+        raise UsageError(f"--start-refinements: must be >= 0, got {args.start_refinements}")
     task = task_from_name_or_file(args.task)
     thermal = default_thermal_model()
     if args.t_max is not None:
@@ -63,6 +71,7 @@ def run(args: argparse.Namespace) -> int:
         max_cycles=args.max_cycles,
         safety_screen=not (args.no_screen or args.pure),
         model_start=not args.pure,
+        start_refinements=args.start_refinements,
     )
     opt = CellOptimisation(cell, problem, config)
     t0 = time.perf_counter()
