@@ -33,6 +33,16 @@ def measurement_body(cycle_index: int, m) -> dict:
         "qd_rad_s": m.qd.tolist(),
         "torque_nm": m.torque.tolist(),
         "motion_durations_s": list(m.motion_durations_s),
+        "segments": [
+            {
+                "kind": g.kind,
+                "label": g.label,
+                "start_s": g.start_s,
+                "end_s": g.end_s,
+                "motion_index": g.motion_index,
+            }
+            for g in m.segments
+        ],
     }
 
 

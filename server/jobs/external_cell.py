@@ -17,6 +17,7 @@ import numpy as np
 import sqlite_utils
 
 from thermopt_core.cell import CycleCommand, CycleMeasurement, Task
+from thermopt_core.cell.protocol import SegmentRecord
 
 from ..store.transactions import utc_now, write_transaction
 
@@ -44,7 +45,12 @@ def measurement_from_json(cycle_index: int, d: dict[str, Any]) -> CycleMeasureme
         q=q,
         qd=qd,
         torque=torque,
-        segments=(),
+        segments=tuple(
+            SegmentRecord(
+                g["kind"], g.get("label", ""), float(g["start_s"]), float(g["end_s"]), g.get("motion_index")
+            )
+            for g in d.get("segments") or ()
+        ),
         motion_durations_s=tuple(float(x) for x in d.get("motion_durations_s") or ()),
         events=tuple(d.get("events") or ()),
         truth=None,

@@ -240,6 +240,8 @@ def run_optimisation(job: _Job) -> None:
                 "labels": problem.labels,
                 "point_names": list(thermal.point_names),
                 "constraint_names": problem.constraint_names,
+                # A cycle becomes the best one only this far inside each limit (sensor noise).
+                "noise_allowance": problem.noise_allowance().tolist(),
                 "t_max_c": thermal.t_max_c.tolist(),
                 "max_cycles": config.max_cycles,
                 "lower": problem.bounds()[0].tolist(),

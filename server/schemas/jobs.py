@@ -132,6 +132,26 @@ class CellCycleRequest(BaseModel):
     requested_at: str
 
 
+class CellSegment(BaseModel):
+    """When one segment of the cycle ran, as the controller timed it (s from the cycle start)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    kind: Literal["motion", "pause", "plc_wait", "gripper"]
+    label: str = Field("", max_length=120)
+    start_s: float = Field(ge=0, lt=3600, allow_inf_nan=False)
+    end_s: float = Field(ge=0, lt=3600, allow_inf_nan=False)
+    motion_index: int | None = Field(None, ge=0, le=10_000, description="for motions: its index in the task")
+
+    @model_validator(mode="after")
+    def _ordered(self) -> CellSegment:
+        if self.end_s < self.start_s:
+            raise ValueError(f"end_s: {self.end_s} is before start_s {self.start_s}")
+        if (self.kind == "motion") != (self.motion_index is not None):
+            raise ValueError("motion_index: given for motions, and only for them")
+        return self
+
+
 class CellMeasurement(BaseModel):
     """What the controller recorded of one cycle, sampled at its period (N samples, n = 6 joints)."""
 
@@ -144,6 +164,12 @@ class CellMeasurement(BaseModel):
     torque_nm: list[list[float]] = Field(min_length=2, description="(N, 6) N·m")
     q_rad: list[list[float]] | None = Field(None, description="(N, 6) rad, optional")
     motion_durations_s: list[float] | None = None
+    segments: list[CellSegment] | None = Field(
+        None,
+        max_length=10_000,
+        description="the cycle's segments in order; without them each motion's peak torque is the"
+        " cycle's and PLC waits count as measured, not at their mean",
+    )
 
     @model_validator(mode="after")
     def _shapes(self) -> CellMeasurement:

@@ -151,9 +151,14 @@ def test_optimisation_job_lifecycle(client: TestClient):
     result = client.get(f"/api/v1/jobs/{job_id}/result").json()
     res = result["result"]
     assert res["optimized_cycle_time_s"] < res["nominal_cycle_time_s"]
-    assert res["optimized_cycle_time_s"] == min(
-        c["cycle_time_s"] for c in cycles if max(c["constraints"]) <= 0
-    )
+    allowance = meta["noise_allowance"]
+    assert len(allowance) == len(meta["constraint_names"]) == len(cycles[0]["constraints"])
+    kept = [
+        c["cycle_time_s"]
+        for c in cycles
+        if all(g + a <= 0 for g, a in zip(c["constraints"], allowance, strict=True))
+    ]
+    assert res["optimized_cycle_time_s"] == min(kept)
     assert 0 < res["gain"] < 1 and res["descriptors"]
     best = cycles[res["best_cycle"]]
     assert best["cycle_time_s"] == res["optimized_cycle_time_s"]

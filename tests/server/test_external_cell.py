@@ -90,6 +90,15 @@ def test_measurements_are_validated(live_server: LiveServer):
             headers={"content-type": "application/json"},
         )
         assert r.status_code == 422 and r.json()["errors"][0]["field"] == "body.q_rad"
+        seg = {"kind": "motion", "label": "m", "start_s": 0.0, "end_s": 0.5, "motion_index": 0}
+        r = c.post(f"{base}/measurements", json=ok | {"segments": [seg | {"end_s": -1.0}]})
+        assert r.status_code == 422 and r.json()["errors"][0]["field"].startswith("body.segments")
+        r = c.post(f"{base}/measurements", json=ok | {"segments": [seg]})  # the task's other motion missing
+        assert r.status_code == 422 and r.json()["errors"][0]["field"] == "body.segments"
+        r = c.post(
+            f"{base}/measurements", json=ok | {"segments": [seg, seg | {"motion_index": 1, "end_s": 2}]}
+        )
+        assert r.status_code == 422 and r.json()["errors"][0]["field"] == "body.segments"  # past the samples
         r = c.post(f"{base}/measurements", json=ok | {"cycle_index": 7})
         assert r.status_code == 409 and r.json()["errors"][0]["field"] == "body.cycle_index"
         assert c.post(f"{base}/measurements", json=ok).status_code == 201

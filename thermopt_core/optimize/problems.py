@@ -63,11 +63,12 @@ def measured_constraints(
     limit is about is the mean cycle's, while a single cycle's jitter (a long wait cools, a
     short one heats) is noise of up to 0.02 of the budget on ``load_unload``.
     """
-    if not wait_means_s:
+    waits = [seg for seg in m.segments if seg.kind == "plc_wait"]
+    if not wait_means_s or not m.segments:
+        # No waits, or a measurement without its segments' timing: the cycle as measured.
         temperature = thermal.predict_cycle(m.t, m.torque, m.qd)
     else:
         i2, v2, tc = cycle_integrals(m.t, m.torque, m.qd)
-        waits = [seg for seg in m.segments if seg.kind == "plc_wait"]
         if len(waits) != len(wait_means_s):
             raise ValueError(
                 f"segments: the measurement has {len(waits)} PLC waits, the task {len(wait_means_s)}"
@@ -93,6 +94,9 @@ def motion_peak_torques(m: CycleMeasurement, peak_torque: np.ndarray, n_motions:
     # The cycle repeats: the samples before its start are the end of the previous cycle.
     padded = np.pad(ratio, ((2, 2), (0, 0)), mode="wrap")
     smooth = np.stack([np.convolve(padded[:, j], kernel, mode="valid") for j in range(ratio.shape[1])], 1)
+    if not any(seg.kind == "motion" for seg in m.segments):
+        # A measurement without its segments' timing: every motion answers for the cycle's peak.
+        return np.full(n_motions, float(np.max(smooth)))
     dt = float(m.t[1] - m.t[0]) if m.t.size > 1 else 1.0
     out = np.full(n_motions, -np.inf)
     for seg in m.segments:

@@ -8,6 +8,8 @@ from typing import Any
 from fastapi import APIRouter, status
 from fastapi.responses import JSONResponse, Response
 
+from thermopt_core.cell import Motion, PlcWait, Task, load_task
+
 from ...schemas.jobs import CellCycleRequest, CellMeasurement
 from ...store import jobs as store
 from ...store.transactions import utc_now, write_transaction
@@ -26,6 +28,34 @@ def _external_job(db, job_id: PathId) -> dict[str, Any]:
             [("job_id", "not an external-cell job")],
         )
     return job
+
+
+def _check_segments(body: CellMeasurement, task: Task) -> None:
+    """The segments must be the task's: each motion once, as many PLC waits, inside the samples."""
+    segs = body.segments or []
+    motions = sorted(g.motion_index for g in segs if g.kind == "motion")
+    n_motions = sum(1 for seg in task.cycle if isinstance(seg, Motion))
+    if motions != list(range(n_motions)):
+        raise ApiError(
+            422,
+            f"segments: the task {task.name!r} has motions 0..{n_motions - 1}, each once; got {motions}",
+            [("body.segments", "motion indices")],
+        )
+    waits = sum(1 for g in segs if g.kind == "plc_wait")
+    n_waits = sum(1 for seg in task.cycle if isinstance(seg, PlcWait))
+    if waits != n_waits:
+        raise ApiError(
+            422,
+            f"segments: the task {task.name!r} has {n_waits} PLC waits, the measurement {waits}",
+            [("body.segments", "PLC waits")],
+        )
+    t0, t1 = body.t_s[0], body.t_s[-1]
+    if any(g.start_s < t0 - 1e-9 or g.end_s > t1 + 1e-9 for g in segs):
+        raise ApiError(
+            422,
+            f"segments: every segment must lie within the samples' span [{t0}, {t1}] s",
+            [("body.segments", "outside the samples")],
+        )
 
 
 @router.get(
@@ -62,6 +92,8 @@ def post_cell_measurement(job_id: PathId, body: CellMeasurement, db: DbDep) -> J
             f"job {job_id} is {job['status']}; it takes no more measurements",
             [("job_id", job["status"])],
         )
+    if body.segments is not None:
+        _check_segments(body, load_task(job["spec"]["task"]))
     data = json.dumps(body.model_dump(mode="json", exclude={"cycle_index"}))
     with write_transaction(db):
         (st,) = db.execute("SELECT status FROM jobs WHERE id = ?", [job_id]).fetchone()

@@ -273,3 +273,24 @@ def test_peak_torque_constraints_are_per_motion_and_measured_in_each_window(ther
     before = motion_peak_torques(m, robot.peak_torque, len(problem.motions))
     after = motion_peak_torques(replace(m, torque=spiked), robot.peak_torque, len(problem.motions))
     assert after[k] > 5 and np.array_equal(np.delete(after, k), np.delete(before, k))
+
+
+def test_a_measurement_without_segments_falls_back_to_the_whole_cycle(thermal):
+    """An external cell that does not time its segments: each motion answers for the cycle's
+    peak torque and the PLC waits count as measured."""
+    from dataclasses import replace
+
+    from thermopt_core.optimize.problems import motion_peak_torques
+
+    task = builtin_task("load_unload")
+    problem = BangZeroBangTuning(task, default_rx90(), thermal)
+    m = SimulatedCell(task, thermal_model=thermal, seed=1).execute(problem.command(problem.nominal()))
+    bare = replace(m, segments=())
+    n = len(problem.motions)
+    per_motion = motion_peak_torques(m, problem.planner.robot.peak_torque, n)
+    whole = motion_peak_torques(bare, problem.planner.robot.peak_torque, n)
+    np.testing.assert_allclose(whole, np.full(n, per_motion.max()))
+    raw = measured_constraints(thermal, m)[0]
+    np.testing.assert_array_equal(
+        problem.measured(bare, problem.command(problem.nominal()))[0][: raw.size], raw
+    )
