@@ -294,6 +294,29 @@ def run_on_cell(task, problem: TwoLevelResources, x: np.ndarray, planner_robot) 
     }
 
 
+def _identified_optimum(task, cm: CycleModel, kind: str, identified: ThermalModel, t_max, planner_robot):
+    """The optimum of ``cm``'s tables under the identified model (``kind``: whose torques), settled
+    on T_max, then one noiseless cell cycle; the record and the exact integrals at the optimum."""
+    u = optimise(cm, kind, identified, t_max)
+    u, m, errors = settle(cm, u, kind, identified, t_max)
+    x = cm.x_of(u)
+    ran = run_on_cell(task, cm.problem, x, planner_robot)
+    c, temp = cm.problem.measured(ran["measurement"], ran["command"])
+    record = {
+        "x": x.tolist(),
+        "cycle_time_continuous_s": cm.cycle_time(m),
+        "predicted_c": cm.temperature(m, kind, identified).tolist(),
+        "true_stab_continuous_c": cm.temperature(m, "truth", identified).tolist(),
+        "settle_errors_k": errors,
+        "cell_cycle_time_s": ran["cycle_time_s"],
+        "cell_measured_max_c": float(np.max(c)),
+        "cell_measured_temperature_c": temp.tolist(),
+        "cell_true_stab_c": ran["true_stab_c"],
+        "cell_events": ran["events"],
+    }
+    return record, m
+
+
 def reference_optima(
     task_name: str, t_max_c: float | None = None, grid: int = 9, iterations: int = 2
 ) -> dict[str, Any]:
@@ -315,23 +338,7 @@ def reference_optima(
     cm = CycleModel(default_problem, fractions, robots, plant)
     out["solves"] += cm.solves
     for kind in ("model", "cell"):
-        u = optimise(cm, kind, identified, t_max)
-        u, m, errors = settle(cm, u, kind, identified, t_max)
-        x = cm.x_of(u)
-        ran = run_on_cell(task, default_problem, x, default_rx90())
-        c, temp = default_problem.measured(ran["measurement"], ran["command"])
-        out[kind] = {
-            "x": x.tolist(),
-            "cycle_time_continuous_s": cm.cycle_time(m),
-            "predicted_c": cm.temperature(m, kind, identified).tolist(),
-            "true_stab_continuous_c": cm.temperature(m, "truth", identified).tolist(),
-            "settle_errors_k": errors,
-            "cell_cycle_time_s": ran["cycle_time_s"],
-            "cell_measured_max_c": float(np.max(c)),
-            "cell_measured_temperature_c": temp.tolist(),
-            "cell_true_stab_c": ran["true_stab_c"],
-            "cell_events": ran["events"],
-        }
+        out[kind], m = _identified_optimum(task, cm, kind, identified, t_max, default_rx90())
         if kind == "cell":
             operating = cm.load(m)
 
@@ -341,23 +348,7 @@ def reference_optima(
     rd_problem = TwoLevelResources(task, robots.base, identified)
     rd = CycleModel(rd_problem, fractions, robots, plant)
     out["solves"] += rd.solves
-    u = optimise(rd, "cell", identified, t_max)
-    u, m, errors = settle(rd, u, "cell", identified, t_max)
-    x = rd.x_of(u)
-    ran = run_on_cell(task, rd_problem, x, robots.base)
-    c, temp = rd_problem.measured(ran["measurement"], ran["command"])
-    out["report_definition"] = {
-        "x": x.tolist(),
-        "cycle_time_continuous_s": rd.cycle_time(m),
-        "predicted_c": rd.temperature(m, "cell", identified).tolist(),
-        "true_stab_continuous_c": rd.temperature(m, "truth", identified).tolist(),
-        "settle_errors_k": errors,
-        "cell_cycle_time_s": ran["cycle_time_s"],
-        "cell_measured_max_c": float(np.max(c)),
-        "cell_measured_temperature_c": temp.tolist(),
-        "cell_true_stab_c": ran["true_stab_c"],
-        "cell_events": ran["events"],
-    }
+    out["report_definition"], _ = _identified_optimum(task, rd, "cell", identified, t_max, robots.base)
 
     # Full knowledge: the true robot plans, with the plant linearised where the cycle runs.
     history = []
