@@ -36,6 +36,15 @@ def test_bzb_tuning_shortens_simple_and_stays_cool(thermal):
     assert res.cycles == 60 and "budget" in res.stop_reason
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("problem_cls", [BangZeroBangTuning, TwoLevelResources])
+def test_both_problems_shorten_pick_and_place_and_stay_cool(thermal, problem_cls):
+    opt, res = _run("pick_and_place", problem_cls, thermal, 30)
+    assert res.optimized_cycle_time_s < 0.5 * res.nominal_cycle_time_s
+    assert np.all(np.asarray(res.true_stabilized_temperature_c) <= np.asarray(res.t_max_c) + 0.5)
+    assert res.violations == 0
+
+
 def test_every_cycle_is_reported(thermal):
     opt, res = _run("simple", BangZeroBangTuning, thermal, 12)
     assert len(opt.reports) == 12
