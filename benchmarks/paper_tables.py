@@ -69,6 +69,12 @@ COMPARISON = [
     ("COBYQA (constraints native)", {"solver": "cobyqa"}),
     ("AL + BOBYQA", {"solver": "bobyqa"}),
     ("pure: AL + NEWUOA, no start, no screen", {"model_start": False, "safety_screen": False}),
+    # The constraint handling alone, the cell a black box (the report's setting), each strategy:
+    ("pure: quadratic + NEWUOA", {"penalty": "quadratic", "model_start": False, "safety_screen": False}),
+    ("pure: exponential + NEWUOA", {"penalty": "exponential", "model_start": False, "safety_screen": False}),
+    ("pure: exact-l1 + NEWUOA", {"penalty": "exact-l1", "model_start": False, "safety_screen": False}),
+    ("pure: COBYQA", {"solver": "cobyqa", "model_start": False, "safety_screen": False}),
+    ("pure: AL + BOBYQA", {"solver": "bobyqa", "model_start": False, "safety_screen": False}),
 ]
 
 
