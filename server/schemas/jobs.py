@@ -184,6 +184,8 @@ class CellMeasurement(BaseModel):
                 raise ValueError(f"{name}: every sample needs 6 joint values")
         if any(b <= a for a, b in zip(self.t_s, self.t_s[1:], strict=False)):
             raise ValueError("t_s: must increase strictly")
+        if self.t_s[0] != 0:
+            raise ValueError(f"t_s: seconds from the cycle start, so the first is 0, got {self.t_s[0]}")
 
         for name in ("t_s", "qd_rad_s", "torque_nm", "q_rad", "motion_durations_s"):
             v = getattr(self, name)

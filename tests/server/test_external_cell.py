@@ -90,19 +90,37 @@ def test_measurements_are_validated(live_server: LiveServer):
             headers={"content-type": "application/json"},
         )
         assert r.status_code == 422 and r.json()["errors"][0]["field"] == "body.q_rad"
-        seg = {"kind": "motion", "label": "m", "start_s": 0.0, "end_s": 0.5, "motion_index": 0}
-        r = c.post(f"{base}/measurements", json=ok | {"segments": [seg | {"end_s": -1.0}]})
-        assert r.status_code == 422 and r.json()["errors"][0]["field"].startswith("body.segments")
-        r = c.post(f"{base}/measurements", json=ok | {"segments": [seg]})  # the task's other motion missing
-        assert r.status_code == 422 and r.json()["errors"][0]["field"] == "body.segments"
-        r = c.post(
-            f"{base}/measurements", json=ok | {"segments": [seg, seg | {"motion_index": 1, "end_s": 2}]}
-        )
-        assert r.status_code == 422 and r.json()["errors"][0]["field"] == "body.segments"  # past the samples
+
+        # simple runs motion, pause, motion, pause; the samples span 0–1 s
+        def segs(*spans):
+            kinds = ("motion", "pause", "motion", "pause")
+            out = []
+            for k, (kind, (t0, t1)) in enumerate(zip(kinds, spans, strict=True)):
+                out.append(
+                    {"kind": kind, "start_s": t0, "end_s": t1}
+                    | ({"motion_index": k // 2} if kind == "motion" else {})
+                )
+            return out
+
+        good = segs((0, 0.4), (0.4, 0.5), (0.5, 0.9), (0.9, 1.0))
+
+        def refused(segments, field="body.segments"):
+            r = c.post(f"{base}/measurements", json=ok | {"segments": segments})
+            assert r.status_code == 422, r.text
+            assert r.json()["errors"][0]["field"].startswith(field), r.json()
+
+        refused([good[0] | {"end_s": -1.0}])  # ends before it starts
+        refused(good[:1])  # the task's other segments missing
+        refused([good[2], good[1], good[0], good[3]])  # out of the task's order
+        refused([good[0] | {"end_s": 0.45}, *good[1:]])  # overlaps the pause
+        refused([*good[:3], good[3] | {"end_s": 2.0}])  # past the samples
+        refused([good[0] | {"start_s": 0.1, "end_s": 0.2}, *good[1:]])  # a motion between samples
+        r = c.post(f"{base}/measurements", json=ok | {"t_s": [100.0, 100.5, 101.0]})
+        assert r.status_code == 422 and r.json()["errors"][0]["field"] == "body.t_s"  # not from the start
         r = c.post(f"{base}/measurements", json=ok | {"cycle_index": 7})
         assert r.status_code == 409 and r.json()["errors"][0]["field"] == "body.cycle_index"
-        assert c.post(f"{base}/measurements", json=ok).status_code == 201
-        assert c.post(f"{base}/measurements", json=ok).json()["replayed"] is True  # a retry is harmless
+        assert c.post(f"{base}/measurements", json=ok | {"segments": good}).status_code == 201
+        assert c.post(f"{base}/measurements", json=ok | {"segments": good}).json()["replayed"] is True
         assert c.post(f"{base}/measurements", json=ok | {"cycle_time_s": 2.0}).status_code == 409
         c.post(f"/api/v1/jobs/{ext['id']}/cancel")
         assert wait_for_job(c, ext["id"], timeout_s=30)["status"] == "cancelled"

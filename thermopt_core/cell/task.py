@@ -107,6 +107,26 @@ class PlcWait(_Strict):
     min_s: float = Field(0.0, ge=0)
     distribution: Literal["normal", "uniform"] = "normal"
 
+    @property
+    def expected_s(self) -> float:
+        """E[max(min_s, X)], the mean duration a cell draws: the floor lifts the mean when it
+        cuts into the distribution (normal: a + (μ−a)Φ(z) + σφ(z), z = (μ−a)/σ)."""
+        mu, sd, a = self.mean_s, self.std_s, self.min_s
+        if sd == 0:
+            return max(mu, a)
+        if self.distribution == "normal":
+            z = (mu - a) / sd
+            cdf = 0.5 * (1.0 + math.erf(z / math.sqrt(2.0)))
+            pdf = math.exp(-0.5 * z * z) / math.sqrt(2.0 * math.pi)
+            return a + (mu - a) * cdf + sd * pdf
+        lo, hi = mu - sd, mu + sd
+        if a <= lo:
+            return mu
+        if a >= hi:
+            return a
+        below = (a - lo) / (hi - lo)
+        return below * a + (1.0 - below) * 0.5 * (a + hi)
+
 
 class Gripper(_Strict):
     """Grip or release a part; changes the payload carried from here on.
@@ -224,7 +244,8 @@ class Task(_Strict):
 
     def holds(self) -> list[Hold]:
         """Every non-motion segment of positive duration as the robot at rest: where it stands and
-        what it carries. PLC waits take their mean (their draw is the cell's business)."""
+        what it carries. PLC waits take their mean, floor included (their draw is the cell's
+        business)."""
         out: list[Hold] = []
         q = self.pose(self.start)
         true_kg, declared_kg, com = 0.0, 0.0, 0.05
@@ -241,7 +262,7 @@ class Task(_Strict):
                     true_kg = declared_kg = 0.0
                 duration = seg.duration_s
             elif isinstance(seg, PlcWait):
-                duration = max(seg.mean_s, seg.min_s)
+                duration = seg.expected_s
             else:
                 duration = seg.duration_s
             if duration > 0:

@@ -73,12 +73,11 @@ def measured_constraints(
             raise ValueError(
                 f"segments: the measurement has {len(waits)} PLC waits, the task {len(wait_means_s)}"
             )
-        dt = float(m.t[1] - m.t[0])
         for seg, mean in zip(waits, wait_means_s, strict=True):
-            i0, i1 = int(round(seg.start_s / dt)), int(round(seg.end_s / dt))
-            # The robot holds still: the wait's samples give its rates of Γ² and q̇² (a wait
-            # drawn as zero ticks has none; the sample where it would start stands in).
-            rows = slice(i0, max(i1, i0 + 1))
+            i0, i1 = _window(m.t, seg.start_s, seg.end_s)
+            # The robot holds still: the wait's samples give its rates of Γ² and q̇². A wait
+            # drawn as zero ticks has none: the sample before it (the pose held) stands in.
+            rows = slice(i0, i1) if i1 > i0 else slice(max(i0 - 1, 0), max(i0, 1))
             extra = mean - (seg.end_s - seg.start_s)
             i2 = i2 + np.mean(m.torque[rows] ** 2, axis=0) * extra
             v2 = v2 + np.mean(m.qd[rows] ** 2, axis=0) * extra
@@ -87,24 +86,32 @@ def measured_constraints(
     return (temperature - thermal.t_max_c) / thermal.budget_rate, temperature
 
 
+def _window(t: np.ndarray, start_s: float, end_s: float) -> tuple[int, int]:
+    """Indices [i0, i1) of the samples with start_s ≤ t < end_s (1 ns slack for rounding)."""
+    return int(np.searchsorted(t, start_s - 1e-9)), int(np.searchsorted(t, end_s - 1e-9))
+
+
 def motion_peak_torques(m: CycleMeasurement, peak_torque: np.ndarray, n_motions: int) -> np.ndarray:
     """(n_motions,) max over each motion's window of the 5-sample (20 ms) mean of |Γ_j|/Γ_peak,j."""
     kernel = np.ones(5) / 5
     ratio = np.abs(m.torque) / np.asarray(peak_torque)
-    # The cycle repeats: the samples before its start are the end of the previous cycle.
-    padded = np.pad(ratio, ((2, 2), (0, 0)), mode="wrap")
+    # The cycle repeats with period N − 1 samples (the last one, at t_c, is the next cycle's
+    # first): the samples before its start are the end of the previous cycle.
+    core = ratio[:-1] if ratio.shape[0] > 1 else ratio
+    padded = np.pad(core, ((2, 2), (0, 0)), mode="wrap")
     smooth = np.stack([np.convolve(padded[:, j], kernel, mode="valid") for j in range(ratio.shape[1])], 1)
+    if ratio.shape[0] > 1:
+        smooth = np.vstack([smooth, smooth[:1]])
     if not any(seg.kind == "motion" for seg in m.segments):
         # A measurement without its segments' timing: every motion answers for the cycle's peak.
         return np.full(n_motions, float(np.max(smooth)))
-    dt = float(m.t[1] - m.t[0]) if m.t.size > 1 else 1.0
     out = np.full(n_motions, -np.inf)
     for seg in m.segments:
         if seg.kind != "motion" or seg.motion_index is None:
             continue
-        i0 = int(round(seg.start_s / dt))
-        i1 = max(i0 + 1, int(round(seg.end_s / dt)))
-        out[seg.motion_index] = max(out[seg.motion_index], float(np.max(smooth[i0 : i1 + 1])))
+        i0, i1 = _window(m.t, seg.start_s, seg.end_s)
+        i1 = min(max(i1, i0 + 1), smooth.shape[0])  # a motion shorter than a tick: its first sample
+        out[seg.motion_index] = max(out[seg.motion_index], float(np.max(smooth[i0:i1])))
     if np.any(np.isinf(out)):
         raise ValueError(
             f"segments: the measurement has {int(np.sum(~np.isinf(out)))} of {n_motions} motions"
@@ -124,7 +131,7 @@ class CellProblem(ABC):
         self.planner = MotionPlanner(planner_robot, thermal)
         self.motions = task.resolve(planner_robot)
         # The PLC waits' means (the task's declaration), for the mean cycle's temperature.
-        self._wait_means_s = [max(w.mean_s, w.min_s) for w in task.cycle if isinstance(w, PlcWait)]
+        self._wait_means_s = [w.expected_s for w in task.cycle if isinstance(w, PlcWait)]
 
     @property
     def n_constraints(self) -> int:

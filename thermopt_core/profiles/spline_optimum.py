@@ -1217,6 +1217,16 @@ def _sqp(ev: _Evaluator, h_start, h_min, opt):
         constraints=constraints,
         options={"maxiter": opt.max_iter, "ftol": opt.tol},
     )
+    if not (np.all(np.isfinite(res.x)) and float(res.x @ scale) <= 1e3 * t0):
+        # SLSQP diverges so with more equalities than free directions (3 knots with zero end
+        # accelerations): the start stands, and the status says why.
+        return (
+            h_start.copy(),
+            int(res.nit),
+            int(res.nfev),
+            SolveStatus.SOLVER_STOPPED,
+            f"SLSQP diverged: {res.message}",
+        )
     res.x = res.x * scale
     status = (
         SolveStatus.OPTIMAL
@@ -1435,10 +1445,20 @@ def _spline_optimum(robot, path, thermal, resource, options) -> SplineResult:
     working = _initial_working_set(problem, state)
     rounds: list[tuple[int, int, int, float]] = []
     restored = None
+    fallbacks = 0
     for _ in range(8):
         if opt.solver == "sqp":
             h, nit, nfev, status, message, ev = _solve_own(problem, working, h, h_min, opt)
             working = ev.rows
+            if status is SolveStatus.SOLVER_STOPPED:
+                # A sub-problem DAQP could not solve (seen from ~150 knots on) or a failed line
+                # search: SciPy's SLSQP takes over from where the SQP stopped, on the same rows.
+                ev = _Evaluator(problem, opt.gradient, working)
+                h, nit2, nfev2, status, message2 = _sqp(
+                    ev, h, h_min, dataclasses.replace(opt, solver="scipy")
+                )
+                nit, nfev, message = nit + nit2, nfev + nfev2, f"{message}; then SLSQP: {message2}"
+                fallbacks += 1
         else:
             ev = _Evaluator(problem, opt.gradient, working)
             h, nit, nfev, status, message = _sqp(ev, h, h_min, opt)
@@ -1485,6 +1505,7 @@ def _spline_optimum(robot, path, thermal, resource, options) -> SplineResult:
             "rounds": rounds,
             "constraints": int(working.size),
             "restored": restored is not None,  # made feasible by a tiny stretch after the SQP
+            "slsqp_fallbacks": fallbacks,  # rounds the own SQP handed to SciPy's SLSQP
         },
     )
 

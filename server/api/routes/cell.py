@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import bisect
 import json
 from typing import Any
 
 from fastapi import APIRouter, status
 from fastapi.responses import JSONResponse, Response
 
-from thermopt_core.cell import Motion, PlcWait, Task, load_task
+from thermopt_core.cell import Gripper, Motion, Pause, PlcWait, Task, load_task
 
 from ...schemas.jobs import CellCycleRequest, CellMeasurement
 from ...store import jobs as store
@@ -30,32 +31,50 @@ def _external_job(db, job_id: PathId) -> dict[str, Any]:
     return job
 
 
+_KINDS = {Motion: "motion", Pause: "pause", PlcWait: "plc_wait", Gripper: "gripper"}
+
+
 def _check_segments(body: CellMeasurement, task: Task) -> None:
-    """The segments must be the task's: each motion once, as many PLC waits, inside the samples."""
+    """The segments must be the task's, in its order (motions numbered in turn), one after the
+    other within the samples, and each motion must hold at least one sample."""
     segs = body.segments or []
-    motions = sorted(g.motion_index for g in segs if g.kind == "motion")
-    n_motions = sum(1 for seg in task.cycle if isinstance(seg, Motion))
-    if motions != list(range(n_motions)):
+    expected = [_KINDS[type(seg)] for seg in task.cycle]
+    if [g.kind for g in segs] != expected:
         raise ApiError(
             422,
-            f"segments: the task {task.name!r} has motions 0..{n_motions - 1}, each once; got {motions}",
+            f"segments: the task {task.name!r} runs {', '.join(expected)}; "
+            f"got {', '.join(g.kind for g in segs)}",
+            [("body.segments", "not the task's segments in order")],
+        )
+    motions = [g.motion_index for g in segs if g.kind == "motion"]
+    if motions != list(range(len(motions))):
+        raise ApiError(
+            422,
+            f"segments: motions are numbered 0, 1, … in cycle order; got {motions}",
             [("body.segments", "motion indices")],
         )
-    waits = sum(1 for g in segs if g.kind == "plc_wait")
-    n_waits = sum(1 for seg in task.cycle if isinstance(seg, PlcWait))
-    if waits != n_waits:
+    t = body.t_s
+    if any(b.start_s < a.end_s - 1e-9 for a, b in zip(segs, segs[1:], strict=False)):
         raise ApiError(
             422,
-            f"segments: the task {task.name!r} has {n_waits} PLC waits, the measurement {waits}",
-            [("body.segments", "PLC waits")],
+            "segments: each segment must start where the previous one ended or later",
+            [("body.segments", "overlapping or out of order")],
         )
-    t0, t1 = body.t_s[0], body.t_s[-1]
-    if any(g.start_s < t0 - 1e-9 or g.end_s > t1 + 1e-9 for g in segs):
+    if segs and (segs[0].start_s < t[0] - 1e-9 or segs[-1].end_s > t[-1] + 1e-9):
         raise ApiError(
             422,
-            f"segments: every segment must lie within the samples' span [{t0}, {t1}] s",
+            f"segments: every segment must lie within the samples' span [{t[0]}, {t[-1]}] s",
             [("body.segments", "outside the samples")],
         )
+    for g in segs:
+        if g.kind == "motion" and bisect.bisect_left(t, g.start_s - 1e-9) >= bisect.bisect_left(
+            t, g.end_s - 1e-9
+        ):
+            raise ApiError(
+                422,
+                f"segments: motion {g.motion_index} ({g.start_s}–{g.end_s} s) holds no sample",
+                [("body.segments", "a motion without samples")],
+            )
 
 
 @router.get(

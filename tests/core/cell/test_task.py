@@ -131,4 +131,26 @@ def test_holds_carry_true_and_declared_payloads():
     assert release.true_payload_kg == 0.0
     np.testing.assert_allclose(grip.q, builtin_task("pick_and_place_6kg").pose("pick"))
     plc = [h.duration_s for h in builtin_task("load_unload").holds()]
-    assert 1.0 in plc and 0.5 in plc  # PLC waits at their mean
+    # PLC waits at their mean, the floor's share included (1.0 ± 0.3 s floored at 0.2 s: +0.35 ms)
+    assert any(abs(d - 1.000354) < 1e-6 for d in plc) and any(abs(d - 0.500038) < 1e-6 for d in plc)
+
+
+@pytest.mark.parametrize(
+    "wait",
+    [
+        {"mean_s": 1.0, "std_s": 0.3, "min_s": 0.2},
+        {"mean_s": 0.1, "std_s": 0.3, "min_s": 0.3},
+        {"mean_s": 0.1, "std_s": 0.4, "min_s": 0.0, "distribution": "uniform"},
+        {"mean_s": 0.5, "std_s": 0.2, "min_s": 0.55, "distribution": "uniform"},
+        {"mean_s": 0.5, "std_s": 0.0, "min_s": 0.7},
+    ],
+)
+def test_a_plc_wait_expected_duration_is_the_mean_of_its_draws(wait):
+    """E[max(min_s, X)] in closed form against the simulator's own draws (seeded)."""
+    from thermopt_core.cell import CellSettings, PlcWait, SimulatedCell, builtin_task
+
+    w = PlcWait(**wait)
+    cell = SimulatedCell(builtin_task("simple"), settings=CellSettings())
+    rng = np.random.default_rng(7)
+    draws = np.array([cell._draw_wait(w, rng) for _ in range(200_000)])
+    assert w.expected_s == pytest.approx(draws.mean(), abs=4 * draws.std() / np.sqrt(draws.size) + 1e-12)

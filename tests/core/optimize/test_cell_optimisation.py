@@ -282,6 +282,21 @@ def test_peak_torque_constraints_are_per_motion_and_measured_in_each_window(ther
     before = motion_peak_torques(m, robot.peak_torque, len(problem.motions))
     after = motion_peak_torques(replace(m, torque=spiked), robot.peak_torque, len(problem.motions))
     assert after[k] > 5 and np.array_equal(np.delete(after, k), np.delete(before, k))
+    # The first tick after a motion (the next segment's) is not the motion's, even smoothed;
+    # and the sample at t_c is the next cycle's first, not a neighbour of t = 0.
+    i_end = int(round(seg.end_s / 0.004))
+    spiked = m.torque.copy()
+    spiked[i_end + 1, 1] = 10 * robot.peak_torque[1]  # the 2nd tick on: in reach of the last tick's mean
+    after = motion_peak_torques(replace(m, torque=spiked), robot.peak_torque, len(problem.motions))
+    assert after[k] > before[k]  # the smoothing reaches back into the motion's last ticks
+    spiked[i_end + 1, 1] = m.torque[i_end + 1, 1]
+    spiked[i_end + 2, 1] = 10 * robot.peak_torque[1]  # the 3rd: out of reach
+    after = motion_peak_torques(replace(m, torque=spiked), robot.peak_torque, len(problem.motions))
+    assert after[k] == before[k]
+    spiked = m.torque.copy()
+    spiked[-1, :] = 10 * robot.peak_torque
+    after = motion_peak_torques(replace(m, torque=spiked), robot.peak_torque, len(problem.motions))
+    np.testing.assert_array_equal(after, before)
 
 
 def test_a_measurement_without_segments_falls_back_to_the_whole_cycle(thermal):

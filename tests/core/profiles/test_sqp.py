@@ -104,6 +104,28 @@ def test_spline_optimum_reports_the_iteration_limit(rx90, six_dof_path, casing_m
     assert res.duration <= res.initial_duration * 1.01
 
 
+@pytest.mark.parametrize("solver", ["sqp", "scipy"])
+def test_more_equalities_than_free_directions_stop_with_a_status(rx90, six_dof_path, casing_model, solver):
+    """3 knots with zero end accelerations: DAQP refuses the sub-problem and SciPy's SLSQP
+    diverges; the result is the feasible start with a status saying so, no exception."""
+    opt = SplineOptions(knots=3, zero_end_acceleration=True, solver=solver)
+    res = spline_optimum(rx90, six_dof_path, casing_model, options=opt)
+    assert res.status is SolveStatus.SOLVER_STOPPED and "SLSQP" in res.info["solver_message"]
+    assert np.isfinite(res.duration) and res.duration <= res.initial_duration * 1.01
+
+
+@pytest.mark.slow
+def test_sub_problems_daqp_cannot_solve_go_to_slsqp(rx90, six_dof_path, casing_model):
+    """At 200 knots DAQP gives up on a sub-problem (exit flag 4): SciPy's SLSQP takes over
+    from there, and the result is the SLSQP optimum, not the SQP's iterate at the failure."""
+    robot = rx90.with_payload(Payload.point_mass(6.0))
+    ours = spline_optimum(robot, six_dof_path, casing_model, options=SplineOptions(knots=200))
+    ref = spline_optimum(robot, six_dof_path, casing_model, options=SplineOptions(knots=200, solver="scipy"))
+    assert ours.info["slsqp_fallbacks"] >= 1
+    assert ours.status is SolveStatus.OPTIMAL
+    assert ours.duration == pytest.approx(ref.duration, rel=1e-6)
+
+
 def _via(path):
     return ViaPointPath(np.vstack([path.start, [0.2, 0.0, -1.1, -0.1, 0.9, 0.4], path.end]))
 
