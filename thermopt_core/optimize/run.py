@@ -412,8 +412,15 @@ class CellOptimisation:
     ) -> None:
         pred = self.problem.predict_command(command) if command is not None else self.problem.predict(x)
         # A running mean: the cell's offset from the model is what the measurements teach.
-        # ``local``: the offset at this point replaces what was learnt farther away (the nominal).
-        self._n_bias = 0 if local else self._n_bias
+        if local:
+            # The offset at this point replaces what was learnt farther away, cautiously: in
+            # full where it shows less room than believed, halfway where it shows more (the
+            # offset varies with x, and the next point is closer to the limit).
+            offset = c_measured - pred.constraints
+            self._bias_c = np.where(offset > self._bias_c, offset, 0.5 * (self._bias_c + offset))
+            self._bias_t = t_measured - pred.cycle_time_s
+            self._n_bias = 1
+            return
         self._n_bias += 1
         w = 1.0 / min(self._n_bias, 10)
         self._bias_t += w * ((t_measured - pred.cycle_time_s) - self._bias_t)
