@@ -102,12 +102,8 @@ async def get_db(request: Request) -> AsyncIterator[sqlite_utils.Database]:
     # async: taking and returning a pooled connection needs no trip through the thread pool. The
     # read-only GET routes are async too and query on the event loop: in WAL mode a reader never
     # waits for a lock, and their queries take well under a millisecond (BENCHMARKS.md).
-    pool: ConnectionPool = request.app.state.db_pool
-    db = pool.acquire()
-    try:
+    with pooled_db(request) as db:
         yield db
-    finally:
-        pool.release(db)
 
 
 def get_runner(request: Request) -> JobRunner:

@@ -155,8 +155,8 @@ class CellProblem(ABC):
         that one predicted at the limit does not measure over it by sensor noise alone. The
         thermal constraints are means over thousands of noisy samples: their spread on a
         repeated command is σ ≈ 1.1–1.3e-3 of the budget at the bound point of the two-level
-        ``simple`` and ``pick_and_place_9`` (40 cycles each), 0.004 ≈ 3.3σ. (Tasks with long
-        jittery PLC waits spread more: load_unload σ ≈ 0.02, its optimum is torque-bound.)"""
+        ``simple`` and ``pick_and_place_9`` (40 cycles each), 0.004 ≈ 3.3σ; with its PLC waits
+        counted at their means (:func:`measured_constraints`), ``load_unload`` σ ≈ 4e-4."""
         allowance = np.zeros(self.n_constraints)
         allowance[: self.thermal.n_points] = 0.004
         return allowance

@@ -257,12 +257,17 @@ class CellOptimisation:
             margin = self.problem.noise_allowance() + self.config.refine_margin
         evaluations = 10 * self.x0.size + 20 if evaluations is None else evaluations
         inner = InnerSolverSettings(solver="cobyla", rho_begin=0.05, rho_end=1e-4)
+
+        def predicted(y: np.ndarray) -> tuple[float, np.ndarray]:
+            f, c = self._corrected_prediction(y)
+            return f, c + margin
+
         res = penalty_method(
-            lambda y: (lambda f, c: (f, c + margin))(*self._corrected_prediction(y)),
+            predicted,
             x,
             self.lower,
             self.upper,
-            make_strategy("augmented-lagrangian", self.problem.n_constraints),
+            make_strategy("augmented-lagrangian", self.problem.n_constraints),  # unused by COBYLA
             inner,
             max_evaluations=min(self.problem.model_start_evaluations, evaluations),
         )
@@ -280,10 +285,7 @@ class CellOptimisation:
         m = self.cell.execute(command)
         c, temperature = self.problem.measured(m, command)
         self._update_bias(None, m.cycle_time_s, c, command=command, local=True)
-        if self._keeps(c) and m.cycle_time_s < self.best_t:
-            if m.cycle_time_s < self.best_t - cfg.stagnation_tol_s:
-                self.best_cycle = self.cycle
-            self.best_x, self.best_t, self.best_truth = x.copy(), m.cycle_time_s, m.truth
+        self._offer_best(x, m, c)
         if np.max(c) > 0:
             self.violations += 1
         self._refine_left -= 1
@@ -349,12 +351,7 @@ class CellOptimisation:
             f_answer, c_answer = self._corrected_prediction(x)
         else:
             f_answer, c_answer = m.cycle_time_s, c
-            kept = self._keeps(c)
-            if kept and m.cycle_time_s < self.best_t - cfg.stagnation_tol_s:
-                self.best_cycle = self.cycle
-            if kept and m.cycle_time_s < self.best_t:
-                self.best_x, self.best_t = x.copy(), m.cycle_time_s
-                self.best_truth = m.truth
+            self._offer_best(x, m, c)
         if np.max(c) > 0:
             self.violations += 1
         self.log.append(
@@ -366,10 +363,19 @@ class CellOptimisation:
         self._answers.put((float(f_answer), np.asarray(c_answer, dtype=float)))
         return report
 
-    def _keeps(self, c: np.ndarray) -> bool:
-        """Whether a measured cycle may become the best feasible point: inside every limit by
-        the noise allowance, so that running it again (screened cycles do) stays inside."""
-        return bool(np.all(np.asarray(c) + self.problem.noise_allowance() <= 0))
+    def _offer_best(self, x: np.ndarray, m, c: np.ndarray) -> bool:
+        """Make x the best feasible point if its measured cycle is kept and faster; whether kept.
+
+        Kept: inside every limit by the noise allowance, so that running it again (screened
+        cycles do) stays inside. A gain above ``stagnation_tol_s`` restarts the stagnation count.
+        """
+        if not np.all(np.asarray(c) + self.problem.noise_allowance() <= 0):
+            return False
+        if m.cycle_time_s < self.best_t - self.config.stagnation_tol_s:
+            self.best_cycle = self.cycle
+        if m.cycle_time_s < self.best_t:
+            self.best_x, self.best_t, self.best_truth = x.copy(), m.cycle_time_s, m.truth
+        return True
 
     def _backoff_cycle(self) -> CycleReport:
         """Run the warm-start candidate; if it measures infeasible, move it 30 % towards safety."""
@@ -378,16 +384,14 @@ class CellOptimisation:
         m = self.cell.execute(command)
         c, temperature = self.problem.measured(m, command)
         self._update_bias(None, m.cycle_time_s, c, command=command)
-        if self._keeps(c):
+        if self._offer_best(x, m, c):
             self._start_point = x.copy()
             self._backoff = None
-            if m.cycle_time_s < self.best_t:
-                self.best_x, self.best_t, self.best_truth = x.copy(), m.cycle_time_s, m.truth
-                self.best_cycle = self.cycle
         else:
-            self.violations += 1
             safe = self.problem.safe_point()
             self._backoff = safe + 0.7 * (x - safe)
+        if np.max(c) > 0:  # a point merely inside the noise allowance backs off, but was no violation
+            self.violations += 1
         self.log.append({"backoff": True, "x": x.tolist(), "f": m.cycle_time_s, "c": c.tolist()})
         return self._report(x, "candidate", m, c, temperature, m.cycle_time_s, c, False)
 
