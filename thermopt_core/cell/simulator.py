@@ -11,12 +11,12 @@ from __future__ import annotations
 
 import copy
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
-from ..robot import Payload, RobotModel, default_rx90, simulated_hardware_rx90
+from ..robot import CONTROLLER_PERIOD_S, Payload, RobotModel, default_rx90, simulated_hardware_rx90
 from ..thermal import ThermalModel
 from ..thermal.plant import ThermalPlant
 from .controller import MotionPlanner
@@ -30,7 +30,7 @@ __all__ = ["CellSettings", "SimulatedCell"]
 class CellSettings:
     """Physical and sensor settings of the simulated cell (defaults and sources in docs/cell.md)."""
 
-    controller_period_s: float = 0.004
+    controller_period_s: float = CONTROLLER_PERIOD_S
     t_amb_c: float = 25.0
     torque_noise_fraction: float = 0.005  # σ of the torque sensor, fraction of each joint's peak torque
     velocity_noise_rad_s: float = 0.002  # σ of the velocity estimate
@@ -120,6 +120,10 @@ class SimulatedCell:
                     events.append(
                         f"{label}: joint_{j + 1} torque above its peak ({np.abs(tau[:, j]).max():.1f} N·m)"
                     )
+                if np.any(np.abs(sample.qd) > robot.velocity_limit * (1 + 1e-9)):
+                    j = int(np.argmax(np.max(np.abs(sample.qd) / robot.velocity_limit, axis=0)))
+                    peak_qd = np.abs(sample.qd[:, j]).max()
+                    events.append(f"{label}: joint_{j + 1} velocity above its limit ({peak_qd:.3f} rad/s)")
                 durations.append(n * dt)
                 q = resolved.path.end
                 ticks += n
@@ -188,11 +192,32 @@ class SimulatedCell:
         return self._true_robots[key]
 
     def _draw_wait(self, seg: PlcWait, rng: np.random.Generator) -> float:
+        override = getattr(self, "_wait_override", None)
+        if override is not None:
+            return next(override)
         if not self.settings.plc_jitter or seg.std_s == 0:
             return max(seg.mean_s, seg.min_s)
         if seg.distribution == "normal":
             return max(seg.min_s, float(rng.normal(seg.mean_s, seg.std_s)))
         return max(seg.min_s, float(rng.uniform(seg.mean_s - seg.std_s, seg.mean_s + seg.std_s)))
+
+    def expected_truth(self, command: CycleCommand | None = None, wait_durations_s=None) -> TrueThermalState:
+        """The truth channel for a setting's *expected* cycle: every PLC wait at its expected
+        duration (``wait_durations_s`` in cycle order; default E[max(min_s, X)]), no sensor noise.
+        The plant's stabilised temperature of that cycle, without running it: the cell's state
+        (plant, counters, random generator) is left as it was. Simulator only."""
+        if wait_durations_s is None:
+            wait_durations_s = [w.expected_s for w in self._task.cycle if isinstance(w, PlcWait)]
+        saved, settings = self.checkpoint(), self.settings
+        self.settings = replace(settings, noise=False)
+        self._wait_override = iter([float(w) for w in wait_durations_s])
+        try:
+            m = self.execute(command)
+        finally:
+            self._wait_override = None
+            self.settings = settings
+            self.restore(saved)
+        return m.truth
 
     # ----- checkpoints -----------------------------------------------------------------------
     def checkpoint(self) -> dict[str, Any]:

@@ -8,9 +8,15 @@ the measurements decide.
 
 Constraints, for every thermal point k (eq. 7 divided by t_c and the point's budget):
 
-    c_k = (T_pred,k − T_max,k) / (T_max,k − γ_k − T_amb,k) ≤ 0
+    c_k = (T_up,k − T_max,k) / (T_max,k − γ_k − T_amb,k) ≤ 0
 
-with T_pred from the identified model applied to the measured torques and velocities.
+with T_up the identified model's upper prediction bound at the problem's ``confidence``
+(0: the report's point estimate) applied to the measured torques and velocities; then, for
+every motion i, its hard limits from the controller's samples in that motion's window:
+
+    max_t |Γ_j(t)| / Γ_peak,j − 1 ≤ 0   and   max_t |q̇_j(t)| / q̇_max,j − 1 ≤ 0
+
+in both problems: a limit is a constraint, never only a report.
 """
 
 from __future__ import annotations
@@ -26,7 +32,7 @@ from ..cell import CycleCommand, CycleMeasurement, MotionPlanner, Task
 from ..cell.protocol import MotionCommand
 from ..cell.task import Descriptor, PlcWait
 from ..profiles import HARDWARE_MAX_PERCENT, InfeasibleBudgetError, Profile, SplineOptions, spline_optimum
-from ..robot import RobotModel
+from ..robot import CONTROLLER_PERIOD_S, RobotModel
 from ..thermal import ThermalModel
 from ..thermal.model import cycle_integrals
 
@@ -36,7 +42,10 @@ __all__ = [
     "TwoLevelResources",
     "Prediction",
     "measured_constraints",
+    "measured_mean_squares",
+    "motion_peaks",
     "motion_peak_torques",
+    "thermal_upper",
 ]
 
 # Lowest descriptor percentages the tuning may try (a crawl; the nominal is far above).
@@ -52,23 +61,32 @@ class Prediction:
     temperature_c: np.ndarray
 
 
-def measured_constraints(
-    thermal: ThermalModel, m: CycleMeasurement, wait_means_s: Sequence[float] | None = None
+def thermal_upper(
+    thermal: ThermalModel, mean_sq_torque: np.ndarray, mean_sq_velocity: np.ndarray, confidence: float
+) -> np.ndarray:
+    """Eq. (1)'s stabilised temperature (°C, (m,)) bounded above at ``confidence``: the model's
+    prediction band (parameter covariance and residual σ of the identification); the point
+    estimate when ``confidence`` is 0 or the model carries no uncertainty."""
+    if confidence > 0 and getattr(thermal, "has_uncertainty", False):
+        return np.asarray(thermal.predict_upper(mean_sq_torque, mean_sq_velocity, confidence), dtype=float)
+    return thermal.predict(mean_sq_torque, mean_sq_velocity)
+
+
+def measured_mean_squares(
+    m: CycleMeasurement, wait_means_s: Sequence[float] | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Eq. (7) from measured traces, normalised by t_c and the budgets; and the predicted T (°C).
+    """mean(Γ²), mean(q̇²) (each (n,)) of a measured cycle with every PLC wait at its mean.
 
     ``wait_means_s``: the mean duration of each PLC wait, in cycle order. Each measured wait is
     then counted at its mean (its hold's ∫Γ², ∫q̇² scaled, t_c shifted): the plant's hours-long
     time constants average the waits of hundreds of cycles, so the stabilised temperature the
     limit is about is the mean cycle's, while a single cycle's jitter (a long wait cools, a
-    short one heats) is noise of up to 0.02 of the budget on ``load_unload``.
+    short one heats) is noise of up to 0.02 of the budget on ``load_unload``. Without waits, or
+    without the segments' timing, the cycle as measured.
     """
     waits = [seg for seg in m.segments if seg.kind == "plc_wait"]
-    if not wait_means_s or not m.segments:
-        # No waits, or a measurement without its segments' timing: the cycle as measured.
-        temperature = thermal.predict_cycle(m.t, m.torque, m.qd)
-    else:
-        i2, v2, tc = cycle_integrals(m.t, m.torque, m.qd)
+    i2, v2, tc = cycle_integrals(m.t, m.torque, m.qd)
+    if wait_means_s and m.segments:
         if len(waits) != len(wait_means_s):
             raise ValueError(
                 f"segments: the measurement has {len(waits)} PLC waits, the task {len(wait_means_s)}"
@@ -82,8 +100,22 @@ def measured_constraints(
             i2 = i2 + np.mean(m.torque[rows] ** 2, axis=0) * extra
             v2 = v2 + np.mean(m.qd[rows] ** 2, axis=0) * extra
             tc += extra
-        temperature = thermal.predict(i2 / tc, v2 / tc)
-    return (temperature - thermal.t_max_c) / thermal.budget_rate, temperature
+    return i2 / tc, v2 / tc
+
+
+def measured_constraints(
+    thermal: ThermalModel,
+    m: CycleMeasurement,
+    wait_means_s: Sequence[float] | None = None,
+    confidence: float = 0.0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Eq. (7) from measured traces (:func:`measured_mean_squares`), normalised by t_c and the
+    budgets, on the upper bound at ``confidence`` (:func:`thermal_upper`); and the point-estimate
+    stabilised T (°C)."""
+    i2, v2 = measured_mean_squares(m, wait_means_s)
+    temperature = thermal.predict(i2, v2)
+    upper = thermal_upper(thermal, i2, v2, confidence)
+    return (upper - thermal.t_max_c) / thermal.budget_rate, temperature
 
 
 def _window(t: np.ndarray, start_s: float, end_s: float) -> tuple[int, int]:
@@ -93,12 +125,25 @@ def _window(t: np.ndarray, start_s: float, end_s: float) -> tuple[int, int]:
 
 def motion_peak_torques(m: CycleMeasurement, peak_torque: np.ndarray, n_motions: int) -> np.ndarray:
     """(n_motions,) max over each motion's window of the 5-sample (20 ms) mean of |Γ_j|/Γ_peak,j."""
-    kernel = np.ones(5) / 5
-    ratio = np.abs(m.torque) / np.asarray(peak_torque)
+    return motion_peaks(m, m.torque, peak_torque, n_motions)
+
+
+def motion_peaks(
+    m: CycleMeasurement, signal: np.ndarray, limit: np.ndarray, n_motions: int, window: int = 5
+) -> np.ndarray:
+    """(n_motions,) max over each motion's window of the ``window``-sample mean of |signal_j|/limit_j.
+
+    ``signal`` (N, n) is one of the measurement's traces (torque or velocity) on its grid
+    ``m.t``. The short mean keeps one noisy sample from reading as a limit breach; a real
+    breach lasts many controller ticks (the profiles are smooth between their switches).
+    """
+    kernel = np.ones(window) / window
+    ratio = np.abs(signal) / np.asarray(limit)
+    half = window // 2
     # The cycle repeats with period N − 1 samples (the last one, at t_c, is the next cycle's
     # first): the samples before its start are the end of the previous cycle.
     core = ratio[:-1] if ratio.shape[0] > 1 else ratio
-    padded = np.pad(core, ((2, 2), (0, 0)), mode="wrap")
+    padded = np.pad(core, ((half, window - 1 - half), (0, 0)), mode="wrap")
     smooth = np.stack([np.convolve(padded[:, j], kernel, mode="valid") for j in range(ratio.shape[1])], 1)
     if ratio.shape[0] > 1:
         smooth = np.vstack([smooth, smooth[:1]])
@@ -120,51 +165,110 @@ def motion_peak_torques(m: CycleMeasurement, peak_torque: np.ndarray, n_motions:
 
 
 class CellProblem(ABC):
-    """A parameterisation of a task's cycle for the global optimiser."""
+    """A parameterisation of a task's cycle for the global optimiser.
+
+    Constraints, in this order: one per thermal point (eq. 7 on the upper bound at
+    ``confidence``), then one peak-torque and one joint-velocity limit per motion (measured in
+    the motion's own window, so the model's offset learnt there is that motion's: its payload,
+    its configuration). ``confidence`` in [0, 1): 0 is the report's point estimate.
+    """
 
     name: str = ""
     model_start_evaluations: int = 2000  # model predictions the model-based start may use
 
-    def __init__(self, task: Task, planner_robot: RobotModel, thermal: ThermalModel) -> None:
+    def __init__(
+        self, task: Task, planner_robot: RobotModel, thermal: ThermalModel, confidence: float = 0.95
+    ) -> None:
+        if not (isinstance(confidence, int | float) and 0.0 <= confidence < 1.0):
+            raise ValueError(f"confidence: must be in [0, 1), got {confidence!r}")
         self.task = task
         self.thermal = thermal
+        self.confidence = float(confidence)
         self.planner = MotionPlanner(planner_robot, thermal)
         self.motions = task.resolve(planner_robot)
         # The PLC waits' means (the task's declaration), for the mean cycle's temperature.
         self._wait_means_s = [w.expected_s for w in task.cycle if isinstance(w, PlcWait)]
+        self._allowance = np.zeros(self.n_constraints)
 
     @property
     def n_constraints(self) -> int:
-        """Thermal points, plus the problem's model-side constraints (:meth:`extra_constraints`)."""
+        """Thermal points, then a peak-torque and a velocity limit per motion."""
         return len(self.constraint_names)
 
     @property
     def constraint_names(self) -> list[str]:
-        return [f"thermal:{n}" for n in self.thermal.point_names]
+        return (
+            [f"thermal:{n}" for n in self.thermal.point_names]
+            + [f"peak_torque:{m.label}" for m in self.motions]
+            + [f"velocity:{m.label}" for m in self.motions]
+        )
+
+    @property
+    def thermal_slice(self) -> slice:
+        return slice(0, self.thermal.n_points)
+
+    @property
+    def torque_slice(self) -> slice:
+        m, n = self.thermal.n_points, len(self.motions)
+        return slice(m, m + n)
+
+    @property
+    def velocity_slice(self) -> slice:
+        m, n = self.thermal.n_points, len(self.motions)
+        return slice(m + n, m + 2 * n)
 
     def extra_constraints(self, profiles: list[Profile]) -> np.ndarray:
-        """The problem's other constraints as the models predict them (none by default)."""
-        return np.zeros(0)
+        """Every motion's max |Γ|/Γ_peak − 1, then max |q̇|/q̇_max − 1, by the planner's model on
+        the controller's ticks, as the cell runs them: not the end instant, where q̇ = 0 with
+        the deceleration still on drops the Coulomb term (a one-sample torque step)."""
+        torque, velocity = np.empty(len(profiles)), np.empty(len(profiles))
+        dt = CONTROLLER_PERIOD_S
+        for k, prof in enumerate(profiles):
+            s = prof.sample(np.arange(max(1, math.ceil(prof.duration / dt - 1e-9))) * dt)
+            robot = self.planner.robot_for(self.motions[k])
+            torque[k] = float(np.max(np.abs(s.torque) / robot.peak_torque)) - 1.0
+            velocity[k] = float(np.max(np.abs(s.qd) / robot.velocity_limit)) - 1.0
+        return np.concatenate([torque, velocity])
 
     def measured_extra(self, m: CycleMeasurement) -> np.ndarray:
-        """The problem's other constraints as an executed cycle measured them."""
-        return np.zeros(0)
+        """The same from the measured torques and velocities of each motion's window (they see
+        an undeclared payload, the true friction), each a 5-sample (20 ms) mean so sensor noise
+        does not read as a peak."""
+        robot, n = self.planner.robot, len(self.motions)
+        torque = motion_peaks(m, m.torque, robot.peak_torque, n) - 1.0
+        velocity = motion_peaks(m, m.qd, robot.velocity_limit, n) - 1.0
+        return np.concatenate([torque, velocity])
 
     def noise_allowance(self) -> np.ndarray:
-        """(n_constraints,) how far inside each limit the safety screen wants a candidate, so
-        that one predicted at the limit does not measure over it by sensor noise alone. The
-        thermal constraints are means over thousands of noisy samples: their spread on a
-        repeated command is σ ≈ 1.1–1.3e-3 of the budget at the bound point of the two-level
-        ``simple`` and ``pick_and_place_9`` (40 cycles each), 0.004 ≈ 3.3σ; with its PLC waits
-        counted at their means (:func:`measured_constraints`), ``load_unload`` σ ≈ 4e-4."""
-        allowance = np.zeros(self.n_constraints)
-        allowance[: self.thermal.n_points] = 0.004
-        return allowance
+        """(n_constraints,) how far inside each limit a cycle must measure (and a candidate be
+        predicted) to count as inside: a few σ of the measured constraint's scatter on repeated
+        cycles, estimated by the optimisation from the cell's own repeats
+        (:mod:`~thermopt_core.optimize.noise`) and set with :meth:`set_noise_allowance`; zeros
+        until then."""
+        return self._allowance.copy()
+
+    def set_noise_allowance(self, allowance: np.ndarray) -> None:
+        a = np.asarray(allowance, dtype=float)
+        if a.shape != (self.n_constraints,) or not np.all(np.isfinite(a)) or np.any(a < 0):
+            raise ValueError(f"allowance: need {self.n_constraints} finite values >= 0, got {a!r}")
+        self._allowance = a.copy()
+
+    def measured_band(self, m: CycleMeasurement) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The identified model's stabilised temperature on a measured cycle (°C, (m,)): point
+        estimate, and the two-sided band at the problem's confidence (the point twice when the
+        model has no uncertainty or the confidence is 0)."""
+        i2, v2 = measured_mean_squares(m, self._wait_means_s)
+        point = self.thermal.predict(i2, v2)
+        if self.confidence > 0 and getattr(self.thermal, "has_uncertainty", False):
+            lower, upper = self.thermal.predict_band(i2, v2, self.confidence)
+            return point, np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
+        return point, point.copy(), point.copy()
 
     def measured(self, m: CycleMeasurement, command: CycleCommand) -> tuple[np.ndarray, np.ndarray]:
-        """Constraints of an executed cycle (thermal, then the problem's others), all measured,
-        and the identified model's stabilised temperature on the measured traces (°C)."""
-        c, temperature = measured_constraints(self.thermal, m, self._wait_means_s)
+        """Constraints of an executed cycle (thermal, then the motions' limits), all measured,
+        and the identified model's stabilised temperature on the measured traces (°C, point
+        estimate)."""
+        c, temperature = measured_constraints(self.thermal, m, self._wait_means_s, self.confidence)
         return np.concatenate([c, self.measured_extra(m)]), temperature
 
     @property
@@ -200,11 +304,11 @@ class CellProblem(ABC):
         cmds = command.for_task(self.task)
         return [self.planner.prepare(m, c) for m, c in zip(self.motions, cmds, strict=True)]
 
-    def predict(self, x: np.ndarray, dt: float = 0.004) -> Prediction:
+    def predict(self, x: np.ndarray, dt: float = CONTROLLER_PERIOD_S) -> Prediction:
         """The cycle a controller would run for x, evaluated with the planner's models only."""
         return self.predict_command(self.command(x), dt)
 
-    def predict_command(self, command: CycleCommand, dt: float = 0.004) -> Prediction:
+    def predict_command(self, command: CycleCommand, dt: float = CONTROLLER_PERIOD_S) -> Prediction:
         """The cycle a controller would run for ``command``, with the planner's models only.
 
         PLC waits take their mean; pauses and gripper actions hold the gravity torque of the
@@ -212,20 +316,25 @@ class CellProblem(ABC):
         """
         profiles = self.command_profiles(command)
         thermal = self.thermal
-        heat = np.zeros(thermal.n_points)
+        n = thermal.n_joints
+        sq_torque, sq_velocity = np.zeros(n), np.zeros(n)
         total = 0.0
         for prof in profiles:
             s = prof.sample_grid(dt)
-            heat += thermal.heat(s.t, s.torque, s.qd)
+            i2, v2, _ = cycle_integrals(s.t, s.torque, s.qd)
+            sq_torque += i2
+            sq_velocity += v2
             total += prof.duration
         for hold in self.task.holds():
             robot = self.planner.robot_for_payload(hold.declared_payload_kg, hold.payload_com_m)
             g = robot.gravity(hold.q)[0]
-            heat += thermal.A @ g**2 * hold.duration_s
+            sq_torque += g**2 * hold.duration_s
             total += hold.duration_s
-        temperature = thermal.t_amb_c + thermal.gamma + heat / total
+        i2, v2 = sq_torque / total, sq_velocity / total
+        temperature = thermal.predict(i2, v2)
+        upper = thermal_upper(thermal, i2, v2, self.confidence)
         c = np.concatenate(
-            [(temperature - thermal.t_max_c) / thermal.budget_rate, self.extra_constraints(profiles)]
+            [(upper - thermal.t_max_c) / thermal.budget_rate, self.extra_constraints(profiles)]
         )
         return Prediction(total, c, temperature)
 
@@ -234,38 +343,6 @@ class BangZeroBangTuning(CellProblem):
     """Report §6.3: accel, vel, decel (% of nominal) of every motion; 3N parameters."""
 
     name = "bzb"
-
-    @property
-    def constraint_names(self) -> list[str]:
-        return super().constraint_names + [f"peak_torque:{m.label}" for m in self.motions]
-
-    def extra_constraints(self, profiles: list[Profile]) -> np.ndarray:
-        """max |Γ|/Γ_peak − 1 of every motion by the planner's model. The bang-zero-bang generator
-        scales accelerations only, so fast descriptors can ask more than the drives' peak torque."""
-        out = np.empty(len(profiles))
-        for k, prof in enumerate(profiles):
-            # The controller's ticks, as the cell runs them: not the end instant, where q̇ = 0
-            # with the deceleration still on drops the Coulomb term (a one-sample torque step).
-            s = prof.sample(np.arange(max(1, math.ceil(prof.duration / 0.004 - 1e-9))) * 0.004)
-            peak = self.planner.robot_for(self.motions[k]).peak_torque
-            out[k] = float(np.max(np.abs(s.torque) / peak)) - 1.0
-        return out
-
-    def measured_extra(self, m: CycleMeasurement) -> np.ndarray:
-        """The same from the measured torques of each motion's time window (they see an
-        undeclared payload), averaged over 5 samples (20 ms) so sensor noise does not read as a
-        torque peak. One constraint per motion, not one per cycle: the offset between model and
-        measurement is then each motion's own (its payload, its configuration), which is what
-        the modifier of the safety screen and the model-based start learns."""
-        return motion_peak_torques(m, self.planner.robot.peak_torque, len(self.motions)) - 1.0
-
-    def noise_allowance(self) -> np.ndarray:
-        """The thermal points' allowance, and 0.008 for each motion's peak torque: a maximum of
-        noisy samples, whose spread on a repeated command is σ ≈ 0.0015–0.0024 (range up to
-        0.011 over 60 cycles of pick_and_place), 0.008 ≈ 3.5σ."""
-        base = super().noise_allowance()
-        base[self.thermal.n_points :] = 0.008
-        return base
 
     @property
     def labels(self) -> list[str]:
@@ -319,21 +396,38 @@ class TwoLevelResources(CellProblem):
         thermal: ThermalModel,
         knots: int = 30,
         zero_end_acceleration: bool = False,
-        limit_margin: float = 0.02,
+        limit_margin: float | Sequence[float] = 1e-3,
+        confidence: float = 0.95,
     ) -> None:
-        super().__init__(task, planner_robot, thermal)
+        super().__init__(task, planner_robot, thermal, confidence)
         self.knots = knots
         self.zero_end_acceleration = zero_end_acceleration
-        # The planner's catalogue friction is a little low for the real arm (+10 % viscous on the
-        # simulated hardware): 2 % of torque headroom keeps the true torques under their peaks.
-        self.limit_margin = limit_margin
         self._bounds: tuple[np.ndarray, np.ndarray] | None = None
+        self.set_limit_margins(limit_margin)
+
+    @property
+    def limit_margins(self) -> np.ndarray:
+        """(N,) fraction of each joint's peak torque and velocity motion i's spline keeps free."""
+        return self._margins.copy()
+
+    def set_limit_margins(self, margins: float | Sequence[float]) -> None:
+        """Per-motion limit margins of the controller's spline (what the planner's model gets
+        wrong there: friction, an undeclared part), e.g. learnt from the measured offsets of
+        the motions' peak torques; the resource bounds follow."""
+        arr = np.broadcast_to(np.asarray(margins, dtype=float), (len(self.motions),)).copy()
+        if not np.all(np.isfinite(arr)) or np.any(arr < 0) or np.any(arr >= 0.5):
+            raise ValueError(f"limit_margin: each must be in [0, 0.5), got {arr.tolist()}")
+        # Rounded so that a command (a cache key of the controller) is the same after a JSON trip.
+        arr = np.round(arr, 6)
+        if getattr(self, "_margins", None) is None or not np.array_equal(arr, self._margins):
+            self._margins = arr
+            self._bounds = None
 
     @property
     def labels(self) -> list[str]:
         return [f"{m.label}.p_s" for m in self.motions]
 
-    def _residual_s(self, motion_index: int, profile: Profile) -> float:
+    def _residual_s(self, profile: Profile) -> float:
         """max_k (T_k(M) − b_k d(M)) / b_k of a profile, in seconds of budget."""
         heat = profile.heat(self.thermal, dt=0.002)
         return float(np.max((heat - self.thermal.budget_rate * profile.duration) / self.thermal.budget_rate))
@@ -342,7 +436,7 @@ class TwoLevelResources(CellProblem):
         """From the nominal bang-zero-bang motion (always achievable) to the limit-bound fastest."""
         if self._bounds is None:
             lo, hi = [], []
-            for m in self.motions:
+            for k, m in enumerate(self.motions):
                 nominal = self.planner.prepare(
                     m, MotionCommand(generator="bzb", descriptor=m.motion.descriptor)
                 )
@@ -350,9 +444,9 @@ class TwoLevelResources(CellProblem):
                     self.planner.robot_for(m),
                     m.path,
                     None,
-                    options=SplineOptions(limit_margin=self.limit_margin),
+                    options=SplineOptions(limit_margin=float(self._margins[k])),
                 ).profile
-                r_lo, r_hi = self._residual_s(m.index, nominal), self._residual_s(m.index, fastest)
+                r_lo, r_hi = self._residual_s(nominal), self._residual_s(fastest)
                 if r_hi <= r_lo:  # pragma: no cover - a faster motion of the same path heats less per second
                     r_hi = r_lo + 1e-3
                 lo.append(r_lo)
@@ -376,11 +470,18 @@ class TwoLevelResources(CellProblem):
     def command(self, x: np.ndarray) -> CycleCommand:
         lo, hi = self.bounds()
         x = np.clip(np.asarray(x, dtype=float), lo, hi)
-        return CycleCommand.resources(
-            np.outer(x, self.thermal.budget_rate),
-            knots=self.knots,
-            zero_end_acceleration=self.zero_end_acceleration,
-            limit_margin=self.limit_margin,
+        resources = np.outer(x, self.thermal.budget_rate)
+        return CycleCommand(
+            motions=tuple(
+                MotionCommand(
+                    generator="spline",
+                    resource_ks=tuple(float(r) for r in row),
+                    knots=self.knots,
+                    zero_end_acceleration=self.zero_end_acceleration,
+                    limit_margin=float(margin),
+                )
+                for row, margin in zip(resources, self._margins, strict=True)
+            )
         )
 
     def command_profiles(self, command: CycleCommand) -> list[Profile]:

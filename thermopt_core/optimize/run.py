@@ -1,142 +1,71 @@
 """An optimisation with the cell in the loop, stepped one cycle at a time (report §3.3, Table 1).
 
-:class:`CellOptimisation` runs the penalty method of :mod:`.driver` on a :class:`CellProblem`
-against a :class:`~thermopt_core.cell.Cell`. Each :meth:`~CellOptimisation.step` executes
-exactly one cycle and returns its :class:`CycleReport`. The derivative-free solver runs in a
-helper thread and blocks on every evaluation until the main thread has run the cycle, so the
-caller (a CLI loop, a service worker) owns the pace and can cancel between cycles.
+:class:`CellOptimisation` is the cycle loop: it runs the penalty method of :mod:`.driver`
+(through the ask/tell :class:`~.bridge.SolverBridge`) on a :class:`CellProblem` against a
+:class:`~thermopt_core.cell.Cell`. Each :meth:`~CellOptimisation.step` executes exactly one
+cycle and returns its :class:`CycleReport`, so the caller (a CLI loop, a service worker) owns
+the pace and can cancel between cycles. The phases:
 
-**Safety screen** (on by default): the models predict each candidate before it runs, corrected
-by the offset between measurement and prediction seen on the cycles run so far (modifier
-adaptation). A candidate predicted to overheat is not executed: the optimiser is answered
-from the corrected model, and the cell runs the best feasible settings known for that cycle.
+1. **nominal** — the task's own settings, ``noise_repeats`` times: the nominal cycle time and
+   the scatter of every measured constraint, hence the noise allowances (:mod:`.noise`); for
+   the two-level scheme, each motion's spline keeps free the torque its nominal cycle showed
+   the planner's model to miss.
+2. **start** — the corrected model's optimum, re-solved at each point run with that point's
+   offset (:mod:`.modifier`); or, for a warm start without the model, a back-off towards safety.
+3. **solver** — NEWUOA (or another) on the merit; a **safety screen** refuses candidates the
+   corrected model predicts over a limit (the cell runs the best feasible settings instead).
 
-**Checkpoints**: the log of every answer the solver received, the strategy state and the
-cell's own checkpoint. :meth:`CellOptimisation.resume` replays the log into a fresh solver
-(NLopt's algorithms are deterministic), checks that it asks for the same points bit for bit,
-and continues live: a resumed run is bit-identical to one never interrupted.
+Every limit (thermal points at the problem's confidence, each motion's peak torque and joint
+velocity) is a measured constraint; a cycle over one, or with a limit event of the controller,
+is a violation, and never the answer. After a limit event in a motion, that motion's allowance
+grows by what the measurement under-read, so the screen does not let it happen again.
+
+**Checkpoints** carry the log of every answer the solver received; :meth:`resume` replays it
+into a fresh solver, checks that it asks for the same points bit for bit, and continues live:
+a resumed run is bit-identical to one never interrupted.
 """
 
 from __future__ import annotations
 
+import hashlib
 import math
-import queue
-import threading
-from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 
-from ..cell import Cell, CycleCommand, TrueThermalState
-from .driver import InnerSolverSettings, StopOptimisation, penalty_method
+from ..cell import Cell, CycleCommand, CycleMeasurement, TrueThermalState
+from .bridge import ReplayMismatch, SolverBridge, SolverFinished
+from .driver import InnerSolverSettings
+from .expected import ExpectedWaits, deterministic_time_s
+from .modifier import ModifierAdaptation
+from .noise import NoiseEstimate
 from .penalties import ConstraintStrategy, make_strategy
 from .problems import CellProblem
+from .results import CycleReport, OptimisationConfig, OptimisationResult, OptimisationStatus
 
 __all__ = ["OptimisationConfig", "CycleReport", "OptimisationResult", "CellOptimisation", "ReplayMismatch"]
 
-
-class ReplayMismatch(RuntimeError):
-    """A resumed solver asked for a different point than the log says: the run is not the same."""
-
-
-@dataclass(frozen=True)
-class OptimisationConfig:
-    """What to optimise with: penalty strategy, inner solver, budgets, screen, start."""
-
-    penalty: Literal["quadratic", "exponential", "exact-l1", "augmented-lagrangian"] = "augmented-lagrangian"
-    solver: Literal["newuoa", "newuoa-bound", "bobyqa", "cobyla", "cobyqa"] = "newuoa"
-    max_cycles: int = 300
-    rho_begin: float = 0.1
-    rho_end: float = 1e-3
-    safety_screen: bool = True
-    screen_margin: float = 0.0  # screen candidates whose corrected prediction exceeds this
-    model_start: bool = True  # start from the optimum of the corrected model (no cell cycles)
-    # The model-based start aims this far inside every limit (fraction of the thermal budget or
-    # of the peak torque): the offset learnt on the slow nominal cycle is not yet the offset at
-    # the fast optimum (an undeclared 6 kg part: ~0.065 of a joint's peak torque there).
-    model_start_margin: float = 0.1
-    # Modifier adaptation of the start: after the model-based start has run, the model is
-    # corrected by the offset measured *there* and solved again (COBYLA, no cycle), and the
-    # result runs; up to this many cycles, fewer once the re-solved point stops moving.
-    start_refinements: int = 3
-    # The re-solved starts aim this far inside each limit beyond the problem's noise allowance
-    # (the safety screen's): the next candidates can still close the gap.
-    refine_margin: float = 0.002
-    # Stop when the best feasible t_c has not improved for this many cycles after NEWUOA's
-    # initial 2n+1 design points (None: 60).
-    stagnation_cycles: int | None = None
-    stagnation_tol_s: float = 1e-3
-    penalty_options: dict[str, Any] = field(default_factory=dict)
-
-    def to_dict(self) -> dict[str, Any]:
-        return {k: getattr(self, k) for k in self.__dataclass_fields__}
-
-
-@dataclass(frozen=True)
-class CycleReport:
-    """Everything about one executed cycle; ``true_*`` come from the simulator's evaluation channel."""
-
-    cycle: int
-    x: list[float]  # the candidate the solver asked about
-    executed: Literal["candidate", "incumbent"]  # what ran on the cell this cycle
-    cycle_time_s: float
-    constraints: list[float]  # measured, normalised eq. (7) (of what ran)
-    predicted_temperature_c: list[float]  # identified model on the measured traces
-    answer_cycle_time_s: float  # what the solver was told for x
-    answer_constraints: list[float]
-    screened: bool
-    merit: float
-    penalty_state: dict[str, Any]
-    best_cycle_time_s: float | None
-    true_temperature_c: list[float] | None
-    true_stabilized_temperature_c: list[float] | None
-    t_max_c: list[float]
-
-    def to_dict(self) -> dict[str, Any]:
-        return dict(self.__dict__)
-
-
-@dataclass
-class OptimisationResult:
-    """The outcome: the best feasible settings, the figures, and how the run went."""
-
-    problem: str
-    task: str
-    x_best: list[float]
-    command: CycleCommand
-    nominal_cycle_time_s: float
-    optimized_cycle_time_s: float
-    cycles: int
-    violations: int  # executed cycles whose measured constraint was > 0
-    screened: int
-    max_true_transient_c: list[float] | None
-    true_stabilized_temperature_c: list[float] | None
-    t_max_c: list[float]
-    stop_reason: str
-    labels: list[str]
-
-    @property
-    def gain(self) -> float:
-        """1 − t_c,opt / t_c,nominal (report Table 7)."""
-        return 1.0 - self.optimized_cycle_time_s / self.nominal_cycle_time_s
-
-    def to_dict(self) -> dict[str, Any]:
-        d = {k: v for k, v in self.__dict__.items() if k != "command"}
-        d["gain"] = self.gain
-        d["command"] = self.command.model_dump()
-        return d
-
-
-_DONE = object()
-
-# Measured constraints carry noise (σ_c ≈ 2e-3 of the budget on a repeated pick-and-place
-# command): stopping tolerances below it and unbounded σ growth chase the noise.
+# Measured constraints carry noise: stopping tolerances below it and unbounded σ growth chase it.
 _CELL_PENALTY_DEFAULTS: dict[str, dict[str, Any]] = {
     "augmented-lagrangian": {"tol": 3e-3, "sigma_max": 1e6},
     "quadratic": {"tol": 3e-3, "sigma_max": 1e6},
     "exact-l1": {"tol": 3e-3},
     "exponential": {"tol": 3e-3},
 }
+
+
+def command_key(command: CycleCommand) -> str:
+    """A short stable name of a command (the groups of repeated cycles)."""
+    return hashlib.sha1(command.model_dump_json().encode()).hexdigest()[:16]
+
+
+def _event_motion(event: str, m: CycleMeasurement) -> int | None:
+    """The motion index a controller event names (``"<label>: ..."``), by the segments' labels."""
+    label = event.split(":", 1)[0]
+    for seg in m.segments:
+        if seg.kind == "motion" and seg.label == label:
+            return seg.motion_index
+    return None
 
 
 class CellOptimisation:
@@ -152,169 +81,172 @@ class CellOptimisation:
         self.cell = cell
         self.problem = problem
         self.config = cfg = config or OptimisationConfig()
-        self.lower, self.upper = problem.bounds()
         self.nominal_x = problem.nominal()
-        # A warm start (x0 from an earlier run, the task since changed): with the model-based
-        # start, the corrected model is solved from x0 instead of the nominal; without it, x0 is
-        # checked on the cell and backed off towards the problem's safe point until a cycle
-        # measures feasible.
-        self._backoff: np.ndarray | None = (
-            None if (x0 is None or cfg.model_start) else np.asarray(x0, dtype=float).copy()
-        )
-        self.x0 = np.clip(
-            np.asarray(self.nominal_x if x0 is None else x0, dtype=float), self.lower, self.upper
-        )
+        self.warm = x0 is not None
+        self._x0_raw = None if x0 is None else np.asarray(x0, dtype=float).copy()
+        self.x0 = np.asarray(self.nominal_x if x0 is None else x0, dtype=float)
         self.strategy: ConstraintStrategy = make_strategy(
             cfg.penalty,
             problem.n_constraints,
             **({**_CELL_PENALTY_DEFAULTS.get(cfg.penalty, {}), **cfg.penalty_options}),
         )
-        self.log: list[dict[str, Any]] = []  # one entry per solver evaluation (= per cycle)
+        self.log: list[dict[str, Any]] = []  # one entry per cycle; solver answers are replayed
         self.reports: list[CycleReport] = []
         self.cycle = 0
         self.best_x: np.ndarray | None = None
-        self.best_t: float = math.inf
+        self.best_key: str | None = None
+        self.best_command: CycleCommand | None = None  # (a two-level x maps to it with the margins then)
+        self.best_det_s: float = math.inf  # deterministic part of the best cycle (no waits)
         self.best_cycle = 0
+        self.best_truth: TrueThermalState | None = None
+        self.best_band: list[list[float]] | None = None  # point, lower, upper at the best (°C)
         self.violations = 0
+        self.limit_events = 0
+        self.event_log: list[str] = []
         self.screened = 0
-        self.nominal_cycle_time_s: float | None = None
-        self.last_truth = None
-        self.best_truth = None  # the simulator's truth on the cycle that set the best point
-        self._fallback = CycleCommand.nominal()  # what a screened cycle runs before any feasible cycle
+        self.nominal_key = command_key(CycleCommand.nominal())
+        self.nominal_det_s: float | None = None
+        self.nominal_truth: TrueThermalState | None = None
+        self.last_truth: TrueThermalState | None = None
         self.stop_reason = ""
-        self._bias_t = 0.0  # measured − predicted cycle time (s)
-        self._bias_c = np.zeros(problem.n_constraints)  # measured − predicted constraints
-        self._n_bias = 0
-        self._replay: list[dict[str, Any]] = []
-        self._requests: queue.Queue = queue.Queue()
-        self._answers: queue.Queue = queue.Queue()
+        self.status = OptimisationStatus.RUNNING
+        ratio = np.zeros(problem.n_constraints, dtype=bool)
+        ratio[problem.torque_slice] = ratio[problem.velocity_slice] = True
+        self.modifier = ModifierAdaptation(problem.n_constraints, ratio)
+        self.noise = NoiseEstimate()
+        self.waits = ExpectedWaits(problem.task)
+        self.times: dict[str, list[float]] = {}  # measured t_c of each command run
+        self._det_times: dict[str, list[float]] = {}  # and the deterministic part (no waits)
+        self._events_at: dict[str, list[bool]] = {}  # and whether it had a limit event
+        self._nominal_band: list[list[float]] | None = None
+        self.event_extra = np.zeros(problem.n_constraints)  # allowance learnt from limit events
+        # What a screened cycle runs before any feasible one: the task's own settings, which the
+        # nominal phase ran (a model's "safe" point is not safe until measured).
+        self._fallback = CycleCommand.nominal()
+        self._nominal_left = cfg.noise_repeats
+        self._backoff: np.ndarray | None = None
         self._start_point: np.ndarray | None = None
-        # The start's modifier adaptation: the next point to run and the cycles it may still use.
         self._refine_x: np.ndarray | None = None
-        self._refine_left = cfg.start_refinements + 1 if cfg.model_start else 0
-        self._thread: threading.Thread | None = None
-        self._cancelled = False
+        self._refine_left = 0
+        self._bridge: SolverBridge | None = None
+        self._replay: list[dict[str, Any]] = []
         self._finished = False
 
-    # ----- the solver side (helper thread) ---------------------------------------------------
-    def _evaluate(self, x: np.ndarray) -> tuple[float, np.ndarray]:
-        if self._replay:
-            entry = self._replay.pop(0)
-            if not np.array_equal(np.asarray(entry["x"]), x):
-                raise ReplayMismatch(f"resume: the solver asked for {x.tolist()}, the log has {entry['x']}")
-            return entry["f"], np.asarray(entry["c"], dtype=float)
-        self._requests.put(x.copy())
-        answer = self._answers.get()
-        if answer is _DONE:
-            raise StopOptimisation("cancelled")
-        return answer
-
-    def _solver_main(self, start: np.ndarray) -> None:
+    # ----- the phases ------------------------------------------------------------------------
+    def step(self) -> CycleReport | None:
+        """Run one cycle; ``None`` once the run has stopped (see :attr:`stop_reason`)."""
+        if self._finished:
+            return None
         cfg = self.config
-        inner = InnerSolverSettings(
-            solver=cfg.solver,
-            rho_begin=cfg.rho_begin,
-            rho_end=cfg.rho_end,
-            # Bounded inner runs let the penalty parameters update within a cycle budget.
-            max_inner_evals=max(50, 10 * (self.x0.size + 1)),
-        )
-        try:
-            res = penalty_method(
-                self._evaluate, start, self.lower, self.upper, self.strategy, inner, max_evaluations=10**9
-            )
-            self._solver_stop = res.stop_reason
-        except StopOptimisation as stop:
-            self._solver_stop = str(stop)
-        except BaseException as exc:  # surfaced to the caller by step()
-            self._solver_error = exc
-        finally:
-            self._requests.put(_DONE)
+        if self._nominal_left > 0:
+            return self._nominal_cycle()
+        if self.cycle >= cfg.max_cycles:
+            return self._finish(OptimisationStatus.BUDGET, f"cycle budget of {cfg.max_cycles} used")
+        if self._backoff is not None:
+            return self._backoff_cycle()
+        if self._refine_left > 0:
+            return self._refinement_cycle()
+        return self._solver_cycle()
 
-    def _start_solver(self) -> None:
-        self._solver_stop = ""
-        self._solver_error: BaseException | None = None
-        if self._start_point is None:
+    def _nominal_cycle(self) -> CycleReport:
+        """The task as its file says (the maker's descriptors): nominal t_c and the noise."""
+        nominal = CycleCommand.nominal()
+        run = self._execute(nominal)
+        self._nominal_left -= 1
+        self.log.append({"nominal": True, "f": run["f"], "c": run["c"].tolist()})
+        report = self._report(self.nominal_x, "candidate", run, run["f"], run["c"], False, "nominal")
+        if self._nominal_left == 0:
+            self._end_of_nominal()
+        return report
+
+    def _end_of_nominal(self) -> None:
+        """Allowances from the repeats; the two-level splines' margins; the start."""
+        problem, cfg = self.problem, self.config
+        self._refresh_allowance()
+        allowance = problem.noise_allowance()
+        self.nominal_det_s = float(np.mean(self._det_times[self.nominal_key]))
+        self._adapt_limit_margins()
+        feasible = all(
+            np.all(np.asarray(c) + allowance <= 0) for c in self.noise.groups.get(self.nominal_key, [])
+        ) and not any(self._events_at.get(self.nominal_key, []))
+        if feasible and problem.name == "bzb":
+            self.best_x, self.best_key = self.nominal_x.copy(), self.nominal_key
+            self.best_command = CycleCommand.nominal()
+            self.best_det_s = float(np.min(self._det_times[self.nominal_key]))
+            self.best_truth = self.nominal_truth
+            self.best_band = self._nominal_band
+        if self.warm and not cfg.model_start:
+            self._backoff = self._x0_raw.copy()
+        elif cfg.model_start:
+            self._refine_left = cfg.start_refinements + 1
+        else:
             self._start_point = self.x0.copy()
-        start = self._start_point
-        self._thread = threading.Thread(target=self._solver_main, args=(start,), daemon=True)
-        self._thread.start()
 
-    # ----- models ----------------------------------------------------------------------------
-    def _corrected_prediction(self, x: np.ndarray) -> tuple[float, np.ndarray]:
-        pred = self.problem.predict(x)
-        return pred.cycle_time_s + self._bias_t, pred.constraints + self._bias_c
-
-    def _refined_start(
-        self, x: np.ndarray, margin: float | np.ndarray | None = None, evaluations: int | None = None
-    ) -> np.ndarray:
-        """The corrected model's optimum near x (modifier adaptation: the offset is x's own).
-
-        COBYLA sees the constraints itself, so from a point the offset says is infeasible it
-        returns to the boundary instead of trading a small violation against time, as a
-        penalty merit would.
-        """
-        if margin is None:
-            margin = self.problem.noise_allowance() + self.config.refine_margin
-        evaluations = 10 * self.x0.size + 20 if evaluations is None else evaluations
-        inner = InnerSolverSettings(solver="cobyla", rho_begin=0.05, rho_end=1e-4)
-
-        def predicted(y: np.ndarray) -> tuple[float, np.ndarray]:
-            f, c = self._corrected_prediction(y)
-            return f, c + margin
-
-        res = penalty_method(
-            predicted,
-            x,
-            self.lower,
-            self.upper,
-            make_strategy("augmented-lagrangian", self.problem.n_constraints),  # unused by COBYLA
-            inner,
-            max_evaluations=min(self.problem.model_start_evaluations, evaluations),
-        )
-        return res.x_best if res.x_best is not None else x
+    def _adapt_limit_margins(self) -> None:
+        """Before the solver starts: each motion's spline keeps free the share of its limits
+        the planner's model misses there (the learnt factor k: (1 − margin)·k ≤ 1 − allowance),
+        and the bounds, start and safe point follow. Frozen once the solver runs (it needs one
+        problem)."""
+        problem = self.problem
+        if hasattr(problem, "set_limit_margins"):
+            a, k = problem.noise_allowance(), self.modifier.scale
+            tq, vl = problem.torque_slice, problem.velocity_slice
+            need = np.maximum(1.0 - (1.0 - a[tq]) / k[tq], 1.0 - (1.0 - a[vl]) / k[vl])
+            problem.set_limit_margins(np.clip(need, 1e-3, 0.45))
+            self.nominal_x = problem.nominal()
+        self.lower, self.upper = problem.bounds()
+        self.x0 = np.clip(self.nominal_x if self._x0_raw is None else self._x0_raw, self.lower, self.upper)
+        if self._refine_x is not None:
+            self._refine_x = np.clip(self._refine_x, self.lower, self.upper)
 
     def _refinement_cycle(self) -> CycleReport:
         """Run the current start candidate, learn the offset there, re-solve the corrected model."""
-        cfg = self.config
+        problem = self.problem
+        allowance = problem.noise_allowance()
         if self._refine_x is None:
-            # The first start: the offset is still the nominal cycle's, far from here.
-            margin = np.maximum(cfg.model_start_margin, self.problem.noise_allowance())
-            self._refine_x = self._refined_start(self.x0, margin=margin, evaluations=30 * self.x0.size + 60)
+            # The first start: the modifier is still the nominal cycle's, measured far from
+            # here; it may change by half as much again, so the start keeps that much more room.
+            mod = self.modifier
+            margin = allowance + np.where(mod.ratio, 0.5 * np.abs(mod.scale - 1.0), np.abs(mod.bias_c))
+            self._refine_x = self.modifier.solve(problem, self.x0, margin, 30 * self.x0.size + 60)
         x = self._refine_x
-        command = self.problem.command(x)
-        m = self.cell.execute(command)
-        c, temperature = self.problem.measured(m, command)
-        self._update_bias(None, m.cycle_time_s, c, command=command, local=True)
-        self._offer_best(x, m, c)
-        if np.max(c) > 0:
-            self.violations += 1
+        command = problem.command(x)
+        run = self._execute(command, local=True)
+        self._offer_best(x, command, run)
         self._refine_left -= 1
-        nxt = self._refined_start(x) if self._refine_left > 0 else x
+        self._adapt_limit_margins()
+        nxt = (
+            self.modifier.solve(problem, x, problem.noise_allowance(), 10 * self.x0.size + 20)
+            if self._refine_left > 0
+            else x
+        )
         span = self.upper - self.lower
         if self._refine_left <= 0 or np.max(np.abs(nxt - x) / span) < 1e-3:
             # Settled (or out of cycles): the solver starts from the best feasible point run.
             self._refine_left = 0
             self._start_point = (self.best_x if self.best_x is not None else nxt).copy()
         self._refine_x = nxt
-        self.log.append({"refine": True, "x": x.tolist(), "f": m.cycle_time_s, "c": c.tolist()})
-        return self._report(x, "candidate", m, c, temperature, m.cycle_time_s, c, False)
+        self.log.append({"refine": True, "x": x.tolist(), "f": run["f"], "c": run["c"].tolist()})
+        return self._report(x, "candidate", run, run["f"], run["c"], False, "start")
 
-    # ----- the cell side (caller's thread) ---------------------------------------------------
-    def step(self) -> CycleReport | None:
-        """Run one cycle; ``None`` once the run has stopped (see :attr:`stop_reason`)."""
-        if self._finished:
-            return None
-        cfg = self.config
-        if self.nominal_cycle_time_s is None:
-            return self._nominal_cycle()
-        if self.cycle >= cfg.max_cycles:
-            return self._finish(f"cycle budget of {cfg.max_cycles} used")
-        if self._backoff is not None:
-            return self._backoff_cycle()
-        if self._refine_left > 0:
-            return self._refinement_cycle()
-        if self._thread is None:
-            self._start_solver()
+    def _backoff_cycle(self) -> CycleReport:
+        """Run the warm-start candidate; if it measures infeasible, move it 30 % towards safety."""
+        x = np.clip(self._backoff, self.lower, self.upper)
+        command = self.problem.command(x)
+        run = self._execute(command)
+        if self._offer_best(x, command, run):
+            self._start_point = x.copy()
+            self._backoff = None
+        else:
+            safe = self.problem.safe_point()
+            self._backoff = safe + 0.7 * (x - safe)
+        self.log.append({"backoff": True, "x": x.tolist(), "f": run["f"], "c": run["c"].tolist()})
+        return self._report(x, "candidate", run, run["f"], run["c"], False, "backoff")
+
+    def _solver_cycle(self) -> CycleReport | None:
+        cfg, problem = self.config, self.problem
+        if self._bridge is None:
+            self._start_bridge()
         window = 60 if cfg.stagnation_cycles is None else cfg.stagnation_cycles
         design = 2 * self.x0.size + 1
         if (
@@ -322,153 +254,204 @@ class CellOptimisation:
             and self.cycle > design
             and self.cycle - max(self.best_cycle, design) >= window
         ):
-            return self._finish(f"stagnation: no gain above {cfg.stagnation_tol_s} s in {window} cycles")
-        x = self._requests.get()
-        if x is _DONE:
-            if self._solver_error is not None:
-                self._finished = True
-                raise self._solver_error
-            reason = self._solver_stop or "solver finished"
-            if self.best_x is None:
-                reason = f"no feasible cycle found ({reason})"
-            return self._finish(reason)
+            return self._finish(
+                OptimisationStatus.CONVERGED,
+                f"stagnation: no gain above {cfg.stagnation_tol_s} s in {window} cycles",
+            )
+        try:
+            x = self._bridge.ask()
+        except SolverFinished as done:
+            self._finished = True  # (set again by _finish)
+            status = OptimisationStatus.CONVERGED
+            return self._finish(status, str(done))
+        except BaseException:
+            self._finished = True
+            raise
         screened = False
-        if cfg.safety_screen and self._n_bias > 0:
-            _, c_model = self._corrected_prediction(x)
-            screened = bool(np.max(c_model + self.problem.noise_allowance()) > cfg.screen_margin)
+        if cfg.safety_screen and self.modifier.n > 0:
+            _, c_model = self.modifier.corrected(problem, x)
+            screened = bool(np.max(c_model + problem.noise_allowance()) > cfg.screen_margin)
         if screened:
-            # The cell keeps producing with the best feasible settings known (or the task's own).
-            command = self.problem.command(self.best_x) if self.best_x is not None else self._fallback
+            # The cell keeps producing with the best feasible settings known (or the safe ones).
+            command = self.best_command if self.best_command is not None else self._fallback
         else:
-            command = self.problem.command(x)
-        m = self.cell.execute(command)
-        c, temperature = self.problem.measured(m, command)
-        if not screened:
-            # The offset is learnt where the candidates are, not at the fallback settings.
-            self._update_bias(None, m.cycle_time_s, c, command=command)
+            command = problem.command(x)
+        run = self._execute(command, learn=not screened)
         if screened:
             self.screened += 1
-            f_answer, c_answer = self._corrected_prediction(x)
+            f_answer, c_answer = self.modifier.corrected(problem, x)
         else:
-            f_answer, c_answer = m.cycle_time_s, c
-            self._offer_best(x, m, c)
-        if np.max(c) > 0:
-            self.violations += 1
+            f_answer, c_answer = run["f"], run["c"]
+            self._offer_best(x, command, run)
         self.log.append(
             {"x": x.tolist(), "f": float(f_answer), "c": np.asarray(c_answer).tolist(), "screened": screened}
         )
         report = self._report(
-            x, "incumbent" if screened else "candidate", m, c, temperature, f_answer, c_answer, screened
+            x, "incumbent" if screened else "candidate", run, f_answer, c_answer, screened, "solver"
         )
-        self._answers.put((float(f_answer), np.asarray(c_answer, dtype=float)))
+        self._bridge.tell(float(f_answer), np.asarray(c_answer, dtype=float))
         return report
 
-    def _offer_best(self, x: np.ndarray, m, c: np.ndarray) -> bool:
+    def _start_bridge(self) -> None:
+        cfg = self.config
+        if self._start_point is None:
+            self._start_point = self.x0.copy()
+        inner = InnerSolverSettings(
+            solver=cfg.solver,
+            rho_begin=cfg.rho_begin,
+            rho_end=cfg.rho_end,
+            # Bounded inner runs let the penalty parameters update within a cycle budget.
+            max_inner_evals=max(50, 10 * (self.x0.size + 1)),
+        )
+        self._bridge = SolverBridge(
+            self._start_point, self.lower, self.upper, self.strategy, inner, replay=self._replay
+        )
+        self._replay = []
+
+    # ----- one executed cycle ----------------------------------------------------------------
+    def _execute(self, command: CycleCommand, learn: bool = True, local: bool = False) -> dict[str, Any]:
+        """Run ``command`` on the cell, measure every constraint, learn the offsets and the noise."""
+        problem = self.problem
+        m = self.cell.execute(command)
+        c, temperature = problem.measured(m, command)
+        key = command_key(command)
+        profiles = problem.command_profiles(command)
+        det_quantised = deterministic_time_s(m)
+        det = deterministic_time_s(m, [p.duration for p in profiles])
+        # The solver's objective: the cycle without its random waits, each at its declared mean.
+        f = det + float(np.sum(self.waits.declared))
+        self.waits.observe(m)
+        self.noise.add(key, c)
+        self.times.setdefault(key, []).append(m.cycle_time_s)
+        self._det_times.setdefault(key, []).append(det_quantised)
+        events = list(m.events)
+        self._events_at.setdefault(key, []).append(bool(events))
+        if events:
+            self.limit_events += 1
+            self.event_log.extend(
+                f"cycle {self.cycle}: {e}" for e in events[: max(0, 20 - len(self.event_log))]
+            )
+            self._learn_events(events, m, c)
+        violation = bool(np.max(c) > 0) or bool(events)
+        if violation:
+            self.violations += 1
+        if learn:
+            pred = problem.predict_command(command)
+            self.modifier.update(pred.cycle_time_s, pred.constraints, f, c, local=local)
+        self._refresh_allowance()
+        if key == self.nominal_key and self.nominal_truth is None:
+            self.nominal_truth = self._expected_truth(command, m)
+            point, lower, upper = problem.measured_band(m)
+            self._nominal_band = [point.tolist(), lower.tolist(), upper.tolist()]
+        return {
+            "m": m,
+            "c": c,
+            "temperature": temperature,
+            "key": key,
+            "f": f,
+            "det_s": det_quantised,
+            "events": events,
+            "violation": violation,
+        }
+
+    def _learn_events(self, events: list[str], m: CycleMeasurement, c: np.ndarray) -> None:
+        """A limit event the measured constraint under-read: that motion's allowance grows by the gap."""
+        problem = self.problem
+        for e in events:
+            k = _event_motion(e, m)
+            if k is None:
+                continue
+            sl = problem.velocity_slice if "velocity" in e else problem.torque_slice
+            i = sl.start + k
+            # The measurement said this far inside, and the limit was passed: from now on the
+            # motion must measure inside by that much more than the noise allowance.
+            gap = max(0.0, -float(c[i]))
+            self.event_extra[i] = max(self.event_extra[i], gap)
+
+    def _refresh_allowance(self) -> None:
+        if self.noise.dof >= 1:
+            base = self.noise.allowance()
+            base = np.where(np.isfinite(base), base, 0.0)
+        else:
+            base = np.zeros(self.problem.n_constraints)
+        self.problem.set_noise_allowance(base + self.event_extra)
+
+    def _expected_truth(self, command: CycleCommand, m: CycleMeasurement) -> TrueThermalState | None:
+        """The simulator's truth for the setting's expected cycle (waits at their mean), if it has one."""
+        fn = getattr(self.cell, "expected_truth", None)
+        if fn is None:
+            return m.truth
+        return fn(command, self.waits.expected_s.tolist())
+
+    def _offer_best(self, x: np.ndarray, command: CycleCommand, run: dict[str, Any]) -> bool:
         """Make x the best feasible point if its measured cycle is kept and faster; whether kept.
 
-        Kept: inside every limit by the noise allowance, so that running it again (screened
-        cycles do) stays inside. A gain above ``stagnation_tol_s`` restarts the stagnation count.
+        Kept: no limit event, and inside every limit by the noise allowance, so that running it
+        again (screened cycles do) stays inside. A gain above ``stagnation_tol_s`` restarts the
+        stagnation count.
         """
-        if not np.all(np.asarray(c) + self.problem.noise_allowance() <= 0):
+        if run["events"] or not np.all(run["c"] + self.problem.noise_allowance() <= 0):
             return False
-        if m.cycle_time_s < self.best_t - self.config.stagnation_tol_s:
+        det = run["det_s"]
+        if det < self.best_det_s - self.config.stagnation_tol_s:
             self.best_cycle = self.cycle
-        if m.cycle_time_s < self.best_t:
-            self.best_x, self.best_t, self.best_truth = x.copy(), m.cycle_time_s, m.truth
+        if det < self.best_det_s:
+            self.best_x, self.best_det_s, self.best_key = x.copy(), det, run["key"]
+            self.best_command = command
+            self.best_truth = self._expected_truth(command, run["m"])
+            point, lower, upper = self.problem.measured_band(run["m"])
+            self.best_band = [point.tolist(), lower.tolist(), upper.tolist()]
         return True
 
-    def _backoff_cycle(self) -> CycleReport:
-        """Run the warm-start candidate; if it measures infeasible, move it 30 % towards safety."""
-        x = np.clip(self._backoff, self.lower, self.upper)
-        command = self.problem.command(x)
-        m = self.cell.execute(command)
-        c, temperature = self.problem.measured(m, command)
-        self._update_bias(None, m.cycle_time_s, c, command=command)
-        if self._offer_best(x, m, c):
-            self._start_point = x.copy()
-            self._backoff = None
-        else:
-            safe = self.problem.safe_point()
-            self._backoff = safe + 0.7 * (x - safe)
-        if np.max(c) > 0:  # a point merely inside the noise allowance backs off, but was no violation
-            self.violations += 1
-        self.log.append({"backoff": True, "x": x.tolist(), "f": m.cycle_time_s, "c": c.tolist()})
-        return self._report(x, "candidate", m, c, temperature, m.cycle_time_s, c, False)
-
-    def _nominal_cycle(self) -> CycleReport:
-        """Cycle 0: the task as its file says (the maker's descriptors), for the nominal t_c."""
-        nominal = CycleCommand.nominal()
-        m = self.cell.execute(nominal)
-        c, temperature = self.problem.measured(m, nominal)
-        self.nominal_cycle_time_s = m.cycle_time_s
-        self._update_bias(None, m.cycle_time_s, c, command=nominal)
-        if np.all(c <= 0) and self.problem.name == "bzb":
-            self.best_x, self.best_t = self.nominal_x.copy(), m.cycle_time_s
-            self.best_truth = m.truth
-        self._fallback = self.problem.safe_command()
-        if np.max(c) > 0:
-            self.violations += 1
-        self.log.append({"nominal": True, "f": m.cycle_time_s, "c": c.tolist()})
-        return self._report(self.nominal_x, "candidate", m, c, temperature, m.cycle_time_s, c, False)
-
-    def _update_bias(
-        self, x, t_measured: float, c_measured: np.ndarray, command=None, local: bool = False
-    ) -> None:
-        pred = self.problem.predict_command(command) if command is not None else self.problem.predict(x)
-        # A running mean: the cell's offset from the model is what the measurements teach.
-        if local:
-            # The offset at this point replaces what was learnt farther away, cautiously: in
-            # full where it shows less room than believed, halfway where it shows more (the
-            # offset varies with x, and the next point is closer to the limit).
-            offset = c_measured - pred.constraints
-            self._bias_c = np.where(offset > self._bias_c, offset, 0.5 * (self._bias_c + offset))
-            self._bias_t = t_measured - pred.cycle_time_s
-            self._n_bias = 1
-            return
-        self._n_bias += 1
-        w = 1.0 / min(self._n_bias, 10)
-        self._bias_t += w * ((t_measured - pred.cycle_time_s) - self._bias_t)
-        self._bias_c += w * ((c_measured - pred.constraints) - self._bias_c)
-
-    def _report(self, x, executed, m, c, temperature, f_answer, c_answer, screened) -> CycleReport:
+    def _report(self, x, executed, run, f_answer, c_answer, screened, phase) -> CycleReport:
+        m, c = run["m"], run["c"]
         truth = m.truth
         self.last_truth = truth
+        th = self.problem.thermal
+        upper = th.t_max_c + c[self.problem.thermal_slice] * th.budget_rate
         report = CycleReport(
             cycle=self.cycle,
             x=np.asarray(x, dtype=float).tolist(),
             executed=executed,
             cycle_time_s=m.cycle_time_s,
             constraints=c.tolist(),
-            predicted_temperature_c=temperature.tolist(),
+            predicted_temperature_c=run["temperature"].tolist(),
             answer_cycle_time_s=float(f_answer),
             answer_constraints=np.asarray(c_answer).tolist(),
             screened=screened,
             merit=self.strategy.merit(float(f_answer), np.asarray(c_answer)),
             penalty_state=self.strategy.state(),
-            best_cycle_time_s=None if math.isinf(self.best_t) else self.best_t,
+            best_cycle_time_s=self.expected_best_s,
             true_temperature_c=None if truth is None else truth.current_c.tolist(),
             true_stabilized_temperature_c=None if truth is None else truth.stabilised_c.tolist(),
-            t_max_c=self.problem.thermal.t_max_c.tolist(),
+            t_max_c=th.t_max_c.tolist(),
+            expected_cycle_time_s=run["det_s"] + self.waits.total_s,
+            predicted_upper_c=upper.tolist(),
+            events=run["events"],
+            violation=run["violation"],
+            phase=phase,
         )
         self.reports.append(report)
         self.cycle += 1
         return report
 
-    def _finish(self, reason: str) -> None:
-        self.stop_reason = reason
-        self._finished = True
-        self._stop_thread()
-        return None
+    @property
+    def expected_best_s(self) -> float | None:
+        """Expected cycle time of the best feasible settings so far."""
+        return None if self.best_x is None else self.best_det_s + self.waits.total_s
 
-    def _stop_thread(self) -> None:
-        if self._thread is not None and self._thread.is_alive():
-            self._answers.put(_DONE)
-            self._thread.join(timeout=10)
+    def _finish(self, status: OptimisationStatus, reason: str) -> None:
+        if self.best_x is None and status is not OptimisationStatus.CANCELLED:
+            status, reason = OptimisationStatus.INFEASIBLE, f"no feasible cycle found ({reason})"
+        self.status, self.stop_reason = status, reason
+        self._finished = True
+        if self._bridge is not None:
+            self._bridge.close()
+        return None
 
     def cancel(self) -> None:
         """Stop before the next cycle; the best feasible settings so far stand."""
-        self._cancelled = True
-        self._finish("cancelled")
+        self._finish(OptimisationStatus.CANCELLED, "cancelled")
 
     # ----- running and results ---------------------------------------------------------------
     def run(self, callback=None) -> OptimisationResult:
@@ -481,56 +464,103 @@ class CellOptimisation:
                 callback(report)
         return self.result()
 
+    @staticmethod
+    def _summary(times: list[float]) -> dict[str, float]:
+        if not times:
+            return {}
+        a = np.asarray(times)
+        return {"mean": float(a.mean()), "min": float(a.min()), "max": float(a.max()), "n": int(a.size)}
+
     def result(self) -> OptimisationResult:
+        problem = self.problem
         truth = self.last_truth
+        waits = self.waits.total_s
+        nominal = math.nan if self.nominal_det_s is None else self.nominal_det_s + waits
+        band = self.best_band
+        best_truth = self.best_truth
         return OptimisationResult(
-            problem=self.problem.name,
-            task=self.problem.task.name,
+            problem=problem.name,
+            task=problem.task.name,
             x_best=[] if self.best_x is None else np.asarray(self.best_x).tolist(),
-            command=self.problem.command(self.best_x) if self.best_x is not None else CycleCommand.nominal(),
-            nominal_cycle_time_s=float(self.nominal_cycle_time_s or math.nan),
-            optimized_cycle_time_s=float(self.best_t if self.best_x is not None else math.nan),
+            command=self.best_command if self.best_command is not None else CycleCommand.nominal(),
+            nominal_cycle_time_s=float(nominal),
+            optimized_cycle_time_s=float(self.expected_best_s if self.best_x is not None else math.nan),
             cycles=self.cycle,
             violations=self.violations,
             screened=self.screened,
             max_true_transient_c=None if truth is None else truth.max_transient_c.tolist(),
-            true_stabilized_temperature_c=None
-            if self.best_truth is None
-            else self.best_truth.stabilised_c.tolist(),
-            t_max_c=self.problem.thermal.t_max_c.tolist(),
+            true_stabilized_temperature_c=None if best_truth is None else best_truth.stabilised_c.tolist(),
+            t_max_c=problem.thermal.t_max_c.tolist(),
             stop_reason=self.stop_reason,
-            labels=self.problem.labels,
+            labels=problem.labels,
+            status=self.status,
+            confidence=problem.confidence,
+            limit_events=self.limit_events,
+            events=list(self.event_log),
+            measured_at_best=self._summary(self.times.get(self.best_key, [])) if self.best_key else {},
+            measured_at_nominal=self._summary(self.times.get(self.nominal_key, [])),
+            predicted_temperature_c=None if band is None else band[0],
+            predicted_lower_c=None if band is None else band[1],
+            predicted_upper_c=None if band is None else band[2],
+            true_stabilized_nominal_c=None
+            if self.nominal_truth is None
+            else self.nominal_truth.stabilised_c.tolist(),
+            noise_allowance=problem.noise_allowance().tolist(),
+            constraint_names=problem.constraint_names,
+            answer_source=problem.name,
         )
 
     # ----- checkpoints -----------------------------------------------------------------------
     def checkpoint(self) -> dict[str, Any]:
         """Everything needed to continue bit-identically (JSON-ready); take it between steps."""
-        cell_cp = self.cell.checkpoint() if hasattr(self.cell, "checkpoint") else None
+
+        def arr(a):
+            return None if a is None else np.asarray(a).tolist()
+
+        def truth(t):
+            return None if t is None else {k: np.asarray(v).tolist() for k, v in t.__dict__.items()}
+
         return {
+            "version": 2,
             "config": self.config.to_dict(),
             "x0": self.x0.tolist(),
-            "start": None if self._start_point is None else self._start_point.tolist(),
-            "backoff": None if self._backoff is None else self._backoff.tolist(),
-            "refine": {
-                "x": None if self._refine_x is None else self._refine_x.tolist(),
-                "left": self._refine_left,
-            },
+            "x0_raw": arr(self._x0_raw),
+            "warm": self.warm,
+            "nominal_left": self._nominal_left,
+            "start": arr(self._start_point),
+            "backoff": arr(self._backoff),
+            "refine": {"x": arr(self._refine_x), "left": self._refine_left},
             "log": [dict(e) for e in self.log],
-            "cell": cell_cp,
-            "bias": {"t": self._bias_t, "c": self._bias_c.tolist(), "n": self._n_bias},
+            "cell": self.cell.checkpoint() if hasattr(self.cell, "checkpoint") else None,
+            "modifier": self.modifier.state(),
+            "noise": self.noise.to_dict(),
+            "waits": self.waits.state(),
+            "times": self.times,
+            "det_times": self._det_times,
+            "events_at": self._events_at,
+            "event_extra": self.event_extra.tolist(),
+            "event_log": self.event_log,
+            "limit_margins": arr(getattr(self.problem, "limit_margins", None)),
             "best": {
-                "x": None if self.best_x is None else self.best_x.tolist(),
-                "t": self.best_t,
+                "x": arr(self.best_x),
+                "key": self.best_key,
+                "command": None if self.best_command is None else self.best_command.model_dump(mode="json"),
+                "det_s": self.best_det_s,
                 "cycle": self.best_cycle,
-                "truth": None
-                if self.best_truth is None
-                else {k: np.asarray(v).tolist() for k, v in self.best_truth.__dict__.items()},
+                "truth": truth(self.best_truth),
+                "band": self.best_band,
             },
+            "nominal": {
+                "det_s": self.nominal_det_s,
+                "truth": truth(self.nominal_truth),
+                "band": getattr(self, "_nominal_band", None),
+            },
+            "last_truth": truth(self.last_truth),
             "counters": {
                 "cycle": self.cycle,
                 "violations": self.violations,
+                "limit_events": self.limit_events,
                 "screened": self.screened,
-                "nominal_cycle_time_s": self.nominal_cycle_time_s,
             },
             "reports": [r.to_dict() for r in self.reports],
         }
@@ -538,32 +568,57 @@ class CellOptimisation:
     @classmethod
     def resume(cls, cell: Cell, problem: CellProblem, checkpoint: dict[str, Any]) -> CellOptimisation:
         """A run continuing from ``checkpoint`` on ``cell`` (restored to the checkpoint's state)."""
-        cfg = OptimisationConfig(**checkpoint["config"])
-        run = cls(cell, problem, cfg, x0=np.asarray(checkpoint["x0"], dtype=float))
+        if checkpoint.get("version") != 2:
+            raise ValueError("checkpoint: written by an older thermopt (version 1); start the job again")
+        cfg = OptimisationConfig.from_dict(checkpoint["config"])
+        x0 = None if not checkpoint["warm"] else np.asarray(checkpoint["x0_raw"], dtype=float)
+        run = cls(cell, problem, cfg, x0=x0)
         if checkpoint.get("cell") is not None:
             cell.restore(checkpoint["cell"])
-        log = checkpoint["log"]
-        run.log = [dict(e) for e in log]
-        run._replay = [dict(e) for e in log if not (e.get("nominal") or e.get("backoff") or e.get("refine"))]
-        refine = checkpoint.get("refine") or {"x": None, "left": 0}
+        if checkpoint.get("limit_margins") is not None and hasattr(problem, "set_limit_margins"):
+            problem.set_limit_margins(checkpoint["limit_margins"])
+        run.x0 = np.asarray(checkpoint["x0"], dtype=float)
+        run._nominal_left = int(checkpoint["nominal_left"])
+        run.log = [dict(e) for e in checkpoint["log"]]
+        run._replay = [
+            dict(e) for e in run.log if not (e.get("nominal") or e.get("backoff") or e.get("refine"))
+        ]
+        refine = checkpoint["refine"]
         run._refine_x = None if refine["x"] is None else np.asarray(refine["x"], dtype=float)
         run._refine_left = int(refine["left"])
         run._backoff = (
-            None if checkpoint.get("backoff") is None else np.asarray(checkpoint["backoff"], dtype=float)
+            None if checkpoint["backoff"] is None else np.asarray(checkpoint["backoff"], dtype=float)
         )
-        b = checkpoint["bias"]
-        run._bias_t, run._bias_c, run._n_bias = b["t"], np.asarray(b["c"], dtype=float), b["n"]
+        run._start_point = (
+            None if checkpoint["start"] is None else np.asarray(checkpoint["start"], dtype=float)
+        )
+        run.modifier.restore(checkpoint["modifier"])
+        run.noise = NoiseEstimate.from_dict(checkpoint["noise"])
+        run.waits.restore(checkpoint["waits"])
+        run.times = {k: list(v) for k, v in checkpoint["times"].items()}
+        run._det_times = {k: list(v) for k, v in checkpoint["det_times"].items()}
+        run._events_at = {k: list(v) for k, v in checkpoint["events_at"].items()}
+        run.event_extra = np.asarray(checkpoint["event_extra"], dtype=float)
+        run.event_log = list(checkpoint["event_log"])
+
+        def truth(d):
+            return None if d is None else TrueThermalState(**{k: np.asarray(v) for k, v in d.items()})
+
         best = checkpoint["best"]
         run.best_x = None if best["x"] is None else np.asarray(best["x"], dtype=float)
-        run.best_t, run.best_cycle = best["t"], best["cycle"]
-        if best.get("truth") is not None:
-            run.best_truth = TrueThermalState(**{k: np.asarray(v) for k, v in best["truth"].items()})
+        run.best_key, run.best_det_s, run.best_cycle = best["key"], float(best["det_s"]), int(best["cycle"])
+        run.best_truth, run.best_band = truth(best["truth"]), best["band"]
+        run.best_command = None if best["command"] is None else CycleCommand.model_validate(best["command"])
+        nominal = checkpoint["nominal"]
+        run.nominal_det_s, run.nominal_truth = nominal["det_s"], truth(nominal["truth"])
+        if nominal.get("band") is not None:
+            run._nominal_band = nominal["band"]
+        run.last_truth = truth(checkpoint.get("last_truth"))
         k = checkpoint["counters"]
         run.cycle, run.violations, run.screened = k["cycle"], k["violations"], k["screened"]
-        run.nominal_cycle_time_s = k["nominal_cycle_time_s"]
-        run.reports = [CycleReport(**r) for r in checkpoint["reports"]]
-        if checkpoint.get("start") is not None:
-            run._start_point = np.asarray(checkpoint["start"], dtype=float)
-        if run.nominal_cycle_time_s is not None:
-            run._fallback = problem.safe_command()
+        run.limit_events = k["limit_events"]
+        run.reports = [CycleReport.from_dict(r) for r in checkpoint["reports"]]
+        run._refresh_allowance()
+        if run._nominal_left == 0:
+            run.lower, run.upper = problem.bounds()
         return run

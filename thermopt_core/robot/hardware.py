@@ -11,7 +11,16 @@ from __future__ import annotations
 from .model import RobotModel, default_rx90
 from .parameters import Payload
 
-__all__ = ["HARDWARE_VISCOUS_SCALE", "HARDWARE_COULOMB_SCALE", "simulated_hardware_rx90"]
+__all__ = [
+    "CONTROLLER_PERIOD_S",
+    "HARDWARE_VISCOUS_SCALE",
+    "HARDWARE_COULOMB_SCALE",
+    "simulated_hardware_rx90",
+]
+
+# The CS8 controller samples joints, torques and velocities and steps its motion generator every
+# 4 ms: the one home of the tick for the simulated cell, the planners' predictions and exports.
+CONTROLLER_PERIOD_S = 0.004
 
 HARDWARE_VISCOUS_SCALE = 1.10
 HARDWARE_COULOMB_SCALE = 0.92
