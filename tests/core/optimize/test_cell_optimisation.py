@@ -70,7 +70,7 @@ def test_safety_screen_keeps_executed_cycles_cooler(thermal):
     assert raw.screened == 0 and screened.screened > 0
 
 
-@pytest.mark.parametrize("stop_at", [2, 30])  # inside the start's refinement cycles; in NEWUOA's
+@pytest.mark.parametrize("stop_at", [2, 5, 30])  # in the nominal repeats, the start's refinement, NEWUOA
 def test_resumed_run_continues_bit_identically(thermal, stop_at):
     task = builtin_task("simple")
 
@@ -84,6 +84,8 @@ def test_resumed_run_continues_bit_identically(thermal, stop_at):
     for _ in range(stop_at):
         a.step()
     if stop_at == 2:
+        assert a._nominal_left > 0  # the checkpoint falls within the nominal repeats
+    if stop_at == 5:
         assert a._refine_left > 0  # the checkpoint falls within the refinement
     cp = json.loads(json.dumps(a.checkpoint()))
     after_a = [a.step() for _ in range(15)]
@@ -94,7 +96,8 @@ def test_resumed_run_continues_bit_identically(thermal, stop_at):
     b.cancel()
     for ra, rb in zip(after_a, after_b, strict=True):
         assert ra.x == rb.x and ra.cycle_time_s == rb.cycle_time_s and ra.cycle == rb.cycle
-        assert ra.true_temperature_c == rb.true_temperature_c
+        assert ra.true_temperature_c == rb.true_temperature_c and ra.constraints == rb.constraints
+    assert a.problem.noise_allowance().tolist() == b.problem.noise_allowance().tolist()
 
 
 def test_cancel_stops_between_cycles(thermal):
@@ -226,22 +229,31 @@ def test_modifier_adapted_start_finds_the_loaded_optimum_in_a_few_cycles(thermal
         assert 2 <= len(refine) <= 1 + cfg.start_refinements
 
 
-def test_two_level_keeps_true_torques_under_their_peaks(thermal):
-    """The planner's friction is low for the real arm: its splines keep 2 % of torque headroom."""
+def test_two_level_splines_keep_free_what_the_nominal_showed_the_model_misses(thermal):
+    """The planner's friction is low for the real arm and the 6 kg part is declared as nothing:
+    after the nominal repeats each motion's spline keeps free the share of its limits the
+    measured factor says the model misses; with the catalogue's margin the fastest splines
+    overload the real arm, with the learnt ones they do not."""
     from thermopt_core.cell import CellSettings
 
-    task = builtin_task("pick_and_place_9")
+    task = builtin_task("pick_and_place_6kg")
     problem = TwoLevelResources(task, default_rx90(), thermal)
-    fastest = problem.bounds()[1]
-    m = SimulatedCell(task, thermal_model=thermal, settings=CellSettings(noise=False)).execute(
-        problem.command(fastest)
+    cell = SimulatedCell(task, thermal_model=thermal, seed=3)
+    opt = CellOptimisation(cell, problem, OptimisationConfig(max_cycles=40))
+    tight = problem.command(problem.bounds()[1])
+    quiet = CellSettings(noise=False)
+    overload = SimulatedCell(task, thermal_model=thermal, settings=quiet).execute(tight).events
+    assert any("torque above its peak" in e for e in overload)
+    for _ in range(opt.config.noise_repeats):
+        opt.step()
+    margins = problem.limit_margins
+    k = opt.modifier.scale[problem.torque_slice]
+    assert k.max() > 1.2 and np.all(margins >= 1e-3)
+    np.testing.assert_allclose(
+        margins, np.clip(1 - (1 - problem.noise_allowance()[problem.torque_slice]) / k, 1e-3, 0.45), atol=1e-6
     )
-    assert m.events == ()
-    tight = TwoLevelResources(task, default_rx90(), thermal, limit_margin=1e-3)
-    m = SimulatedCell(task, thermal_model=thermal, settings=CellSettings(noise=False)).execute(
-        tight.command(tight.bounds()[1])
-    )
-    assert any("torque above its peak" in e for e in m.events)  # what the margin is for
+    # The carrying motions need far more room than the empty ones.
+    assert margins.max() > 0.1 and margins.min() < 0.05
 
 
 def test_peak_torque_constraints_are_per_motion_and_measured_in_each_window(thermal):
@@ -254,14 +266,16 @@ def test_peak_torque_constraints_are_per_motion_and_measured_in_each_window(ther
     robot = default_rx90()
     problem = BangZeroBangTuning(task, robot, thermal)
     names = problem.constraint_names
-    assert names[-len(problem.motions) :] == [f"peak_torque:{m.label}" for m in problem.motions]
+    tq = problem.torque_slice
+    assert names[tq] == [f"peak_torque:{m.label}" for m in problem.motions]
+    assert names[problem.velocity_slice] == [f"velocity:{m.label}" for m in problem.motions]
     x = problem.nominal() * 2.5
     cell = SimulatedCell(
         task, planner_robot=robot, true_robot=robot, thermal_model=thermal, settings=CellSettings(noise=False)
     )
     m = cell.execute(problem.command(x))
-    measured = problem.measured(m, problem.command(x))[0][-len(problem.motions) :]
-    predicted = problem.predict(x).constraints[-len(problem.motions) :]
+    measured = problem.measured(m, problem.command(x))[0][tq]
+    predicted = problem.predict(x).constraints[tq]
     # 20 ms smoothing of the measurement lowers sharp peaks a little; never raises them.
     assert np.all(measured <= predicted + 1e-9)
     raw = [
