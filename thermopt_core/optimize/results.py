@@ -125,6 +125,7 @@ class CycleReport:
     events: list[str] = field(default_factory=list)  # the controller's limit events this cycle
     violation: bool = False  # a measured constraint over its limit, or a limit event
     phase: str = ""  # nominal, backoff, start, solver
+    noise_allowance: list[float] | None = None  # after this cycle, each constraint's (see .noise)
 
     def to_dict(self) -> dict[str, Any]:
         return dict(self.__dict__)
@@ -170,6 +171,9 @@ class OptimisationResult:
     noise_allowance: list[float] = field(default_factory=list)
     constraint_names: list[str] = field(default_factory=list)
     uniform_cycle_time_s: float | None = None  # the one-factor derating of the same task
+    best_cycle: int | None = None  # the cycle that measured the answer
+    # The first cycle after which the best expected cycle time was within 0.5 % of the answer's.
+    cycles_to_converge: int | None = None
     answer_source: str = ""  # which method's settings the answer is (the uniform fallback)
 
     @property

@@ -96,6 +96,7 @@ class CellOptimisation:
         self.best_x: np.ndarray | None = None
         self.best_key: str | None = None
         self.best_command: CycleCommand | None = None  # (a two-level x maps to it with the margins then)
+        self.best_at_cycle: int | None = None
         self.best_det_s: float = math.inf  # deterministic part of the best cycle (no waits)
         self.best_cycle = 0
         self.best_truth: TrueThermalState | None = None
@@ -172,6 +173,7 @@ class CellOptimisation:
         if feasible and problem.name == "bzb":
             self.best_x, self.best_key = self.nominal_x.copy(), self.nominal_key
             self.best_command = CycleCommand.nominal()
+            self.best_at_cycle = int(np.argmin(self._det_times[self.nominal_key]))
             self.best_det_s = float(np.min(self._det_times[self.nominal_key]))
             self.best_truth = self.nominal_truth
             self.best_band = self._nominal_band
@@ -398,6 +400,7 @@ class CellOptimisation:
         if det < self.best_det_s:
             self.best_x, self.best_det_s, self.best_key = x.copy(), det, run["key"]
             self.best_command = command
+            self.best_at_cycle = self.cycle
             self.best_truth = self._expected_truth(command, run["m"])
             point, lower, upper = self.problem.measured_band(run["m"])
             self.best_band = [point.tolist(), lower.tolist(), upper.tolist()]
@@ -430,6 +433,7 @@ class CellOptimisation:
             events=run["events"],
             violation=run["violation"],
             phase=phase,
+            noise_allowance=self.problem.noise_allowance().tolist(),
         )
         self.reports.append(report)
         self.cycle += 1
@@ -508,7 +512,18 @@ class CellOptimisation:
             noise_allowance=problem.noise_allowance().tolist(),
             constraint_names=problem.constraint_names,
             answer_source=problem.name,
+            best_cycle=self.best_at_cycle,
+            cycles_to_converge=self._cycles_to_converge(),
         )
+
+    def _cycles_to_converge(self) -> int | None:
+        final = self.expected_best_s
+        if final is None:
+            return None
+        for r in self.reports:
+            if r.best_cycle_time_s is not None and r.best_cycle_time_s <= 1.005 * final:
+                return r.cycle + 1
+        return self.cycle
 
     # ----- checkpoints -----------------------------------------------------------------------
     def checkpoint(self) -> dict[str, Any]:
@@ -545,8 +560,9 @@ class CellOptimisation:
                 "x": arr(self.best_x),
                 "key": self.best_key,
                 "command": None if self.best_command is None else self.best_command.model_dump(mode="json"),
-                "det_s": self.best_det_s,
+                "det_s": None if math.isinf(self.best_det_s) else self.best_det_s,
                 "cycle": self.best_cycle,
+                "at_cycle": self.best_at_cycle,
                 "truth": truth(self.best_truth),
                 "band": self.best_band,
             },
@@ -606,7 +622,9 @@ class CellOptimisation:
 
         best = checkpoint["best"]
         run.best_x = None if best["x"] is None else np.asarray(best["x"], dtype=float)
-        run.best_key, run.best_det_s, run.best_cycle = best["key"], float(best["det_s"]), int(best["cycle"])
+        run.best_key, run.best_cycle = best["key"], int(best["cycle"])
+        run.best_det_s = math.inf if best["det_s"] is None else float(best["det_s"])
+        run.best_at_cycle = best["at_cycle"]
         run.best_truth, run.best_band = truth(best["truth"]), best["band"]
         run.best_command = None if best["command"] is None else CycleCommand.model_validate(best["command"])
         nominal = checkpoint["nominal"]
