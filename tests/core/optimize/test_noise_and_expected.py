@@ -75,6 +75,7 @@ def test_expected_wait_on_the_tick_grid_matches_monte_carlo(wait):
     assert expected_wait_s(wait, dt) >= wait.expected_s - 1e-12  # rounding up never shortens
 
 
+@pytest.mark.slow
 def test_expected_cycle_time_matches_the_mean_of_200_cycles():
     """The issue's check: the expected cycle time of a setting (one cycle's deterministic part,
     the waits at their expectation) is within 1 % (here far better) of 200 simulated cycles."""
