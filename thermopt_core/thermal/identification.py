@@ -28,6 +28,7 @@ import scipy.optimize
 import scipy.stats
 
 from .model import RX90_CASINGS, ThermalModel, casing_mask, now_iso
+from .uncertainty import PredictionUncertainty
 
 __all__ = [
     "DATASET_SCHEMA",
@@ -38,6 +39,7 @@ __all__ = [
     "ThermalDataset",
     "fit_point",
     "identify",
+    "prediction_uncertainty",
 ]
 
 DATASET_SCHEMA = "thermopt.thermal_dataset/1"
@@ -529,6 +531,23 @@ class IdentificationReport:
         }
 
 
+def prediction_uncertainty(
+    fits: list[PointFit], mask: np.ndarray, sigma_sensor_k: float = 0.0
+) -> PredictionUncertainty | None:
+    """The band's data: each point's θ covariance placed in the full [A_i·, B_i·, γ_i] layout (zeros outside
+    its casing), residual σ and dof; None when a fit has no residual degree of freedom."""
+    m, n = mask.shape
+    if any(f.dof < 1 for f in fits):
+        return None
+    cov = np.zeros((m, 2 * n + 1, 2 * n + 1))
+    for i, fit in enumerate(fits):
+        joints = np.flatnonzero(mask[i])
+        idx = np.concatenate([joints, n + joints, [2 * n]])
+        cov[i][np.ix_(idx, idx)] = fit.cov
+    sigma = np.array([math.sqrt(f.rss / f.dof) for f in fits])
+    return PredictionUncertainty(cov, sigma, np.array([f.dof for f in fits]), sigma_sensor_k)
+
+
 def _folds(k: int, p: int, n_folds: int, rng: np.random.Generator) -> list[np.ndarray] | None:
     """Seeded k-fold split whose training sets keep at least p runs; leave-one-out when folds > K."""
     if k <= p or n_folds < 2:
@@ -576,12 +595,19 @@ def identify(
     t_amb_c: float = 25.0,
     provenance: dict[str, Any] | None = None,
     nonnegative: bool = True,
+    sensor_noise_k: float | None = None,
 ) -> IdentificationReport:
     """Fit A, B, γ of eq. (1) per point with non-negativity, intervals and k-fold held-out errors.
 
     ``t_max_c``: the limit written into the model (default: the calibrated Rx90 limit of
-    ``thermopt_core.thermal.defaults``); ``t_amb_c`` the model's nominal ambient.
+    ``thermopt_core.thermal.defaults``); ``t_amb_c`` the model's nominal ambient. ``sensor_noise_k``: the
+    σ (K) of the sensor that read the runs (default: the dataset's ``metadata["sensor_noise_k"]``, else 0),
+    taken out of the residual σ in the model's prediction band (``thermopt_core/thermal/uncertainty.py``).
     """
+    if sensor_noise_k is None:
+        sensor_noise_k = float(dataset.metadata.get("sensor_noise_k", 0.0) or 0.0)
+    if not (math.isfinite(sensor_noise_k) and sensor_noise_k >= 0):
+        raise IdentificationError(f"sensor_noise_k: must be a finite σ >= 0 K, got {sensor_noise_k}")
     mask = casing_mask(dataset.n_points, dataset.n_joints, casings)
     p_max = int(mask.sum(axis=1).max()) * 2 + 1
     if dataset.n_runs < p_max:
@@ -623,7 +649,14 @@ def identify(
         "method": "per-point non-negative least squares of eq. (1) on the casing's joints",
     } | (provenance or {})
     model = ThermalModel(
-        A, B, g, t_amb_c=t_amb_c, t_max_c=t_max_c, point_names=dataset.point_names, provenance=prov
+        A,
+        B,
+        g,
+        t_amb_c=t_amb_c,
+        t_max_c=t_max_c,
+        point_names=dataset.point_names,
+        provenance=prov,
+        uncertainty=prediction_uncertainty(fits, mask, sensor_noise_k),
     )
     resid = np.column_stack([f.residuals for f in fits])
     return IdentificationReport(

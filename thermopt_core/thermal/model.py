@@ -18,6 +18,9 @@ from datetime import UTC, datetime
 from typing import Any
 
 import numpy as np
+import scipy.stats
+
+from .uncertainty import PredictionUncertainty, UncertaintyError, check_confidence
 
 __all__ = ["ThermalModel", "ThermalModelError", "cycle_integrals", "RX90_CASINGS"]
 
@@ -77,7 +80,8 @@ class ThermalModel:
 
     ``A`` (m, n) K/(N·m)², ``B`` (m, n) K/(rad/s)², ``gamma`` (m,) K, ``t_amb_c`` and
     ``t_max_c`` (m,) °C. ``point_names`` label the m representative points. ``provenance``
-    records robot, payload, dataset and date; ``report`` may hold an identification report.
+    records robot, payload, dataset and date. ``uncertainty`` (from the identification) gives the
+    prediction band; a model without it (``has_uncertainty`` False) has a band of width 0.
     """
 
     A: np.ndarray
@@ -87,6 +91,7 @@ class ThermalModel:
     t_max_c: np.ndarray
     point_names: tuple[str, ...] = ()
     provenance: dict[str, Any] = field(default_factory=dict)
+    uncertainty: PredictionUncertainty | None = None
 
     def __post_init__(self) -> None:
         A = np.asarray(self.A, dtype=float)
@@ -107,6 +112,11 @@ class ThermalModel:
         if len(names) != m:
             raise ThermalModelError(f"point_names: expected {m} names, got {len(names)}")
         object.__setattr__(self, "point_names", names)
+        u = self.uncertainty
+        if u is not None and (u.n_points, u.n_joints) != A.shape:
+            raise ThermalModelError(
+                f"uncertainty: covariances for {u.n_points} points × {u.n_joints} joints, model is {A.shape}"
+            )
         if np.any(self.budget_rate <= 0):
             i = int(np.argmin(self.budget_rate))
             raise ThermalModelError(
@@ -147,6 +157,55 @@ class ThermalModel:
         """Stabilised temperature T_amb + ΔT (°C) for mean squares I, V (eq. 1)."""
         return self.t_amb_c + self.rise(mean_sq_torque, mean_sq_velocity)
 
+    # ----- prediction band (thermopt_core/thermal/uncertainty.py) -------------------------------------
+    @property
+    def has_uncertainty(self) -> bool:
+        """True when the model carries its identification's prediction band (else every band is 0 wide)."""
+        return self.uncertainty is not None
+
+    def rise_std(self, mean_sq_torque: np.ndarray, mean_sq_velocity: np.ndarray) -> np.ndarray:
+        """σ (K) of the predicted stabilised rise against the true one, (m,) or (K, m); 0 without a band."""
+        if self.uncertainty is None:
+            i = np.asarray(mean_sq_torque, dtype=float)
+            return np.zeros(i.shape[:-1] + (self.n_points,))
+        return self.uncertainty.rise_std(mean_sq_torque, mean_sq_velocity)
+
+    def quantile_factor(self, confidence: float) -> np.ndarray:
+        """One-sided multiplier (Student t, the fit's dof; normal without a band) for ``confidence`` in
+        [0, 1), (m,); ≤ 0.5 (the point estimate is the median) gives 0."""
+        try:
+            if self.uncertainty is not None:
+                return self.uncertainty.one_sided(confidence)
+            c = check_confidence(confidence)
+        except UncertaintyError as exc:
+            raise ThermalModelError(str(exc)) from None
+        return np.full(self.n_points, max(0.0, float(scipy.stats.norm.ppf(c))) if c > 0.5 else 0.0)
+
+    def predict_upper(
+        self, mean_sq_torque: np.ndarray, mean_sq_velocity: np.ndarray, confidence: float
+    ) -> np.ndarray:
+        """Bound (°C) on the true stabilised temperature at ``confidence``: predict + k·σ, (m,)/(K, m)."""
+        k = self.quantile_factor(confidence)
+        pred = self.predict(mean_sq_torque, mean_sq_velocity)
+        if not k.any():
+            return pred
+        return pred + k * self.rise_std(mean_sq_torque, mean_sq_velocity)
+
+    def predict_band(
+        self, mean_sq_torque: np.ndarray, mean_sq_velocity: np.ndarray, confidence: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Central interval (lower, upper) (°C) holding the true stabilised temperature at ``confidence``."""
+        try:
+            c = check_confidence(confidence)
+            k = self.uncertainty.two_sided(c) if self.uncertainty is not None else None
+        except UncertaintyError as exc:
+            raise ThermalModelError(str(exc)) from None
+        if k is None:
+            k = np.full(self.n_points, float(scipy.stats.norm.ppf(0.5 + c / 2)))
+        pred = self.predict(mean_sq_torque, mean_sq_velocity)
+        half = k * self.rise_std(mean_sq_torque, mean_sq_velocity)
+        return pred - half, pred + half
+
     def heat(self, t: np.ndarray, torque: np.ndarray, velocity: np.ndarray) -> np.ndarray:
         """T(M) = ∫(AΓ² + Bq̇²) dt (K·s) of a motion's sampled traces (eq. 4), (m,)."""
         i2, v2, _ = cycle_integrals(t, torque, velocity)
@@ -179,7 +238,7 @@ class ThermalModel:
             "t_amb": {"unit": "°C", "value": self.t_amb_c.tolist()},
             "t_max": {"unit": "°C", "value": self.t_max_c.tolist()},
             "provenance": self.provenance,
-        }
+        } | ({} if self.uncertainty is None else {"uncertainty": self.uncertainty.to_dict()})
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), indent=2, allow_nan=False)
@@ -198,6 +257,10 @@ class ThermalModel:
             item = d[key]
             return item["value"] if isinstance(item, dict) and "value" in item else item
 
+        try:
+            unc = None if d.get("uncertainty") is None else PredictionUncertainty.from_dict(d["uncertainty"])
+        except UncertaintyError as exc:
+            raise ThermalModelError(str(exc)) from None
         return cls(
             A=value("A"),
             B=value("B"),
@@ -206,6 +269,7 @@ class ThermalModel:
             t_max_c=value("t_max"),
             point_names=tuple(d.get("point_names", ())),
             provenance=dict(d.get("provenance", {})),
+            uncertainty=unc,
         )
 
     @classmethod

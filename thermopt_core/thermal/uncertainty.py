@@ -1,0 +1,144 @@
+"""The prediction band of the steady-state thermal model (eq. 1): how far a predicted stabilised rise can be
+trusted, from the identification's least-squares fit (docs/thermal.md §4, "prediction band").
+
+Point i's prediction for a cycle with mean squares I, V (n,) is ΔT̂_i = xᵀθ̂_i with x = [I, V, 1] (2n + 1,)
+and θ_i = [A_i1..A_in, B_i1..B_in, γ_i]. Its error against the plant's TRUE stabilised rise of a new cycle
+has two parts,
+
+    var_i(x) = xᵀ Σ_i x  +  s_i²,
+
+Σ_i (2n + 1, 2n + 1) the parameter covariance σ̂_i²(XᵀX)⁻¹ of the fit (entries outside point i's casing 0)
+and s_i² = max(σ̂_i² − σ_sensor², 0) the model error: the residual variance of the identification runs
+less the part the sensor noise put there (a new cycle's true temperature carries no sensor noise, but the
+model's own misfit — the plant's non-linearities — is as present in a new cycle as in the runs).
+The one-sided multiplier is Student's t with the fit's K − p degrees of freedom.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import scipy.stats
+
+__all__ = ["PredictionUncertainty", "UncertaintyError", "check_confidence"]
+
+
+class UncertaintyError(ValueError):
+    """Invalid prediction-band data or confidence; the message names the field."""
+
+
+def check_confidence(confidence: Any) -> float:
+    """``confidence`` as a float in [0, 1); refuses anything else naming the field."""
+    if isinstance(confidence, bool) or not isinstance(confidence, int | float | np.floating | np.integer):
+        raise UncertaintyError(f"confidence: expected a number in [0, 1), got {confidence!r}")
+    c = float(confidence)
+    if not (math.isfinite(c) and 0.0 <= c < 1.0):
+        raise UncertaintyError(f"confidence: must lie in [0, 1), got {confidence!r}")
+    return c
+
+
+@dataclass(frozen=True)
+class PredictionUncertainty:
+    """Per point: parameter covariance ``cov`` (m, 2n + 1, 2n + 1) over [A_i·, B_i·, γ_i] (units of A, B, γ
+    squared), the fit's residual σ ``sigma_residual_k`` (m,) K, degrees of freedom ``dof`` (m,), and the
+    sensor noise σ ``sigma_sensor_k`` (K) the identification runs were read with (0 if unknown: the whole
+    residual then counts as model error, the conservative choice)."""
+
+    cov: np.ndarray
+    sigma_residual_k: np.ndarray
+    dof: np.ndarray
+    sigma_sensor_k: float = 0.0
+
+    def __post_init__(self) -> None:
+        cov = np.asarray(self.cov, dtype=float)
+        if cov.ndim != 3 or cov.shape[1] != cov.shape[2] or cov.shape[1] % 2 != 1:
+            raise UncertaintyError(f"uncertainty.cov: expected (m, 2n + 1, 2n + 1), got shape {cov.shape}")
+        m = cov.shape[0]
+        if not np.all(np.isfinite(cov)):
+            raise UncertaintyError("uncertainty.cov: values must be finite")
+        if not np.allclose(cov, np.swapaxes(cov, 1, 2), rtol=1e-9, atol=0.0):
+            raise UncertaintyError("uncertainty.cov: each point's covariance must be symmetric")
+        if np.any(np.diagonal(cov, axis1=1, axis2=2) < 0):
+            raise UncertaintyError("uncertainty.cov: variances (the diagonal) must be >= 0")
+        sig = np.asarray(self.sigma_residual_k, dtype=float).reshape(-1)
+        if sig.shape != (m,) or not np.all(np.isfinite(sig)) or np.any(sig < 0):
+            raise UncertaintyError(f"uncertainty.sigma_residual_k: expected {m} finite values >= 0")
+        dof = np.asarray(self.dof, dtype=float).reshape(-1)
+        if dof.shape != (m,) or np.any(dof < 1) or np.any(dof != np.round(dof)):
+            raise UncertaintyError(f"uncertainty.dof: expected {m} integers >= 1, got {self.dof!r}")
+        s = float(self.sigma_sensor_k)
+        if not (math.isfinite(s) and s >= 0):
+            raise UncertaintyError(f"uncertainty.sigma_sensor_k: must be a finite value >= 0 K, got {s}")
+        object.__setattr__(self, "cov", cov)
+        object.__setattr__(self, "sigma_residual_k", sig)
+        object.__setattr__(self, "dof", dof.astype(int))
+        object.__setattr__(self, "sigma_sensor_k", s)
+
+    @property
+    def n_points(self) -> int:
+        return self.cov.shape[0]
+
+    @property
+    def n_joints(self) -> int:
+        return (self.cov.shape[1] - 1) // 2
+
+    @property
+    def sigma_model_k(self) -> np.ndarray:
+        """Model-error σ s_i = sqrt(max(σ̂_i² − σ_sensor², 0)) (K), (m,): the residual term of the band."""
+        return np.sqrt(np.maximum(self.sigma_residual_k**2 - self.sigma_sensor_k**2, 0.0))
+
+    def rise_std(self, mean_sq_torque: np.ndarray, mean_sq_velocity: np.ndarray) -> np.ndarray:
+        """σ (K) of the predicted stabilised rise, sqrt(xᵀΣ_i x + s_i²), for I, V (n,)/(K, n): (m,)/(K, m)."""
+        i = np.asarray(mean_sq_torque, dtype=float)
+        v = np.asarray(mean_sq_velocity, dtype=float)
+        x = np.concatenate([i, v, np.ones(i.shape[:-1] + (1,))], axis=-1)  # (..., 2n + 1)
+        param_var = np.einsum("...p,mpq,...q->...m", x, self.cov, x)
+        return np.sqrt(np.maximum(param_var, 0.0) + self.sigma_model_k**2)
+
+    def one_sided(self, confidence: float) -> np.ndarray:
+        """Multiplier k_i with P(true rise ≤ prediction + k_i·σ_i) = ``confidence`` (Student t, dof), (m,).
+
+        The point estimate is the median, so a confidence ≤ 0.5 gives 0 (no band: the report's estimate).
+        """
+        c = check_confidence(confidence)
+        if c <= 0.5:
+            return np.zeros(self.n_points)
+        return scipy.stats.t.ppf(c, self.dof).astype(float)
+
+    def two_sided(self, confidence: float) -> np.ndarray:
+        """Multiplier k_i of the central interval prediction ± k_i·σ_i holding ``confidence``, (m,)."""
+        c = check_confidence(confidence)
+        if c == 0.0:
+            return np.zeros(self.n_points)
+        return scipy.stats.t.ppf(0.5 + c / 2, self.dof).astype(float)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "layout": "per point: [A_i1..A_in, B_i1..B_in, gamma_i]",
+            "cov": self.cov.tolist(),
+            "sigma_residual_k": self.sigma_residual_k.tolist(),
+            "sigma_sensor_k": self.sigma_sensor_k,
+            "dof": self.dof.tolist(),
+        }
+
+    @classmethod
+    def from_dict(cls, d: Any) -> PredictionUncertainty:
+        if not isinstance(d, dict):
+            raise UncertaintyError("uncertainty: expected a JSON object")
+        for key in ("cov", "sigma_residual_k", "dof"):
+            if key not in d:
+                raise UncertaintyError(f"uncertainty.{key}: missing")
+        try:
+            return cls(
+                cov=np.asarray(d["cov"], dtype=float),
+                sigma_residual_k=np.asarray(d["sigma_residual_k"], dtype=float),
+                dof=np.asarray(d["dof"], dtype=float),
+                sigma_sensor_k=float(d.get("sigma_sensor_k", 0.0)),
+            )
+        except (TypeError, ValueError) as exc:
+            if isinstance(exc, UncertaintyError):
+                raise
+            raise UncertaintyError(f"uncertainty: not numeric arrays of the right shape ({exc})") from None
