@@ -71,13 +71,14 @@ def identify_default_model(
     and the report."""
     robot = simulated_hardware_rx90()
     plant = plant or default_plant(robot)
-    settings = ExperimentSettings(n_runs=n_runs, seed=seed)
+    settings = ExperimentSettings(n_runs=n_runs, seed=seed, t_max_c=T_MAX_C)
     result = run_experiments(settings, plant=plant, robot=robot)
     provenance = {
         "robot": "Stäubli Rx90B (simulated hardware: thermopt_core.robot.simulated_hardware_rx90)",
         "payload": "identification loads 0–6 kg, CoM 0.05 m beyond the flange, 0–0.08 m off the J6 axis",
         "dataset": f"simulated, seed {seed}: {n_runs} runs × {settings.duration_s / 3600:g} h, "
-        f"sensor noise σ = {settings.noise_k:g} K",
+        f"sensor noise σ = {settings.noise_k:g} K, {result.dataset.metadata['design']} design "
+        f"(docs/thermal.md §3) for T_max {settings.t_max_c:g} °C",
         "plant": "thermopt_core.thermal.defaults.default_plant (all non-linearities on)",
         "date": now_iso(),
         "t_max": f"{T_MAX_C:g} °C motor-body limit, calibrated in docs/thermal.md",

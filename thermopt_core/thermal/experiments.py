@@ -23,7 +23,8 @@ import numpy as np
 
 from ..executor import Executor, LocalExecutor
 from ..robot import Payload, RobotModel, simulated_hardware_rx90
-from .identification import ThermalDataset
+from .design import CampaignPlan, choose_pause_fraction, paused_load, plan_campaign
+from .identification import ThermalDataset, identify
 from .plant import CycleLoad, ThermalPlant
 
 __all__ = [
@@ -45,6 +46,13 @@ class ExperimentSettings:
     Ranges are (low, high). ``speed_fraction`` is the peak joint speed over its limit; ``pause_fraction``
     the share of the cycle spent still; ``noise_k`` the sensor's Gaussian σ (K); ``step_s`` the plant's
     integration step over the 6 h (whole-cycle averages, losses refreshed each step).
+
+    ``design`` "targeted" (default; ``thermopt_core/thermal/design.py``): a cool pilot of ``pilot_fraction``
+    of the runs, then ``target_batches`` batches each designed with the model of the runs before it, every
+    point the focus of some runs, targets from ``min_target_fraction`` of the way from ambient to
+    ``t_max_c`` + ``target_overshoot_k`` up to that, no point predicted above ``t_max_c`` +
+    ``cap_overshoot_k``.
+    "random": every run drawn from the ranges alone (also used when K is too small to target).
     """
 
     n_runs: int = 100
@@ -62,6 +70,14 @@ class ExperimentSettings:
     torque_margin: float = 0.95
     joint_margin_rad: float = 0.05
     step_s: float = 20.0
+    design: str = "targeted"
+    t_max_c: float = 80.0
+    pilot_fraction: float = 0.3
+    target_batches: int = 2
+    min_target_fraction: float = 0.4
+    target_overshoot_k: float = 3.0
+    cap_overshoot_k: float = 6.0
+    max_pause_fraction: float = 0.95
 
     def __post_init__(self) -> None:
         if not (isinstance(self.n_runs, int | np.integer) and self.n_runs >= 1):
@@ -90,6 +106,23 @@ class ExperimentSettings:
             raise ValueError(f"torque_margin: must lie in (0, 1], got {self.torque_margin}")
         if not (np.isfinite(self.step_s) and self.step_s > 0):
             raise ValueError(f"step_s: must be > 0 s, got {self.step_s}")
+        if self.design not in ("targeted", "random"):
+            raise ValueError(f"design: expected 'targeted' or 'random', got {self.design!r}")
+        if not (np.isfinite(self.t_max_c) and self.t_max_c > self.t_amb_c[1]):
+            raise ValueError(f"t_max_c: must be above the ambient range {self.t_amb_c}, got {self.t_max_c}")
+        if not (0 < self.pilot_fraction < 1):
+            raise ValueError(f"pilot_fraction: must lie in (0, 1), got {self.pilot_fraction}")
+        if not (isinstance(self.target_batches, int | np.integer) and self.target_batches >= 1):
+            raise ValueError(f"target_batches: must be an integer >= 1, got {self.target_batches!r}")
+        if not (0 < self.min_target_fraction <= 1):
+            raise ValueError(f"min_target_fraction: must lie in (0, 1], got {self.min_target_fraction}")
+        if not (0 <= self.target_overshoot_k <= self.cap_overshoot_k < 50):
+            raise ValueError(
+                "target_overshoot_k, cap_overshoot_k: need 0 <= target <= cap < 50 K, got "
+                f"{self.target_overshoot_k}, {self.cap_overshoot_k}"
+            )
+        if not (0 <= self.max_pause_fraction < 1):
+            raise ValueError(f"max_pause_fraction: must lie in [0, 1), got {self.max_pause_fraction}")
 
 
 def velocity_shape(phi: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -216,10 +249,14 @@ def design_excitations(
 
 
 def _draw_excitations(
-    robot: RobotModel, settings: ExperimentSettings, rng: np.random.Generator
+    robot: RobotModel,
+    settings: ExperimentSettings,
+    rng: np.random.Generator,
+    plan: CampaignPlan | None = None,
 ) -> list[ExcitationTrajectory]:
     """The random part of :func:`design_excitations` (every draw of ``rng``): trajectories within the joint
-    ranges, before their speeds are lowered under the torque limits (deterministic, per trajectory)."""
+    ranges, before their speeds are lowered under the torque limits (deterministic, per trajectory).
+    ``plan`` gives per-run speed and pause ranges (default: the settings' for every run)."""
     n = robot.n_joints
     k = settings.n_runs
     u = latin_hypercube(k, 5 + 4 * n, rng)
@@ -235,10 +272,11 @@ def _draw_excitations(
         # Off the J6 axis, so that joint 6 carries gravity torque: otherwise its torque is inertia plus
         # viscous friction, both ∝ speed, and I_6 ∝ V_6 cannot tell A from B.
         payload = Payload(mass, com=(offset, 0.0, 0.05)) if mass > 0 else Payload()
-        pause_frac = settings.pause_fraction[0] + u[r, 1] * np.diff(settings.pause_fraction)[0]
+        p_lo, p_hi = settings.pause_fraction if plan is None else plan.pause_range[r]
+        pause_frac = p_lo + u[r, 1] * (p_hi - p_lo)
         t_m = settings.motion_s[0] + u[r, 2] * np.diff(settings.motion_s)[0]
         t_amb = settings.t_amb_c[0] + u[r, 3] * np.diff(settings.t_amb_c)[0]
-        lo_s, hi_s = settings.speed_fraction
+        lo_s, hi_s = settings.speed_fraction if plan is None else plan.speed_range[r].T
         speed = (lo_s + u[r, 4 : 4 + n] * (hi_s - lo_s)) * vmax
         harm = 1 + np.minimum(
             (u[r, 4 + n : 4 + 2 * n] * settings.max_harmonic).astype(int), settings.max_harmonic - 1
@@ -324,18 +362,26 @@ def run_experiments(
 
         plant = default_plant(robot)
     design_seq, noise_seq = np.random.SeedSequence(settings.seed).spawn(2)
+    noise_rng = np.random.default_rng(noise_seq)
     limit_torques = trajectories is None
+    plan = None
     if trajectories is None:
-        trajectories = _draw_excitations(robot, settings, np.random.default_rng(design_seq))
+        rng = np.random.default_rng(design_seq)
+        if settings.design == "targeted":
+            plan = _plan(settings, robot.n_joints, rng)
+        trajectories = _draw_excitations(robot, settings, rng, plan)
     trajectories = tuple(trajectories)
     if not trajectories:
         raise ValueError("trajectories: need at least one trajectory")
     if loads is not None and len(loads) != len(trajectories):
         raise ValueError(f"loads: {len(loads)} loads for {len(trajectories)} trajectories")
-    if limit_torques or loads is None:
+
+    def per_trajectory(motion_only: bool) -> tuple[tuple, list, list]:
         spec = _RobotSpec.of(robot)
         chunks = [
-            _TrajectoryChunk(spec, settings, trajectories[i : i + chunk_size], limit_torques, loads is None)
+            _TrajectoryChunk(
+                spec, settings, trajectories[i : i + chunk_size], limit_torques, True, motion_only
+            )
             for i in range(0, len(trajectories), chunk_size)
         ]
         if executor is None:
@@ -343,20 +389,31 @@ def run_experiments(
                 outs = serial.map(_run_chunk, chunks)
         else:
             outs = executor.map(_run_chunk, chunks)
-        if limit_torques:
-            trajectories = tuple(tr for out in outs for tr in out[0])
-        if loads is None:
-            loads = [ld for out in outs for ld in out[1]]
-    assert loads is not None
-    t_amb = np.array([tr.t_amb_c for tr in trajectories])
-    final = plant.simulate_batch(loads, t_amb, settings.duration_s, settings.step_s)
-    t_true = plant.representative(final)
+        trajs = tuple(tr for out in outs for tr in out[0])
+        return trajs, [ld for out in outs for ld in out[1]], [g for out in outs for g in (out[2] or ())]
+
+    if plan is not None:
+        trajectories, motions, holds = per_trajectory(motion_only=True)
+        trajectories, loads, t_true, t_meas = _run_targeted(
+            settings, plant, plan, trajectories, motions, holds, noise_rng
+        )
+    else:
+        if limit_torques or loads is None:
+            trajs, new_loads, _ = per_trajectory(motion_only=False)
+            trajectories = trajs if limit_torques else trajectories
+            loads = new_loads if loads is None else loads
+        assert loads is not None
+        t_amb = np.array([tr.t_amb_c for tr in trajectories])
+        t_true = plant.representative(
+            plant.simulate_batch(loads, t_amb, settings.duration_s, settings.step_s)
+        )
+        t_meas = _read_sensor(t_true, settings.noise_k, noise_rng)
     k = len(trajectories)
-    clean = ThermalDataset(
+    dataset = ThermalDataset(
         mean_sq_torque=np.array([ld.mean_sq_torque for ld in loads]),
         mean_sq_velocity=np.array([ld.mean_sq_velocity for ld in loads]),
-        t_amb_c=t_amb,
-        t_meas_c=t_true,
+        t_amb_c=np.array([tr.t_amb_c for tr in trajectories]),
+        t_meas_c=t_meas,
         duration_s=np.full(k, settings.duration_s),
         point_names=POINT_NAMES[: plant.n],
         metadata={
@@ -365,10 +422,83 @@ def run_experiments(
             "duration_h": settings.duration_s / 3600,
             "payloads_kg": list(settings.payloads_kg),
             "plant_linear": plant.params.is_linear,
+            "design": "targeted" if plan is not None else "random",
+            "sensor_noise_k": settings.noise_k,
         },
     )
-    noisy = clean.with_sensor_noise(settings.noise_k, np.random.default_rng(noise_seq))
-    return ExperimentResult(settings, trajectories, tuple(loads), t_true, noisy)
+    return ExperimentResult(settings, tuple(trajectories), tuple(loads), t_true, dataset)
+
+
+def _read_sensor(t_true: np.ndarray, sigma_k: float, rng: np.random.Generator) -> np.ndarray:
+    """The sensor's reading of the plant's temperatures (K', m): Gaussian noise of σ = ``sigma_k``."""
+    return t_true + rng.normal(0.0, sigma_k, t_true.shape) if sigma_k > 0 else t_true.copy()
+
+
+def _plan(settings: ExperimentSettings, n: int, rng: np.random.Generator) -> CampaignPlan | None:
+    return plan_campaign(
+        settings.n_runs,
+        n,
+        settings.speed_fraction,
+        settings.pause_fraction,
+        settings.pilot_fraction,
+        settings.target_batches,
+        settings.min_target_fraction,
+        rng,
+    )
+
+
+def _run_targeted(
+    settings: ExperimentSettings,
+    plant: ThermalPlant,
+    plan: CampaignPlan,
+    trajectories: tuple[ExcitationTrajectory, ...],
+    motions: list[CycleLoad],
+    holds: list[np.ndarray],
+    noise_rng: np.random.Generator,
+) -> tuple[tuple[ExcitationTrajectory, ...], list[CycleLoad], np.ndarray, np.ndarray]:
+    """Run the plan's stages in order (design.py): the pilot with its drawn pauses, then each batch with the
+    pauses the model of every earlier run chooses. Returns the final trajectories, loads, true and measured
+    temperatures (K, m)."""
+    k = len(trajectories)
+    trajs = list(trajectories)
+    loads: list[CycleLoad | None] = [None] * k
+    t_true = np.zeros((k, plant.n))
+    t_meas = np.zeros((k, plant.n))
+    t_amb = np.array([tr.t_amb_c for tr in trajs])
+    model = None
+    for stage in range(plan.n_stages):
+        idx = np.flatnonzero(plan.stage == stage)
+        for r in idx:
+            pause_s = trajs[r].pause_s
+            if model is not None:
+                f = int(plan.focus[r])
+                top = settings.t_max_c + settings.target_overshoot_k - t_amb[r]
+                p = choose_pause_fraction(
+                    model,
+                    motions[r],
+                    holds[r],
+                    f,
+                    float(plan.target_fraction[r] * top),
+                    settings.t_max_c + settings.cap_overshoot_k - t_amb[r],
+                    settings.max_pause_fraction,
+                )
+                pause_s = p / (1 - p) * trajs[r].motion_s
+                trajs[r] = replace(trajs[r], pause_s=pause_s)
+            loads[r] = paused_load(motions[r], holds[r], pause_s)
+        batch = [loads[r] for r in idx]
+        final = plant.simulate_batch(batch, t_amb[idx], settings.duration_s, settings.step_s)
+        t_true[idx] = plant.representative(final)
+        t_meas[idx] = _read_sensor(t_true[idx], settings.noise_k, noise_rng)
+        done = np.flatnonzero(plan.stage <= stage)
+        seen = ThermalDataset(
+            np.array([loads[r].mean_sq_torque for r in done]),
+            np.array([loads[r].mean_sq_velocity for r in done]),
+            t_amb[done],
+            t_meas[done],
+            np.full(done.size, settings.duration_s),
+        )
+        model = identify(seen, folds=0, t_max_c=1e6, t_amb_c=0.0).model
+    return tuple(trajs), [ld for ld in loads if ld is not None], t_true, t_meas
 
 
 # ----- the chunks of a campaign, as shipped to an executor's workers ----------------------------------------
@@ -416,13 +546,15 @@ class _TrajectoryChunk:
     trajectories: tuple[ExcitationTrajectory, ...]
     limit_torques: bool
     loads: bool
+    motion_only: bool = False
 
 
 def _run_chunk(
     chunk: _TrajectoryChunk,
-) -> tuple[tuple[ExcitationTrajectory, ...], tuple[CycleLoad, ...] | None]:
+) -> tuple[tuple[ExcitationTrajectory, ...], tuple[CycleLoad, ...] | None, tuple[np.ndarray, ...] | None]:
     """The per-trajectory part of :func:`run_experiments` for one chunk (module-level: executors pickle it):
-    the trajectories (as given unless ``limit_torques``) and their loads (None unless ``loads``)."""
+    the trajectories (as given unless ``limit_torques``), their loads (None unless ``loads``; of the motion
+    alone if ``motion_only``) and, if ``motion_only``, the torques (n,) holding the pause pose."""
     s = chunk.settings
     robot = chunk.robot.build()
     robots: dict[Payload, RobotModel] = {}
@@ -430,5 +562,17 @@ def _run_chunk(
     if chunk.limit_torques:
         trajs = tuple(_within_torque_limits(_carrying(robot, tr.payload, robots), tr, s) for tr in trajs)
     if not chunk.loads:
-        return trajs, None
-    return trajs, tuple(cycle_load(_carrying(robot, tr.payload, robots), tr, s.dt) for tr in trajs)
+        return trajs, None, None
+    if not chunk.motion_only:
+        return trajs, tuple(cycle_load(_carrying(robot, tr.payload, robots), tr, s.dt) for tr in trajs), None
+    motions = tuple(
+        cycle_load(_carrying(robot, tr.payload, robots), replace(tr, pause_s=0.0), s.dt) for tr in trajs
+    )
+    holds = tuple(_hold_torque(_carrying(robot, tr.payload, robots), tr) for tr in trajs)
+    return trajs, motions, holds
+
+
+def _hold_torque(robot: RobotModel, traj: ExcitationTrajectory) -> np.ndarray:
+    """The joint torques (n,) N·m standing still at the pause pose c (the robot carries the payload)."""
+    z = np.zeros((1, traj.center.size))
+    return robot.inverse_dynamics(traj.center[None, :], z, z)[0]
