@@ -100,8 +100,9 @@ class SolverBridge:
             raise SolverFinished(self.stop_reason or "solver finished")
         return x
 
-    def tell(self, f: float, c: np.ndarray) -> None:
-        """The answer for the point :meth:`ask` returned last."""
+    def tell(self, f: float, c: np.ndarray, feasible: bool = False) -> None:
+        """The answer for the point :meth:`ask` returned last (``feasible``: unused, the penalty
+        method judges by ``c`` itself)."""
         self._answers.put((float(f), np.asarray(c, dtype=float)))
 
     def close(self) -> None:

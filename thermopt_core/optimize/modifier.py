@@ -77,6 +77,18 @@ class ModifierAdaptation:
         self.bias_c += w * (offset - self.bias_c)
         self.scale += w * (factor - self.scale)
 
+    def anchor(
+        self, predicted_t: float, predicted_c: np.ndarray, measured_t: float, measured_c: np.ndarray
+    ) -> None:
+        """The modifier of the current operating point (the best point kept, with the mean of its
+        repeats): the corrected model then reproduces what was measured there, and predicts the
+        candidates around it with that point's own offset (zero-order modifier adaptation at the
+        iterate, as in MA-RTO)."""
+        self.bias_t = measured_t - predicted_t
+        self.bias_c = np.where(self.ratio, 0.0, np.asarray(measured_c, dtype=float) - np.asarray(predicted_c))
+        self.scale = np.where(self.ratio, self._factor(predicted_c, measured_c), 1.0)
+        self.n = max(self.n, 1)
+
     def raise_to(self, index: int, predicted_c: float, measured_c: float) -> None:
         """At least what one cycle measured at constraint ``index`` (a limit event there)."""
         if self.ratio[index]:

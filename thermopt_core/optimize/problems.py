@@ -343,6 +343,7 @@ class BangZeroBangTuning(CellProblem):
     """Report §6.3: accel, vel, decel (% of nominal) of every motion; 3N parameters."""
 
     name = "bzb"
+    nominal_is_task_settings = True  # x = nominal() runs the task file's own descriptors
 
     @property
     def labels(self) -> list[str]:

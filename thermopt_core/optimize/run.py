@@ -37,6 +37,7 @@ from ..cell import Cell, CycleCommand, CycleMeasurement, TrueThermalState
 from .bridge import ReplayMismatch, SolverBridge, SolverFinished
 from .driver import InnerSolverSettings
 from .expected import ExpectedWaits, deterministic_time_s
+from .factor_search import FactorSearch
 from .modifier import ModifierAdaptation
 from .noise import NoiseEstimate
 from .penalties import ConstraintStrategy, make_strategy
@@ -97,6 +98,9 @@ class CellOptimisation:
         self.best_key: str | None = None
         self.best_command: CycleCommand | None = None  # (a two-level x maps to it with the margins then)
         self.best_at_cycle: int | None = None
+        self._candidates: dict[str, dict[str, Any]] = {}  # every executed candidate, by command
+        self.best_f = math.inf  # the solver's objective at the best point
+        self._nominal_f = math.inf
         self.best_det_s: float = math.inf  # deterministic part of the best cycle (no waits)
         self.best_cycle = 0
         self.best_truth: TrueThermalState | None = None
@@ -129,7 +133,7 @@ class CellOptimisation:
         self._start_point: np.ndarray | None = None
         self._refine_x: np.ndarray | None = None
         self._refine_left = 0
-        self._bridge: SolverBridge | None = None
+        self._bridge: SolverBridge | FactorSearch | None = None
         self._replay: list[dict[str, Any]] = []
         self._finished = False
 
@@ -164,25 +168,57 @@ class CellOptimisation:
         """Allowances from the repeats; the two-level splines' margins; the start."""
         problem, cfg = self.problem, self.config
         self._refresh_allowance()
-        allowance = problem.noise_allowance()
         self.nominal_det_s = float(np.mean(self._det_times[self.nominal_key]))
         self._adapt_limit_margins()
-        feasible = all(
-            np.all(np.asarray(c) + allowance <= 0) for c in self.noise.groups.get(self.nominal_key, [])
-        ) and not any(self._events_at.get(self.nominal_key, []))
-        if feasible and problem.name == "bzb":
-            self.best_x, self.best_key = self.nominal_x.copy(), self.nominal_key
-            self.best_command = CycleCommand.nominal()
-            self.best_at_cycle = int(np.argmin(self._det_times[self.nominal_key]))
-            self.best_det_s = float(np.min(self._det_times[self.nominal_key]))
-            self.best_truth = self.nominal_truth
-            self.best_band = self._nominal_band
-        if self.warm and not cfg.model_start:
+        if getattr(problem, "nominal_is_task_settings", False) and self.nominal_key not in self._candidates:
+            point, lower, upper = self._nominal_band
+            self._candidates[self.nominal_key] = {
+                "x": self.nominal_x.tolist(),
+                "command": CycleCommand.nominal().model_dump(mode="json"),
+                "det": float(np.min(self._det_times[self.nominal_key])),
+                "f": self._nominal_f,
+                "cycle": 0,
+                "band": [point, lower, upper],
+            }
+            self._rescan()
+        if self._x0_raw is not None and not cfg.model_start:
             self._backoff = self._x0_raw.copy()
         elif cfg.model_start:
             self._refine_left = cfg.start_refinements + 1
         else:
             self._start_point = self.x0.copy()
+            self._anchor_at_best()
+
+    def continue_from(self, other: CellOptimisation, x_best: np.ndarray | None = None) -> None:
+        """Start where ``other`` (an earlier run on the same cell, task and constraints) ended:
+        its cycles count, its noise repeats, waits, modifier, limit events and nominal figures
+        stand, so no nominal cycle is repeated. ``x_best``: other's answer in this problem's
+        parameters (a warm start, and the best point to beat), when it has one."""
+        if other.problem.constraint_names != self.problem.constraint_names:
+            raise ValueError("continue_from: the runs measure different constraints")
+        self.cycle = other.cycle
+        self.reports = list(other.reports)
+        self.noise = NoiseEstimate.from_dict(other.noise.to_dict())
+        self.waits.restore(other.waits.state())
+        self.times = {k: list(v) for k, v in other.times.items()}
+        self._det_times = {k: list(v) for k, v in other._det_times.items()}
+        self._events_at = {k: list(v) for k, v in other._events_at.items()}
+        self.event_extra = other.event_extra.copy()
+        self.event_log = list(other.event_log)
+        self.violations, self.limit_events = other.violations, other.limit_events
+        self.nominal_det_s, self.nominal_truth = other.nominal_det_s, other.nominal_truth
+        self._nominal_f = other._nominal_f
+        self._nominal_band = other._nominal_band
+        self.modifier.restore(other.modifier.state())
+        self.last_truth = other.last_truth
+        if x_best is not None:
+            self._x0_raw = np.asarray(x_best, dtype=float).copy()
+        self._nominal_left = 0
+        self._end_of_nominal()
+        if x_best is not None and other.best_key is not None:
+            rec = dict(other._candidates[other.best_key])
+            self._candidates[other.best_key] = rec | {"x": np.asarray(x_best, dtype=float).tolist()}
+            self._rescan()
 
     def _adapt_limit_margins(self) -> None:
         """Before the solver starts: each motion's spline keeps free the share of its limits
@@ -227,6 +263,7 @@ class CellOptimisation:
             # Settled (or out of cycles): the solver starts from the best feasible point run.
             self._refine_left = 0
             self._start_point = (self.best_x if self.best_x is not None else nxt).copy()
+            self._anchor_at_best()
         self._refine_x = nxt
         self.log.append({"refine": True, "x": x.tolist(), "f": run["f"], "c": run["c"].tolist()})
         return self._report(x, "candidate", run, run["f"], run["c"], False, "start")
@@ -239,6 +276,7 @@ class CellOptimisation:
         if self._offer_best(x, command, run):
             self._start_point = x.copy()
             self._backoff = None
+            self._anchor_at_best()
         else:
             safe = self.problem.safe_point()
             self._backoff = safe + 0.7 * (x - safe)
@@ -278,26 +316,69 @@ class CellOptimisation:
             command = self.best_command if self.best_command is not None else self._fallback
         else:
             command = problem.command(x)
-        run = self._execute(command, learn=not screened)
+        run = self._execute(command, learn=False)
+        kept = False
         if screened:
             self.screened += 1
             f_answer, c_answer = self.modifier.corrected(problem, x)
         else:
-            f_answer, c_answer = run["f"], run["c"]
-            self._offer_best(x, command, run)
+            f_answer, c_answer = run["f"], run["c"].copy()
+            kept = self._offer_best(x, command, run)
+            if not kept:
+                # Over a limit (or its allowance) where the corrected model said inside: the
+                # offset there is at least what this cycle measured, until the next best point.
+                pred = problem.predict_command(command).constraints
+                over = run["c"] + problem.noise_allowance() > 0
+                for i in np.flatnonzero(over & (self.modifier.apply(pred) < run["c"])):
+                    self.modifier.raise_to(int(i), float(pred[i]), float(run["c"][i]))
+        if screened or kept:
+            self._anchor_at_best()
+            for e in run["events"]:
+                # A limit the measurement under-read: the solver is told it was passed.
+                k = _event_motion(e, run["m"])
+                if k is not None:
+                    sl = problem.velocity_slice if "velocity" in e else problem.torque_slice
+                    i = sl.start + k
+                    c_answer[i] = max(c_answer[i], 0.0) + problem.noise_allowance()[i]
         self.log.append(
-            {"x": x.tolist(), "f": float(f_answer), "c": np.asarray(c_answer).tolist(), "screened": screened}
+            {
+                "x": x.tolist(),
+                "f": float(f_answer),
+                "c": np.asarray(c_answer).tolist(),
+                "screened": screened,
+                "kept": kept,
+            }
         )
         report = self._report(
             x, "incumbent" if screened else "candidate", run, f_answer, c_answer, screened, "solver"
         )
-        self._bridge.tell(float(f_answer), np.asarray(c_answer, dtype=float))
+        self._bridge.tell(float(f_answer), np.asarray(c_answer, dtype=float), feasible=kept)
         return report
 
-    def _start_bridge(self) -> None:
+    def _anchor_at_best(self) -> None:
+        """The modifier at the best point kept, from the mean of every cycle run there."""
+        if self.best_command is None or self.best_key not in self.noise.groups:
+            return
+        pred = self.problem.predict_command(self.best_command)
+        c = np.mean(np.asarray(self.noise.groups[self.best_key]), axis=0)
+        self.modifier.anchor(pred.cycle_time_s, pred.constraints, self.best_f, c)
+
+    def _start_bridge(self, search_state: dict[str, Any] | None = None) -> None:
         cfg = self.config
         if self._start_point is None:
             self._start_point = self.x0.copy()
+        if getattr(self.problem, "search", None) == "factor":
+            problem = self.problem
+
+            def margin_of(u: float) -> float:
+                _, c = self.modifier.corrected(problem, np.array([u]))
+                return float(np.max(c + problem.noise_allowance()))
+
+            feasible = None if self.best_x is None else float(self.best_x[0])
+            self._bridge = FactorSearch(
+                float(self.lower[0]), float(self.upper[0]), feasible, margin_of, state=search_state
+            )
+            return
         inner = InnerSolverSettings(
             solver=cfg.solver,
             rho_begin=cfg.rho_begin,
@@ -341,6 +422,9 @@ class CellOptimisation:
             pred = problem.predict_command(command)
             self.modifier.update(pred.cycle_time_s, pred.constraints, f, c, local=local)
         self._refresh_allowance()
+        self._rescan()
+        if key == self.nominal_key:
+            self._nominal_f = f
         if key == self.nominal_key and self.nominal_truth is None:
             self.nominal_truth = self._expected_truth(command, m)
             point, lower, upper = problem.measured_band(m)
@@ -378,33 +462,55 @@ class CellOptimisation:
             base = np.zeros(self.problem.n_constraints)
         self.problem.set_noise_allowance(base + self.event_extra)
 
-    def _expected_truth(self, command: CycleCommand, m: CycleMeasurement) -> TrueThermalState | None:
+    def _expected_truth(self, command: CycleCommand, m: CycleMeasurement | None) -> TrueThermalState | None:
         """The simulator's truth for the setting's expected cycle (waits at their mean), if it has one."""
         fn = getattr(self.cell, "expected_truth", None)
         if fn is None:
-            return m.truth
+            return None if m is None else m.truth
         return fn(command, self.waits.expected_s.tolist())
 
     def _offer_best(self, x: np.ndarray, command: CycleCommand, run: dict[str, Any]) -> bool:
-        """Make x the best feasible point if its measured cycle is kept and faster; whether kept.
+        """Register an executed candidate and choose the best point again; whether x is kept."""
+        if run["key"] not in self._candidates:
+            point, lower, upper = self.problem.measured_band(run["m"])
+            self._candidates[run["key"]] = {
+                "x": np.asarray(x, dtype=float).tolist(),
+                "command": command.model_dump(mode="json"),
+                "det": run["det_s"],
+                "f": run["f"],
+                "cycle": self.cycle,
+                "band": [point.tolist(), lower.tolist(), upper.tolist()],
+            }
+        self._rescan()
+        return self._kept(run["key"])
 
-        Kept: no limit event, and inside every limit by the noise allowance, so that running it
-        again (screened cycles do) stays inside. A gain above ``stagnation_tol_s`` restarts the
-        stagnation count.
-        """
-        if run["events"] or not np.all(run["c"] + self.problem.noise_allowance() <= 0):
+    def _kept(self, key: str) -> bool:
+        """Kept: no limit event in any cycle of that command, and the mean of its measured
+        constraints inside every limit by the current noise allowance, so that running it again
+        (screened cycles do) stays inside."""
+        if any(self._events_at.get(key, [True])):
             return False
-        det = run["det_s"]
+        c = np.mean(np.asarray(self.noise.groups[key]), axis=0)
+        return bool(np.all(c + self.problem.noise_allowance() <= 0))
+
+    def _rescan(self) -> None:
+        """The best point: the fastest candidate kept under the allowance as it now stands (it
+        shrinks as repeats accumulate, and a candidate's repeats refine its mean). A gain above
+        ``stagnation_tol_s`` restarts the stagnation count."""
+        kept = [(rec["det"], key) for key, rec in self._candidates.items() if self._kept(key)]
+        if not kept:
+            return
+        det, key = min(kept)
+        if key == self.best_key:
+            return
+        rec = self._candidates[key]
         if det < self.best_det_s - self.config.stagnation_tol_s:
             self.best_cycle = self.cycle
-        if det < self.best_det_s:
-            self.best_x, self.best_det_s, self.best_key = x.copy(), det, run["key"]
-            self.best_command = command
-            self.best_at_cycle = self.cycle
-            self.best_truth = self._expected_truth(command, run["m"])
-            point, lower, upper = self.problem.measured_band(run["m"])
-            self.best_band = [point.tolist(), lower.tolist(), upper.tolist()]
-        return True
+        command = CycleCommand.model_validate(rec["command"])
+        self.best_x, self.best_det_s, self.best_key = np.asarray(rec["x"], dtype=float), det, key
+        self.best_command, self.best_at_cycle, self.best_f = command, rec["cycle"], rec["f"]
+        self.best_truth = self._expected_truth(command, None)
+        self.best_band = rec["band"]
 
     def _report(self, x, executed, run, f_answer, c_answer, screened, phase) -> CycleReport:
         m, c = run["m"], run["c"]
@@ -554,8 +660,10 @@ class CellOptimisation:
             "det_times": self._det_times,
             "events_at": self._events_at,
             "event_extra": self.event_extra.tolist(),
+            "candidates": self._candidates,
             "event_log": self.event_log,
             "limit_margins": arr(getattr(self.problem, "limit_margins", None)),
+            "search": self._bridge.state() if isinstance(self._bridge, FactorSearch) else None,
             "best": {
                 "x": arr(self.best_x),
                 "key": self.best_key,
@@ -563,11 +671,13 @@ class CellOptimisation:
                 "det_s": None if math.isinf(self.best_det_s) else self.best_det_s,
                 "cycle": self.best_cycle,
                 "at_cycle": self.best_at_cycle,
+                "f": None if math.isinf(self.best_f) else self.best_f,
                 "truth": truth(self.best_truth),
                 "band": self.best_band,
             },
             "nominal": {
                 "det_s": self.nominal_det_s,
+                "f": None if math.isinf(self._nominal_f) else self._nominal_f,
                 "truth": truth(self.nominal_truth),
                 "band": getattr(self, "_nominal_band", None),
             },
@@ -587,8 +697,9 @@ class CellOptimisation:
         if checkpoint.get("version") != 2:
             raise ValueError("checkpoint: written by an older thermopt (version 1); start the job again")
         cfg = OptimisationConfig.from_dict(checkpoint["config"])
-        x0 = None if not checkpoint["warm"] else np.asarray(checkpoint["x0_raw"], dtype=float)
-        run = cls(cell, problem, cfg, x0=x0)
+        run = cls(cell, problem, cfg)
+        run.warm = bool(checkpoint["warm"])
+        run._x0_raw = None if checkpoint["x0_raw"] is None else np.asarray(checkpoint["x0_raw"], dtype=float)
         if checkpoint.get("cell") is not None:
             cell.restore(checkpoint["cell"])
         if checkpoint.get("limit_margins") is not None and hasattr(problem, "set_limit_margins"):
@@ -615,6 +726,7 @@ class CellOptimisation:
         run._det_times = {k: list(v) for k, v in checkpoint["det_times"].items()}
         run._events_at = {k: list(v) for k, v in checkpoint["events_at"].items()}
         run.event_extra = np.asarray(checkpoint["event_extra"], dtype=float)
+        run._candidates = {k: dict(v) for k, v in checkpoint["candidates"].items()}
         run.event_log = list(checkpoint["event_log"])
 
         def truth(d):
@@ -625,10 +737,12 @@ class CellOptimisation:
         run.best_key, run.best_cycle = best["key"], int(best["cycle"])
         run.best_det_s = math.inf if best["det_s"] is None else float(best["det_s"])
         run.best_at_cycle = best["at_cycle"]
+        run.best_f = math.inf if best["f"] is None else float(best["f"])
         run.best_truth, run.best_band = truth(best["truth"]), best["band"]
         run.best_command = None if best["command"] is None else CycleCommand.model_validate(best["command"])
         nominal = checkpoint["nominal"]
         run.nominal_det_s, run.nominal_truth = nominal["det_s"], truth(nominal["truth"])
+        run._nominal_f = math.inf if nominal.get("f") is None else float(nominal["f"])
         if nominal.get("band") is not None:
             run._nominal_band = nominal["band"]
         run.last_truth = truth(checkpoint.get("last_truth"))
@@ -639,4 +753,6 @@ class CellOptimisation:
         run._refresh_allowance()
         if run._nominal_left == 0:
             run.lower, run.upper = problem.bounds()
+        if checkpoint.get("search") is not None:
+            run._start_bridge(checkpoint["search"])
         return run

@@ -1,0 +1,154 @@
+"""The integrator's baseline: one derating factor on every descriptor, found on the cell.
+
+An integrator who cannot tune 3N descriptors scales them all by one factor f — accel, vel and
+decel of every motion at f × their nominal %, each capped at the hardware maxima and floored at
+the tuning's lower bounds — and looks for the largest f whose cycle stays inside every limit.
+:class:`UniformFactor` is that one-parameter problem (x = [ln f]); :class:`FactorSearch` is its
+search, stepped by the cycle loop of :class:`~.run.CellOptimisation` like any solver (ask/tell),
+so the baseline gets the same nominal repeats, noise allowances, modifier-adapted start, limit
+events, expected figures and checkpoints as the other methods.
+
+The search keeps a bracket [u_lo, u_hi] of u = ln f: u_lo the largest factor measured inside
+every limit by its allowance with no limit event, u_hi the smallest above it that was not. Each
+new factor is the corrected model's boundary inside the bracket (modifier adaptation in one
+dimension), kept a tenth of the bracket away from its ends, and plain bisection when the model
+gives no sign change or the bracket did not halve in two steps. It stops when the bracket is
+narrower than ``rel_tol`` in f, or at the hardware maxima.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+from scipy.optimize import brentq
+
+from ..cell import CycleCommand, Descriptor
+from .bridge import SolverFinished
+from .problems import BangZeroBangTuning
+
+__all__ = ["UniformFactor", "FactorSearch"]
+
+
+class UniformFactor(BangZeroBangTuning):
+    """One factor f on every nominal descriptor: x = [ln f] (report §6.3's descriptors, derated)."""
+
+    name = "uniform"
+    model_start_evaluations = 60
+    search = "factor"
+
+    def _descriptor_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        return super().bounds()
+
+    def descriptors(self, x: np.ndarray) -> np.ndarray:
+        """(3N,) f × nominal clipped to the tuning's bounds (% of the nominal joint limits)."""
+        lo, hi = self._descriptor_bounds()
+        nominal = super().nominal()
+        return np.clip(nominal * math.exp(float(np.asarray(x, dtype=float).ravel()[0])), lo, hi)
+
+    @property
+    def labels(self) -> list[str]:
+        return ["ln_factor"]
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """ln f from where every descriptor sits at its floor to where all are at their maxima."""
+        lo, hi = self._descriptor_bounds()
+        nominal = super().nominal()
+        return np.array([math.log(np.max(lo / nominal))]), np.array([math.log(np.max(hi / nominal))])
+
+    def nominal(self) -> np.ndarray:
+        return np.zeros(1)
+
+    def command(self, x: np.ndarray) -> CycleCommand:
+        d = self.descriptors(x)
+        return CycleCommand.bang_zero_bang(
+            [Descriptor(accel=a, vel=v, decel=e) for a, v, e in d.reshape(-1, 3)]
+        )
+
+    def safe_point(self) -> np.ndarray:
+        return np.zeros(1)
+
+
+class FactorSearch:
+    """A bracketing search for the largest feasible u = ln f, stepped by ask/tell.
+
+    ``margin_of(u)``: the corrected model's max over constraints of prediction + allowance at u
+    (≤ 0: predicted inside), evaluated with the loop's current modifier.
+    """
+
+    def __init__(
+        self,
+        lower: float,
+        upper: float,
+        feasible_u: float | None,
+        margin_of: Callable[[float], float],
+        rel_tol: float = 0.005,
+        state: dict[str, Any] | None = None,
+    ) -> None:
+        self.lower, self.upper = float(lower), float(upper)
+        self.margin_of = margin_of
+        self.tol = math.log1p(rel_tol)
+        self.lo = feasible_u
+        self.hi: float | None = None
+        self.widths: list[float] = []
+        self.pending: float | None = None
+        self.stop_reason = ""
+        if state is not None:
+            self.lo, self.hi, self.widths = state["lo"], state["hi"], list(state["widths"])
+            self.pending = state["pending"]
+
+    @property
+    def started(self) -> bool:
+        return True
+
+    def state(self) -> dict[str, Any]:
+        return {"lo": self.lo, "hi": self.hi, "widths": self.widths, "pending": self.pending}
+
+    def _root(self, a: float, b: float) -> float | None:
+        ga, gb = self.margin_of(a), self.margin_of(b)
+        if (ga > 0) == (gb > 0):
+            return None
+        return float(brentq(self.margin_of, a, b, xtol=1e-5, rtol=1e-8))
+
+    def _next(self) -> float:
+        lo = self.lower if self.lo is None else self.lo
+        if self.hi is None:
+            if self.lo is not None and self.lo >= self.upper - 1e-12:
+                raise SolverFinished("the factor is at the hardware maxima")
+            root = self._root(lo, self.upper)
+            if root is None:
+                # The model says the maxima are inside (or nothing above lo is): try the maxima,
+                # or a small step when the model says even that is over.
+                return self.upper if self.margin_of(self.upper) <= 0 else min(lo + 2 * self.tol, self.upper)
+            return min(max(root, lo + self.tol), self.upper)
+        width = self.hi - lo
+        if width < self.tol:
+            raise SolverFinished(f"bracket below {math.expm1(self.tol):.2%} of the factor")
+        halved = len(self.widths) < 2 or width <= 0.5 * self.widths[-2]
+        root = self._root(lo, self.hi) if halved else None
+        if root is None:
+            return lo + 0.5 * width
+        return min(max(root, lo + 0.1 * width), self.hi - 0.1 * width)
+
+    def ask(self) -> np.ndarray:
+        if self.pending is None:
+            self.pending = self._next()
+        return np.array([self.pending])
+
+    def tell(self, f: float, c: np.ndarray, feasible: bool = False) -> None:
+        u, self.pending = self.pending, None
+        if u is None:
+            raise RuntimeError("tell() without ask()")
+        if feasible and (self.lo is None or u > self.lo):
+            self.lo = u
+        elif not feasible and (self.hi is None or u < self.hi):
+            self.hi = u
+        if self.hi is not None and self.lo is not None and self.hi <= self.lo:
+            self.hi = None  # noise: a factor below the kept one failed; the kept one stands
+        if self.hi is not None:
+            self.widths.append(self.hi - (self.lower if self.lo is None else self.lo))
+
+    def close(self) -> None:
+        return None

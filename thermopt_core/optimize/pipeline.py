@@ -1,0 +1,197 @@
+"""A task's optimisation as an operator runs it: the integrator's baseline first, then the method.
+
+:class:`TaskOptimisation` runs the one-factor derating (:class:`~.factor_search.UniformFactor`)
+on the cell, then the chosen method (bang-zero-bang tuning or the two-level scheme) continuing
+from it on the same cell: the nominal repeats, noise allowances, waits and modifier carry over,
+the cycle count goes on, and the bang-zero-bang tuning starts from the uniform answer. The
+result states the gain over the uniform answer, and the method never ends slower than it: if it
+does not beat the baseline, the baseline's settings are the answer (``answer_source``).
+
+:func:`make_problem` and :func:`make_optimisation` are the one place the method names of the
+CLI, the service and the benchmarks become objects.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+
+from ..cell import Cell, Task
+from ..robot import RobotModel
+from ..thermal import ThermalModel
+from .factor_search import UniformFactor
+from .problems import BangZeroBangTuning, CellProblem, TwoLevelResources
+from .results import METHODS, CycleReport, OptimisationConfig, OptimisationResult
+from .run import CellOptimisation
+
+__all__ = ["TaskOptimisation", "make_problem", "make_optimisation", "uniform_budget"]
+
+
+def make_problem(
+    method: str, task: Task, robot: RobotModel, thermal: ThermalModel, confidence: float = 0.95
+) -> CellProblem:
+    """The problem of ``method`` (one of :data:`~.results.METHODS`) for ``task``."""
+    classes = {"uniform": UniformFactor, "bzb": BangZeroBangTuning, "two-level": TwoLevelResources}
+    if method not in classes:
+        raise ValueError(f"method: one of {', '.join(METHODS)}, got {method!r}")
+    return classes[method](task, robot, thermal, confidence=confidence)
+
+
+def uniform_budget(config: OptimisationConfig) -> int:
+    """Cycles the baseline may use inside a job's budget: its nominal repeats, its start and a
+    bracketing search of ~10 factors, at most half the budget."""
+    return max(
+        config.noise_repeats + 1,
+        min(config.max_cycles // 2, config.noise_repeats + config.start_refinements + 11),
+    )
+
+
+class TaskOptimisation:
+    """The uniform derating, then ``problem``'s method from there, one cycle per :meth:`step`."""
+
+    def __init__(
+        self, cell: Cell, problem: CellProblem, config: OptimisationConfig | None = None, x0=None
+    ) -> None:
+        self.cell = cell
+        self.problem = problem
+        self.config = cfg = config or OptimisationConfig()
+        self.uniform_problem = UniformFactor(
+            problem.task, problem.planner.robot, problem.thermal, confidence=problem.confidence
+        )
+        self.uniform = CellOptimisation(
+            cell, self.uniform_problem, replace(cfg, max_cycles=uniform_budget(cfg))
+        )
+        self.main: CellOptimisation | None = None
+        self._x0 = None if x0 is None else np.asarray(x0, dtype=float)
+        self._cancelled = False
+
+    # The driving interface of CellOptimisation.
+    @property
+    def cycle(self) -> int:
+        return (self.main or self.uniform).cycle
+
+    @property
+    def reports(self) -> list[CycleReport]:
+        return (self.main or self.uniform).reports
+
+    @property
+    def stop_reason(self) -> str:
+        return (self.main or self.uniform).stop_reason
+
+    @property
+    def expected_best_s(self) -> float | None:
+        values = [r.expected_best_s for r in (self.uniform, self.main) if r is not None]
+        values = [v for v in values if v is not None]
+        return min(values) if values else None
+
+    @property
+    def active(self) -> CellOptimisation:
+        return self.main or self.uniform
+
+    def _start_main(self) -> None:
+        u = self.uniform
+        self.main = CellOptimisation(self.cell, self.problem, self.config, x0=self._x0)
+        x_best = None
+        if isinstance(self.problem, BangZeroBangTuning) and u.best_x is not None and self._x0 is None:
+            x_best = self.uniform_problem.descriptors(u.best_x)
+        self.main.continue_from(u, x_best=x_best)
+
+    def step(self) -> CycleReport | None:
+        if self._cancelled:
+            return None
+        if self.main is None:
+            report = self.uniform.step()
+            if report is not None:
+                return report
+            if self.uniform.stop_reason == "cancelled":
+                return None
+            self._start_main()
+        return self.main.step()
+
+    def run(self, callback=None) -> OptimisationResult:
+        while True:
+            report = self.step()
+            if report is None:
+                break
+            if callback is not None:
+                callback(report)
+        return self.result()
+
+    def cancel(self) -> None:
+        self._cancelled = True
+        self.active.cancel()
+
+    def result(self) -> OptimisationResult:
+        u = self.uniform.result()
+        if self.main is None:
+            r = replace(u, problem=self.problem.name, labels=self.problem.labels, x_best=[])
+        else:
+            r = self.main.result()
+        r.uniform_cycle_time_s = u.optimized_cycle_time_s if u.x_best else None
+        slower = not r.x_best or not (r.optimized_cycle_time_s <= u.optimized_cycle_time_s)
+        if u.x_best and slower and math.isfinite(u.optimized_cycle_time_s):
+            # The method did not beat the baseline: the baseline's settings stand.
+            for name in (
+                "command",
+                "optimized_cycle_time_s",
+                "true_stabilized_temperature_c",
+                "measured_at_best",
+                "predicted_temperature_c",
+                "predicted_lower_c",
+                "predicted_upper_c",
+                "best_cycle",
+            ):
+                setattr(r, name, getattr(u, name))
+            r.x_best = []
+            r.answer_source = "uniform"
+            r.stop_reason = f"{r.stop_reason}; the uniform derating's answer is not slower and stands"
+        r.cycles = self.cycle
+        return r
+
+    def checkpoint(self) -> dict[str, Any]:
+        u = self.uniform.checkpoint()
+        reports = u.pop("reports")
+        cp: dict[str, Any] = {
+            "pipeline": 1,
+            "uniform": u,
+            "main": None,
+            "x0": None if self._x0 is None else self._x0.tolist(),
+        }
+        if self.main is not None:
+            cp["main"] = self.main.checkpoint()
+            reports = cp["main"].pop("reports")
+        cp["reports"] = reports
+        return cp
+
+    @classmethod
+    def resume(cls, cell: Cell, problem: CellProblem, checkpoint: dict[str, Any]) -> TaskOptimisation:
+        cfg = OptimisationConfig.from_dict(checkpoint["uniform"]["config"])
+        main_cp = checkpoint.get("main")
+        if main_cp is not None:
+            cfg = OptimisationConfig.from_dict(main_cp["config"])
+        run = cls(cell, problem, cfg, x0=checkpoint.get("x0"))
+        reports = checkpoint.get("reports", [])
+        n_uniform = checkpoint["uniform"]["counters"]["cycle"]
+        run.uniform = CellOptimisation.resume(
+            cell, run.uniform_problem, {**checkpoint["uniform"], "reports": reports[:n_uniform]}
+        )
+        if main_cp is not None:
+            run.main = CellOptimisation.resume(cell, problem, {**main_cp, "reports": reports})
+        return run
+
+
+def make_optimisation(
+    method: str,
+    cell: Cell,
+    problem: CellProblem,
+    config: OptimisationConfig | None = None,
+    x0=None,
+    baseline: bool = True,
+) -> CellOptimisation | TaskOptimisation:
+    """The run of ``method``: the uniform derating alone, or (``baseline``) after it."""
+    if method == "uniform" or not baseline:
+        return CellOptimisation(cell, problem, config, x0=x0)
+    return TaskOptimisation(cell, problem, config, x0=x0)
