@@ -92,3 +92,37 @@ def test_optimize_bad_cycles():
 def test_optimize_bad_start_refinements():
     r = _run("optimize", "--task", "simple", "--start-refinements", "-1")
     assert r.returncode == 2 and "--start-refinements" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_simulate_t_max_overrides_every_point():
+    r = _run("simulate", "--task", "simple", "--cycles", "1", "--t-max", "52", "--json")
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert out["t_max_c"] == [52.0] * 6
+    cycle = out["cycles"][0]
+    margin = [52.0 - t for t in cycle["true_stabilized_temperature_c"]]
+    assert cycle["true_margin_k"] == pytest.approx(margin)
+
+
+@pytest.mark.parametrize("value", ["20", "nan", "inf"])
+def test_t_max_below_the_floor_or_not_finite_exits_2(value):
+    for command in ("simulate", "optimize"):
+        r = _run(command, "--task", "simple", "--t-max", value)
+        assert r.returncode == 2 and "--t-max" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_export_into_a_missing_directory_fails_before_the_run(tmp_path):
+    # load_unload with 5000 cycles would run for many minutes: failing fast shows no run started.
+    stem = tmp_path / "missing" / "result"
+    r = _run("optimize", "--task", "load_unload", "--max-cycles", "5000", "--export", str(stem), timeout=60)
+    assert r.returncode == 2 and "--export" in r.stderr and "missing" in r.stderr
+    assert "Traceback" not in r.stderr and r.stdout == ""
+
+
+def test_export_keeps_a_dot_in_the_stem(tmp_path):
+    stem = tmp_path / "line3.cell2"
+    r = _run("optimize", "--task", "simple", "--max-cycles", "3", "--json", "--export", str(stem))
+    assert r.returncode == 0, r.stderr
+    assert json.loads((tmp_path / "line3.cell2.json").read_text())["motions"]
+    assert (tmp_path / "line3.cell2.csv").read_text().startswith("motion,t_s")
+    assert not (tmp_path / "line3.json").exists()

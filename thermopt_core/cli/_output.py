@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import json
+import math
 from typing import Any
 
 import numpy as np
+
+from ..thermal import ThermalModel
 
 
 def _default(o: Any) -> Any:
@@ -19,3 +22,24 @@ def _default(o: Any) -> Any:
 def print_json(obj: Any) -> None:
     """Print ``obj`` as one JSON document (numpy arrays become lists)."""
     print(json.dumps(obj, default=_default, indent=2))
+
+
+def thermal_with_t_max(model: ThermalModel, t_max_c: float | None) -> ThermalModel:
+    """``model`` with every point's T_max set to ``t_max_c`` (°C; ``None``: unchanged).
+
+    A non-finite value or one not above T_amb + γ of some point is refused naming ``--t-max``
+    (a ``UsageError``: exit status 2)."""
+    from . import UsageError
+
+    if t_max_c is None:
+        return model
+    if not math.isfinite(t_max_c):
+        raise UsageError(f"--t-max: must be a finite temperature in °C, got {t_max_c}")
+    floor = model.t_amb_c + model.gamma
+    if np.any(t_max_c <= floor):
+        i = int(np.argmax(floor))
+        raise UsageError(
+            f"--t-max: {t_max_c:g} °C is not above T_amb + γ = {floor[i]:.1f} °C at {model.point_names[i]}; "
+            "no cycle can respect it"
+        )
+    return model.with_limits(t_max_c=t_max_c)

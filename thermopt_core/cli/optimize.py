@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -17,7 +18,7 @@ from ..optimize.run import CellOptimisation, OptimisationConfig
 from ..robot import default_rx90
 from ..thermal.defaults import default_thermal_model
 from . import UsageError
-from ._output import print_json
+from ._output import print_json, thermal_with_t_max
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -47,10 +48,34 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="start cycles re-solving the model corrected by what each measured (default 3; 0: none)",
     )
     p.add_argument(
-        "--export", type=Path, default=None, help="write <stem>.json and <stem>.csv with the result"
+        "--export",
+        type=Path,
+        default=None,
+        help="write <stem>.json and <stem>.csv with the result (the directory must exist; "
+        "a trailing .json or .csv is dropped, any other dot belongs to the stem)",
     )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
+
+
+def export_paths(stem: Path) -> tuple[Path, Path]:
+    """``<stem>.json`` and ``<stem>.csv``, checked writable before the run (UsageError naming
+    ``--export``). A dot inside the stem stays (``line3.cell2`` → ``line3.cell2.json``); only a
+    trailing ``.json`` / ``.csv`` the user typed is dropped."""
+    if stem.suffix.lower() in (".json", ".csv"):
+        stem = stem.with_suffix("")
+    if not stem.name or stem.name in (".", ".."):
+        raise UsageError(f"--export: {str(stem)!r} names a directory, not a file stem")
+    parent = stem.parent
+    if not parent.is_dir():
+        raise UsageError(f"--export: directory {str(parent)!r} does not exist")
+    if not os.access(parent, os.W_OK):
+        raise UsageError(f"--export: directory {str(parent)!r} is not writable")
+    paths = (stem.with_name(stem.name + ".json"), stem.with_name(stem.name + ".csv"))
+    for path in paths:
+        if path.is_dir():
+            raise UsageError(f"--export: {str(path)!r} is a directory")
+    return paths
 
 
 def run(args: argparse.Namespace) -> int:
@@ -58,10 +83,9 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--max-cycles: must be >= 2, got {args.max_cycles}")
     if args.start_refinements < 0:
         raise UsageError(f"--start-refinements: must be >= 0, got {args.start_refinements}")
+    export = export_paths(args.export) if args.export is not None else None
     task = task_from_name_or_file(args.task)
-    thermal = default_thermal_model()
-    if args.t_max is not None:
-        thermal = thermal.with_limits(t_max_c=args.t_max)
+    thermal = thermal_with_t_max(default_thermal_model(), args.t_max)
     robot = default_rx90()
     problem = (BangZeroBangTuning if args.method == "bzb" else TwoLevelResources)(task, robot, thermal)
     cell = SimulatedCell(task, thermal_model=thermal, seed=args.seed)
@@ -93,9 +117,9 @@ def run(args: argparse.Namespace) -> int:
     if show:
         print(file=sys.stderr)
     wall = time.perf_counter() - t0
-    if args.export is not None:
-        args.export.with_suffix(".json").write_text(export_result_json(problem, result))
-        args.export.with_suffix(".csv").write_text(export_trajectory_csv(problem, result))
+    if export is not None:
+        export[0].write_text(export_result_json(problem, result))
+        export[1].write_text(export_trajectory_csv(problem, result))
     out = {
         "task": task.name,
         "method": args.method,

@@ -9,7 +9,7 @@ import numpy as np
 from ..cell import SimulatedCell, task_from_name_or_file
 from ..thermal.defaults import default_thermal_model
 from . import UsageError
-from ._output import print_json
+from ._output import print_json, thermal_with_t_max
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -20,6 +20,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--task", required=True, help="built-in task name or a task JSON file")
     p.add_argument("--cycles", type=int, default=3, help="number of cycles (default 3)")
     p.add_argument("--seed", type=int, default=0, help="seed of the cell's noise and PLC waits")
+    p.add_argument(
+        "--t-max", type=float, default=None, help="T_max of every thermal point (°C; default the model's)"
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
 
@@ -28,7 +31,7 @@ def run(args: argparse.Namespace) -> int:
     if args.cycles < 1:
         raise UsageError(f"--cycles: must be >= 1, got {args.cycles}")
     task = task_from_name_or_file(args.task)
-    model = default_thermal_model()
+    model = thermal_with_t_max(default_thermal_model(), args.t_max)
     cell = SimulatedCell(task, thermal_model=model, seed=args.seed)
     rows = []
     for _ in range(args.cycles):
@@ -42,6 +45,7 @@ def run(args: argparse.Namespace) -> int:
                 "predicted_stabilized_temperature_c": predicted,
                 "true_stabilized_temperature_c": m.truth.stabilised_c,
                 "true_current_temperature_c": m.truth.current_c,
+                "true_margin_k": model.t_max_c - m.truth.stabilised_c,
                 "events": list(m.events),
             }
         )
@@ -57,6 +61,9 @@ def run(args: argparse.Namespace) -> int:
             "   " + " ".join(f"{x:9.2f}" for x in r["predicted_stabilized_temperature_c"]) + "  predicted °C"
         )
         print("   " + " ".join(f"{x:9.2f}" for x in r["true_stabilized_temperature_c"]) + "  true °C")
+        over = [n for n, k in zip(names, r["true_margin_k"], strict=True) if k < 0]
+        if over:
+            print(f"   ! true stabilised temperature above T_max at {', '.join(over)}")
         for e in r["events"]:
             print(f"   ! {e}")
     return 0

@@ -1,0 +1,41 @@
+"""``--export`` paths: checked before the run, a dot in the stem is no suffix."""
+
+from pathlib import Path
+
+import pytest
+
+from thermopt_core.cli import UsageError
+from thermopt_core.cli.optimize import export_paths
+
+
+def test_a_dot_in_the_stem_is_kept(tmp_path):
+    json_path, csv_path = export_paths(tmp_path / "line3.cell2")
+    assert json_path == tmp_path / "line3.cell2.json" and csv_path == tmp_path / "line3.cell2.csv"
+
+
+@pytest.mark.parametrize("typed", ["result.json", "result.csv", "result.JSON"])
+def test_a_typed_json_or_csv_suffix_is_dropped(tmp_path, typed):
+    json_path, csv_path = export_paths(tmp_path / typed)
+    assert json_path.name == "result.json" and csv_path.name == "result.csv"
+
+
+def test_a_missing_directory_is_refused_naming_the_option(tmp_path):
+    with pytest.raises(UsageError, match=r"--export: directory .*nowhere.* does not exist"):
+        export_paths(tmp_path / "nowhere" / "result")
+
+
+def test_a_file_as_directory_is_refused(tmp_path):
+    (tmp_path / "afile").write_text("x")
+    with pytest.raises(UsageError, match="--export"):
+        export_paths(tmp_path / "afile" / "result")
+
+
+def test_a_directory_in_place_of_the_output_is_refused(tmp_path):
+    (tmp_path / "result.json").mkdir()
+    with pytest.raises(UsageError, match="is a directory"):
+        export_paths(tmp_path / "result")
+
+
+def test_relative_stem_in_the_working_directory(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert export_paths(Path("line3.cell2"))[0] == Path("line3.cell2.json")
