@@ -126,3 +126,16 @@ def test_export_keeps_a_dot_in_the_stem(tmp_path):
     assert json.loads((tmp_path / "line3.cell2.json").read_text())["motions"]
     assert (tmp_path / "line3.cell2.csv").read_text().startswith("motion,t_s")
     assert not (tmp_path / "line3.json").exists()
+
+
+def test_optimize_uniform_method(tmp_path):
+    stem = tmp_path / "uniform"
+    r = _run("optimize", "--task", "simple", "--method", "uniform", "--json", "--export", str(stem))
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert out["method"] == "uniform" and out["penalty"] is None
+    assert out["cycles"] <= 12 and out["optimized_cycle_time_s"] < out["nominal_cycle_time_s"]
+    assert "f = " in out["stop_reason"]
+    descriptors = json.loads(stem.with_suffix(".json").read_text())["motions"]
+    # one factor: every motion's accel and decel scaled alike from the same nominal (30/40/30 %)
+    assert len({round(d["accel_pct"] / 30.0, 9) for d in descriptors}) == 1

@@ -15,6 +15,7 @@ from ..optimize import STRATEGIES
 from ..optimize.export import export_result_json, export_trajectory_csv
 from ..optimize.problems import BangZeroBangTuning, TwoLevelResources
 from ..optimize.run import CellOptimisation, OptimisationConfig
+from ..optimize.uniform import UniformConfig, UniformDerating
 from ..robot import default_rx90
 from ..thermal.defaults import default_thermal_model
 from . import UsageError
@@ -28,15 +29,17 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--task", required=True, help="built-in task name or a task JSON file")
     p.add_argument(
         "--method",
-        choices=("bzb", "two-level"),
+        choices=("bzb", "two-level", "uniform"),
         default="bzb",
-        help="bzb: tune accel/vel/decel per motion; two-level: thermal resources per motion",
+        help="bzb: tune accel/vel/decel per motion; two-level: thermal resources per motion; "
+        "uniform: the integrator's baseline, one factor on every descriptor (bisection on the "
+        "measured constraints; --penalty, --solver and the screen options do not apply)",
     )
     p.add_argument("--penalty", choices=tuple(STRATEGIES), default="augmented-lagrangian")
     p.add_argument(
         "--solver", choices=("newuoa", "newuoa-bound", "bobyqa", "cobyla", "cobyqa"), default="newuoa"
     )
-    p.add_argument("--max-cycles", type=int, default=200, help="cycle budget (default 200)")
+    p.add_argument("--max-cycles", type=int, default=None, help="cycle budget (default 200; uniform: 12)")
     p.add_argument("--seed", type=int, default=0, help="seed of the simulated cell")
     p.add_argument("--t-max", type=float, default=None, help="override T_max of every point (°C)")
     p.add_argument("--no-screen", action="store_true", help="run every candidate, even predicted too hot")
@@ -79,6 +82,8 @@ def export_paths(stem: Path) -> tuple[Path, Path]:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.max_cycles is None:
+        args.max_cycles = UniformConfig().max_cycles if args.method == "uniform" else 200
     if args.max_cycles < 2:
         raise UsageError(f"--max-cycles: must be >= 2, got {args.max_cycles}")
     if args.start_refinements < 0:
@@ -87,17 +92,21 @@ def run(args: argparse.Namespace) -> int:
     task = task_from_name_or_file(args.task)
     thermal = thermal_with_t_max(default_thermal_model(), args.t_max)
     robot = default_rx90()
-    problem = (BangZeroBangTuning if args.method == "bzb" else TwoLevelResources)(task, robot, thermal)
+    problem = (TwoLevelResources if args.method == "two-level" else BangZeroBangTuning)(task, robot, thermal)
     cell = SimulatedCell(task, thermal_model=thermal, seed=args.seed)
-    config = OptimisationConfig(
-        penalty=args.penalty,
-        solver=args.solver,
-        max_cycles=args.max_cycles,
-        safety_screen=not (args.no_screen or args.pure),
-        model_start=not args.pure,
-        start_refinements=args.start_refinements,
-    )
-    opt = CellOptimisation(cell, problem, config)
+    opt: CellOptimisation | UniformDerating
+    if args.method == "uniform":
+        opt = UniformDerating(cell, problem, UniformConfig(max_cycles=args.max_cycles))
+    else:
+        config = OptimisationConfig(
+            penalty=args.penalty,
+            solver=args.solver,
+            max_cycles=args.max_cycles,
+            safety_screen=not (args.no_screen or args.pure),
+            model_start=not args.pure,
+            start_refinements=args.start_refinements,
+        )
+        opt = CellOptimisation(cell, problem, config)
     t0 = time.perf_counter()
     show = not args.json and sys.stderr.isatty()
 
@@ -123,8 +132,8 @@ def run(args: argparse.Namespace) -> int:
     out = {
         "task": task.name,
         "method": args.method,
-        "penalty": args.penalty,
-        "solver": args.solver,
+        "penalty": None if args.method == "uniform" else args.penalty,
+        "solver": None if args.method == "uniform" else args.solver,
         "nominal_cycle_time_s": result.nominal_cycle_time_s,
         "optimized_cycle_time_s": result.optimized_cycle_time_s,
         "gain": result.gain,
@@ -142,7 +151,8 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print_json(out)
         return 0
-    print(f"{task.name} / {args.method} / {args.penalty} + {args.solver}: {result.stop_reason}")
+    how = "one factor on every descriptor" if args.method == "uniform" else f"{args.penalty} + {args.solver}"
+    print(f"{task.name} / {args.method} / {how}: {result.stop_reason}")
     print(
         f"  cycle time {result.nominal_cycle_time_s:.3f} s → {result.optimized_cycle_time_s:.3f} s "
         f"(gain {100 * result.gain:.1f} %) in {result.cycles} cycles, {wall:.1f} s wall time"
