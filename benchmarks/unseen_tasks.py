@@ -1,0 +1,506 @@
+"""Unseen generated tasks: uniform derating vs bzb vs two-level, every answer re-run (issue 14).
+
+    .venv/bin/python benchmarks/unseen_tasks.py [-j 2] [--tasks 20] [--seeds 3] [--max-cycles 300]
+    .venv/bin/python benchmarks/unseen_tasks.py --tasks 2 --seeds 1 --max-cycles 60   # quick check
+    .venv/bin/python benchmarks/unseen_tasks.py --render-only                         # from out/
+
+Tasks come from :func:`thermopt_core.cell.generate.generate_case` (task seeds 0..N−1; each case
+carries its own T_max and states whether the thermal constraint or the torques bind at the uniform
+optimum). Each task runs with cell seeds 0..K−1 and each method: ``uniform`` (:class:`UniformDerating`,
+its own budget, ``--uniform-cycles``), ``bzb`` and ``two-level`` (:class:`CellOptimisation`, default
+:class:`OptimisationConfig` but ``max_cycles``). Every answer (``result.command``) is then
+**re-run on a fresh SimulatedCell** with seed 10 000 + cell seed for ``--rerun-cycles`` cycles and
+measured independently of the optimiser: the cell's torque events, the commanded joint velocities
+against their limits (the controller's profiles, which the cell executes), the cycle time (mean ±
+sd, min, max over the re-run) and the simulator's truth channel (the plant's stabilised temperature
+of each re-run cycle, averaged: the plant's hours-long time constants average hundreds of cycles).
+
+**Cycles to convergence**: the first cycle after which the best feasible cycle time the optimiser
+reports stays within 0.1 % of its final best, counting every executed cycle from the nominal cycle 0
+(as in ``paper_tables.py``). **Events after the first per motion**: executed cycles of the
+optimisation with a torque/velocity event on a motion that already had one earlier in the run.
+
+Records go to ``benchmarks/out/unseen_tasks/<task>_<method>_s<seed>.json``, the tables to
+``benchmarks/out/unseen_tasks.md`` and, for a full run (≥ 20 tasks × ≥ 3 seeds, or ``--write``), to
+the section of ``BENCHMARKS.md`` named below (replaced, other sections kept).
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import functools
+import json
+import math
+import os
+import statistics
+import subprocess
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+from typing import Any
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+sys.path.insert(0, str(HERE))
+sys.path.insert(0, str(ROOT))
+
+import numpy as np  # noqa: E402
+from _common import machine, replace_section  # noqa: E402
+from _paper_runs import convergence_index  # noqa: E402
+
+from thermopt_core.cell import CycleCommand, CycleMeasurement, SimulatedCell  # noqa: E402
+from thermopt_core.cell.generate import GeneratedCase, generate_case  # noqa: E402
+from thermopt_core.optimize.problems import BangZeroBangTuning, TwoLevelResources  # noqa: E402
+from thermopt_core.optimize.run import CellOptimisation, OptimisationConfig  # noqa: E402
+from thermopt_core.optimize.uniform import UniformConfig, UniformDerating, expected_cycle_time_s  # noqa: E402
+from thermopt_core.robot import default_rx90  # noqa: E402
+from thermopt_core.thermal.defaults import default_thermal_model  # noqa: E402
+
+OUT = HERE / "out"
+SECTION = "## Unseen generated tasks: uniform vs bzb vs two-level, answers re-run (issue 14)"
+METHODS = ("uniform", "bzb", "two-level")
+RERUN_SEED_OFFSET = 10_000
+TARGETS = {
+    "answers_with_event": "0 answers with a torque or velocity event (re-run)",
+    "repeat_events": "0 executed cycles with an event after the first one per motion",
+    "within_t_max": "true stabilised T ≤ T_max in ≥ 95 % of runs",
+    "within_half_k": "true stabilised T ≤ T_max + 0.5 K in all runs",
+    "not_slower": "bzb and two-level expected cycle ≤ uniform's on every task",
+    "thermal_gain": "two-level ≥ 5 % better than uniform on thermally bound tasks",
+    "median_convergence": "median cycles to convergence ≤ 50",
+    "confidence_cost": "cost of the 95 % confidence vs the point estimate stated per task (goal ≤ 2 %)",
+}
+
+
+class RecordingCell:
+    """A cell that keeps each executed cycle's events (what the optimiser ran, as the controller saw it)."""
+
+    def __init__(self, cell: SimulatedCell) -> None:
+        self._cell = cell
+        self.events: list[tuple[str, ...]] = []
+
+    @property
+    def task(self):
+        return self._cell.task
+
+    def execute(self, command: CycleCommand | None = None) -> CycleMeasurement:
+        m = self._cell.execute(command)
+        self.events.append(m.events)
+        return m
+
+    def checkpoint(self) -> dict[str, Any]:
+        return self._cell.checkpoint()
+
+    def restore(self, checkpoint: dict[str, Any]) -> None:
+        self._cell.restore(checkpoint)
+
+
+@functools.lru_cache(maxsize=64)
+def _case(task_seed: int) -> GeneratedCase:
+    return generate_case(task_seed)
+
+
+def _repeat_events(events: list[tuple[str, ...]]) -> int:
+    """Cycles with an event on a motion (the label before ':') that already had one earlier."""
+    seen: set[str] = set()
+    repeats = 0
+    for cycle_events in events:
+        labels = {e.split(":", 1)[0] for e in cycle_events}
+        if labels & seen:
+            repeats += 1
+        seen |= labels
+    return repeats
+
+
+def _rerun(case: GeneratedCase, problem, command: CycleCommand, seed: int, cycles: int) -> dict[str, Any]:
+    """The answer on a fresh cell: events, velocities, cycle times, true stabilised temperatures."""
+    thermal = problem.thermal
+    cell = SimulatedCell(case.task, thermal_model=thermal, seed=seed)
+    times, expected, stab, event_cycles = [], [], [], 0
+    for _ in range(cycles):
+        m = cell.execute(command)
+        times.append(m.cycle_time_s)
+        expected.append(expected_cycle_time_s(case.task, m))
+        stab.append(m.truth.stabilised_c)
+        event_cycles += bool(m.events)
+    robot = default_rx90()
+    velocity = max(
+        float(np.max(np.abs(p.sample_grid(0.004).qd) / robot.velocity_limit))
+        for p in problem.command_profiles(command)
+    )
+    mean_stab = np.mean(stab, axis=0)
+    t_max = thermal.t_max_c
+    return {
+        "cycles": cycles,
+        "event_cycles": event_cycles,
+        "velocity_fraction": velocity,
+        "mean_s": float(np.mean(times)),
+        "sd_s": float(np.std(times, ddof=1)) if cycles > 1 else 0.0,
+        "min_s": float(np.min(times)),
+        "max_s": float(np.max(times)),
+        "expected_s": float(np.mean(expected)),
+        "true_stab_mean_c": mean_stab.tolist(),
+        "true_excess_k": float(np.max(mean_stab - t_max)),
+        "true_excess_worst_cycle_k": float(np.max(np.asarray(stab) - t_max)),
+    }
+
+
+def execute_run(spec: dict[str, Any], out_dir: str | None = None) -> dict[str, Any]:
+    """One (task, cell seed, method) run to its stop, then its answer re-run on a fresh cell."""
+    wall0 = time.perf_counter()
+    case = _case(spec["task_seed"])
+    thermal = default_thermal_model().with_limits(t_max_c=case.t_max_c)
+    robot = default_rx90()
+    method = spec["method"]
+    problem = (TwoLevelResources if method == "two-level" else BangZeroBangTuning)(case.task, robot, thermal)
+    cell = RecordingCell(SimulatedCell(case.task, thermal_model=thermal, seed=spec["seed"]))
+    if method == "uniform":
+        opt: Any = UniformDerating(cell, problem, UniformConfig(max_cycles=spec["uniform_cycles"]))
+    else:
+        opt = CellOptimisation(
+            cell, problem, OptimisationConfig(max_cycles=spec["max_cycles"], **spec["config"])
+        )
+    best: list[float | None] = []
+    while (report := opt.step()) is not None:
+        best.append(report.best_cycle_time_s)
+    result = opt.result()
+    optimise_s = time.perf_counter() - wall0
+    k = convergence_index(best)
+    answered = bool(result.x_best)
+    rerun = _rerun(case, problem, result.command, RERUN_SEED_OFFSET + spec["seed"], spec["rerun_cycles"])
+    record = {
+        "spec": spec,
+        "task": case.task.name,
+        "motions": len(case.task.motions),
+        "bound": case.bound,
+        "t_max_c": case.t_max_c,
+        "nominal_expected_s": case.nominal.cycle_time_s,
+        "answered": answered,
+        "result": result.to_dict(),
+        "cycles": result.cycles,
+        "conv_cycles": None if k is None else k + 1,
+        "violations": result.violations,
+        "event_cycles": int(sum(bool(e) for e in cell.events)),
+        "repeat_event_cycles": _repeat_events(cell.events),
+        "rerun": rerun,
+        "optimise_wall_s": optimise_s,
+        "wall_s": time.perf_counter() - wall0,
+    }
+    if out_dir is not None:
+        path = Path(out_dir) / f"{spec['name']}.json"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(record, indent=1, default=_json_default))
+    return record
+
+
+def _json_default(x: Any) -> Any:
+    if isinstance(x, np.ndarray | np.generic):
+        return x.tolist()
+    raise TypeError(type(x).__name__)
+
+
+def plan(args: argparse.Namespace) -> list[dict[str, Any]]:
+    """Every run of the benchmark, the expensive ones first (two-level, then bzb, then uniform)."""
+    specs = []
+    extra: dict[str, Any] = {}
+    confidence = "confidence" in OptimisationConfig.__dataclass_fields__
+    for method in ("two-level", "bzb", "uniform"):
+        if method not in args.methods:
+            continue
+        for t in range(args.first_task, args.first_task + args.tasks):
+            for s in range(args.seeds):
+                variants = [("", extra)]
+                if method != "uniform" and confidence and args.point_estimate:
+                    variants.append(("@0", {"confidence": 0.0}))
+                for tag, cfg in variants:
+                    specs.append(
+                        {
+                            "name": f"t{t:02d}_{method}{tag.replace('@', '_c')}_s{s}",
+                            "task_seed": t,
+                            "seed": s,
+                            "method": method + tag,
+                            "config": cfg,
+                            "max_cycles": args.max_cycles,
+                            "uniform_cycles": args.uniform_cycles,
+                            "rerun_cycles": args.rerun_cycles,
+                        }
+                    )
+    for spec in specs:  # "bzb@0" runs the bzb problem with the config's point estimate
+        spec["method"], spec["variant"] = spec["method"].split("@")[0], spec["method"]
+    return specs
+
+
+# ----- the tables ----------------------------------------------------------------------------
+def _fmt(x: float | None, spec: str = ".2f") -> str:
+    return "–" if x is None or (isinstance(x, float) and math.isnan(x)) else format(x, spec)
+
+
+def _median(xs: list[float]) -> float | None:
+    xs = [x for x in xs if x is not None and not math.isnan(x)]
+    return statistics.median(xs) if xs else None
+
+
+def summarise(records: list[dict[str, Any]]) -> dict[str, Any]:
+    """Per task × method figures over the seeds, and the targets."""
+    by: dict[tuple[int, str], list[dict[str, Any]]] = {}
+    for r in records:
+        by.setdefault((r["spec"]["task_seed"], r["spec"].get("variant", r["spec"]["method"])), []).append(r)
+    tasks = sorted({k[0] for k in by})
+    rows = []
+    for t in tasks:
+        info = next(r for (tt, _), rs in by.items() if tt == t for r in rs)
+        row: dict[str, Any] = {
+            "task_seed": t,
+            "task": info["task"],
+            "motions": info["motions"],
+            "bound": info["bound"],
+            "t_max_c": info["t_max_c"],
+            "nominal_s": info["nominal_expected_s"],
+        }
+        uni = {r["spec"]["seed"]: r for r in by.get((t, "uniform"), [])}
+        for variant in sorted({k[1] for k in by if k[0] == t}):
+            rs = sorted(by[(t, variant)], key=lambda r: r["spec"]["seed"])
+            means = [r["rerun"]["mean_s"] if r["answered"] else math.nan for r in rs]
+            gains = [
+                1 - r["rerun"]["mean_s"] / uni[r["spec"]["seed"]]["rerun"]["mean_s"]
+                for r in rs
+                if r["answered"] and r["spec"]["seed"] in uni and uni[r["spec"]["seed"]]["answered"]
+            ]
+            row[variant] = {
+                "runs": len(rs),
+                "answered": sum(r["answered"] for r in rs),
+                "mean_s": float(np.nanmean(means)) if any(not math.isnan(m) for m in means) else math.nan,
+                "sd_s": float(np.mean([r["rerun"]["sd_s"] for r in rs])),
+                "min_s": min(r["rerun"]["min_s"] for r in rs),
+                "max_s": max(r["rerun"]["max_s"] for r in rs),
+                "gain_nominal": float(np.nanmean([1 - m / row["nominal_s"] for m in means]))
+                if any(not math.isnan(m) for m in means)
+                else math.nan,
+                "gain_uniform": float(np.mean(gains)) if gains else None,
+                "min_gain_uniform": min(gains) if gains else None,
+                "worst_excess_k": max(r["rerun"]["true_excess_k"] for r in rs),
+                "rerun_event_runs": sum(
+                    r["rerun"]["event_cycles"] > 0 or r["rerun"]["velocity_fraction"] > 1 + 1e-9 for r in rs
+                ),
+                "repeat_events": sum(r["repeat_event_cycles"] for r in rs),
+                "violations": sum(r["violations"] for r in rs),
+                "conv_median": _median([r["conv_cycles"] for r in rs]),
+                "cycles_median": _median([r["cycles"] for r in rs]),
+            }
+        rows.append(row)
+    return {"rows": rows, "targets": _targets(records, rows)}
+
+
+def _targets(records: list[dict[str, Any]], rows: list[dict[str, Any]]) -> list[tuple[str, str, bool | None]]:
+    """(target, measured, met) for every check of the issue the runs can answer."""
+    main = [r for r in records if r["spec"].get("variant", r["spec"]["method"]) in METHODS]
+    out: list[tuple[str, str, bool | None]] = []
+    answered = [r for r in main if r["answered"]]
+    bad = [r for r in answered if r["rerun"]["event_cycles"] or r["rerun"]["velocity_fraction"] > 1 + 1e-9]
+    out.append((TARGETS["answers_with_event"], f"{len(bad)} of {len(answered)} answers", not bad))
+    rep = sum(r["repeat_event_cycles"] for r in main)
+    out.append((TARGETS["repeat_events"], f"{rep} cycles over {len(main)} runs", rep == 0))
+    ex = [r["rerun"]["true_excess_k"] for r in answered]
+    within = sum(e <= 0 for e in ex)
+    share = within / len(ex) if ex else math.nan
+    out.append((TARGETS["within_t_max"], f"{within} of {len(ex)} ({100 * share:.0f} %)", share >= 0.95))
+    worst = max(ex) if ex else math.nan
+    out.append((TARGETS["within_half_k"], f"worst {worst:+.2f} K", bool(ex) and worst <= 0.5))
+    slower = []
+    for row in rows:
+        u = row.get("uniform", {}).get("mean_s", math.nan)
+        for m in ("bzb", "two-level"):
+            v = row.get(m, {}).get("mean_s", math.nan)
+            if not (math.isnan(u) or math.isnan(v)) and v > u:
+                slower.append(f"{row['task']} {m} {100 * (v / u - 1):+.1f} %")
+    compared = sum(1 for row in rows for m in ("bzb", "two-level") if m in row and "uniform" in row)
+    out.append(
+        (
+            TARGETS["not_slower"],
+            f"{len(slower)} of {compared} task×method slower" + (f" ({'; '.join(slower)})" if slower else ""),
+            not slower,
+        )
+    )
+    thermal = [row for row in rows if row["bound"] == "thermal" and "two-level" in row and "uniform" in row]
+    short = [
+        f"{row['task']} {100 * (row['two-level']['gain_uniform'] or math.nan):.1f} %"
+        for row in thermal
+        if (row["two-level"]["gain_uniform"] or -1) < 0.05
+    ]
+    out.append(
+        (
+            TARGETS["thermal_gain"],
+            f"{len(thermal) - len(short)} of {len(thermal)} tasks"
+            + (f" (short: {'; '.join(short)})" if short else ""),
+            bool(thermal) and not short,
+        )
+    )
+    for m in ("bzb", "two-level"):
+        conv = _median([r["conv_cycles"] for r in main if r["spec"]["method"] == m])
+        out.append(
+            (f"{TARGETS['median_convergence']} ({m})", _fmt(conv, ".0f"), conv is not None and conv <= 50)
+        )
+    point = [r for r in records if r["spec"].get("variant", "").endswith("@0")]
+    if not point:
+        out.append((TARGETS["confidence_cost"], "not measured: no `confidence` option in this build", None))
+    else:
+        costs = []
+        for row in rows:
+            for m in ("bzb", "two-level"):
+                if m in row and f"{m}@0" in row:
+                    a, b = row[m]["mean_s"], row[f"{m}@0"]["mean_s"]
+                    costs.append((row["task"], m, a / b - 1))
+        worst_cost = max((c for *_, c in costs), default=math.nan)
+        out.append(
+            (
+                TARGETS["confidence_cost"],
+                f"worst {100 * worst_cost:+.1f} % (per task in the table)",
+                bool(costs) and worst_cost <= 0.02,
+            )
+        )
+    return out
+
+
+def render(summary: dict[str, Any], meta: dict[str, Any]) -> str:
+    rows, targets = summary["rows"], summary["targets"]
+    variants = [v for v in (*METHODS, "bzb@0", "two-level@0") if any(v in r for r in rows)]
+    lines = [
+        SECTION,
+        "",
+        f"`{meta['command']}` at library commit {meta['commit']}, {meta['date']}; {meta['machine']}; "
+        f"{meta['runs']} runs, {meta['wall_s']:.0f} s wall with {meta['jobs']} worker(s).",
+        "",
+        f"{meta['tasks']} generated tasks (`generate_case(seed)`, seeds {meta['first_task']}–"
+        f"{meta['first_task'] + meta['tasks'] - 1}) × cell seeds 0–{meta['seeds'] - 1} × "
+        f"{', '.join(variants)}; "
+        f"budgets: uniform {meta['uniform_cycles']} cycles, bzb / two-level {meta['max_cycles']} "
+        f"(default `OptimisationConfig` otherwise). Every answer re-run for {meta['rerun_cycles']} cycles "
+        "on a fresh cell (seed 10 000 + cell seed).",
+        "",
+        "### Targets (issue 14, Checks)",
+        "",
+        "| target | measured | met |",
+        "|---|---|---|",
+    ]
+    for target, measured, met in targets:
+        lines.append(f"| {target} | {measured} | {'–' if met is None else ('yes' if met else '**no**')} |")
+    lines += [
+        "",
+        "### Per task (means over the cell seeds; cycle times are the re-run's mean, s)",
+        "",
+        "Columns per method: re-run mean t_c ± sd (min–max) · gain over the uniform answer · worst "
+        "true stabilised T − T_max (K) · runs whose re-run had an event · median cycles to convergence.",
+        "",
+        "| task | N | bound | T_max | nominal | " + " | ".join(variants) + " |",
+        "|---|---|---|---|---|" + "---|" * len(variants),
+    ]
+    for row in rows:
+        cells = []
+        for v in variants:
+            f = row.get(v)
+            if f is None:
+                cells.append("–")
+                continue
+            gain = (
+                ""
+                if v == "uniform"
+                else f" · {_fmt(None if f['gain_uniform'] is None else 100 * f['gain_uniform'], '+.1f')} %"
+            )
+            cells.append(
+                f"{_fmt(f['mean_s'], '.2f')} ± {_fmt(f['sd_s'], '.2f')} ({_fmt(f['min_s'], '.2f')}–"
+                f"{_fmt(f['max_s'], '.2f')}){gain} · {f['worst_excess_k']:+.2f} K · "
+                f"{f['rerun_event_runs']} ev · {_fmt(f['conv_median'], '.0f')} cyc"
+                + ("" if f["answered"] == f["runs"] else f" · {f['runs'] - f['answered']} no answer")
+            )
+        lines.append(
+            f"| {row['task']} | {row['motions']} | {row['bound']} | {row['t_max_c']:g} | "
+            f"{row['nominal_s']:.2f} | " + " | ".join(cells) + " |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def _commit() -> str:
+    try:
+        return subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True, check=True
+        ).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--tasks", type=int, default=20, help="generated tasks (default 20)")
+    p.add_argument("--first-task", type=int, default=0, help="seed of the first generated task")
+    p.add_argument("--seeds", type=int, default=3, help="cell seeds per task and method (default 3)")
+    p.add_argument("--max-cycles", type=int, default=300, help="bzb / two-level cycle budget (default 300)")
+    p.add_argument("--uniform-cycles", type=int, default=UniformConfig().max_cycles)
+    p.add_argument("--rerun-cycles", type=int, default=50, help="cycles of each answer's re-run (≥ 50)")
+    p.add_argument("--methods", nargs="+", choices=METHODS, default=list(METHODS))
+    p.add_argument(
+        "--point-estimate",
+        action="store_true",
+        help="also run bzb / two-level at confidence 0 (the cost of the confidence), when the build has it",
+    )
+    p.add_argument("-j", "--jobs", type=int, default=1, help="worker processes (default 1)")
+    p.add_argument("--write", action="store_true", help="write BENCHMARKS.md even for a partial run")
+    p.add_argument("--no-write", action="store_true", help="never write BENCHMARKS.md")
+    p.add_argument("--render-only", action="store_true", help="re-render from benchmarks/out/unseen_tasks/")
+    args = p.parse_args(argv)
+    for name in ("tasks", "seeds", "max_cycles", "uniform_cycles", "rerun_cycles", "jobs"):
+        if getattr(args, name) < (2 if "cycles" in name else 1):
+            p.error(f"--{name.replace('_', '-')}: too small ({getattr(args, name)})")
+    out_dir = OUT / "unseen_tasks"
+    t0 = time.perf_counter()
+    specs = plan(args)
+    if args.render_only:
+        records = [json.loads((out_dir / f"{s['name']}.json").read_text()) for s in specs]
+    else:
+        records = []
+        with ProcessPoolExecutor(max_workers=args.jobs) as pool:
+            futures = {pool.submit(execute_run, s, str(out_dir)): s for s in specs}
+            for fut in as_completed(futures):
+                rec = fut.result()
+                records.append(rec)
+                rr = rec["rerun"]
+                print(
+                    f"{rec['spec']['name']}: {rec['cycles']} cycles, re-run {rr['mean_s']:.3f} s, "
+                    f"excess {rr['true_excess_k']:+.2f} K, events {rr['event_cycles']}, "
+                    f"{rec['wall_s']:.0f} s wall",
+                    flush=True,
+                )
+    summary = summarise(records)
+    meta = {
+        "command": "python benchmarks/unseen_tasks.py "
+        + " ".join(argv if argv is not None else sys.argv[1:]),
+        "commit": _commit(),
+        "date": dt.date.today().isoformat(),
+        "machine": machine(),
+        "runs": len(records),
+        "wall_s": time.perf_counter() - t0,
+        "jobs": args.jobs,
+        "tasks": args.tasks,
+        "first_task": args.first_task,
+        "seeds": args.seeds,
+        "max_cycles": args.max_cycles,
+        "uniform_cycles": args.uniform_cycles,
+        "rerun_cycles": args.rerun_cycles,
+    }
+    text = render(summary, meta)
+    OUT.mkdir(exist_ok=True)
+    (OUT / "unseen_tasks.md").write_text(text)
+    print(text)
+    full = args.tasks >= 20 and args.seeds >= 3 and set(args.methods) == set(METHODS)
+    if not args.no_write and (full or args.write):
+        replace_section(SECTION, text)
+        print(f"wrote the section to {ROOT / 'BENCHMARKS.md'}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
