@@ -139,7 +139,7 @@ class UniformDerating:
         names = self.problem.constraint_names
         out: set[int] = set()
         for event in events:
-            label = event.split(":", 1)[0].strip()
+            label = str(event).split(":", 1)[0].strip()
             hits = [
                 k
                 for k, n in enumerate(names)
@@ -271,7 +271,7 @@ class UniformDerating:
             "expected_cycle_time_s": t_expected,
             "c": c.tolist(),
             "offset": (c - predicted).tolist(),
-            "events": list(m.events),
+            "events": [str(e) for e in m.events],
             "truth": _truth_dict(m.truth),
         }
         self.log.append(entry)
@@ -299,7 +299,7 @@ class UniformDerating:
                 "method": "uniform",
                 "factor": math.exp(u),
                 "bracket": bracket,
-                "events": list(m.events),
+                "events": [str(e) for e in m.events],
             },
             best_cycle_time_s=None if math.isinf(self.best_t) else self.best_t,
             true_temperature_c=None if truth is None else truth.current_c.tolist(),

@@ -176,3 +176,18 @@ def test_expected_cycle_time_counts_waits_at_their_mean():
     # every cycle's expected figure is the same settings' mean (to the tick rounding of the waits)
     assert np.ptp(expected) <= 2 * 0.004 + 1e-9
     assert np.mean([m.cycle_time_s for m in times]) == pytest.approx(np.mean(expected), rel=0.01)
+
+
+@pytest.mark.parametrize("task_seed", [3, 10])  # torque-bound generated tasks carrying under-declared parts
+def test_an_under_declared_payload_leaves_no_torque_event_in_the_answer(task_seed):
+    case = generate_case(task_seed)
+    assert any(
+        g.kind == "gripper" and g.declared_mass_kg is not None and g.declared_mass_kg < g.mass_kg
+        for g in case.task.cycle
+    )
+    cell, problem = _setup(case.task, case.t_max_c, seed=2)
+    opt = UniformDerating(cell, problem)
+    res = opt.run()
+    assert res.cycles <= 12 and opt.best_factor > 1.0
+    for c, events, _ in _rerun(case.task, problem, res.command, case.t_max_c, cycles=10, seed=123):
+        assert events == () and np.max(c) <= 0
