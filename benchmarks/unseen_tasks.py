@@ -20,6 +20,10 @@ reports stays within 0.1 % of its final best, counting every executed cycle from
 (as in ``paper_tables.py``). **Events after the first per motion**: executed cycles of the
 optimisation with a torque/velocity event on a motion that already had one earlier in the run.
 
+**Cost** (measured on the quick run, 2 cores shared with other work, load ~10): a 60-cycle run
+took 81–228 s (bzb) and 176–371 s (two-level) on 8–11 motions, uniform 3–7 s; the full default
+run (20 × 3 × 3, 200 cycles) is hours of CPU: use ``-j`` and, to trim, ``--max-motions``.
+
 Records go to ``benchmarks/out/unseen_tasks/<task>_<method>_s<seed>.json``, the tables to
 ``benchmarks/out/unseen_tasks.md`` and, for a full run (≥ 20 tasks × ≥ 3 seeds, or ``--write``), to
 the section of ``BENCHMARKS.md`` named below (replaced, other sections kept).
@@ -101,8 +105,8 @@ class RecordingCell:
 
 
 @functools.lru_cache(maxsize=64)
-def _case(task_seed: int) -> GeneratedCase:
-    return generate_case(task_seed)
+def _case(task_seed: int, max_motions: int = 12) -> GeneratedCase:
+    return generate_case(task_seed, max_motions=max_motions)
 
 
 def _repeat_events(events: list[tuple[str, ...]]) -> int:
@@ -153,7 +157,7 @@ def _rerun(case: GeneratedCase, problem, command: CycleCommand, seed: int, cycle
 def execute_run(spec: dict[str, Any], out_dir: str | None = None) -> dict[str, Any]:
     """One (task, cell seed, method) run to its stop, then its answer re-run on a fresh cell."""
     wall0 = time.perf_counter()
-    case = _case(spec["task_seed"])
+    case = _case(spec["task_seed"], spec.get("max_motions", 12))
     thermal = default_thermal_model().with_limits(t_max_c=case.t_max_c)
     robot = default_rx90()
     method = spec["method"]
@@ -228,6 +232,7 @@ def plan(args: argparse.Namespace) -> list[dict[str, Any]]:
                             "max_cycles": args.max_cycles,
                             "uniform_cycles": args.uniform_cycles,
                             "rerun_cycles": args.rerun_cycles,
+                            "max_motions": args.max_motions,
                         }
                     )
     for spec in specs:  # "bzb@0" runs the bzb problem with the config's point estimate
@@ -377,7 +382,7 @@ def render(summary: dict[str, Any], meta: dict[str, Any]) -> str:
         "",
         f"{meta['tasks']} generated tasks (`generate_case(seed)`, seeds {meta['first_task']}–"
         f"{meta['first_task'] + meta['tasks'] - 1}) × cell seeds 0–{meta['seeds'] - 1} × "
-        f"{', '.join(variants)}; "
+        f"{', '.join(variants)} (2–{meta['max_motions']} motions); "
         f"budgets: uniform {meta['uniform_cycles']} cycles, bzb / two-level {meta['max_cycles']} "
         f"(default `OptimisationConfig` otherwise). Every answer re-run for {meta['rerun_cycles']} cycles "
         "on a fresh cell (seed 10 000 + cell seed).",
@@ -438,7 +443,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--tasks", type=int, default=20, help="generated tasks (default 20)")
     p.add_argument("--first-task", type=int, default=0, help="seed of the first generated task")
     p.add_argument("--seeds", type=int, default=3, help="cell seeds per task and method (default 3)")
-    p.add_argument("--max-cycles", type=int, default=300, help="bzb / two-level cycle budget (default 300)")
+    p.add_argument(
+        "--max-cycles", type=int, default=200, help="bzb / two-level cycle budget (default 200, the CLI's)"
+    )
+    p.add_argument(
+        "--max-motions", type=int, default=12, help="generator's maximum motions per task (default 12)"
+    )
     p.add_argument("--uniform-cycles", type=int, default=UniformConfig().max_cycles)
     p.add_argument("--rerun-cycles", type=int, default=50, help="cycles of each answer's re-run (≥ 50)")
     p.add_argument("--methods", nargs="+", choices=METHODS, default=list(METHODS))
@@ -490,12 +500,15 @@ def main(argv: list[str] | None = None) -> int:
         "max_cycles": args.max_cycles,
         "uniform_cycles": args.uniform_cycles,
         "rerun_cycles": args.rerun_cycles,
+        "max_motions": args.max_motions,
     }
     text = render(summary, meta)
     OUT.mkdir(exist_ok=True)
     (OUT / "unseen_tasks.md").write_text(text)
     print(text)
-    full = args.tasks >= 20 and args.seeds >= 3 and set(args.methods) == set(METHODS)
+    full = (
+        args.tasks >= 20 and args.seeds >= 3 and set(args.methods) == set(METHODS) and args.max_motions >= 12
+    )
     if not args.no_write and (full or args.write):
         replace_section(SECTION, text)
         print(f"wrote the section to {ROOT / 'BENCHMARKS.md'}")
