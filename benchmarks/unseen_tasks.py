@@ -492,8 +492,9 @@ def main(argv: list[str] | None = None) -> int:
         "date": dt.date.today().isoformat(),
         "machine": machine(),
         "runs": len(records),
-        "wall_s": time.perf_counter() - t0,
-        "jobs": args.jobs,
+        # --render-only: the runs' own wall times summed (what one worker would take)
+        "wall_s": sum(r["wall_s"] for r in records) if args.render_only else time.perf_counter() - t0,
+        "jobs": 1 if args.render_only else args.jobs,
         "tasks": args.tasks,
         "first_task": args.first_task,
         "seeds": args.seeds,
