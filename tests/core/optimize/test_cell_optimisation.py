@@ -328,7 +328,7 @@ def test_a_measurement_without_segments_falls_back_to_the_whole_cycle(thermal):
     per_motion = motion_peak_torques(m, problem.planner.robot.peak_torque, n)
     whole = motion_peak_torques(bare, problem.planner.robot.peak_torque, n)
     np.testing.assert_allclose(whole, np.full(n, per_motion.max()))
-    raw = measured_constraints(thermal, m)[0]
+    raw = measured_constraints(thermal, m, confidence=problem.confidence)[0]
     np.testing.assert_array_equal(
         problem.measured(bare, problem.command(problem.nominal()))[0][: raw.size], raw
     )
