@@ -59,9 +59,9 @@ from _paper_runs import convergence_index  # noqa: E402
 
 from thermopt_core.cell import CycleCommand, CycleMeasurement, SimulatedCell  # noqa: E402
 from thermopt_core.cell.generate import GeneratedCase, generate_case  # noqa: E402
-from thermopt_core.optimize.problems import BangZeroBangTuning, TwoLevelResources  # noqa: E402
-from thermopt_core.optimize.run import CellOptimisation, OptimisationConfig  # noqa: E402
-from thermopt_core.optimize.uniform import UniformConfig, UniformDerating, expected_cycle_time_s  # noqa: E402
+from thermopt_core.optimize.expected import ExpectedWaits, deterministic_time_s  # noqa: E402
+from thermopt_core.optimize.pipeline import make_optimisation, make_problem  # noqa: E402
+from thermopt_core.optimize.results import OptimisationConfig  # noqa: E402
 from thermopt_core.robot import default_rx90  # noqa: E402
 from thermopt_core.thermal.defaults import default_thermal_model  # noqa: E402
 
@@ -126,10 +126,11 @@ def _rerun(case: GeneratedCase, problem, command: CycleCommand, seed: int, cycle
     thermal = problem.thermal
     cell = SimulatedCell(case.task, thermal_model=thermal, seed=seed)
     times, expected, stab, event_cycles = [], [], [], 0
+    waits = ExpectedWaits(case.task)
     for _ in range(cycles):
         m = cell.execute(command)
         times.append(m.cycle_time_s)
-        expected.append(expected_cycle_time_s(case.task, m))
+        expected.append(deterministic_time_s(m) + waits.total_s)
         stab.append(m.truth.stabilised_c)
         event_cycles += bool(m.events)
     robot = default_rx90()
@@ -161,14 +162,12 @@ def execute_run(spec: dict[str, Any], out_dir: str | None = None) -> dict[str, A
     thermal = default_thermal_model().with_limits(t_max_c=case.t_max_c)
     robot = default_rx90()
     method = spec["method"]
-    problem = (TwoLevelResources if method == "two-level" else BangZeroBangTuning)(case.task, robot, thermal)
+    config = dict(spec["config"])
+    confidence = float(config.pop("confidence", 0.95))
+    problem = make_problem(method, case.task, robot, thermal, confidence=confidence)
     cell = RecordingCell(SimulatedCell(case.task, thermal_model=thermal, seed=spec["seed"]))
-    if method == "uniform":
-        opt: Any = UniformDerating(cell, problem, UniformConfig(max_cycles=spec["uniform_cycles"]))
-    else:
-        opt = CellOptimisation(
-            cell, problem, OptimisationConfig(max_cycles=spec["max_cycles"], **spec["config"])
-        )
+    budget = spec["uniform_cycles"] if method == "uniform" else spec["max_cycles"]
+    opt: Any = make_optimisation(method, cell, problem, OptimisationConfig(max_cycles=budget, **config))
     best: list[float | None] = []
     while (report := opt.step()) is not None:
         best.append(report.best_cycle_time_s)
@@ -212,7 +211,7 @@ def plan(args: argparse.Namespace) -> list[dict[str, Any]]:
     """Every run of the benchmark, the expensive ones first (two-level, then bzb, then uniform)."""
     specs = []
     extra: dict[str, Any] = {}
-    confidence = "confidence" in OptimisationConfig.__dataclass_fields__
+    confidence = True  # the problems take a confidence (bzb@0 / two-level@0: the point estimate)
     for method in ("two-level", "bzb", "uniform"):
         if method not in args.methods:
             continue
@@ -449,7 +448,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--max-motions", type=int, default=12, help="generator's maximum motions per task (default 12)"
     )
-    p.add_argument("--uniform-cycles", type=int, default=UniformConfig().max_cycles)
+    p.add_argument(
+        "--uniform-cycles", type=int, default=30, help="budget of the uniform method alone (default 30)"
+    )
     p.add_argument("--rerun-cycles", type=int, default=50, help="cycles of each answer's re-run (≥ 50)")
     p.add_argument("--methods", nargs="+", choices=METHODS, default=list(METHODS))
     p.add_argument(

@@ -11,11 +11,9 @@ from pathlib import Path
 import numpy as np
 
 from ..cell import SimulatedCell, task_from_name_or_file
-from ..optimize import STRATEGIES
 from ..optimize.export import export_result_json, export_trajectory_csv
-from ..optimize.problems import BangZeroBangTuning, TwoLevelResources
-from ..optimize.run import CellOptimisation, OptimisationConfig
-from ..optimize.uniform import UniformConfig, UniformDerating
+from ..optimize.pipeline import make_optimisation, make_problem
+from ..optimize.results import METHODS, PENALTIES, SOLVERS, OptimisationConfig
 from ..robot import default_rx90
 from ..thermal.defaults import default_thermal_model
 from . import UsageError
@@ -29,17 +27,26 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--task", required=True, help="built-in task name or a task JSON file")
     p.add_argument(
         "--method",
-        choices=("bzb", "two-level", "uniform"),
+        choices=METHODS,
         default="bzb",
         help="bzb: tune accel/vel/decel per motion; two-level: thermal resources per motion; "
-        "uniform: the integrator's baseline, one factor on every descriptor (bisection on the "
-        "measured constraints; --penalty, --solver and the screen options do not apply)",
+        "uniform: the integrator's baseline, one factor on every descriptor (a bracketing search "
+        "on the measured constraints; --penalty and --solver do not apply). bzb and two-level "
+        "run the uniform derating first and never end slower than it",
     )
-    p.add_argument("--penalty", choices=tuple(STRATEGIES), default="augmented-lagrangian")
+    p.add_argument("--penalty", choices=PENALTIES, default="augmented-lagrangian")
+    p.add_argument("--solver", choices=SOLVERS, default="newuoa")
     p.add_argument(
-        "--solver", choices=("newuoa", "newuoa-bound", "bobyqa", "cobyla", "cobyqa"), default="newuoa"
+        "--confidence",
+        type=float,
+        default=0.95,
+        help="the thermal limit holds at this confidence under the model's prediction band "
+        "(default 0.95; 0: the report's point estimate)",
     )
-    p.add_argument("--max-cycles", type=int, default=None, help="cycle budget (default 200; uniform: 12)")
+    p.add_argument(
+        "--no-baseline", action="store_true", help="bzb / two-level without the uniform derating first"
+    )
+    p.add_argument("--max-cycles", type=int, default=200, help="cycle budget (default 200)")
     p.add_argument("--seed", type=int, default=0, help="seed of the simulated cell")
     p.add_argument("--t-max", type=float, default=None, help="override T_max of every point (°C)")
     p.add_argument("--no-screen", action="store_true", help="run every candidate, even predicted too hot")
@@ -82,31 +89,28 @@ def export_paths(stem: Path) -> tuple[Path, Path]:
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.max_cycles is None:
-        args.max_cycles = UniformConfig().max_cycles if args.method == "uniform" else 200
-    if args.max_cycles < 2:
-        raise UsageError(f"--max-cycles: must be >= 2, got {args.max_cycles}")
+    if args.max_cycles < 6:
+        raise UsageError(
+            f"--max-cycles: must be >= 6 (the nominal repeats and a start), got {args.max_cycles}"
+        )
     if args.start_refinements < 0:
         raise UsageError(f"--start-refinements: must be >= 0, got {args.start_refinements}")
+    if not (0.0 <= args.confidence < 1.0):
+        raise UsageError(f"--confidence: must be in [0, 1), got {args.confidence}")
     export = export_paths(args.export) if args.export is not None else None
     task = task_from_name_or_file(args.task)
     thermal = thermal_with_t_max(default_thermal_model(), args.t_max)
-    robot = default_rx90()
-    problem = (TwoLevelResources if args.method == "two-level" else BangZeroBangTuning)(task, robot, thermal)
+    problem = make_problem(args.method, task, default_rx90(), thermal, confidence=args.confidence)
     cell = SimulatedCell(task, thermal_model=thermal, seed=args.seed)
-    opt: CellOptimisation | UniformDerating
-    if args.method == "uniform":
-        opt = UniformDerating(cell, problem, UniformConfig(max_cycles=args.max_cycles))
-    else:
-        config = OptimisationConfig(
-            penalty=args.penalty,
-            solver=args.solver,
-            max_cycles=args.max_cycles,
-            safety_screen=not (args.no_screen or args.pure),
-            model_start=not args.pure,
-            start_refinements=args.start_refinements,
-        )
-        opt = CellOptimisation(cell, problem, config)
+    config = OptimisationConfig(
+        penalty=args.penalty,
+        solver=args.solver,
+        max_cycles=args.max_cycles,
+        safety_screen=not (args.no_screen or args.pure),
+        model_start=not args.pure,
+        start_refinements=args.start_refinements,
+    )
+    opt = make_optimisation(args.method, cell, problem, config, baseline=not (args.no_baseline or args.pure))
     t0 = time.perf_counter()
     show = not args.json and sys.stderr.isatty()
 
@@ -134,33 +138,47 @@ def run(args: argparse.Namespace) -> int:
         "method": args.method,
         "penalty": None if args.method == "uniform" else args.penalty,
         "solver": None if args.method == "uniform" else args.solver,
-        "nominal_cycle_time_s": result.nominal_cycle_time_s,
-        "optimized_cycle_time_s": result.optimized_cycle_time_s,
-        "gain": result.gain,
-        "cycles": result.cycles,
-        "screened": result.screened,
-        "violations": result.violations,
-        "true_stabilized_temperature_c": result.true_stabilized_temperature_c,
-        "max_true_transient_c": result.max_true_transient_c,
-        "t_max_c": result.t_max_c,
-        "x_best": result.x_best,
-        "labels": result.labels,
-        "stop_reason": result.stop_reason,
         "wall_time_s": wall,
-    }
+    } | result.to_dict()
+    out.pop("command", None)
     if args.json:
         print_json(out)
         return 0
     how = "one factor on every descriptor" if args.method == "uniform" else f"{args.penalty} + {args.solver}"
-    print(f"{task.name} / {args.method} / {how}: {result.stop_reason}")
+    print(f"{task.name} / {args.method} / {how}: {result.status.value} — {result.stop_reason}")
     print(
-        f"  cycle time {result.nominal_cycle_time_s:.3f} s → {result.optimized_cycle_time_s:.3f} s "
+        f"  expected cycle time {result.nominal_cycle_time_s:.3f} s → {result.optimized_cycle_time_s:.3f} s "
         f"(gain {100 * result.gain:.1f} %) in {result.cycles} cycles, {wall:.1f} s wall time"
     )
+    m = result.measured_at_best
+    if m:
+        print(
+            f"  measured at the answer: mean {m['mean']:.3f} s, min {m['min']:.3f}, max {m['max']:.3f} "
+            f"({m['n']} cycles)"
+        )
+    if result.uniform_cycle_time_s is not None and args.method != "uniform":
+        g = result.gain_over_uniform
+        print(
+            f"  uniform derating: {result.uniform_cycle_time_s:.3f} s; gain over it {100 * g:.1f} %"
+            + ("" if result.answer_source != "uniform" else " (its settings are the answer)")
+        )
     print(
-        f"  executed cycles over the measured constraint: {result.violations}; screened candidates: "
-        f"{result.screened}"
+        f"  executed cycles over a limit: {result.violations} ({result.limit_events} with a torque or "
+        f"velocity event); screened candidates: {result.screened}"
     )
+    if result.predicted_upper_c is not None:
+        print(
+            f"  predicted stabilised °C (band at {100 * result.confidence:.0f} %) "
+            + " ".join(
+                f"{p:5.1f} [{lo:5.1f}, {hi:5.1f}]"
+                for p, lo, hi in zip(
+                    result.predicted_temperature_c,
+                    result.predicted_lower_c,
+                    result.predicted_upper_c,
+                    strict=True,
+                )
+            )
+        )
     if result.true_stabilized_temperature_c is not None:
         print(
             "  true stabilised °C "
