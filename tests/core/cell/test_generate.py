@@ -111,3 +111,37 @@ def test_fifty_seeds_cover_every_variant():
     assert waits["normal"] >= 5 and waits["uniform"] >= 5
     assert sum(isinstance(s, Pause) for c in cases for s in c.task.cycle) >= 10
     assert len({c.t_max_c for c in cases if c.bound == "thermal"}) >= 5  # T_max per task, not one value
+
+
+def test_module_command_writes_a_task_the_cli_reads(tmp_path):
+    import subprocess
+    import sys
+
+    out = tmp_path / "gen5.json"
+    r = subprocess.run(
+        [sys.executable, "-m", "thermopt_core.cell.generate", "--seed", "5", "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert r.returncode == 0, r.stderr
+    case = generate_case(5)
+    assert load_task(out.read_text()) == case.task
+    assert f"--t-max {case.t_max_c:g}" in r.stderr
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "thermopt_core.cli",
+            "simulate",
+            "--task",
+            str(out),
+            "--t-max",
+            f"{case.t_max_c:g}",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert r.returncode == 0, r.stderr
+    assert "!" not in r.stdout  # no event, nothing above T_max at the nominal
