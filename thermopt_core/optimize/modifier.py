@@ -140,11 +140,9 @@ class ModifierAdaptation:
         return np.asarray(best.x, dtype=float)
 
     def state(self) -> dict[str, Any]:
-        return {"t": self.bias_t, "c": self.bias_c.tolist(), "n": self.n}
+        return {"t": self.bias_t, "c": self.bias_c.tolist(), "scale": self.scale.tolist(), "n": self.n}
 
     def restore(self, state: dict[str, Any]) -> None:
-        self.bias_t, self.bias_c, self.n = (
-            float(state["t"]),
-            np.asarray(state["c"], dtype=float),
-            int(state["n"]),
-        )
+        self.bias_t, self.n = float(state["t"]), int(state["n"])
+        self.bias_c = np.asarray(state["c"], dtype=float)
+        self.scale = np.asarray(state["scale"], dtype=float)

@@ -156,6 +156,7 @@ class TaskOptimisation:
         reports = u.pop("reports")
         cp: dict[str, Any] = {
             "pipeline": 1,
+            "config": self.config.to_dict(),
             "uniform": u,
             "main": None,
             "x0": None if self._x0 is None else self._x0.tolist(),
@@ -168,10 +169,8 @@ class TaskOptimisation:
 
     @classmethod
     def resume(cls, cell: Cell, problem: CellProblem, checkpoint: dict[str, Any]) -> TaskOptimisation:
-        cfg = OptimisationConfig.from_dict(checkpoint["uniform"]["config"])
+        cfg = OptimisationConfig.from_dict(checkpoint["config"])
         main_cp = checkpoint.get("main")
-        if main_cp is not None:
-            cfg = OptimisationConfig.from_dict(main_cp["config"])
         run = cls(cell, problem, cfg, x0=checkpoint.get("x0"))
         reports = checkpoint.get("reports", [])
         n_uniform = checkpoint["uniform"]["counters"]["cycle"]

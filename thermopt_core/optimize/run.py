@@ -485,13 +485,17 @@ class CellOptimisation:
         return self._kept(run["key"])
 
     def _kept(self, key: str) -> bool:
-        """Kept: no limit event in any cycle of that command, and the mean of its measured
-        constraints inside every limit by the current noise allowance, so that running it again
-        (screened cycles do) stays inside."""
+        """Kept: no limit event in any cycle of that command, and the mean of its n measured
+        cycles inside every limit by the noise allowance of a mean, z·σ_up/√n: the true value
+        (the plant's stabilised temperature, the arm's true peak torque) is then inside with
+        the allowance's confidence, and repeats strengthen the evidence instead of testing
+        their luck."""
         if any(self._events_at.get(key, [True])):
             return False
-        c = np.mean(np.asarray(self.noise.groups[key]), axis=0)
-        return bool(np.all(c + self.problem.noise_allowance() <= 0))
+        group = np.asarray(self.noise.groups[key])
+        c = np.mean(group, axis=0)
+        allowance = self.problem.noise_allowance() - self.event_extra
+        return bool(np.all(c + allowance / math.sqrt(group.shape[0]) + self.event_extra <= 0))
 
     def _rescan(self) -> None:
         """The best point: the fastest candidate kept under the allowance as it now stands (it
