@@ -31,6 +31,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--save-data", metavar="FILE", help="also write the dataset used (.csv or .json)")
     p.add_argument("--save-model", metavar="FILE", help="also write the identified model (JSON)")
+    p.add_argument(
+        "--confidence",
+        type=float,
+        default=0.95,
+        help="confidence of the prediction band shown, in [0, 1) (default 0.95; 0 = the point estimate)",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
 
@@ -49,6 +55,8 @@ def _dataset(args: argparse.Namespace) -> ThermalDataset:
 
 
 def run(args: argparse.Namespace) -> int:
+    if not (np.isfinite(args.confidence) and 0 <= args.confidence < 1):
+        raise UsageError(f"--confidence: must lie in [0, 1), got {args.confidence:g}")
     dataset = _dataset(args)
     report = identify(dataset, seed=args.seed, t_max_c=args.t_max, t_amb_c=T_AMB_C)
     if args.save_data:
@@ -56,9 +64,10 @@ def run(args: argparse.Namespace) -> int:
     if args.save_model:
         Path(args.save_model).write_text(report.model.to_json() + "\n")
     if args.json:
-        print_json(report.to_dict())
+        print_json(report.to_dict() | {"prediction_band_near_limit": report.band_near_limit(args.confidence)})
         return 0
     _print_human(report)
+    _print_band(report, args.confidence)
     return 0
 
 
@@ -89,4 +98,24 @@ def _print_human(report: IdentificationReport) -> None:
         print(
             f"held-out relative error of the rise: mean {100 * report.mean_rel_error:.2f} %, "
             f"max {100 * report.max_rel_error:.2f} % ({report.heldout_method})"
+        )
+
+
+def _print_band(report: IdentificationReport, confidence: float) -> None:
+    """Per point: the band at its typical near-limit load (the run predicted nearest T_max)."""
+    band = report.band_near_limit(confidence)
+    if band is None:
+        print("prediction band: none (no residual degrees of freedom)")
+        return
+    print(
+        f"prediction band of the true stabilised temperature (docs/thermal.md §4), at each point's typical "
+        f"near-limit load (the run predicted nearest T_max); one-sided {100 * confidence:g} % upper bound, "
+        f"sensor σ {band['sensor_sigma_k']:g} K taken out:"
+    )
+    print(f"{'point':<10}{'run':>5}{'predicted':>11}{'σ':>8}{'upper':>9}{'model err':>11}{'resid σ':>9}")
+    for i, name in enumerate(report.dataset.point_names):
+        b = {key: band[key][i] for key in ("predicted_c", "sigma_k", "upper_c", "model_error_k")}
+        print(
+            f"{name:<10}{band['run'][i]:>5}{b['predicted_c']:>9.1f} °C{b['sigma_k']:>6.2f} K"
+            f"{b['upper_c']:>7.1f} °C{b['model_error_k']:>9.2f} K{band['residual_sigma_k'][i]:>7.2f} K"
         )

@@ -502,11 +502,39 @@ class IdentificationReport:
     def max_rel_error(self) -> float | None:
         return None if self.heldout_rel_error is None else float(np.max(np.abs(self.heldout_rel_error)))
 
+    def band_near_limit(self, confidence: float = 0.95) -> dict[str, Any] | None:
+        """The prediction band per point at its typical near-limit load: the run whose predicted temperature
+        at that point is nearest T_max (°C, the run's ambient). None without a band."""
+        model, ds = self.model, self.dataset
+        if not model.has_uncertainty:
+            return None
+        pred = ds.t_amb_c[:, None] + model.rise(ds.mean_sq_torque, ds.mean_sq_velocity)
+        runs = np.argmin(np.abs(pred - model.t_max_c), axis=0)
+        i2, v2 = ds.mean_sq_torque[runs], ds.mean_sq_velocity[runs]
+        idx = np.arange(model.n_points)
+        std = model.rise_std(i2, v2)[idx, idx]
+        k = model.quantile_factor(confidence)
+        u = model.uncertainty
+        assert u is not None
+        return {
+            "confidence": confidence,
+            "one_sided_factor": k.tolist(),
+            "run": ds.run[runs].tolist(),
+            "t_amb_c": ds.t_amb_c[runs].tolist(),
+            "predicted_c": pred[runs, idx].tolist(),
+            "sigma_k": std.tolist(),
+            "upper_c": (pred[runs, idx] + k * std).tolist(),
+            "model_error_k": u.model_error_k(pred[runs, idx] - ds.t_amb_c[runs]).tolist(),
+            "residual_sigma_k": u.sigma_residual_k.tolist(),
+            "sensor_sigma_k": u.sigma_sensor_k,
+        }
+
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready summary: parameters with ci95, r2, held-out errors, residuals per run."""
+        """JSON-ready summary: parameters with ci95, r2, held-out errors, residuals per run, the band."""
         ds = self.dataset
         rel = self.heldout_rel_error
         return {
+            "prediction_band_near_limit": self.band_near_limit(),
             "runs": ds.n_runs,
             "points": list(ds.point_names),
             "parameters": {"A": self.A.to_dict(), "B": self.B.to_dict(), "gamma": self.gamma.to_dict()},
@@ -531,11 +559,27 @@ class IdentificationReport:
         }
 
 
+def relative_model_error(
+    fitted: np.ndarray, resid: np.ndarray, sigma_sensor_k: float, dof: int
+) -> tuple[float, float]:
+    """(s₀, ρ) of s(x)² = s₀² + ρ²·ΔT̂(x)² (uncertainty.py): non-negative least squares of E[r_k²] =
+    σ_s² + s₀² + ρ²ΔT̂_k² over the runs, × K/dof (the residuals' lost degrees of freedom)."""
+    x = np.column_stack([np.ones_like(fitted), fitted**2])
+    scale = np.linalg.norm(x, axis=0)
+    w, _ = scipy.optimize.nnls(x / scale, resid**2 * resid.size / dof)
+    s0_2, rho2 = w / scale
+    return math.sqrt(max(s0_2 - sigma_sensor_k**2, 0.0)), math.sqrt(rho2)
+
+
 def prediction_uncertainty(
-    fits: list[PointFit], mask: np.ndarray, sigma_sensor_k: float = 0.0
+    fits: list[PointFit],
+    mask: np.ndarray,
+    sigma_sensor_k: float = 0.0,
+    rises: np.ndarray | None = None,
 ) -> PredictionUncertainty | None:
     """The band's data: each point's θ covariance placed in the full [A_i·, B_i·, γ_i] layout (zeros outside
-    its casing), residual σ and dof; None when a fit has no residual degree of freedom."""
+    its casing), residual σ and dof; with the measured ``rises`` (K, m) also the relative model error.
+    None when a fit has no residual degree of freedom."""
     m, n = mask.shape
     if any(f.dof < 1 for f in fits):
         return None
@@ -545,7 +589,16 @@ def prediction_uncertainty(
         idx = np.concatenate([joints, n + joints, [2 * n]])
         cov[i][np.ix_(idx, idx)] = fit.cov
     sigma = np.array([math.sqrt(f.rss / f.dof) for f in fits])
-    return PredictionUncertainty(cov, sigma, np.array([f.dof for f in fits]), sigma_sensor_k)
+    rel = base = None
+    if rises is not None:
+        pairs = np.array(
+            [
+                relative_model_error(rises[:, i] - f.residuals, f.residuals, sigma_sensor_k, f.dof)
+                for i, f in enumerate(fits)
+            ]
+        )
+        base, rel = pairs[:, 0], pairs[:, 1]
+    return PredictionUncertainty(cov, sigma, np.array([f.dof for f in fits]), sigma_sensor_k, rel, base)
 
 
 def _folds(k: int, p: int, n_folds: int, rng: np.random.Generator) -> list[np.ndarray] | None:
@@ -596,14 +649,18 @@ def identify(
     provenance: dict[str, Any] | None = None,
     nonnegative: bool = True,
     sensor_noise_k: float | None = None,
+    model_error: str = "relative",
 ) -> IdentificationReport:
     """Fit A, B, γ of eq. (1) per point with non-negativity, intervals and k-fold held-out errors.
 
     ``t_max_c``: the limit written into the model (default: the calibrated Rx90 limit of
     ``thermopt_core.thermal.defaults``); ``t_amb_c`` the model's nominal ambient. ``sensor_noise_k``: the
     σ (K) of the sensor that read the runs (default: the dataset's ``metadata["sensor_noise_k"]``, else 0),
-    taken out of the residual σ in the model's prediction band (``thermopt_core/thermal/uncertainty.py``).
+    taken out of the residual σ in the model's prediction band (``thermopt_core/thermal/uncertainty.py``),
+    whose model-error term is ``model_error`` "relative" (∝ the predicted rise) or "constant".
     """
+    if model_error not in ("relative", "constant"):
+        raise IdentificationError(f"model_error: expected 'relative' or 'constant', got {model_error!r}")
     if sensor_noise_k is None:
         sensor_noise_k = float(dataset.metadata.get("sensor_noise_k", 0.0) or 0.0)
     if not (math.isfinite(sensor_noise_k) and sensor_noise_k >= 0):
@@ -656,7 +713,9 @@ def identify(
         t_max_c=t_max_c,
         point_names=dataset.point_names,
         provenance=prov,
-        uncertainty=prediction_uncertainty(fits, mask, sensor_noise_k),
+        uncertainty=prediction_uncertainty(
+            fits, mask, sensor_noise_k, dataset.rise if model_error == "relative" else None
+        ),
     )
     resid = np.column_stack([f.residuals for f in fits])
     return IdentificationReport(

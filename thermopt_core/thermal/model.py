@@ -168,7 +168,9 @@ class ThermalModel:
         if self.uncertainty is None:
             i = np.asarray(mean_sq_torque, dtype=float)
             return np.zeros(i.shape[:-1] + (self.n_points,))
-        return self.uncertainty.rise_std(mean_sq_torque, mean_sq_velocity)
+        return self.uncertainty.rise_std(
+            mean_sq_torque, mean_sq_velocity, self.rise(mean_sq_torque, mean_sq_velocity)
+        )
 
     def quantile_factor(self, confidence: float) -> np.ndarray:
         """One-sided multiplier (Student t, the fit's dof; normal without a band) for ``confidence`` in

@@ -5,12 +5,17 @@ Point i's prediction for a cycle with mean squares I, V (n,) is ΔT̂_i = xᵀθ
 and θ_i = [A_i1..A_in, B_i1..B_in, γ_i]. Its error against the plant's TRUE stabilised rise of a new cycle
 has two parts,
 
-    var_i(x) = xᵀ Σ_i x  +  s_i²,
+    var_i(x) = xᵀ Σ_i x  +  s_i(x)²,
 
 Σ_i (2n + 1, 2n + 1) the parameter covariance σ̂_i²(XᵀX)⁻¹ of the fit (entries outside point i's casing 0)
-and s_i² = max(σ̂_i² − σ_sensor², 0) the model error: the residual variance of the identification runs
-less the part the sensor noise put there (a new cycle's true temperature carries no sensor noise, but the
-model's own misfit — the plant's non-linearities — is as present in a new cycle as in the runs).
+and s_i the model error: what the residuals of the identification runs hold beyond the sensor noise (a
+new cycle's true temperature carries no sensor noise, but the model's own misfit — the plant's
+non-linearities — is as present in a new cycle as in the runs). Two forms:
+
+* ``relative`` (``rel_model_error`` ρ_i set): s_i(x)² = b_i² + ρ_i²·ΔT̂_i(x)², fitted to the squared residuals
+  E[r_k²] = σ_sensor² + b_i² + ρ_i²ΔT̂_k² of the runs: the misfit grows with the rise (docs/thermal.md);
+* ``constant``: s_i² = max(σ̂_i² − σ_sensor², 0), the textbook prediction interval when σ_sensor = 0.
+
 The one-sided multiplier is Student's t with the fit's K − p degrees of freedom.
 """
 
@@ -45,12 +50,16 @@ class PredictionUncertainty:
     """Per point: parameter covariance ``cov`` (m, 2n + 1, 2n + 1) over [A_i·, B_i·, γ_i] (units of A, B, γ
     squared), the fit's residual σ ``sigma_residual_k`` (m,) K, degrees of freedom ``dof`` (m,), and the
     sensor noise σ ``sigma_sensor_k`` (K) the identification runs were read with (0 if unknown: the whole
-    residual then counts as model error, the conservative choice)."""
+    residual then counts as model error, the conservative choice). ``rel_model_error`` (m,): ρ of the
+    relative model-error form and ``base_model_error_k`` (m,) its b (K) (module docstring); None for the
+    constant form."""
 
     cov: np.ndarray
     sigma_residual_k: np.ndarray
     dof: np.ndarray
     sigma_sensor_k: float = 0.0
+    rel_model_error: np.ndarray | None = None
+    base_model_error_k: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         cov = np.asarray(self.cov, dtype=float)
@@ -72,6 +81,16 @@ class PredictionUncertainty:
         s = float(self.sigma_sensor_k)
         if not (math.isfinite(s) and s >= 0):
             raise UncertaintyError(f"uncertainty.sigma_sensor_k: must be a finite value >= 0 K, got {s}")
+        if self.rel_model_error is not None:
+            rel = np.asarray(self.rel_model_error, dtype=float).reshape(-1)
+            if rel.shape != (m,) or not np.all(np.isfinite(rel)) or np.any(rel < 0):
+                raise UncertaintyError(f"uncertainty.rel_model_error: expected {m} finite values >= 0")
+            object.__setattr__(self, "rel_model_error", rel)
+            base = np.zeros(m) if self.base_model_error_k is None else self.base_model_error_k
+            base = np.asarray(base, dtype=float).reshape(-1)
+            if base.shape != (m,) or not np.all(np.isfinite(base)) or np.any(base < 0):
+                raise UncertaintyError(f"uncertainty.base_model_error_k: expected {m} finite values >= 0")
+            object.__setattr__(self, "base_model_error_k", base)
         object.__setattr__(self, "cov", cov)
         object.__setattr__(self, "sigma_residual_k", sig)
         object.__setattr__(self, "dof", dof.astype(int))
@@ -87,16 +106,25 @@ class PredictionUncertainty:
 
     @property
     def sigma_model_k(self) -> np.ndarray:
-        """Model-error σ s_i = sqrt(max(σ̂_i² − σ_sensor², 0)) (K), (m,): the residual term of the band."""
+        """Constant-form model-error σ sqrt(max(σ̂_i² − σ_sensor², 0)) (K), (m,)."""
         return np.sqrt(np.maximum(self.sigma_residual_k**2 - self.sigma_sensor_k**2, 0.0))
 
-    def rise_std(self, mean_sq_torque: np.ndarray, mean_sq_velocity: np.ndarray) -> np.ndarray:
-        """σ (K) of the predicted stabilised rise, sqrt(xᵀΣ_i x + s_i²), for I, V (n,)/(K, n): (m,)/(K, m)."""
+    def model_error_k(self, rise: np.ndarray) -> np.ndarray:
+        """s_i (K) for predicted rises ``rise`` (m,) or (K, m), same shape (module docstring)."""
+        rise = np.asarray(rise, dtype=float)
+        if self.rel_model_error is None:
+            return np.broadcast_to(self.sigma_model_k, rise.shape)
+        return np.sqrt(self.base_model_error_k**2 + (self.rel_model_error * rise) ** 2)
+
+    def rise_std(
+        self, mean_sq_torque: np.ndarray, mean_sq_velocity: np.ndarray, rise: np.ndarray
+    ) -> np.ndarray:
+        """σ (K) of the predicted stabilised ``rise`` (m,)/(K, m): sqrt(xᵀΣ_i x + s_i²), I, V (n,)/(K, n)."""
         i = np.asarray(mean_sq_torque, dtype=float)
         v = np.asarray(mean_sq_velocity, dtype=float)
         x = np.concatenate([i, v, np.ones(i.shape[:-1] + (1,))], axis=-1)  # (..., 2n + 1)
         param_var = np.einsum("...p,mpq,...q->...m", x, self.cov, x)
-        return np.sqrt(np.maximum(param_var, 0.0) + self.sigma_model_k**2)
+        return np.sqrt(np.maximum(param_var, 0.0) + self.model_error_k(rise) ** 2)
 
     def one_sided(self, confidence: float) -> np.ndarray:
         """Multiplier k_i with P(true rise ≤ prediction + k_i·σ_i) = ``confidence`` (Student t, dof), (m,).
@@ -122,6 +150,11 @@ class PredictionUncertainty:
             "sigma_residual_k": self.sigma_residual_k.tolist(),
             "sigma_sensor_k": self.sigma_sensor_k,
             "dof": self.dof.tolist(),
+            "model_error": "constant" if self.rel_model_error is None else "relative",
+            "rel_model_error": None if self.rel_model_error is None else self.rel_model_error.tolist(),
+            "base_model_error_k": None
+            if self.base_model_error_k is None
+            else self.base_model_error_k.tolist(),
         }
 
     @classmethod
@@ -137,6 +170,12 @@ class PredictionUncertainty:
                 sigma_residual_k=np.asarray(d["sigma_residual_k"], dtype=float),
                 dof=np.asarray(d["dof"], dtype=float),
                 sigma_sensor_k=float(d.get("sigma_sensor_k", 0.0)),
+                rel_model_error=None
+                if d.get("rel_model_error") is None
+                else np.asarray(d["rel_model_error"], dtype=float),
+                base_model_error_k=None
+                if d.get("base_model_error_k") is None
+                else np.asarray(d["base_model_error_k"], dtype=float),
             )
         except (TypeError, ValueError) as exc:
             if isinstance(exc, UncertaintyError):

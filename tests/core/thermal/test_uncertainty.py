@@ -42,7 +42,7 @@ def _design(ds: ThermalDataset, point: int) -> np.ndarray:
 def test_band_matches_the_textbook_ols_prediction_interval():
     """σ of a new observation: σ̂·sqrt(1 + x₀ᵀ(XᵀX)⁻¹x₀) (sensor noise unknown → whole residual counted)."""
     ds, _ = _linear_dataset(seed=5, noise_k=0.4)
-    model = identify(ds, sensor_noise_k=0.0).model
+    model = identify(ds, sensor_noise_k=0.0, model_error="constant").model
     assert model.has_uncertainty
     rng = np.random.default_rng(6)
     i0, v0 = rng.uniform(500, 2e4, (7, 6)), rng.uniform(0.05, 4.0, (7, 6))
@@ -73,12 +73,14 @@ def test_known_sensor_noise_leaves_only_the_parameter_term_on_a_linear_plant():
     """On an exactly linear plant the residual is sensor noise: s_i² = max(σ̂² − σ_s², 0) ≈ 0 and the band is
     the confidence interval of the mean, xᵀΣx."""
     ds, _ = _linear_dataset(seed=8, noise_k=0.4)
-    model = identify(ds).model  # σ_s = 0.4 from the dataset's metadata
+    model = identify(ds, model_error="constant").model  # σ_s = 0.4 from the dataset's metadata
     assert model.uncertainty.sigma_sensor_k == 0.4
     i0, v0 = ds.mean_sq_torque[:3], ds.mean_sq_velocity[:3]
     cov_term = np.einsum("kp,mpq,kq->km", _full_x(i0, v0), model.uncertainty.cov, _full_x(i0, v0))
     expected = np.sqrt(cov_term + model.uncertainty.sigma_model_k**2)
     np.testing.assert_allclose(model.rise_std(i0, v0), expected, rtol=1e-12)
+    relative = identify(ds).model.uncertainty  # s² = b² + ρ²ΔT̂²: here too almost nothing beyond the noise
+    assert np.all(relative.model_error_k(np.full(6, 40.0)) < 0.4)
     # σ̂ of 35 dof scatters ±12 % about 0.4 K: what is left is a fraction of the sensor σ.
     assert np.all(model.uncertainty.sigma_model_k < 0.4) and np.mean(model.uncertainty.sigma_model_k) < 0.2
 
@@ -94,7 +96,7 @@ def test_confidence_interval_of_the_mean_covers_the_linear_truth_at_the_stated_r
     hits = []
     for rep in range(400):
         ds, truth = _linear_dataset(seed=20, noise_k=0.5, noise_seed=5000 + rep)
-        model = identify(ds, folds=0).model
+        model = identify(ds, folds=0, model_error="constant").model
         true_rise = i0 @ truth["A"].T + v0 @ truth["B"].T + truth["gamma"]
         hits.append(true_rise <= model.predict_upper(i0, v0, 0.9) - model.t_amb_c)
     rate = np.mean(hits)
