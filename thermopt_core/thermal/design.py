@@ -62,9 +62,9 @@ def plan_campaign(
     lo, hi = speed_fraction
     speed = np.tile(np.array([lo, hi], dtype=float), (k, n, 1))
     pause = np.tile(np.array(pause_fraction, dtype=float), (k, 1))
-    # The pilot: at most half the top speed, at least 30 % of the cycle still: cool runs.
-    speed[:n_pilot, :, 1] = max(lo, 0.5 * hi)
-    pause[:n_pilot, 0] = max(pause_fraction[0], min(0.3, pause_fraction[1]))
+    # The pilot: at most 40 % of the top speed, at least 40 % of the cycle still: cool runs.
+    speed[:n_pilot, :, 1] = max(lo, 0.4 * hi)
+    pause[:n_pilot, 0] = max(pause_fraction[0], min(0.4, pause_fraction[1]))
     n_t = k - n_pilot
     stage = np.concatenate([np.zeros(n_pilot, int), 1 + (np.arange(n_t) * batches) // n_t])
     focus = np.full(k, -1)

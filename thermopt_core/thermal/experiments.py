@@ -51,7 +51,8 @@ class ExperimentSettings:
     of the runs, then ``target_batches`` batches each designed with the model of the runs before it, every
     point the focus of some runs, targets from ``min_target_fraction`` of the way from ambient to
     ``t_max_c`` + ``target_overshoot_k`` up to that, no point predicted above ``t_max_c`` +
-    ``cap_overshoot_k``.
+    ``cap_overshoot_k``; the first batch's targets and cap lowered by ``climb_k`` (its model extrapolates
+    from the cool pilot), the later ones less, the last not at all.
     "random": every run drawn from the ranges alone (also used when K is too small to target).
     """
 
@@ -78,6 +79,7 @@ class ExperimentSettings:
     target_overshoot_k: float = 3.0
     cap_overshoot_k: float = 6.0
     max_pause_fraction: float = 0.95
+    climb_k: float = 8.0
 
     def __post_init__(self) -> None:
         if not (isinstance(self.n_runs, int | np.integer) and self.n_runs >= 1):
@@ -121,6 +123,8 @@ class ExperimentSettings:
                 "target_overshoot_k, cap_overshoot_k: need 0 <= target <= cap < 50 K, got "
                 f"{self.target_overshoot_k}, {self.cap_overshoot_k}"
             )
+        if not (np.isfinite(self.climb_k) and 0 <= self.climb_k < 50):
+            raise ValueError(f"climb_k: must lie in [0, 50) K, got {self.climb_k}")
         if not (0 <= self.max_pause_fraction < 1):
             raise ValueError(f"max_pause_fraction: must lie in [0, 1), got {self.max_pause_fraction}")
 
@@ -468,18 +472,20 @@ def _run_targeted(
     model = None
     for stage in range(plan.n_stages):
         idx = np.flatnonzero(plan.stage == stage)
+        n_batches = plan.n_stages - 1
+        climb = settings.climb_k * (n_batches - stage) / max(n_batches - 1, 1) if stage else 0.0
         for r in idx:
             pause_s = trajs[r].pause_s
             if model is not None:
                 f = int(plan.focus[r])
-                top = settings.t_max_c + settings.target_overshoot_k - t_amb[r]
+                top = settings.t_max_c + settings.target_overshoot_k - climb - t_amb[r]
                 p = choose_pause_fraction(
                     model,
                     motions[r],
                     holds[r],
                     f,
                     float(plan.target_fraction[r] * top),
-                    settings.t_max_c + settings.cap_overshoot_k - t_amb[r],
+                    settings.t_max_c + settings.cap_overshoot_k - climb - t_amb[r],
                     settings.max_pause_fraction,
                 )
                 pause_s = p / (1 - p) * trajs[r].motion_s
