@@ -27,7 +27,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--data", metavar="FILE", help="identify measured runs from a .csv or .json file instead")
     p.add_argument(
-        "--t-max", type=float, default=T_MAX_C, help=f"limit written into the model, °C ({T_MAX_C:g})"
+        "--t-max",
+        type=float,
+        default=T_MAX_C,
+        help=f"limit written into the model and aimed at by the simulated runs, °C ({T_MAX_C:g})",
     )
     p.add_argument("--save-data", metavar="FILE", help="also write the dataset used (.csv or .json)")
     p.add_argument("--save-model", metavar="FILE", help="also write the identified model (JSON)")
@@ -36,6 +39,14 @@ def register(sub: argparse._SubParsersAction) -> None:
         type=float,
         default=0.95,
         help="confidence of the prediction band shown, in [0, 1) (default 0.95; 0 = the point estimate)",
+    )
+    p.add_argument(
+        "--sensor-noise",
+        type=float,
+        default=None,
+        metavar="K",
+        help="σ (K) of the sensor that read --data (taken out of the band's residual term; default: the "
+        "file's metadata, else 0 = the whole residual counts); simulated runs know theirs",
     )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
@@ -51,14 +62,22 @@ def _dataset(args: argparse.Namespace) -> ThermalDataset:
     runs = 100 if args.runs is None else args.runs
     if runs < 1:
         raise UsageError(f"--runs: must be >= 1, got {runs}")
-    return run_experiments(ExperimentSettings(n_runs=runs, seed=args.seed)).dataset
+    try:
+        settings = ExperimentSettings(n_runs=runs, seed=args.seed, t_max_c=args.t_max)
+    except ValueError as exc:
+        raise UsageError(f"--t-max: {exc}") from None
+    return run_experiments(settings).dataset
 
 
 def run(args: argparse.Namespace) -> int:
     if not (np.isfinite(args.confidence) and 0 <= args.confidence < 1):
         raise UsageError(f"--confidence: must lie in [0, 1), got {args.confidence:g}")
+    if args.sensor_noise is not None and not (np.isfinite(args.sensor_noise) and args.sensor_noise >= 0):
+        raise UsageError(f"--sensor-noise: must be a σ >= 0 K, got {args.sensor_noise:g}")
     dataset = _dataset(args)
-    report = identify(dataset, seed=args.seed, t_max_c=args.t_max, t_amb_c=T_AMB_C)
+    report = identify(
+        dataset, seed=args.seed, t_max_c=args.t_max, t_amb_c=T_AMB_C, sensor_noise_k=args.sensor_noise
+    )
     if args.save_data:
         dataset.write(args.save_data)
     if args.save_model:

@@ -52,3 +52,30 @@ def test_bad_input_exits_2_naming_the_problem(tmp_path, capsys):
         assert main(["identify", *args]) == 2
         err = capsys.readouterr().err
         assert message in err, err
+
+
+def test_identify_shows_the_prediction_band_per_point():
+    r = _run("--runs", "30", "--seed", "4", "--confidence", "0.9")
+    assert r.returncode == 0, r.stderr
+    assert "prediction band" in r.stdout and "one-sided 90 % upper bound" in r.stdout
+    rows = [line for line in r.stdout.splitlines() if line.startswith("J") and " motor " in line]
+    band_rows = [line for line in rows if line.count("°C") == 2]
+    assert len(band_rows) == 6
+    j = _run("--runs", "30", "--seed", "4", "--json")
+    band = json.loads(j.stdout)["prediction_band_near_limit"]
+    assert band["confidence"] == 0.95 and len(band["sigma_k"]) == 6 and all(s > 0 for s in band["sigma_k"])
+    np.testing.assert_allclose(
+        band["upper_c"], np.add(band["predicted_c"], np.multiply(band["one_sided_factor"], band["sigma_k"]))
+    )
+    assert json.loads(j.stdout)["model"]["uncertainty"]["model_error"] == "relative"
+
+
+def test_bad_confidence_or_sensor_noise_exits_2():
+    for args, message in (
+        (["--confidence", "1.0"], "--confidence: must lie in [0, 1)"),
+        (["--confidence", "nan"], "--confidence"),
+        (["--sensor-noise", "-1"], "--sensor-noise"),
+        (["--t-max", "10"], "--t-max"),
+    ):
+        r = _run("--runs", "12", *args)
+        assert r.returncode == 2 and message in r.stderr and "Traceback" not in r.stderr, (args, r.stderr)

@@ -23,6 +23,7 @@ def test_shipped_model_loads_with_limit_and_provenance():
         assert key in model.provenance
     assert "Rx90" in model.provenance["robot"] and "seed 2006" in model.provenance["dataset"]
     assert np.all(model.A >= 0) and np.all(model.B >= 0) and np.all(model.gamma > 0)
+    assert model.has_uncertainty and np.all(model.quantile_factor(0.95) > 1.6)
 
 
 def test_calibration_a_holding_6kg_flat_at_rest_stays_10K_below(figures):
@@ -60,6 +61,11 @@ def test_regenerating_the_shipped_model_gives_the_same_numbers():
     for name in ("A", "B", "gamma", "t_max_c", "t_amb_c"):
         np.testing.assert_allclose(getattr(fresh, name), getattr(shipped, name), rtol=1e-9, atol=1e-15)
     assert fresh.point_names == shipped.point_names
+    assert shipped.has_uncertainty and fresh.has_uncertainty
+    np.testing.assert_allclose(fresh.uncertainty.cov, shipped.uncertainty.cov, rtol=1e-9, atol=1e-18)
+    np.testing.assert_allclose(
+        fresh.uncertainty.rel_model_error, shipped.uncertainty.rel_model_error, rtol=1e-9
+    )
     # The shipped report (what the service shows for the demo model) is this identification's.
     shipped_report = default_identification_report()
     fresh_report = report.to_dict()

@@ -7,7 +7,7 @@ import pytest
 import scipy.stats
 
 from thermopt_core.thermal import RX90_CASINGS, ThermalModel, ThermalModelError, casing_mask
-from thermopt_core.thermal.identification import ThermalDataset, identify
+from thermopt_core.thermal.identification import ThermalDataset, identify, relative_model_error
 from thermopt_core.thermal.uncertainty import PredictionUncertainty, UncertaintyError
 
 K_RUNS = 40
@@ -151,3 +151,16 @@ def test_bad_uncertainty_data_is_refused_naming_the_field():
             PredictionUncertainty.from_dict(good | {key: value})
     with pytest.raises(UncertaintyError, match="uncertainty.dof: missing"):
         PredictionUncertainty.from_dict({k: v for k, v in good.items() if k != "dof"})
+
+
+def test_relative_model_error_recovers_a_known_variance_law():
+    """Residuals drawn with variance σ_s² + b² + ρ²ΔT̂²: the fit returns b and ρ (20 000 draws)."""
+    rng = np.random.default_rng(12)
+    fitted = rng.uniform(5.0, 60.0, 20_000)
+    sigma_s, b, rho = 0.3, 0.5, 0.03
+    resid = rng.normal(0.0, np.sqrt(sigma_s**2 + b**2 + (rho * fitted) ** 2))
+    b_hat, rho_hat = relative_model_error(fitted, resid, sigma_s, dof=fitted.size)
+    assert b_hat == pytest.approx(b, rel=0.15) and rho_hat == pytest.approx(rho, rel=0.03)
+    # Pure sensor noise: nothing left for the model error.
+    b0, rho0 = relative_model_error(fitted, rng.normal(0.0, sigma_s, fitted.size), sigma_s, dof=fitted.size)
+    assert b0 < 0.05 and rho0 < 1e-3
