@@ -21,6 +21,7 @@ The one-sided multiplier is Student's t with the fit's K − p degrees of freedo
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -43,6 +44,12 @@ def check_confidence(confidence: Any) -> float:
     if not (math.isfinite(c) and 0.0 <= c < 1.0):
         raise UncertaintyError(f"confidence: must lie in [0, 1), got {confidence!r}")
     return c
+
+
+@functools.lru_cache(maxsize=256)
+def _t_quantile(q: float, dof: tuple[int, ...]) -> tuple[float, ...]:
+    """Student-t quantiles at probability q for each dof (memoised: ppf costs ~50 µs, called per cycle)."""
+    return tuple(float(x) for x in scipy.stats.t.ppf(q, np.asarray(dof)))
 
 
 @dataclass(frozen=True)
@@ -134,14 +141,14 @@ class PredictionUncertainty:
         c = check_confidence(confidence)
         if c <= 0.5:
             return np.zeros(self.n_points)
-        return scipy.stats.t.ppf(c, self.dof).astype(float)
+        return np.array(_t_quantile(c, tuple(self.dof.tolist())))
 
     def two_sided(self, confidence: float) -> np.ndarray:
         """Multiplier k_i of the central interval prediction ± k_i·σ_i holding ``confidence``, (m,)."""
         c = check_confidence(confidence)
         if c == 0.0:
             return np.zeros(self.n_points)
-        return scipy.stats.t.ppf(0.5 + c / 2, self.dof).astype(float)
+        return np.array(_t_quantile(0.5 + c / 2, tuple(self.dof.tolist())))
 
     def to_dict(self) -> dict[str, Any]:
         return {
