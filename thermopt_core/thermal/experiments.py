@@ -8,7 +8,8 @@ s > 0 — the same V_j then comes with different mean |q̇_j| (the Coulomb and i
 cannot see). The design is a seeded Latin hypercube over payload, pause fraction, motion time, ambient
 and, per joint, peak speed, harmonic k_j (acceleration for a given speed, hence I_j against V_j), shape
 and pose (gravity torques). Torques come from the robot's inverse dynamics (its true friction included),
-sampled every 4 ms.
+sampled every 4 ms. By default the campaign is *targeted* (``design.py``): a cool pilot, then batches whose
+pauses the model of the earlier runs chooses so that every point is driven near T_max in some runs.
 """
 
 from __future__ import annotations
@@ -351,7 +352,8 @@ def run_experiments(
     Every random number (the design's draws, the sensor noise) is drawn here. The per-trajectory work —
     lowering its speeds under the torque limits, its inverse dynamics on the 4 ms grid (≈ 30 ms a run, 96 %
     of a campaign) — runs in chunks of ``chunk_size`` trajectories mapped on ``executor`` (default: serially
-    in this process); the plant then simulates every run here in one batch (≈ 0.1 s per 100 runs: per
+    in this process); the plant then simulates every run here in one batch per stage of the design
+    (≈ 0.1 s per 100 runs: per
     chunk it would cost the per-step overhead once per chunk, and its last bits would depend on the
     chunking). Each chunk's work is deterministic and row by row, so the result for a seed is the same
     to the bit whatever the executor and ``chunk_size``, given the same numpy, Pinocchio and CPU kind on
