@@ -164,3 +164,16 @@ def test_relative_model_error_recovers_a_known_variance_law():
     # Pure sensor noise: nothing left for the model error.
     b0, rho0 = relative_model_error(fitted, rng.normal(0.0, sigma_s, fitted.size), sigma_s, dof=fitted.size)
     assert b0 < 0.05 and rho0 < 1e-3
+
+
+def test_the_shipped_model_file_from_before_the_band_still_loads():
+    """The default model as shipped before issue 14 (``data/rx90_model_before_band.json``, no band)."""
+    from pathlib import Path
+
+    text = (Path(__file__).parent / "data" / "rx90_model_before_band.json").read_text()
+    old = ThermalModel.from_json(text)
+    assert not old.has_uncertainty and "uncertainty" not in old.to_dict()
+    i0, v0 = np.full(6, 5e3), np.full(6, 0.5)
+    np.testing.assert_array_equal(old.rise_std(i0, v0), np.zeros(6))
+    np.testing.assert_array_equal(old.predict_upper(i0, v0, 0.95), old.predict(i0, v0))
+    assert ThermalModel.from_json(old.to_json()) == old
