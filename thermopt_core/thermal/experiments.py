@@ -8,7 +8,8 @@ s > 0 — the same V_j then comes with different mean |q̇_j| (the Coulomb and i
 cannot see). The design is a seeded Latin hypercube over payload, pause fraction, motion time, ambient
 and, per joint, peak speed, harmonic k_j (acceleration for a given speed, hence I_j against V_j), shape
 and pose (gravity torques). Torques come from the robot's inverse dynamics (its true friction included),
-sampled every 4 ms.
+sampled every 4 ms. By default the campaign is *targeted* (``design.py``): a cool pilot, then batches whose
+pauses the model of the earlier runs chooses so that every point is driven near T_max in some runs.
 """
 
 from __future__ import annotations
@@ -51,7 +52,8 @@ class ExperimentSettings:
     of the runs, then ``target_batches`` batches each designed with the model of the runs before it, every
     point the focus of some runs, targets from ``min_target_fraction`` of the way from ambient to
     ``t_max_c`` + ``target_overshoot_k`` up to that, no point predicted above ``t_max_c`` +
-    ``cap_overshoot_k``.
+    ``cap_overshoot_k``; the first batch's targets and cap lowered by ``climb_k`` (its model extrapolates
+    from the cool pilot), the later ones less, the last not at all.
     "random": every run drawn from the ranges alone (also used when K is too small to target).
     """
 
@@ -78,6 +80,7 @@ class ExperimentSettings:
     target_overshoot_k: float = 3.0
     cap_overshoot_k: float = 6.0
     max_pause_fraction: float = 0.95
+    climb_k: float = 8.0
 
     def __post_init__(self) -> None:
         if not (isinstance(self.n_runs, int | np.integer) and self.n_runs >= 1):
@@ -121,6 +124,8 @@ class ExperimentSettings:
                 "target_overshoot_k, cap_overshoot_k: need 0 <= target <= cap < 50 K, got "
                 f"{self.target_overshoot_k}, {self.cap_overshoot_k}"
             )
+        if not (np.isfinite(self.climb_k) and 0 <= self.climb_k < 50):
+            raise ValueError(f"climb_k: must lie in [0, 50) K, got {self.climb_k}")
         if not (0 <= self.max_pause_fraction < 1):
             raise ValueError(f"max_pause_fraction: must lie in [0, 1), got {self.max_pause_fraction}")
 
@@ -347,7 +352,8 @@ def run_experiments(
     Every random number (the design's draws, the sensor noise) is drawn here. The per-trajectory work —
     lowering its speeds under the torque limits, its inverse dynamics on the 4 ms grid (≈ 30 ms a run, 96 %
     of a campaign) — runs in chunks of ``chunk_size`` trajectories mapped on ``executor`` (default: serially
-    in this process); the plant then simulates every run here in one batch (≈ 0.1 s per 100 runs: per
+    in this process); the plant then simulates every run here in one batch per stage of the design
+    (≈ 0.1 s per 100 runs: per
     chunk it would cost the per-step overhead once per chunk, and its last bits would depend on the
     chunking). Each chunk's work is deterministic and row by row, so the result for a seed is the same
     to the bit whatever the executor and ``chunk_size``, given the same numpy, Pinocchio and CPU kind on
@@ -468,18 +474,20 @@ def _run_targeted(
     model = None
     for stage in range(plan.n_stages):
         idx = np.flatnonzero(plan.stage == stage)
+        n_batches = plan.n_stages - 1
+        climb = settings.climb_k * (n_batches - stage) / max(n_batches - 1, 1) if stage else 0.0
         for r in idx:
             pause_s = trajs[r].pause_s
             if model is not None:
                 f = int(plan.focus[r])
-                top = settings.t_max_c + settings.target_overshoot_k - t_amb[r]
+                top = settings.t_max_c + settings.target_overshoot_k - climb - t_amb[r]
                 p = choose_pause_fraction(
                     model,
                     motions[r],
                     holds[r],
                     f,
                     float(plan.target_fraction[r] * top),
-                    settings.t_max_c + settings.cap_overshoot_k - t_amb[r],
+                    settings.t_max_c + settings.cap_overshoot_k - climb - t_amb[r],
                     settings.max_pause_fraction,
                 )
                 pause_s = p / (1 - p) * trajs[r].motion_s

@@ -7,7 +7,7 @@ import pytest
 import scipy.stats
 
 from thermopt_core.thermal import RX90_CASINGS, ThermalModel, ThermalModelError, casing_mask
-from thermopt_core.thermal.identification import ThermalDataset, identify
+from thermopt_core.thermal.identification import ThermalDataset, identify, relative_model_error
 from thermopt_core.thermal.uncertainty import PredictionUncertainty, UncertaintyError
 
 K_RUNS = 40
@@ -42,7 +42,7 @@ def _design(ds: ThermalDataset, point: int) -> np.ndarray:
 def test_band_matches_the_textbook_ols_prediction_interval():
     """σ of a new observation: σ̂·sqrt(1 + x₀ᵀ(XᵀX)⁻¹x₀) (sensor noise unknown → whole residual counted)."""
     ds, _ = _linear_dataset(seed=5, noise_k=0.4)
-    model = identify(ds, sensor_noise_k=0.0).model
+    model = identify(ds, sensor_noise_k=0.0, model_error="constant").model
     assert model.has_uncertainty
     rng = np.random.default_rng(6)
     i0, v0 = rng.uniform(500, 2e4, (7, 6)), rng.uniform(0.05, 4.0, (7, 6))
@@ -73,12 +73,14 @@ def test_known_sensor_noise_leaves_only_the_parameter_term_on_a_linear_plant():
     """On an exactly linear plant the residual is sensor noise: s_i² = max(σ̂² − σ_s², 0) ≈ 0 and the band is
     the confidence interval of the mean, xᵀΣx."""
     ds, _ = _linear_dataset(seed=8, noise_k=0.4)
-    model = identify(ds).model  # σ_s = 0.4 from the dataset's metadata
+    model = identify(ds, model_error="constant").model  # σ_s = 0.4 from the dataset's metadata
     assert model.uncertainty.sigma_sensor_k == 0.4
     i0, v0 = ds.mean_sq_torque[:3], ds.mean_sq_velocity[:3]
     cov_term = np.einsum("kp,mpq,kq->km", _full_x(i0, v0), model.uncertainty.cov, _full_x(i0, v0))
     expected = np.sqrt(cov_term + model.uncertainty.sigma_model_k**2)
     np.testing.assert_allclose(model.rise_std(i0, v0), expected, rtol=1e-12)
+    relative = identify(ds).model.uncertainty  # s² = b² + ρ²ΔT̂²: here too almost nothing beyond the noise
+    assert np.all(relative.model_error_k(np.full(6, 40.0)) < 0.4)
     # σ̂ of 35 dof scatters ±12 % about 0.4 K: what is left is a fraction of the sensor σ.
     assert np.all(model.uncertainty.sigma_model_k < 0.4) and np.mean(model.uncertainty.sigma_model_k) < 0.2
 
@@ -94,7 +96,7 @@ def test_confidence_interval_of_the_mean_covers_the_linear_truth_at_the_stated_r
     hits = []
     for rep in range(400):
         ds, truth = _linear_dataset(seed=20, noise_k=0.5, noise_seed=5000 + rep)
-        model = identify(ds, folds=0).model
+        model = identify(ds, folds=0, model_error="constant").model
         true_rise = i0 @ truth["A"].T + v0 @ truth["B"].T + truth["gamma"]
         hits.append(true_rise <= model.predict_upper(i0, v0, 0.9) - model.t_amb_c)
     rate = np.mean(hits)
@@ -149,3 +151,29 @@ def test_bad_uncertainty_data_is_refused_naming_the_field():
             PredictionUncertainty.from_dict(good | {key: value})
     with pytest.raises(UncertaintyError, match="uncertainty.dof: missing"):
         PredictionUncertainty.from_dict({k: v for k, v in good.items() if k != "dof"})
+
+
+def test_relative_model_error_recovers_a_known_variance_law():
+    """Residuals drawn with variance σ_s² + b² + ρ²ΔT̂²: the fit returns b and ρ (20 000 draws)."""
+    rng = np.random.default_rng(12)
+    fitted = rng.uniform(5.0, 60.0, 20_000)
+    sigma_s, b, rho = 0.3, 0.5, 0.03
+    resid = rng.normal(0.0, np.sqrt(sigma_s**2 + b**2 + (rho * fitted) ** 2))
+    b_hat, rho_hat = relative_model_error(fitted, resid, sigma_s, dof=fitted.size)
+    assert b_hat == pytest.approx(b, rel=0.15) and rho_hat == pytest.approx(rho, rel=0.03)
+    # Pure sensor noise: nothing left for the model error.
+    b0, rho0 = relative_model_error(fitted, rng.normal(0.0, sigma_s, fitted.size), sigma_s, dof=fitted.size)
+    assert b0 < 0.05 and rho0 < 1e-3
+
+
+def test_the_shipped_model_file_from_before_the_band_still_loads():
+    """The default model as shipped before issue 14 (``data/rx90_model_before_band.json``, no band)."""
+    from pathlib import Path
+
+    text = (Path(__file__).parent / "data" / "rx90_model_before_band.json").read_text()
+    old = ThermalModel.from_json(text)
+    assert not old.has_uncertainty and "uncertainty" not in old.to_dict()
+    i0, v0 = np.full(6, 5e3), np.full(6, 0.5)
+    np.testing.assert_array_equal(old.rise_std(i0, v0), np.zeros(6))
+    np.testing.assert_array_equal(old.predict_upper(i0, v0, 0.95), old.predict(i0, v0))
+    assert ThermalModel.from_json(old.to_json()) == old
