@@ -28,6 +28,7 @@ from types import TracebackType
 from typing import Any, Literal, Protocol, Self, TypeVar, runtime_checkable
 
 from ._blas import single_threaded_blas
+from .errors import InvalidInput
 
 __all__ = [
     "DaskExecutor",
@@ -107,7 +108,7 @@ class _ContextManager:
 
 def _check_workers(max_workers: int | None) -> int | None:
     if max_workers is not None and not (isinstance(max_workers, int) and max_workers >= 1):
-        raise ValueError(f"max_workers: must be an integer >= 1 or None, got {max_workers!r}")
+        raise InvalidInput(f"max_workers: must be an integer >= 1 or None, got {max_workers!r}")
     return max_workers
 
 
@@ -258,10 +259,10 @@ def make_executor(kind: ExecutorKind, address: str | None = None, max_workers: i
         address = None
     if kind == "local":
         if address is not None:
-            raise ValueError(f"address: the local executor takes no address, got {address!r}")
+            raise InvalidInput(f"address: the local executor takes no address, got {address!r}")
         return LocalExecutor(max_workers)
     if kind == "dask":
         return DaskExecutor(address, max_workers)
     if kind == "ray":
         return RayExecutor(address, max_workers)
-    raise ValueError(f"kind: unknown executor {kind!r}, expected one of {', '.join(EXECUTOR_KINDS)}")
+    raise InvalidInput(f"kind: unknown executor {kind!r}, expected one of {', '.join(EXECUTOR_KINDS)}")

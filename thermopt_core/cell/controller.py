@@ -12,6 +12,7 @@ from collections import OrderedDict
 
 import numpy as np
 
+from ..errors import InvalidInput
 from ..profiles import Profile, SplineOptions, bang_zero_bang, spline_optimum
 from ..robot import Payload, RobotModel
 from ..thermal import ThermalModel
@@ -54,7 +55,7 @@ class MotionPlanner:
             profile = bang_zero_bang(robot, motion.path, desc)
         else:
             if self.thermal is None:
-                raise ValueError("generator 'spline' needs the controller's thermal model")
+                raise InvalidInput("generator 'spline' needs the controller's thermal model")
             resource = None if command.resource_ks is None else np.asarray(command.resource_ks, dtype=float)
             options = SplineOptions(
                 knots=command.knots,

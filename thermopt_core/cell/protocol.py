@@ -15,6 +15,7 @@ from typing import Any, Literal, Protocol, runtime_checkable
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from ..errors import InvalidInput
 from .task import Descriptor, Task
 
 __all__ = [
@@ -49,9 +50,9 @@ class MotionCommand(BaseModel):
     @model_validator(mode="after")
     def _fields_match_generator(self) -> MotionCommand:
         if self.generator == "spline" and self.descriptor is not None:
-            raise ValueError("descriptor: only used by the 'bzb' generator")
+            raise InvalidInput("descriptor: only used by the 'bzb' generator")
         if self.generator == "bzb" and self.resource_ks is not None:
-            raise ValueError("resource_ks: only used by the 'spline' generator")
+            raise InvalidInput("resource_ks: only used by the 'spline' generator")
         return self
 
 
@@ -85,7 +86,7 @@ class CycleCommand(BaseModel):
         """The command of every motion, defaults filled from the task."""
         motions = task.motions
         if self.motions and len(self.motions) != len(motions):
-            raise ValueError(
+            raise InvalidInput(
                 f"motions: the task {task.name!r} has {len(motions)} motions, "
                 f"the command gives {len(self.motions)}"
             )

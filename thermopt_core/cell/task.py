@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -16,6 +17,7 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from ..errors import InvalidInput, ThermoptError
 from ..path import JointPath, LinearPath, ViaPointPath, check_path_limits
 from ..profiles import MotionDescriptor
 from ..robot import JointLimitError, RobotModel
@@ -36,11 +38,26 @@ __all__ = [
 
 _PROBLEM_SEP = " | "
 
+# Bounds at submission: every task a cell runs is sampled at the controller period (4 ms), so the
+# time a cycle can take, and therefore its sample count, is bounded before anything is computed.
+MIN_DESCRIPTOR_PCT = 1.0  # a motion at 1 % of the nominal limits is already ~100x slower
+MAX_SEGMENTS = 200
+MAX_POSES = 200
+MAX_VIA_POINTS = 32
+MAX_SEGMENT_S = 600.0  # one pause, PLC wait (mean, spread, floor) or gripper action
+MAX_HOLDS_S = 1800.0  # every non-motion segment of one cycle together, at its longest draw
+MAX_DESCRIPTION_CHARS = 4000
+MAX_NAME_CHARS = 80
+# Names are shown, logged and used as file names: printable text, no control characters (NUL).
+_NAME_PATTERN = r"^[^\x00-\x1f\x7f]*$"
+
+Name = Annotated[str, Field(min_length=1, max_length=MAX_NAME_CHARS, pattern=_NAME_PATTERN)]
+Seconds = Annotated[float, Field(ge=0, le=MAX_SEGMENT_S)]
 JointVector = Annotated[list[float], Field(min_length=6, max_length=6)]
-PoseRef = str | JointVector
+PoseRef = Name | JointVector
 
 
-class TaskError(ValueError):
+class TaskError(ThermoptError, ValueError):
     """A task that cannot be used; ``problems`` lists (field, message) pairs."""
 
     def __init__(self, problems: list[tuple[str, str]]) -> None:
@@ -50,15 +67,16 @@ class TaskError(ValueError):
 
 class _Strict(BaseModel):
     # No NaN or infinity anywhere in a task: an infinite pause is no cycle, and JSON cannot hold it.
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+    # strict: a boolean or a string is not a number (``"mass_kg": true`` names the field).
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False, strict=True)
 
 
 class Descriptor(_Strict):
     """A VAL3-style motion descriptor: accel, vel, decel in % of the nominal joint limits."""
 
-    accel: float = Field(100.0, gt=0, le=300)
-    vel: float = Field(100.0, gt=0, le=100)
-    decel: float = Field(100.0, gt=0, le=300)
+    accel: float = Field(100.0, ge=MIN_DESCRIPTOR_PCT, le=300)
+    vel: float = Field(100.0, ge=MIN_DESCRIPTOR_PCT, le=100)
+    decel: float = Field(100.0, ge=MIN_DESCRIPTOR_PCT, le=300)
 
     def to_motion_descriptor(self) -> MotionDescriptor:
         return MotionDescriptor(self.accel, self.vel, self.decel)
@@ -71,18 +89,18 @@ class Motion(_Strict):
     """
 
     kind: Literal["motion"] = "motion"
-    name: str | None = None
+    name: Name | None = None
     target: PoseRef
     path: Literal["joint", "via"] = "joint"
-    via: list[PoseRef] = Field(default_factory=list)
+    via: list[PoseRef] = Field(default_factory=list, max_length=MAX_VIA_POINTS)
     descriptor: Descriptor = Field(default_factory=Descriptor)
 
     @model_validator(mode="after")
     def _via_matches_path(self) -> Motion:
         if self.path == "via" and not self.via:
-            raise ValueError("path 'via' needs at least one via point")
+            raise InvalidInput("path 'via' needs at least one via point")
         if self.path == "joint" and self.via:
-            raise ValueError("via points are only used with path 'via'")
+            raise InvalidInput("via points are only used with path 'via'")
         return self
 
 
@@ -90,8 +108,12 @@ class Pause(_Strict):
     """A fixed pause (s) with the robot at rest."""
 
     kind: Literal["pause"] = "pause"
-    name: str | None = None
-    duration_s: float = Field(ge=0)
+    name: Name | None = None
+    duration_s: Seconds
+
+    @property
+    def longest_s(self) -> float:
+        return self.duration_s
 
 
 class PlcWait(_Strict):
@@ -101,11 +123,17 @@ class PlcWait(_Strict):
     """
 
     kind: Literal["plc_wait"] = "plc_wait"
-    name: str | None = None
-    mean_s: float = Field(ge=0)
-    std_s: float = Field(0.0, ge=0)
-    min_s: float = Field(0.0, ge=0)
+    name: Name | None = None
+    mean_s: Seconds
+    std_s: Seconds = 0.0
+    min_s: Seconds = 0.0
     distribution: Literal["normal", "uniform"] = "normal"
+
+    @property
+    def longest_s(self) -> float:
+        """The longest draw counted at submission: mean + 6σ (normal) or mean + σ (uniform)."""
+        spread = 6.0 * self.std_s if self.distribution == "normal" else self.std_s
+        return max(self.min_s, self.mean_s + spread)
 
     @property
     def expected_s(self) -> float:
@@ -136,12 +164,16 @@ class Gripper(_Strict):
     """
 
     kind: Literal["gripper"] = "gripper"
-    name: str | None = None
+    name: Name | None = None
     action: Literal["grip", "release"]
     mass_kg: float = Field(0.0, ge=0, le=50)
     declared_mass_kg: float | None = Field(None, ge=0, le=50)
     com_offset_m: float = Field(0.05, ge=0, le=1.0)
-    duration_s: float = Field(0.0, ge=0)
+    duration_s: Seconds = 0.0
+
+    @property
+    def longest_s(self) -> float:
+        return self.duration_s
 
 
 Segment = Annotated[Motion | Pause | PlcWait | Gripper, Field(discriminator="kind")]
@@ -150,19 +182,19 @@ Segment = Annotated[Motion | Pause | PlcWait | Gripper, Field(discriminator="kin
 class Task(_Strict):
     """A cyclic robot task."""
 
-    name: str = Field(min_length=1, max_length=80)
-    description: str = ""
+    name: Name
+    description: str = Field("", max_length=MAX_DESCRIPTION_CHARS)
     robot: Literal["rx90"] = "rx90"
-    poses: dict[str, JointVector] = Field(default_factory=dict)
+    poses: dict[Name, JointVector] = Field(default_factory=dict, max_length=MAX_POSES)
     start: PoseRef
-    cycle: list[Segment] = Field(min_length=1)
+    cycle: list[Segment] = Field(min_length=1, max_length=MAX_SEGMENTS)
 
     @field_validator("poses")
     @classmethod
     def _finite_poses(cls, poses: dict[str, list[float]]) -> dict[str, list[float]]:
         for name, q in poses.items():
             if not all(math.isfinite(x) for x in q):
-                raise ValueError(f"pose {name!r} has a non-finite joint value")
+                raise InvalidInput(f"pose {name!r} has a non-finite joint value")
         return poses
 
     @model_validator(mode="after")
@@ -182,8 +214,17 @@ class Task(_Strict):
                     check(v, f"cycle[{i}].via[{k}]")
         if not any(isinstance(s, Motion) for s in self.cycle):
             problems.append(("cycle", "a cycle needs at least one motion"))
+        holds = sum(s.longest_s for s in self.cycle if not isinstance(s, Motion))
+        if holds > MAX_HOLDS_S:
+            problems.append(
+                (
+                    "cycle",
+                    f"its pauses, PLC waits and gripper actions add up to {holds:.0f} s at their longest;"
+                    f" at most {MAX_HOLDS_S:.0f} s per cycle",
+                )
+            )
         if problems:
-            raise ValueError(_PROBLEM_SEP.join(f"{loc}: {msg}" for loc, msg in problems))
+            raise InvalidInput(_PROBLEM_SEP.join(f"{loc}: {msg}" for loc, msg in problems))
         return self
 
     # ----- resolution ---------------------------------------------------------------------
@@ -310,6 +351,10 @@ def _loc(err: dict[str, Any]) -> str:
             out += f"[{part}]"
         elif part in ("motion", "pause", "plc_wait", "gripper"):
             continue  # the discriminator tag pydantic adds to union members
+        elif isinstance(part, str) and (
+            part in ("str", "float") or part.startswith(("list[", "constrained-"))
+        ):
+            continue  # the branch of a union (a pose name or 6 joint values) pydantic tried
         else:
             out += f".{part}" if out else str(part)
     return out or "task"
@@ -334,4 +379,26 @@ def load_task(data: str | dict[str, Any], source: str = "task") -> Task:
                 problems += [tuple(p.split(": ", 1)) for p in msg.split(_PROBLEM_SEP)]
             else:
                 problems.append((loc, msg))
-        raise TaskError(problems) from None
+        raise TaskError(_union_problems(problems)) from None
+
+
+_POSE_LOC = re.compile(r"^(start|cycle\[\d+\]\.(target|via\[\d+\]))$")
+
+
+def _union_problems(problems: list[tuple[str, str]]) -> list[tuple[str, str]]:
+    """A pose is a name or 6 joint values: report the branch the input was meant for, once."""
+    out: list[tuple[str, str]] = []
+    for loc, msg in problems:
+        if not _POSE_LOC.match(loc):
+            if (loc, msg) not in out:
+                out.append((loc, msg))
+            continue
+        if msg.startswith("Input should be a valid string") and any(
+            other.startswith(loc + "[") for other, _ in problems
+        ):
+            continue  # joint values with a bad element: the element's problem stands
+        if msg.startswith(("Input should be a valid string", "Input should be a valid list")):
+            msg = "expected a pose name or 6 joint values (rad)"
+        if (loc, msg) not in out:
+            out.append((loc, msg))
+    return out

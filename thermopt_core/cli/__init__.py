@@ -12,6 +12,7 @@ from collections.abc import Sequence
 from importlib.metadata import entry_points
 
 from .._blas import single_threaded_blas
+from ..errors import ThermoptError
 
 __all__ = ["main", "UsageError"]
 
@@ -19,7 +20,7 @@ __all__ = ["main", "UsageError"]
 COMMAND_MODULES = ("robot", "identify", "profile", "simulate", "optimize")
 
 
-class UsageError(Exception):
+class UsageError(ThermoptError):
     """Bad input from the user: printed as ``thermopt: error: ...`` with exit status 2."""
 
 
@@ -46,8 +47,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         # contention (measured ~10x slower spline solves when the other core is busy).
         with single_threaded_blas():
             return int(args.func(args) or 0)
-    except (UsageError, ValueError) as exc:
-        # ValueError is what the core raises for invalid input (limits, constants, data).
+    except ThermoptError as exc:
+        # What the core raises on purpose for invalid input (limits, constants, data, task files);
+        # anything else is a bug and keeps its traceback.
         print(f"thermopt {args.command}: error: {exc}", file=sys.stderr)
         return 2
 

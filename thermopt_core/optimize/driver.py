@@ -21,6 +21,7 @@ from typing import Literal
 import nlopt
 import numpy as np
 
+from ..errors import InvalidInput
 from .penalties import ConstraintStrategy
 
 __all__ = ["InnerSolverSettings", "PenaltyMethodResult", "Evaluation", "StopOptimisation", "penalty_method"]
@@ -96,7 +97,7 @@ def penalty_method(
     lower = np.asarray(lower, dtype=float)
     upper = np.asarray(upper, dtype=float)
     if np.any(upper <= lower):
-        raise ValueError("bounds: every upper bound must exceed its lower bound")
+        raise InvalidInput("bounds: every upper bound must exceed its lower bound")
     span = upper - lower
     result = PenaltyMethodResult(None, math.inf)
     cache: dict[bytes, tuple[float, np.ndarray]] = {}

@@ -15,6 +15,8 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import InvalidInput
+
 __all__ = [
     "ConstraintStrategy",
     "QuadraticPenalty",
@@ -249,5 +251,5 @@ STRATEGIES = {
 def make_strategy(name: str, n_constraints: int, **kwargs: Any) -> ConstraintStrategy:
     """A strategy by its CLI name (``quadratic``, ``exponential``, ``exact-l1``, ``augmented-lagrangian``)."""
     if name not in STRATEGIES:
-        raise ValueError(f"penalty: unknown strategy {name!r}; choose one of {', '.join(STRATEGIES)}")
+        raise InvalidInput(f"penalty: unknown strategy {name!r}; choose one of {', '.join(STRATEGIES)}")
     return STRATEGIES[name](n_constraints=n_constraints, **kwargs)

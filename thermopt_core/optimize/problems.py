@@ -25,6 +25,7 @@ import numpy as np
 from ..cell import CycleCommand, CycleMeasurement, MotionPlanner, Task
 from ..cell.protocol import MotionCommand
 from ..cell.task import Descriptor, PlcWait
+from ..errors import InvalidInput
 from ..profiles import HARDWARE_MAX_PERCENT, InfeasibleBudgetError, Profile, SplineOptions, spline_optimum
 from ..robot import RobotModel
 from ..thermal import ThermalModel
@@ -70,7 +71,7 @@ def measured_constraints(
     else:
         i2, v2, tc = cycle_integrals(m.t, m.torque, m.qd)
         if len(waits) != len(wait_means_s):
-            raise ValueError(
+            raise InvalidInput(
                 f"segments: the measurement has {len(waits)} PLC waits, the task {len(wait_means_s)}"
             )
         for seg, mean in zip(waits, wait_means_s, strict=True):
@@ -113,7 +114,7 @@ def motion_peak_torques(m: CycleMeasurement, peak_torque: np.ndarray, n_motions:
         i1 = min(max(i1, i0 + 1), smooth.shape[0])  # a motion shorter than a tick: its first sample
         out[seg.motion_index] = max(out[seg.motion_index], float(np.max(smooth[i0:i1])))
     if np.any(np.isinf(out)):
-        raise ValueError(
+        raise InvalidInput(
             f"segments: the measurement has {int(np.sum(~np.isinf(out)))} of {n_motions} motions"
         )
     return out
@@ -387,4 +388,4 @@ class TwoLevelResources(CellProblem):
         try:
             return super().command_profiles(command)
         except InfeasibleBudgetError as exc:  # pragma: no cover - the lower bound is achievable
-            raise ValueError(f"resources: {exc}") from exc
+            raise InvalidInput(f"resources: {exc}") from exc

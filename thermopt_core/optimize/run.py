@@ -28,6 +28,7 @@ from typing import Any, Literal
 import numpy as np
 
 from ..cell import Cell, CycleCommand, TrueThermalState
+from ..errors import ThermoptError
 from .driver import InnerSolverSettings, StopOptimisation, penalty_method
 from .penalties import ConstraintStrategy, make_strategy
 from .problems import CellProblem
@@ -35,7 +36,7 @@ from .problems import CellProblem
 __all__ = ["OptimisationConfig", "CycleReport", "OptimisationResult", "CellOptimisation", "ReplayMismatch"]
 
 
-class ReplayMismatch(RuntimeError):
+class ReplayMismatch(ThermoptError, RuntimeError):
     """A resumed solver asked for a different point than the log says: the run is not the same."""
 
 
@@ -526,6 +527,10 @@ class CellOptimisation:
                 if self.best_truth is None
                 else {k: np.asarray(v).tolist() for k, v in self.best_truth.__dict__.items()},
             },
+            # the last cycle's truth: a run resumed after its last cycle reports it (result())
+            "last_truth": None
+            if self.last_truth is None
+            else {k: np.asarray(v).tolist() for k, v in self.last_truth.__dict__.items()},
             "counters": {
                 "cycle": self.cycle,
                 "violations": self.violations,
@@ -558,6 +563,10 @@ class CellOptimisation:
         run.best_t, run.best_cycle = best["t"], best["cycle"]
         if best.get("truth") is not None:
             run.best_truth = TrueThermalState(**{k: np.asarray(v) for k, v in best["truth"].items()})
+        if checkpoint.get("last_truth") is not None:
+            run.last_truth = TrueThermalState(
+                **{k: np.asarray(v) for k, v in checkpoint["last_truth"].items()}
+            )
         k = checkpoint["counters"]
         run.cycle, run.violations, run.screened = k["cycle"], k["violations"], k["screened"]
         run.nominal_cycle_time_s = k["nominal_cycle_time_s"]

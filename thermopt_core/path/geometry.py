@@ -13,6 +13,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from scipy.interpolate import CubicSpline
 
+from ..errors import InvalidInput
 from ..robot.model import JointLimitError, RobotModel
 
 __all__ = ["JointPath", "LinearPath", "ViaPointPath", "PathSample", "check_path_limits"]
@@ -48,7 +49,7 @@ class JointPath(Protocol):
 def _as_lam(lam: np.ndarray | float) -> np.ndarray:
     lam = np.atleast_1d(np.asarray(lam, dtype=float))
     if lam.ndim != 1:
-        raise ValueError(f"λ must be a scalar or a 1-D array, got shape {lam.shape}")
+        raise InvalidInput(f"λ must be a scalar or a 1-D array, got shape {lam.shape}")
     return lam
 
 
@@ -59,9 +60,9 @@ class LinearPath:
         self._q0 = np.asarray(q0, dtype=float).copy()
         self._q1 = np.asarray(q1, dtype=float).copy()
         if self._q0.shape != self._q1.shape or self._q0.ndim != 1:
-            raise ValueError(f"q0 and q1 must be 1-D of equal size, got {self._q0.shape}, {self._q1.shape}")
+            raise InvalidInput(f"q0 and q1 must be 1-D of equal size, got {self._q0.shape}, {self._q1.shape}")
         if not (np.all(np.isfinite(self._q0)) and np.all(np.isfinite(self._q1))):
-            raise ValueError("path end points must be finite")
+            raise InvalidInput("path end points must be finite")
 
     @property
     def start(self) -> np.ndarray:
@@ -93,13 +94,13 @@ class ViaPointPath:
     def __init__(self, points: np.ndarray) -> None:
         pts = np.asarray(points, dtype=float)
         if pts.ndim != 2 or pts.shape[0] < 2:
-            raise ValueError(f"via points must be (K, n) with K >= 2, got shape {pts.shape}")
+            raise InvalidInput(f"via points must be (K, n) with K >= 2, got shape {pts.shape}")
         if not np.all(np.isfinite(pts)):
-            raise ValueError("via points must be finite")
+            raise InvalidInput("via points must be finite")
         chords = np.linalg.norm(np.diff(pts, axis=0), axis=1)
         if np.any(chords < 1e-9):
             k = int(np.argmin(chords))
-            raise ValueError(f"via points {k} and {k + 1} coincide; remove the duplicate")
+            raise InvalidInput(f"via points {k} and {k + 1} coincide; remove the duplicate")
         knots = np.concatenate([[0.0], np.cumsum(chords)]) / chords.sum()
         d0 = (pts[1] - pts[0]) / (knots[1] - knots[0])
         d1 = (pts[-1] - pts[-2]) / (knots[-1] - knots[-2])

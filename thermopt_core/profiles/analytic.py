@@ -27,6 +27,7 @@ from fractions import Fraction
 import numpy as np
 from scipy.optimize import brentq
 
+from ..errors import InvalidInput
 from .base import TimeLaw
 
 __all__ = [
@@ -106,14 +107,14 @@ def _expm1_minus_id(u: np.ndarray) -> np.ndarray:
 def _check_positive(name: str, value: float) -> float:
     value = _check_finite(name, value)
     if not value > 0:
-        raise ValueError(f"{name} must be > 0, got {value:g}")
+        raise InvalidInput(f"{name} must be > 0, got {value:g}")
     return value
 
 
 def _check_nonnegative(name: str, value: float) -> float:
     value = _check_finite(name, value)
     if value < 0:
-        raise ValueError(f"{name} must be >= 0, got {value:g}")
+        raise InvalidInput(f"{name} must be >= 0, got {value:g}")
     return value
 
 
@@ -121,9 +122,9 @@ def _check_finite(name: str, value: float) -> float:
     try:
         value = float(value)
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be a real number, got {value!r}") from exc
+        raise InvalidInput(f"{name} must be a real number, got {value!r}") from exc
     if not math.isfinite(value):
-        raise ValueError(f"{name} must be finite, got {value}")
+        raise InvalidInput(f"{name} must be finite, got {value}")
     return value
 
 
@@ -159,7 +160,7 @@ def minimum_mean_heat_rate(
     delta = _check_finite("delta", delta)
     t = np.asarray(t_f, dtype=float)
     if not (np.all(np.isfinite(t)) and np.all(t > 0)):
-        raise ValueError("t_f must be finite and > 0")
+        raise InvalidInput("t_f must be finite and > 0")
     if delta == 0:
         return np.zeros_like(t)
     return _min_rate(t, J, Fv, Fs, a, b, delta)
@@ -199,7 +200,7 @@ class AnalyticProfile:
             object.__setattr__(self, name, v)
         t_f = _check_nonnegative("t_f", self.t_f)
         if t_f == 0 and self.qf != self.q0:
-            raise ValueError(f"t_f must be > 0 for a motion (qf != q0), got {t_f:g}")
+            raise InvalidInput(f"t_f must be > 0 for a motion (qf != q0), got {t_f:g}")
         object.__setattr__(self, "t_f", t_f)
 
     # ----- constants of eqs. (20)–(22) ----------------------------------------------------
@@ -346,7 +347,7 @@ class AnalyticProfile:
     def as_time_law(self) -> AnalyticTimeLaw:
         """This profile as a :class:`TimeLaw` λ = (q − q_0)/Δ, for use along a path."""
         if not self.moving:
-            raise ValueError("a motionless profile (q0 == qf) has no time law λ: [0, t_f] → [0, 1]")
+            raise InvalidInput("a motionless profile (q0 == qf) has no time law λ: [0, t_f] → [0, 1]")
         return AnalyticTimeLaw(self)
 
 
@@ -418,7 +419,7 @@ def analytic_min_time(
     c = _check_finite("c", c)
     T_max = _check_finite("T_max", T_max)
     if not T_max > c:
-        raise ValueError(
+        raise InvalidInput(
             f"T_max must be > c (the budget T_max - c must be positive), got T_max={T_max:g}, c={c:g}"
         )
     if qf == q0:
@@ -426,7 +427,7 @@ def analytic_min_time(
     budget = T_max - c
     floor = a * Fs * Fs
     if budget <= floor:
-        raise ValueError(
+        raise InvalidInput(
             f"infeasible: the smallest achievable mean heat rate is a*Fs**2 = {floor:g} K (as t_f -> inf), "
             f"not below the budget T_max - c = {budget:g} K; T_max must exceed c + a*Fs**2 = {c + floor:g}"
         )

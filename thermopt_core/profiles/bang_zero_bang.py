@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import InvalidInput
 from ..path import JointPath
 from ..robot import RobotModel
 from .base import Profile, TimeLaw
@@ -38,7 +39,7 @@ HARDWARE_MAX_PERCENT = {"accel": 300.0, "vel": 100.0, "decel": 300.0}
 def nominal_acceleration(robot: RobotModel) -> np.ndarray:
     """Nominal (100 %) joint accelerations, rad/s², shape (n,)."""
     if robot.n_joints != _NOMINAL_ACCEL.size:
-        raise ValueError(f"nominal accelerations are defined for 6 joints, robot has {robot.n_joints}")
+        raise InvalidInput(f"nominal accelerations are defined for 6 joints, robot has {robot.n_joints}")
     return _NOMINAL_ACCEL.copy()
 
 
@@ -55,7 +56,7 @@ class MotionDescriptor:
             value = getattr(self, name)
             hi = HARDWARE_MAX_PERCENT[name]
             if not (math.isfinite(value) and 0 < value <= hi):
-                raise ValueError(f"{name}: must be in (0, {hi:g}] % of nominal, got {value}")
+                raise InvalidInput(f"{name}: must be in (0, {hi:g}] % of nominal, got {value}")
 
     def as_array(self) -> np.ndarray:
         return np.array([self.accel, self.vel, self.decel])
@@ -66,7 +67,7 @@ class TrapezoidalTimeLaw(TimeLaw):
 
     def __init__(self, accel: float, vel: float, decel: float) -> None:
         if not all(math.isfinite(x) and x > 0 for x in (accel, vel, decel)):
-            raise ValueError(f"accel, vel, decel must be > 0, got {accel}, {vel}, {decel}")
+            raise InvalidInput(f"accel, vel, decel must be > 0, got {accel}, {vel}, {decel}")
         if vel**2 * (1 / (2 * accel) + 1 / (2 * decel)) > 1.0:
             vel = math.sqrt(2.0 / (1 / accel + 1 / decel))
         self.accel, self.vel, self.decel = accel, vel, decel
@@ -122,7 +123,7 @@ def bang_zero_bang(robot: RobotModel, path: JointPath, descriptor: MotionDescrip
     d1, d2 = _path_speed_factors(path)
     moving = d1 > 1e-12
     if not moving.any():
-        raise ValueError("path: start and end coincide; a motion needs a displacement")
+        raise InvalidInput("path: start and end coincide; a motion needs a displacement")
     lam_v = float(np.min(vmax[moving] / d1[moving]))
 
     def accel_bound(limit: np.ndarray, lam_v: float) -> float:

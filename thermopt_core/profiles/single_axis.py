@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import ThermoptError
 from ..path import JointPath, path_coefficients
 from ..robot import RobotModel
 from ..thermal import ThermalModel
@@ -22,7 +23,7 @@ from .base import Profile
 __all__ = ["SingleAxisMotion", "single_axis_optimum", "NotSingleAxisError"]
 
 
-class NotSingleAxisError(ValueError):
+class NotSingleAxisError(ThermoptError, ValueError):
     """The motion moves several joints, or its one joint's dynamics are not those of eq. (8)."""
 
 

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import lapack
 
+from ..errors import InvalidInput
 from .base import TimeLaw
 
 __all__ = [
@@ -124,11 +125,11 @@ class SplineTimeLaw(TimeLaw):
         knots = np.asarray(knots, dtype=float)
         h = np.asarray(h, dtype=float)
         if knots.ndim != 1 or knots.size < 2 or h.shape != (knots.size - 1,):
-            raise ValueError(f"knots (n,) and h (n-1,) expected, got {knots.shape} and {h.shape}")
+            raise InvalidInput(f"knots (n,) and h (n-1,) expected, got {knots.shape} and {h.shape}")
         if np.any(h <= 0) or not np.all(np.isfinite(h)):
-            raise ValueError("h: every time interval must be finite and > 0")
+            raise InvalidInput("h: every time interval must be finite and > 0")
         if np.any(np.diff(knots) <= 0):
-            raise ValueError("knots: must be strictly increasing")
+            raise InvalidInput("knots: must be strictly increasing")
         self.knots = knots
         self.h = h
         self.v0, self.v1 = float(v0), float(v1)

@@ -42,6 +42,7 @@ from scipy.interpolate import CubicSpline
 from scipy.linalg import lapack
 from scipy.optimize import minimize, minimize_scalar
 
+from ..errors import InvalidInput, ThermoptError
 from ..path import JointPath, LinearPath, ViaPointPath, path_coefficients
 from ..robot import RobotModel
 from ..thermal import ThermalModel
@@ -76,7 +77,7 @@ class SolveStatus(enum.Enum):
         }[self.value]
 
 
-class InfeasibleBudgetError(ValueError):
+class InfeasibleBudgetError(ThermoptError, ValueError):
     """No duration of the motion meets the thermal budget; ``smallest_budget`` says what would."""
 
     def __init__(self, message: str, smallest_budget: np.ndarray | None = None) -> None:
@@ -107,13 +108,13 @@ class SplineOptions:
 
     def __post_init__(self) -> None:
         if not 3 <= self.knots <= 400:
-            raise ValueError(f"knots: between 3 and 400, got {self.knots}")
+            raise InvalidInput(f"knots: between 3 and 400, got {self.knots}")
         if self.quadrature not in ("gauss", "trapezoid"):
-            raise ValueError(f"quadrature: 'gauss' or 'trapezoid', got {self.quadrature!r}")
+            raise InvalidInput(f"quadrature: 'gauss' or 'trapezoid', got {self.quadrature!r}")
         if self.solver not in ("sqp", "scipy", "nlopt"):
-            raise ValueError(f"solver: 'sqp', 'scipy' or 'nlopt', got {self.solver!r}")
+            raise InvalidInput(f"solver: 'sqp', 'scipy' or 'nlopt', got {self.solver!r}")
         if self.gradient not in ("analytic", "finite-difference"):
-            raise ValueError(f"gradient: 'analytic' or 'finite-difference', got {self.gradient!r}")
+            raise InvalidInput(f"gradient: 'analytic' or 'finite-difference', got {self.gradient!r}")
 
 
 @dataclass
@@ -480,7 +481,7 @@ class SplineProblem:
         m = thermal.n_points if thermal is not None else 0
         out = np.zeros(m) if resource is None else np.asarray(resource, dtype=float)
         if out.shape != (m,):
-            raise ValueError(f"resource: expected {m} values (one per thermal point), got {out.shape}")
+            raise InvalidInput(f"resource: expected {m} values (one per thermal point), got {out.shape}")
         return out
 
     def _bind(self, thermal: ThermalModel | None, resource: np.ndarray | None) -> None:

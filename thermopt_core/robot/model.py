@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from ..errors import InvalidInput, ThermoptError
 from .parameters import Payload
 from .urdf import DEFAULT_URDF, JOINT_NAMES, read_actuators
 
@@ -23,7 +24,7 @@ FLAT_CONFIGURATION = np.array([0.0, -np.pi / 2, 0.0, 0.0, 0.0, 0.0])
 FLAT_CONFIGURATION.setflags(write=False)
 
 
-class JointLimitError(ValueError):
+class JointLimitError(ThermoptError, ValueError):
     """A configuration or path leaves a joint's range; the message names the joint."""
 
 
@@ -70,7 +71,7 @@ class RobotModel:
         text = urdf_path.read_text()
         model = pin.buildModelFromXML(text)
         if model.nq != model.nv:
-            raise ValueError(f"{urdf_path}: only revolute/prismatic joints are supported")
+            raise InvalidInput(f"{urdf_path}: only revolute/prismatic joints are supported")
         actuators = read_actuators(text)
         names = [model.names[i] for i in range(1, model.njoints)]
         gear = np.array([actuators[n].gear_ratio if n in actuators else 1.0 for n in names])
@@ -152,9 +153,9 @@ class RobotModel:
         """Raise :class:`JointLimitError` naming the first joint of ``q`` (6,) or (N, 6) out of range."""
         q = np.atleast_2d(np.asarray(q, dtype=float))
         if q.shape[-1] != self.n_joints:
-            raise ValueError(f"{what}: expected {self.n_joints} joint values, got {q.shape[-1]}")
+            raise InvalidInput(f"{what}: expected {self.n_joints} joint values, got {q.shape[-1]}")
         if not np.all(np.isfinite(q)):
-            raise ValueError(f"{what}: joint values must be finite")
+            raise InvalidInput(f"{what}: joint values must be finite")
         tol = 1e-9
         for j, name in enumerate(self.joint_names):
             lo, hi = self.model.lowerPositionLimit[j], self.model.upperPositionLimit[j]

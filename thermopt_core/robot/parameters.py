@@ -11,6 +11,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..errors import InvalidInput
+
 __all__ = ["JointParameters", "LinkInertial", "MdhRow", "Rx90Parameters", "Payload"]
 
 
@@ -61,16 +63,16 @@ class Payload:
 
     def __post_init__(self) -> None:
         if not math.isfinite(self.mass) or self.mass < 0:
-            raise ValueError(f"payload.mass must be a finite number >= 0 kg, got {self.mass}")
+            raise InvalidInput(f"payload.mass must be a finite number >= 0 kg, got {self.mass}")
         inertia = np.asarray(self.inertia, dtype=float)
         if inertia.shape != (3, 3):
-            raise ValueError(f"payload.inertia must be 3×3, got shape {inertia.shape}")
+            raise InvalidInput(f"payload.inertia must be 3×3, got shape {inertia.shape}")
         if not np.allclose(inertia, inertia.T):
-            raise ValueError("payload.inertia must be symmetric")
+            raise InvalidInput("payload.inertia must be symmetric")
         if np.linalg.eigvalsh(inertia).min() < -1e-12:
-            raise ValueError("payload.inertia must be positive semi-definite")
+            raise InvalidInput("payload.inertia must be positive semi-definite")
         if len(self.com) != 3 or not all(math.isfinite(c) for c in self.com):
-            raise ValueError(f"payload.com must be 3 finite numbers (m), got {self.com}")
+            raise InvalidInput(f"payload.com must be 3 finite numbers (m), got {self.com}")
 
     @classmethod
     def point_mass(cls, mass: float, offset: float = 0.05) -> Payload:

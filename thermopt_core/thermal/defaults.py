@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 from scipy.optimize import brentq
 
+from ..errors import InvalidInput
 from ..robot import FLAT_CONFIGURATION, Payload, RobotModel, default_rx90, simulated_hardware_rx90
 from .experiments import ExperimentSettings, run_experiments
 from .identification import IdentificationReport, identify
@@ -122,7 +123,7 @@ def simple_task_cycle(
     joint torques (N, 6) N·m by ``robot``'s inverse dynamics (default :func:`default_rx90`) and q̇ (N, 6).
     """
     if not (np.isfinite(t_m) and t_m > 0):
-        raise ValueError(f"t_m: motion time must be > 0 s, got {t_m}")
+        raise InvalidInput(f"t_m: motion time must be > 0 s, got {t_m}")
     robot = robot or default_rx90()
     q0, q1 = SIMPLE_TASK
     d = q1 - q0

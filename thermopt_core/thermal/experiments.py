@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import InvalidInput
 from ..executor import Executor, LocalExecutor
 from ..robot import Payload, RobotModel, simulated_hardware_rx90
 from .identification import ThermalDataset
@@ -65,31 +66,31 @@ class ExperimentSettings:
 
     def __post_init__(self) -> None:
         if not (isinstance(self.n_runs, int | np.integer) and self.n_runs >= 1):
-            raise ValueError(f"runs: must be an integer >= 1, got {self.n_runs!r}")
+            raise InvalidInput(f"runs: must be an integer >= 1, got {self.n_runs!r}")
         if not (np.isfinite(self.duration_s) and self.duration_s > 0):
-            raise ValueError(f"duration_s: must be > 0 s, got {self.duration_s}")
+            raise InvalidInput(f"duration_s: must be > 0 s, got {self.duration_s}")
         if not (np.isfinite(self.noise_k) and self.noise_k >= 0):
-            raise ValueError(f"noise_k: must be >= 0 K, got {self.noise_k}")
+            raise InvalidInput(f"noise_k: must be >= 0 K, got {self.noise_k}")
         if not (0 < self.dt <= 0.05):
-            raise ValueError(f"dt: must be in (0, 0.05] s, got {self.dt}")
+            raise InvalidInput(f"dt: must be in (0, 0.05] s, got {self.dt}")
         for name in ("t_amb_c", "speed_fraction", "pause_fraction", "motion_s", "payload_offset_m"):
             lo, hi = getattr(self, name)
             if not (np.isfinite(lo) and np.isfinite(hi) and lo <= hi):
-                raise ValueError(f"{name}: expected (low, high) with low <= high, got {(lo, hi)}")
+                raise InvalidInput(f"{name}: expected (low, high) with low <= high, got {(lo, hi)}")
         if not (0 < self.speed_fraction[0] and self.speed_fraction[1] < 1):
-            raise ValueError(f"speed_fraction: must lie in (0, 1), got {self.speed_fraction}")
+            raise InvalidInput(f"speed_fraction: must lie in (0, 1), got {self.speed_fraction}")
         if not (0 <= self.pause_fraction[0] and self.pause_fraction[1] < 1):
-            raise ValueError(f"pause_fraction: must lie in [0, 1), got {self.pause_fraction}")
+            raise InvalidInput(f"pause_fraction: must lie in [0, 1), got {self.pause_fraction}")
         if not self.payloads_kg or min(self.payloads_kg) < 0:
-            raise ValueError(f"payloads_kg: need at least one payload >= 0 kg, got {self.payloads_kg}")
+            raise InvalidInput(f"payloads_kg: need at least one payload >= 0 kg, got {self.payloads_kg}")
         if not (self.motion_s[0] > 0):
-            raise ValueError(f"motion_s: must be > 0 s, got {self.motion_s}")
+            raise InvalidInput(f"motion_s: must be > 0 s, got {self.motion_s}")
         if not (isinstance(self.max_harmonic, int | np.integer) and self.max_harmonic >= 1):
-            raise ValueError(f"max_harmonic: must be an integer >= 1, got {self.max_harmonic!r}")
+            raise InvalidInput(f"max_harmonic: must be an integer >= 1, got {self.max_harmonic!r}")
         if not (0 < self.torque_margin <= 1):
-            raise ValueError(f"torque_margin: must lie in (0, 1], got {self.torque_margin}")
+            raise InvalidInput(f"torque_margin: must lie in (0, 1], got {self.torque_margin}")
         if not (np.isfinite(self.step_s) and self.step_s > 0):
-            raise ValueError(f"step_s: must be > 0 s, got {self.step_s}")
+            raise InvalidInput(f"step_s: must be > 0 s, got {self.step_s}")
 
 
 def velocity_shape(phi: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -270,7 +271,7 @@ def _within_torque_limits(
         # valid. The other joints slow a little too: an excess may come from their inertial coupling.
         factor = np.where(over, np.clip(0.97 * limit / peak, 0.5, 0.9), 0.95)
         traj = replace(traj, peak_speed=traj.peak_speed * factor)
-    raise ValueError(
+    raise InvalidInput(
         "excitation: could not bring the torques under the peak limits (gravity alone too high?)"
     )
 
@@ -317,7 +318,7 @@ def run_experiments(
     """
     settings = settings or ExperimentSettings()
     if not (isinstance(chunk_size, int | np.integer) and chunk_size >= 1):
-        raise ValueError(f"chunk_size: must be an integer >= 1, got {chunk_size!r}")
+        raise InvalidInput(f"chunk_size: must be an integer >= 1, got {chunk_size!r}")
     robot = robot or simulated_hardware_rx90()
     if plant is None:
         from .defaults import default_plant
@@ -329,9 +330,9 @@ def run_experiments(
         trajectories = _draw_excitations(robot, settings, np.random.default_rng(design_seq))
     trajectories = tuple(trajectories)
     if not trajectories:
-        raise ValueError("trajectories: need at least one trajectory")
+        raise InvalidInput("trajectories: need at least one trajectory")
     if loads is not None and len(loads) != len(trajectories):
-        raise ValueError(f"loads: {len(loads)} loads for {len(trajectories)} trajectories")
+        raise InvalidInput(f"loads: {len(loads)} loads for {len(trajectories)} trajectories")
     if limit_torques or loads is None:
         spec = _RobotSpec.of(robot)
         chunks = [

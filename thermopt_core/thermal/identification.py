@@ -27,6 +27,7 @@ import numpy as np
 import scipy.optimize
 import scipy.stats
 
+from ..errors import ThermoptError
 from .model import RX90_CASINGS, ThermalModel, casing_mask, now_iso
 
 __all__ = [
@@ -43,7 +44,7 @@ __all__ = [
 DATASET_SCHEMA = "thermopt.thermal_dataset/1"
 
 
-class IdentificationError(ValueError):
+class IdentificationError(ThermoptError, ValueError):
     """Bad identification data or an unidentifiable design; the message names the problem."""
 
 
@@ -319,6 +320,8 @@ class ThermalDataset:
             data = json.loads(text)
         except json.JSONDecodeError as exc:
             raise IdentificationError(f"dataset: not valid JSON ({exc})") from exc
+        except RecursionError:
+            raise IdentificationError("dataset: JSON nested too deeply to be a dataset") from None
         return cls.from_dict(data)
 
     def write(self, path: str | Path) -> Path:
@@ -567,6 +570,26 @@ def _estimates(
     }
 
 
+def check_identifiable(
+    dataset: ThermalDataset, casings: tuple[tuple[int, ...], ...] = RX90_CASINGS
+) -> np.ndarray:
+    """The casing mask (m, n) if ``dataset`` can be fitted (enough runs, positive rises), else
+    :class:`IdentificationError` naming the reason; checked at import as well as before a fit."""
+    mask = casing_mask(dataset.n_points, dataset.n_joints, casings)
+    p_max = int(mask.sum(axis=1).max()) * 2 + 1
+    if dataset.n_runs < p_max:
+        raise IdentificationError(
+            f"need at least {p_max} runs to fit {p_max} parameters per point, got {dataset.n_runs}"
+        )
+    if np.any(dataset.rise <= 0):
+        r, i = np.argwhere(dataset.rise <= 0)[0]
+        raise IdentificationError(
+            f"run {dataset.run[r]}: T_{i + 1} = {dataset.t_meas_c[r, i]:g} °C is not above the ambient "
+            f"{dataset.t_amb_c[r]:g} °C; a stabilised rise must be positive"
+        )
+    return mask
+
+
 def identify(
     dataset: ThermalDataset,
     casings: tuple[tuple[int, ...], ...] = RX90_CASINGS,
@@ -582,18 +605,8 @@ def identify(
     ``t_max_c``: the limit written into the model (default: the calibrated Rx90 limit of
     ``thermopt_core.thermal.defaults``); ``t_amb_c`` the model's nominal ambient.
     """
-    mask = casing_mask(dataset.n_points, dataset.n_joints, casings)
+    mask = check_identifiable(dataset, casings)
     p_max = int(mask.sum(axis=1).max()) * 2 + 1
-    if dataset.n_runs < p_max:
-        raise IdentificationError(
-            f"need at least {p_max} runs to fit {p_max} parameters per point, got {dataset.n_runs}"
-        )
-    if np.any(dataset.rise <= 0):
-        r, i = np.argwhere(dataset.rise <= 0)[0]
-        raise IdentificationError(
-            f"run {dataset.run[r]}: T_{i + 1} = {dataset.t_meas_c[r, i]:g} °C is not above the ambient "
-            f"{dataset.t_amb_c[r]:g} °C; a stabilised rise must be positive"
-        )
     A, B, g, fits = _fit_all(dataset, mask, nonnegative)
     params = _estimates(A, B, g, fits, mask)
     m = mask.shape[0]

@@ -19,6 +19,8 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import ThermoptError
+
 __all__ = ["ThermalModel", "ThermalModelError", "cycle_integrals", "RX90_CASINGS"]
 
 SCHEMA = "thermopt.thermal_model/1"
@@ -27,7 +29,7 @@ SCHEMA = "thermopt.thermal_model/1"
 RX90_CASINGS: tuple[tuple[int, ...], ...] = ((0, 1), (2, 3), (4, 5))
 
 
-class ThermalModelError(ValueError):
+class ThermalModelError(ThermoptError, ValueError):
     """Invalid thermal-model data; the message names the field and says what is expected."""
 
 

@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 
+from ..errors import ThermoptError
 from ..robot.parameters import Rx90Parameters
 from .model import RX90_CASINGS, cycle_integrals
 
@@ -40,7 +41,7 @@ __all__ = [
 ]
 
 
-class PlantError(ValueError):
+class PlantError(ThermoptError, ValueError):
     """Invalid plant parameters or loads; the message names the field."""
 
 

@@ -1,0 +1,96 @@
+"""Bounds at submission: what would explode sample counts, absurd waits, non-numbers, bad names."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from thermopt_core.cell import TaskError, builtin_task, load_task
+from thermopt_core.errors import ThermoptError
+
+
+def _simple() -> dict:
+    return json.loads(json.dumps(builtin_task("simple").model_dump()))
+
+
+def _fields(data) -> list[str]:
+    with pytest.raises(TaskError) as err:
+        load_task(data)
+    return [f for f, _ in err.value.problems]
+
+
+@pytest.mark.parametrize("value", [0.001, 1e-300, 0.5, 0.0])
+@pytest.mark.parametrize("key", ["accel", "vel", "decel"])
+def test_descriptor_below_one_percent_is_refused(key, value):
+    d = _simple()
+    d["cycle"][0]["descriptor"] = {key: value}
+    assert _fields(d) == [f"cycle[0].descriptor.{key}"]
+
+
+def test_one_percent_descriptor_is_accepted():
+    d = _simple()
+    d["cycle"][0]["descriptor"] = {"accel": 1, "vel": 1.0, "decel": 1}
+    load_task(d)
+
+
+@pytest.mark.parametrize("value", [True, False, "4", None, [1.0]])
+def test_a_boolean_or_string_is_not_a_number(value):
+    d = _simple()
+    d["cycle"].insert(0, {"kind": "gripper", "action": "grip", "mass_kg": value})
+    assert _fields(d) == ["cycle[0].mass_kg"]
+
+
+def test_a_boolean_joint_value_is_refused():
+    d = _simple()
+    d["start"] = [0.0, 0.0, 0.0, 0.0, 0.0, True]
+    assert _fields(d) == ["start[5]"]
+
+
+def test_integers_are_numbers():
+    d = _simple()
+    d["cycle"].insert(0, {"kind": "pause", "duration_s": 2})
+    assert load_task(d).cycle[0].duration_s == 2.0
+
+
+@pytest.mark.parametrize("mean", [1e308, 601.0, 1e6])
+def test_absurd_plc_wait_means_are_refused(mean):
+    d = _simple()
+    d["cycle"].insert(1, {"kind": "plc_wait", "mean_s": mean})
+    assert _fields(d) == ["cycle[1].mean_s"]
+
+
+def test_the_holds_of_one_cycle_are_bounded_together():
+    d = _simple()
+    for _ in range(4):
+        d["cycle"].insert(1, {"kind": "plc_wait", "mean_s": 400.0, "std_s": 10.0})
+    fields = _fields(d)
+    assert fields == ["cycle"]
+
+
+def test_names_without_control_characters():
+    d = _simple()
+    d["name"] = "a\x00b"
+    assert _fields(d) == ["name"]
+    d = _simple()
+    d["cycle"][0]["name"] = "out\x00"
+    assert _fields(d) == ["cycle[0].name"]
+
+
+def test_description_size_is_bounded():
+    d = _simple()
+    d["description"] = "x" * 10_000_000
+    assert _fields(d) == ["description"]
+
+
+def test_cycle_length_is_bounded():
+    d = _simple()
+    d["cycle"] = d["cycle"] * 101
+    assert "cycle" in _fields(d)
+
+
+def test_task_error_is_a_thermopt_error_and_a_value_error():
+    with pytest.raises(ThermoptError):
+        load_task({"name": ""})
+    with pytest.raises(ValueError):
+        load_task({"name": ""})
