@@ -14,12 +14,14 @@ from fastapi.openapi.docs import get_swagger_ui_html
 from fastapi.responses import HTMLResponse, JSONResponse
 from fastapi.routing import APIRoute
 from fastapi.staticfiles import StaticFiles
+from starlette.middleware.trustedhost import TrustedHostMiddleware
 from starlette.routing import compile_path
 
-from .api.deps import ConnectionPool
+from .api.deps import ConnectionPool, StoreGate
 from .api.errors import install_error_handlers
 from .api.errors import problem as problem_response
 from .api.routes import cell, events, health, jobs, robots, tasks, thermal_models, viewer
+from .api.security import SameOriginWrites
 from .jobs import JobRunner
 from .limits import BodySizeLimit
 from .schemas.common import Problem
@@ -130,10 +132,16 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.runner = runner
         runner.start()
         app.state.viewer = _start_viewer(settings)
-        app.state.db_pool = ConnectionPool(settings.database_path)
+        # A lock gives SQLITE_BUSY a little before the gate's own deadline: both answer 503.
+        busy_s = max(0.1, 0.8 * settings.store_timeout_s)
+        app.state.db_pool = ConnectionPool(settings.database_path, busy_timeout_s=busy_s)
+        app.state.store = StoreGate(app.state.db_pool, timeout_s=settings.store_timeout_s)
+        app.state.health = health.HealthProbe(settings.database_path)
         try:
             yield
         finally:
+            app.state.health.close()
+            app.state.store.close()
             app.state.db_pool.close()
             runner.stop()
             if app.state.viewer is not None:
@@ -145,9 +153,16 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     problem = {"model": Problem, "content": {"application/problem+json": {}}}
     app = FastAPI(
         responses={
+            400: problem | {"description": "the body could not be read (not decodable)"},
             404: problem | {"description": "no such resource (the field names it)"},
             409: problem | {"description": "contradicts what is stored"},
             422: problem | {"description": "invalid input: each problem names its field"},
+            503: problem
+            | {
+                "description": "the store is locked, frozen or failing; retry after Retry-After seconds",
+                "headers": {"Retry-After": {"schema": {"type": "integer"}}},
+            },
+            507: problem | {"description": "the store's disk is full"},
         },
         docs_url=None if local_docs else "/docs",
         redoc_url=None,
@@ -167,6 +182,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(api)
     _add_api_fallback(app)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
+    app.add_middleware(SameOriginWrites, allowed_origins=settings.origin_list())
+    # DNS rebinding: a page of another site resolved to 127.0.0.1 sends its own Host; refuse it.
+    app.add_middleware(TrustedHostMiddleware, allowed_hosts=settings.host_names(), www_redirect=False)
 
     if local_docs:
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import socket
 from pathlib import Path
 from typing import Literal
 
@@ -33,7 +34,38 @@ class Settings(BaseSettings):
     executor_address: str | None = None
     web_dir: Path | None = None  # the dashboard's files; default: the ones installed with the package
     log_level: Literal["critical", "error", "warning", "info", "debug"] = "info"
+    # Host headers answered (DNS rebinding): comma-separated; default the bind address and localhost.
+    allowed_hosts: str | None = None
+    # Origins besides the service's own allowed to send state-changing requests (a proxy, a SCADA UI).
+    allowed_origins: str = ""
+    # Longest wait of a request for the store (a lock, a frozen disk) before it answers 503.
+    store_timeout_s: float = Field(5.0, gt=0, le=300)
 
     @property
     def database_path(self) -> Path:
         return self.data_dir / "thermopt.db"
+
+    def host_names(self) -> list[str]:
+        """THERMOPT_ALLOWED_HOSTS, or the bind address and the local machine's names."""
+        if self.allowed_hosts:
+            return [h.strip() for h in self.allowed_hosts.split(",") if h.strip()]
+        names = ["127.0.0.1", "localhost", "::1", "[::1]"]
+        if self.host in ("0.0.0.0", "::"):  # serving other machines: this machine's own names
+            names += _machine_names()
+        elif self.host not in names:
+            names.append(self.host)
+        return names
+
+    def origin_list(self) -> list[str]:
+        return [o.strip().rstrip("/") for o in self.allowed_origins.split(",") if o.strip()]
+
+
+def _machine_names() -> list[str]:
+    """The hostname, its FQDN and the addresses they resolve to (what a browser types to reach us)."""
+    names = {socket.gethostname(), socket.getfqdn()}
+    for name in list(names):
+        try:
+            names |= {str(info[4][0]) for info in socket.getaddrinfo(name, None)}
+        except OSError:
+            pass
+    return sorted(n for n in names if n)

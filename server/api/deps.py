@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import asyncio
 import hmac
 import queue
-from collections.abc import AsyncIterator, Iterator
+import sqlite3
+import threading
+from collections.abc import AsyncIterator, Callable, Iterator
+from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
-from typing import Annotated
+from typing import Annotated, Any, TypeVar
 
 import sqlite_utils
 from fastapi import Depends, Path, Query, Request
@@ -15,6 +19,7 @@ from ..jobs import JobRunner
 from ..schemas.common import MAX_ID
 from ..settings import Settings
 from ..store.database import open_database
+from ..store.errors import StoreUnavailable, store_fault
 from .errors import ApiError
 
 __all__ = [
@@ -24,6 +29,8 @@ __all__ = [
     "RunnerDep",
     "STREAM_POLL_S",
     "SettingsDep",
+    "StoreDep",
+    "StoreGate",
     "WriteAuth",
     "last_event_position",
     "pooled_db",
@@ -47,15 +54,15 @@ class ConnectionPool:
     Opening a connection (and its PRAGMAs) costs about 0.5 ms, a third of a small GET.
     """
 
-    def __init__(self, path, size: int = 32) -> None:
-        self.path, self.size = path, size
+    def __init__(self, path, size: int = 32, busy_timeout_s: float = 10.0) -> None:
+        self.path, self.size, self.busy_timeout_s = path, size, busy_timeout_s
         self._free: queue.SimpleQueue[sqlite_utils.Database] = queue.SimpleQueue()
 
     def acquire(self) -> sqlite_utils.Database:
         try:
             return self._free.get_nowait()
         except queue.Empty:
-            return open_database(self.path)
+            return open_database(self.path, busy_timeout_s=self.busy_timeout_s)
 
     def release(self, db: sqlite_utils.Database) -> None:
         if db.conn.in_transaction:  # a request that failed mid-transaction
@@ -71,6 +78,83 @@ class ConnectionPool:
                 self._free.get_nowait().close()
             except queue.Empty:
                 return
+
+
+T = TypeVar("T")
+
+
+class StoreGate:
+    """Store access off the event loop with a bounded wait: ``await gate.run(fn, ...)`` runs
+    ``fn(db, ...)`` on one of ``threads`` store threads with a pooled connection.
+
+    A store that does not answer in ``timeout_s`` (a lock, a frozen or failing disk) gives
+    :class:`StoreUnavailable` (503 + Retry-After) while the thread waits on; when every thread is
+    waiting, new requests are answered 503 at once instead of queueing behind them. The event
+    loop (``/health``, the streams) never waits for the store.
+    """
+
+    def __init__(self, pool: ConnectionPool, threads: int = 8, timeout_s: float = 5.0) -> None:
+        self.pool, self.threads, self.timeout_s = pool, threads, timeout_s
+        self._executor = ThreadPoolExecutor(threads, thread_name_prefix="thermopt-store")
+        self._lock = threading.Lock()
+        self._busy = 0
+
+    @property
+    def busy(self) -> int:
+        """Store threads working or waiting now."""
+        with self._lock:
+            return self._busy
+
+    def _call(self, fn: Callable[..., T], args: tuple) -> T:
+        try:
+            db = self.pool.acquire()
+            try:
+                return fn(db, *args)
+            finally:
+                self.pool.release(db)
+        except (sqlite3.Error, OSError) as exc:
+            fault = store_fault(exc)
+            if fault is None:
+                raise
+            raise fault from exc
+        finally:
+            with self._lock:
+                self._busy -= 1
+
+    async def run(self, fn: Callable[..., T], *args: Any, timeout_s: float | None = None) -> T:
+        with self._lock:
+            if self._busy >= self.threads:
+                raise StoreUnavailable(
+                    f"all {self.threads} store threads are waiting for the store (a lock or a frozen"
+                    " disk); retry shortly"
+                )
+            self._busy += 1
+        try:
+            future = asyncio.get_running_loop().run_in_executor(self._executor, self._call, fn, args)
+        except RuntimeError:  # the executor is shut down (the server is stopping)
+            with self._lock:
+                self._busy -= 1
+            raise StoreUnavailable("the server is stopping") from None
+        wait = self.timeout_s if timeout_s is None else timeout_s
+        try:
+            return await asyncio.wait_for(asyncio.shield(future), wait)
+        except TimeoutError:
+            future.add_done_callback(_consume)
+            raise StoreUnavailable(
+                f"the store did not answer within {wait:g} s (locked or its disk frozen); retry shortly"
+            ) from None
+
+    def close(self) -> None:
+        self._executor.shutdown(wait=False, cancel_futures=True)
+
+
+def _consume(future: asyncio.Future) -> None:
+    if not future.cancelled():
+        future.exception()  # an abandoned call's error is not "never retrieved"
+
+
+def get_store(request: Request) -> StoreGate:
+    return request.app.state.store
 
 
 @contextmanager
@@ -113,6 +197,7 @@ def get_runner(request: Request) -> JobRunner:
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 DbDep = Annotated[sqlite_utils.Database, Depends(get_db)]
 RunnerDep = Annotated[JobRunner, Depends(get_runner)]
+StoreDep = Annotated[StoreGate, Depends(get_store)]
 
 
 def require_write_token(request: Request) -> None:

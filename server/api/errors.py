@@ -10,11 +10,14 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from ..store.errors import Conflict, NotFound, StoreError
+from ..store.errors import Conflict, NotFound, StoreError, StoreFull, StoreUnavailable, store_fault
+from .logs import RateLimitedLog
 
-__all__ = ["ApiError", "install_error_handlers", "problem"]
+__all__ = ["ApiError", "RETRY_AFTER_S", "install_error_handlers", "problem"]
 
 log = logging.getLogger("thermopt.api")
+_faults = RateLimitedLog(log, period_s=30.0)  # a failing store is logged once per cause and period
+RETRY_AFTER_S = 2
 
 _TITLES = {
     400: "Bad Request",
@@ -22,10 +25,13 @@ _TITLES = {
     404: "Not Found",
     405: "Method Not Allowed",
     409: "Conflict",
+    403: "Forbidden",
     413: "Content Too Large",
     415: "Unsupported Media Type",
     422: "Unprocessable Content",
     500: "Internal Server Error",
+    503: "Service Unavailable",
+    507: "Insufficient Storage",
 }
 
 
@@ -108,29 +114,47 @@ def install_error_handlers(app: FastAPI) -> None:
 
     @app.exception_handler(StoreError)
     async def _store(request: Request, exc: StoreError) -> JSONResponse:
-        status = 404 if isinstance(exc, NotFound) else 409 if isinstance(exc, Conflict) else 500
-        return problem(status, str(exc), request, [(exc.field, str(exc))] if exc.field else None)
+        return _store_problem(request, exc)
 
     @app.exception_handler(StarletteHTTPException)
     async def _http(request: Request, exc: StarletteHTTPException) -> JSONResponse:
+        if exc.status_code == 400 and isinstance(exc.__cause__, RecursionError):
+            # FastAPI's JSON decoding gives up on deep nesting; that is invalid input, not a bad request
+            message = "JSON nested too deeply"
+            return problem(422, f"body: {message}", request, [("body", message)])
         detail = exc.detail if isinstance(exc.detail, str) else str(exc.detail)
         if exc.status_code == 404 and detail == "Not Found":
             detail = f"no resource at {request.url.path}; the API is under /api/v1 (see /docs)"
         return problem(exc.status_code, detail, request, headers=getattr(exc, "headers", None))
 
-    @app.exception_handler(sqlite3.OperationalError)
-    async def _busy(request: Request, exc: sqlite3.OperationalError) -> JSONResponse:
-        if "locked" in str(exc) or "busy" in str(exc):
-            return problem(
-                503,
-                "the store is busy (locked by another writer); retry shortly",
-                request,
-                headers={"Retry-After": "2"},
-            )
+    @app.exception_handler(sqlite3.Error)
+    async def _sqlite(request: Request, exc: sqlite3.Error) -> JSONResponse:
+        fault = store_fault(exc)  # by sqlite3 error code, not by message text
+        if fault is not None:
+            return _store_problem(request, fault)
         log.exception("store error on %s %s", request.method, request.url.path)
-        return problem(500, f"store error ({exc}); the server log has the details", request)
+        return problem(500, f"store error ({type(exc).__name__}); the server log has the details", request)
+
+    @app.exception_handler(OSError)
+    async def _os(request: Request, exc: OSError) -> JSONResponse:
+        fault = store_fault(exc)
+        if fault is not None:
+            return _store_problem(request, fault)
+        log.exception("OS error on %s %s", request.method, request.url.path)
+        return problem(500, f"internal error ({type(exc).__name__}); the server log has the details", request)
 
     @app.exception_handler(Exception)
     async def _unexpected(request: Request, exc: Exception) -> JSONResponse:  # pragma: no cover
         log.exception("unhandled error on %s %s", request.method, request.url.path)
         return problem(500, f"internal error ({type(exc).__name__}); the server log has the details", request)
+
+
+def _store_problem(request: Request, exc: StoreError) -> JSONResponse:
+    """404 / 409 for what the request asked; 503 + Retry-After, 507 for what the store cannot do."""
+    if isinstance(exc, StoreUnavailable | StoreFull):
+        status = 507 if isinstance(exc, StoreFull) else 503
+        _faults.error(str(exc), "%s %s: %s", request.method, request.url.path, exc)
+        headers = {"Retry-After": str(RETRY_AFTER_S)} if status == 503 else None
+        return problem(status, str(exc), request, [("store", str(exc))], headers)
+    status = 404 if isinstance(exc, NotFound) else 409 if isinstance(exc, Conflict) else 500
+    return problem(status, str(exc), request, [(exc.field, str(exc))] if exc.field else None)

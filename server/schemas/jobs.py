@@ -28,7 +28,7 @@ Temperature = Annotated[float, Field(gt=-50, lt=250, allow_inf_nan=False)]
 class OptimisationCreate(BaseModel):
     """Shorten a task's cycle under the thermal constraint, the cell in the loop (report §3.3)."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True)  # true is not 1, "4" is not 4
 
     kind: Literal["optimisation"]
     task_id: RowId = Field(description="a stored task (GET /api/v1/tasks)")
@@ -63,7 +63,7 @@ class OptimisationCreate(BaseModel):
 class IdentificationCreate(BaseModel):
     """Identify the thermal model (report §2.2) from the simulated campaign or a stored dataset."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True)  # true is not 1, "4" is not 4
 
     kind: Literal["identification"]
     name: str = Field("rx90", min_length=1, max_length=80, pattern=r"^[A-Za-z0-9_.\- ]+$")
@@ -135,7 +135,7 @@ class CellCycleRequest(BaseModel):
 class CellSegment(BaseModel):
     """When one segment of the cycle ran, as the controller timed it (s from the cycle start)."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True)  # true is not 1, "4" is not 4
 
     kind: Literal["motion", "pause", "plc_wait", "gripper"]
     label: str = Field("", max_length=120)
@@ -155,7 +155,7 @@ class CellSegment(BaseModel):
 class CellMeasurement(BaseModel):
     """What the controller recorded of one cycle, sampled at its period (N samples, n = 6 joints)."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True)  # true is not 1, "4" is not 4
 
     cycle_index: int = Field(ge=0, le=10**9)
     cycle_time_s: float = Field(gt=0, lt=3600)

@@ -32,7 +32,7 @@ class ThermalModelDetail(ThermalModelPublic):
 class ThermalModelImport(BaseModel):
     """A model identified elsewhere (the ``model`` of an export), stored as a new version of ``name``."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True)  # true is not 1, "4" is not 4
 
     name: str = Field(min_length=1, max_length=80, pattern=r"^[A-Za-z0-9_.\- ]+$")
     robot_id: str = "rx90"
@@ -42,7 +42,7 @@ class ThermalModelImport(BaseModel):
 class DatasetCreate(BaseModel):
     """A measured campaign: ``content`` in the CSV or JSON dataset format of docs/thermal.md."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True)  # true is not 1, "4" is not 4
 
     name: str = Field(min_length=1, max_length=80)
     format: str = Field("csv", pattern="^(csv|json)$")

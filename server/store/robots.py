@@ -17,12 +17,15 @@ def _row(r: dict[str, Any]) -> dict[str, Any]:
     return {**r, "parameters": json.loads(r["parameters"] or "{}")}
 
 
+_LISTED = "id, name, description, parameters, created_at"  # not the URDF
+
+
 def list_robots(db: sqlite_utils.Database) -> list[dict[str, Any]]:
-    return [_row(r) for r in db["robots"].rows_where(order_by="id")]
+    return [_row(r) for r in db["robots"].rows_where(select=_LISTED, order_by="id")]
 
 
-def get_robot(db: sqlite_utils.Database, robot_id: str) -> dict[str, Any]:
-    rows = list(db["robots"].rows_where("id = ?", [robot_id]))
+def get_robot(db: sqlite_utils.Database, robot_id: str, urdf: bool = False) -> dict[str, Any]:
+    rows = list(db["robots"].rows_where("id = ?", [robot_id], select="*" if urdf else _LISTED))
     if not rows:
         raise NotFound(f"robot {robot_id!r} not found; GET /api/v1/robots lists them", field="robot_id")
     return _row(rows[0])

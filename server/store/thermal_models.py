@@ -22,7 +22,7 @@ def _row(r: dict[str, Any], full: bool) -> dict[str, Any]:
         "provenance": json.loads(r["provenance"] or "{}"),
         "source_job_id": r["source_job_id"],
         "created_at": r["created_at"],
-        "has_report": r["report"] is not None,
+        "has_report": bool(r["has_report"]),
         "model": json.loads(r["model"]),
     }
     if full:
@@ -68,12 +68,20 @@ def add_thermal_model(
         return int(cur.lastrowid)
 
 
+# The list reads the models (a few kB each), never the identification reports.
+_LISTED = (
+    "id, name, version, robot_id, model, provenance, source_job_id, created_at,"
+    " report IS NOT NULL AS has_report"
+)
+_FULL = _LISTED + ", report"
+
+
 def list_thermal_models(db: sqlite_utils.Database) -> list[dict[str, Any]]:
-    return [_row(r, False) for r in db["thermal_models"].rows_where(order_by="id")]
+    return [_row(r, False) for r in db["thermal_models"].rows_where(select=_LISTED, order_by="id")]
 
 
 def get_thermal_model(db: sqlite_utils.Database, model_id: int) -> dict[str, Any]:
-    rows = list(db["thermal_models"].rows_where("id = ?", [model_id]))
+    rows = list(db["thermal_models"].rows_where("id = ?", [model_id], select=_FULL))
     if not rows:
         raise NotFound(
             f"thermal model {model_id} not found; GET /api/v1/thermal-models lists them",
@@ -84,7 +92,7 @@ def get_thermal_model(db: sqlite_utils.Database, model_id: int) -> dict[str, Any
 
 def latest_thermal_model(db: sqlite_utils.Database) -> dict[str, Any]:
     """The newest model stored (the one a job uses unless it names another)."""
-    rows = list(db["thermal_models"].rows_where(order_by="id desc", limit=1))
+    rows = list(db["thermal_models"].rows_where(select=_FULL, order_by="id desc", limit=1))
     if not rows:
         raise NotFound("no thermal model stored; identify or import one first", field="thermal_model_id")
     return _row(rows[0], True)

@@ -20,6 +20,12 @@ from server import Settings, create_app
 TERMINAL = {"succeeded", "failed", "cancelled", "interrupted"}
 
 
+@pytest.fixture(autouse=True)
+def _test_client_host(monkeypatch: pytest.MonkeyPatch) -> None:
+    """TestClient sends ``Host: testserver``: the tests' apps answer it beside the default names."""
+    monkeypatch.setenv("THERMOPT_ALLOWED_HOSTS", "testserver,127.0.0.1,localhost")
+
+
 @pytest.fixture
 def settings(tmp_path: Path) -> Settings:
     return Settings(data_dir=tmp_path / "data", viewer_enabled=False, max_workers=2)

@@ -200,15 +200,25 @@ class ThermalModel:
             item = d[key]
             return item["value"] if isinstance(item, dict) and "value" in item else item
 
-        return cls(
-            A=value("A"),
-            B=value("B"),
-            gamma=value("gamma"),
-            t_amb_c=value("t_amb"),
-            t_max_c=value("t_max"),
-            point_names=tuple(d.get("point_names", ())),
-            provenance=dict(d.get("provenance", {})),
-        )
+        names, provenance = d.get("point_names", ()), d.get("provenance", {})
+        if not isinstance(names, list | tuple) or not all(isinstance(n, str) for n in names):
+            raise ThermalModelError("point_names: expected a list of names")
+        if not isinstance(provenance, dict):
+            raise ThermalModelError("provenance: expected an object")
+        try:
+            return cls(
+                A=value("A"),
+                B=value("B"),
+                gamma=value("gamma"),
+                t_amb_c=value("t_amb"),
+                t_max_c=value("t_max"),
+                point_names=tuple(names),
+                provenance=dict(provenance),
+            )
+        except ThermalModelError:
+            raise
+        except (TypeError, ValueError) as exc:  # numpy refusing a value that is not a number array
+            raise ThermalModelError(f"model: a value is not a number array ({exc})") from None
 
     @classmethod
     def from_json(cls, text: str) -> ThermalModel:

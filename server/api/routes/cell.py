@@ -14,7 +14,7 @@ from thermopt_core.cell import Gripper, Motion, Pause, PlcWait, Task, load_task
 from ...schemas.jobs import CellCycleRequest, CellMeasurement
 from ...store import jobs as store
 from ...store.transactions import utc_now, write_transaction
-from ..deps import DbDep, PathId, WriteAuth
+from ..deps import PathId, StoreDep, WriteAuth
 from ..errors import ApiError
 
 router = APIRouter(prefix="/jobs/{job_id}/cell", tags=["external cell"])
@@ -81,8 +81,12 @@ def _check_segments(body: CellMeasurement, task: Task) -> None:
     "/next-cycle",
     responses={200: {"model": CellCycleRequest}, 204: {"description": "no cycle is waiting for the cell"}},
 )
-def get_next_cell_cycle(job_id: PathId, db: DbDep) -> Response:
+async def get_next_cell_cycle(job_id: PathId, store_: StoreDep) -> Response:
     """The oldest cycle requested and not yet measured; 204 when none waits (poll again)."""
+    return await store_.run(_next_cycle, job_id)
+
+
+def _next_cycle(db, job_id: int) -> Response:
     job = _external_job(db, job_id)
     row = db.execute(
         "SELECT cycle_index, command, requested_at FROM cell_cycles WHERE job_id = ? AND measurement IS NULL"
@@ -102,8 +106,12 @@ def get_next_cell_cycle(job_id: PathId, db: DbDep) -> Response:
 
 
 @router.post("/measurements", status_code=status.HTTP_201_CREATED, dependencies=[WriteAuth])
-def post_cell_measurement(job_id: PathId, body: CellMeasurement, db: DbDep) -> JSONResponse:
+async def post_cell_measurement(job_id: PathId, body: CellMeasurement, store_: StoreDep) -> JSONResponse:
     """The measured cycle; posting the same measurement again is harmless (200)."""
+    return await store_.run(_record_measurement, job_id, body)
+
+
+def _record_measurement(db, job_id: int, body: CellMeasurement) -> JSONResponse:
     job = _external_job(db, job_id)
     if job["status"] in store.TERMINAL:
         raise ApiError(

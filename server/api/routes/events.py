@@ -11,7 +11,8 @@ from fastapi.sse import EventSourceResponse, ServerSentEvent
 
 from ...schemas.common import MAX_ID
 from ...store import jobs as store
-from ..deps import STREAM_POLL_S, last_event_position, pooled_db
+from ...store.errors import StoreError
+from ..deps import STREAM_POLL_S, StoreDep, last_event_position
 
 router = APIRouter(tags=["events"])
 
@@ -26,23 +27,25 @@ def stream_start(
     return after if position is None else position
 
 
-def _fetch(request: Request, after: int | None) -> tuple[list[dict[str, Any]], int]:
-    with pooled_db(request) as db:
-        if after is None:
-            return [], store.last_event_id(db)
-        rows = store.stream_after(db, after, 500)
-        return rows, rows[-1]["id"] if rows else after
+def _fetch(db, after: int | None) -> tuple[list[dict[str, Any]], int | None]:
+    if after is None:
+        return [], store.last_event_id(db)
+    rows = store.stream_after(db, after, 500)
+    return rows, rows[-1]["id"] if rows else after
 
 
 @router.get("/events", response_class=EventSourceResponse)
 async def stream_events(
-    request: Request, pos: Annotated[int | None, Depends(stream_start)]
+    request: Request, store_: StoreDep, pos: Annotated[int | None, Depends(stream_start)]
 ) -> AsyncIterator[ServerSentEvent]:
     """Every job's events as they are written (``event`` = kind, ``id`` = position in the global log;
     ``data`` carries ``job_id`` and ``seq``). Never ends; resume with ``Last-Event-ID``."""
     yield ServerSentEvent(comment="thermopt events", retry=2000)
     while True:
-        rows, pos = _fetch(request, pos)  # a read on the event loop, as the GET routes (deps.py)
+        try:
+            rows, pos = await store_.run(_fetch, pos)
+        except StoreError:  # a stalled store: the stream waits for it
+            rows = []
         for r in rows:
             envelope = f'{{"job_id":{r["job_id"]},"seq":{r["seq"]},"data":{r["data"]}}}'
             yield ServerSentEvent(id=str(r["id"]), event=r["kind"], raw_data=envelope)

@@ -8,9 +8,14 @@ import json
 from collections.abc import AsyncIterator
 from typing import Annotated, Any
 
+import numpy as np
 from fastapi import APIRouter, Body, Depends, Header, Query, Request, status
 from fastapi.responses import JSONResponse, Response
 from fastapi.sse import EventSourceResponse, ServerSentEvent
+
+from thermopt_core.cell import Task
+from thermopt_core.robot import default_rx90
+from thermopt_core.thermal import ThermalModel, ThermalModelError
 
 from ...schemas.common import MAX_ID
 from ...schemas.jobs import (
@@ -25,8 +30,8 @@ from ...store import datasets as dstore
 from ...store import jobs as store
 from ...store import tasks as tstore
 from ...store import thermal_models as mstore
-from ...store.errors import Conflict, NotFound
-from ..deps import STREAM_POLL_S, DbDep, PathId, RunnerDep, WriteAuth, last_event_position, pooled_db
+from ...store.errors import Conflict, NotFound, StoreError
+from ..deps import STREAM_POLL_S, PathId, RunnerDep, StoreDep, WriteAuth, last_event_position
 from ..errors import ApiError
 from .tasks import check_task
 
@@ -76,6 +81,7 @@ def resolve_optimisation(db, body: OptimisationCreate) -> tuple[dict[str, Any], 
     points = len(model_row["model"]["point_names"])
     if isinstance(body.t_max_c, list) and len(body.t_max_c) != points:
         raise _unprocessable("body.t_max_c", f"{len(body.t_max_c)} values; the model has {points} points")
+    check_t_max(task, ThermalModel.from_dict(model_row["model"]), body.t_max_c)
     spec = body.model_dump(mode="json") | {
         "thermal_model_id": model_row["id"],
         "task": task_row["definition"],
@@ -84,6 +90,33 @@ def resolve_optimisation(db, body: OptimisationCreate) -> tuple[dict[str, Any], 
     }
     label = body.label or f"{task_row['name']} · {body.method} · {body.penalty} + {body.solver}"
     return spec, label
+
+
+def rest_temperature_c(task: Task, model: ThermalModel) -> np.ndarray:
+    """The stabilised temperature (m,) °C of the robot held still, at the coolest of the task's poses
+    (gravity torques only, eq. 1 with q̇ = 0): no cycle of the task settles below it."""
+    robot = default_rx90()
+    poses = [task.pose(task.start)] + [task.pose(m.target) for _, m in task.motions]
+    gravity = robot.gravity(np.vstack(poses))  # (K, n) N·m
+    return model.predict(gravity**2, np.zeros_like(gravity)).min(axis=0)
+
+
+def check_t_max(task: Task, model: ThermalModel, t_max_c: float | list[float] | None) -> None:
+    """T_max (the override, else the model's) above what the robot reaches at rest: a 422 otherwise."""
+    field = "body.t_max_c" if t_max_c is not None else "body.thermal_model_id"
+    try:
+        limited = model if t_max_c is None else model.with_limits(t_max_c=t_max_c)
+    except ThermalModelError as exc:
+        raise _unprocessable(field, str(exc).removeprefix("t_max_c: ")) from None
+    rest = rest_temperature_c(task, model)
+    below = np.flatnonzero(limited.t_max_c <= rest)
+    if below.size:
+        i = int(below[0])
+        raise _unprocessable(
+            field,
+            f"T_max {limited.t_max_c[i]:g} °C at {model.point_names[i]} is not above {rest[i]:.1f} °C,"
+            f" what the robot reaches at rest under this model (task {task.name!r}); no cycle can respect it",
+        )
 
 
 def _resolve_identification(db, body: IdentificationCreate) -> tuple[dict[str, Any], str]:
@@ -113,8 +146,8 @@ def _key_reused(job: str) -> ApiError:
     dependencies=[WriteAuth],
     responses={202: {"description": "queued; Location names the job"}},
 )
-def create_job(
-    db: DbDep,
+async def create_job(
+    store_: StoreDep,
     runner: RunnerDep,
     body: Annotated[JobCreate, Body()],
     idempotency_key: Annotated[str | None, Header(min_length=1, max_length=200)] = None,
@@ -122,24 +155,30 @@ def create_job(
     """Queue a job. Retrying with the same ``Idempotency-Key`` returns the same job."""
     payload = body.model_dump(mode="json")
     digest = hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
-    if idempotency_key is not None:
-        row = db.execute(
-            "SELECT id, request_hash FROM jobs WHERE idempotency_key = ?", [idempotency_key]
-        ).fetchone()
-        if row is not None and row[1] == digest:
-            return _accepted(store.get_job(db, int(row[0])), replayed=True)
-        if row is not None:
-            raise _key_reused(f"job {row[0]}")
-    if isinstance(body, OptimisationCreate):
-        spec, label = resolve_optimisation(db, body)
-    else:
-        spec, label = _resolve_identification(db, body)
-    try:
-        job_id, created = store.create_job(db, body.kind, spec, label, idempotency_key, digest)
-    except Conflict:  # a concurrent request took the key with another body
-        raise _key_reused("another job") from None
-    runner.wake()
-    return _accepted(store.get_job(db, job_id), replayed=not created)
+
+    def create(db) -> tuple[dict[str, Any], bool]:
+        if idempotency_key is not None:
+            row = db.execute(
+                "SELECT id, request_hash FROM jobs WHERE idempotency_key = ?", [idempotency_key]
+            ).fetchone()
+            if row is not None and row[1] == digest:
+                return store.get_job(db, int(row[0])), True
+            if row is not None:
+                raise _key_reused(f"job {row[0]}")
+        if isinstance(body, OptimisationCreate):
+            spec, label = resolve_optimisation(db, body)
+        else:
+            spec, label = _resolve_identification(db, body)
+        try:
+            job_id, created = store.create_job(db, body.kind, spec, label, idempotency_key, digest)
+        except Conflict:  # a concurrent request took the key with another body
+            raise _key_reused("another job") from None
+        return store.get_job(db, job_id), not created
+
+    row, replayed = await store_.run(create)
+    if not replayed:
+        runner.wake()
+    return _accepted(row, replayed=replayed)
 
 
 def _accepted(row: dict[str, Any], replayed: bool) -> JSONResponse:
@@ -151,7 +190,7 @@ def _accepted(row: dict[str, Any], replayed: bool) -> JSONResponse:
 
 @router.get("")
 async def list_jobs(
-    db: DbDep,
+    store_: StoreDep,
     status_: Annotated[
         str | None, Query(alias="status", pattern="^(queued|running|succeeded|failed|cancelled|interrupted)$")
     ] = None,
@@ -160,7 +199,7 @@ async def list_jobs(
     offset: Annotated[int, Query(ge=0, le=MAX_ID)] = 0,
 ) -> dict[str, Any]:
     """Newest first; ``items`` without results (GET the job for its result)."""
-    rows, total = store.list_jobs(db, status_, kind, limit, offset)
+    rows, total = await store_.run(store.list_jobs, status_, kind, limit, offset)
     return {
         "items": [job_public(r).model_dump(mode="json") for r in rows],
         "total": total,
@@ -170,14 +209,14 @@ async def list_jobs(
 
 
 @router.get("/{job_id}")
-async def get_job(job_id: PathId, db: DbDep) -> JobPublic:
-    return job_public(store.get_job(db, job_id, public=True))
+async def get_job(job_id: PathId, store_: StoreDep) -> JobPublic:
+    return job_public(await store_.run(lambda db: store.get_job(db, job_id, public=True)))
 
 
 @router.post("/{job_id}/cancel", status_code=status.HTTP_202_ACCEPTED, dependencies=[WriteAuth])
-def cancel_job(job_id: PathId, db: DbDep) -> JobPublic:
+async def cancel_job(job_id: PathId, store_: StoreDep) -> JobPublic:
     """A queued job is cancelled at once; a running one before its next cycle."""
-    return job_public(store.request_cancel(db, job_id))
+    return job_public(await store_.run(store.request_cancel, job_id))
 
 
 def _event(r: dict[str, Any]) -> EventPublic:
@@ -187,16 +226,20 @@ def _event(r: dict[str, Any]) -> EventPublic:
 @router.get("/{job_id}/history", response_model=HistoryPage)
 async def get_job_history(
     job_id: PathId,
-    db: DbDep,
+    store_: StoreDep,
     after: Annotated[int, Query(ge=0, le=MAX_ID, description="return events with seq > after")] = 0,
     limit: Annotated[int, Query(ge=1, le=1000)] = 200,
     kind: Annotated[str | None, Query(pattern="^(status|meta|cycle|progress)$")] = None,
 ) -> Response:
     """The job's event log, a page at a time: pass ``next_after`` back as ``after``."""
-    (st,) = db.execute("SELECT status FROM jobs WHERE id = ?", [job_id]).fetchone() or (None,)
-    if st is None:
-        store.get_job(db, job_id)  # raises the 404
-    rows = store.events_after(db, job_id, after, limit, kind)
+
+    def read(db) -> tuple[str, list[dict[str, Any]]]:
+        (st,) = db.execute("SELECT status FROM jobs WHERE id = ?", [job_id]).fetchone() or (None,)
+        if st is None:
+            store.get_job(db, job_id)  # raises the 404
+        return st, store.events_after(db, job_id, after, limit, kind)
+
+    st, rows = await store_.run(read)
     # The stored event JSON goes out as it is: no parse, no model, no re-encoding (the SSE stream
     # sends the same bytes).
     items = ",".join(
@@ -214,31 +257,30 @@ async def get_job_history(
     return Response(f'{{"items":[{items}],{tail[1:]}', media_type="application/json")
 
 
-def _fetch_job_events(request: Request, job_id: int, after: int) -> tuple[list[dict[str, Any]], str]:
-    with pooled_db(request) as db:
-        # The status first: events committed after this read are in the rows, so a terminal
-        # status seen here always comes with its final event (or that event was sent before).
-        (st,) = db.execute("SELECT status FROM jobs WHERE id = ?", [job_id]).fetchone()
-        return store.events_after(db, job_id, after, 500), st
+def _fetch_job_events(db, job_id: int, after: int) -> tuple[list[dict[str, Any]], str]:
+    # The status first: events committed after this read are in the rows, so a terminal
+    # status seen here always comes with its final event (or that event was sent before).
+    (st,) = db.execute("SELECT status FROM jobs WHERE id = ?", [job_id]).fetchone()
+    return store.events_after(db, job_id, after, 500), st
 
 
-def job_stream_start(
+async def job_stream_start(
     job_id: PathId,
-    db: DbDep,
+    store_: StoreDep,
     last_event_id: Annotated[str | None, Header()] = None,
     after: Annotated[
         int | None, Query(ge=0, le=MAX_ID, description="like Last-Event-ID: events with seq > after")
     ] = None,
 ) -> int:
     """Checked before the stream starts, so an unknown job is a 404, not a broken stream."""
-    store.get_job(db, job_id)
+    await store_.run(lambda db: store.get_job(db, job_id, public=True))
     position = last_event_position(last_event_id)
     return (after or 0) if position is None else position
 
 
 @router.get("/{job_id}/events", response_class=EventSourceResponse)
 async def stream_job_events(
-    job_id: PathId, request: Request, pos: Annotated[int, Depends(job_stream_start)]
+    job_id: PathId, request: Request, store_: StoreDep, pos: Annotated[int, Depends(job_stream_start)]
 ) -> AsyncIterator[ServerSentEvent]:
     """Server-Sent Events: one per log entry (``event`` = kind, ``id`` = seq); ends after a final status.
 
@@ -246,7 +288,10 @@ async def stream_job_events(
     """
     yield ServerSentEvent(comment="thermopt job events", retry=2000)
     while True:
-        rows, st = _fetch_job_events(request, job_id, pos)  # a read on the event loop (deps.py)
+        try:
+            rows, st = await store_.run(_fetch_job_events, job_id, pos)
+        except StoreError:  # a stalled store: the stream waits for it (the client sees no gap)
+            rows, st = [], None
         for r in rows:
             pos = r["seq"]
             yield ServerSentEvent(id=str(r["seq"]), event=r["kind"], raw_data=r["data"])
@@ -261,9 +306,13 @@ async def stream_job_events(
 
 
 @router.get("/{job_id}/result")
-def get_job_result(job_id: PathId, db: DbDep) -> dict[str, Any]:
+async def get_job_result(job_id: PathId, store_: StoreDep) -> dict[str, Any]:
     """The outcome once the job has finished: for an optimisation, the best feasible settings."""
-    job = store.get_job(db, job_id)
+    return await store_.run(_result, job_id)
+
+
+def _result(db, job_id: int) -> dict[str, Any]:
+    job = store.get_job(db, job_id, public=True)
     if job["result"] is None:
         raise ApiError(
             409,
@@ -283,12 +332,16 @@ def get_job_result(job_id: PathId, db: DbDep) -> dict[str, Any]:
     response_class=Response,
     responses={200: {"content": {"application/json": {}, "text/csv": {}}}},
 )
-def export_job_result(job_id: PathId, fmt: str, db: DbDep) -> Response:
+async def export_job_result(job_id: PathId, fmt: str, store_: StoreDep) -> Response:
     """The result as a file: ``json`` (descriptors per motion) or ``csv`` (sampled trajectories)."""
     if fmt not in ("json", "csv"):
         raise _unprocessable("path.fmt", "choose json or csv")
-    store.get_job(db, job_id)
-    data = store.get_artifact(db, job_id, f"export:{fmt}")
+
+    def read(db) -> str | None:
+        store.get_job(db, job_id, public=True)
+        return store.get_artifact(db, job_id, f"export:{fmt}")
+
+    data = await store_.run(read)
     if data is None:
         raise ApiError(404, f"job {job_id} has no {fmt} export (it has not finished with a feasible point)")
     media = "application/json" if fmt == "json" else "text/csv"
@@ -298,11 +351,14 @@ def export_job_result(job_id: PathId, fmt: str, db: DbDep) -> Response:
 
 
 @router.get("/{job_id}/trajectories")
-def get_job_trajectories(job_id: PathId, db: DbDep) -> dict[str, Any]:
+async def get_job_trajectories(job_id: PathId, store_: StoreDep) -> Response:
     """Measured traces of the nominal cycle and of the best feasible one (20 ms samples)."""
-    store.get_job(db, job_id)
-    out: dict[str, Any] = {"job_id": job_id}
-    for name in ("nominal", "best"):
-        data = store.get_artifact(db, job_id, f"trace:{name}")
-        out[name] = None if data is None else json.loads(data)
-    return out
+
+    def read(db) -> dict[str, str | None]:
+        store.get_job(db, job_id, public=True)
+        return {name: store.get_artifact(db, job_id, f"trace:{name}") for name in ("nominal", "best")}
+
+    traces = await store_.run(read)
+    # the stored JSON goes out as it is (no parse and re-encode on the event loop)
+    parts = ",".join(f'"{name}":{data if data is not None else "null"}' for name, data in traces.items())
+    return Response(f'{{"job_id":{job_id},{parts}}}', media_type="application/json")

@@ -7,7 +7,7 @@ from fastapi.responses import Response
 
 from ...schemas.robots import RobotPublic
 from ...store import robots as store
-from ..deps import DbDep
+from ..deps import StoreDep
 
 router = APIRouter(prefix="/robots", tags=["robots"])
 
@@ -17,18 +17,19 @@ def _public(r: dict) -> RobotPublic:
 
 
 @router.get("")
-async def list_robots(db: DbDep) -> list[RobotPublic]:
-    return [_public(r) for r in store.list_robots(db)]
+async def list_robots(store_: StoreDep) -> list[RobotPublic]:
+    return [_public(r) for r in await store_.run(store.list_robots)]
 
 
 @router.get("/{robot_id}")
-async def get_robot(robot_id: str, db: DbDep) -> RobotPublic:
-    return _public(store.get_robot(db, robot_id))
+async def get_robot(robot_id: str, store_: StoreDep) -> RobotPublic:
+    return _public(await store_.run(store.get_robot, robot_id))
 
 
 @router.get(
     "/{robot_id}/urdf", response_class=Response, responses={200: {"content": {"application/xml": {}}}}
 )
-def get_robot_urdf(robot_id: str, db: DbDep) -> Response:
+async def get_robot_urdf(robot_id: str, store_: StoreDep) -> Response:
     """The URDF the dynamics and the 3D view load."""
-    return Response(store.get_robot(db, robot_id)["urdf"], media_type="application/xml")
+    urdf = await store_.run(lambda db: store.get_robot(db, robot_id, urdf=True)["urdf"])
+    return Response(urdf, media_type="application/xml")

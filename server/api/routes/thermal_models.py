@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 import json
+from collections.abc import AsyncIterator
+from typing import Any
 
 from fastapi import APIRouter, Request, status
-from fastapi.responses import Response
+from fastapi.concurrency import run_in_threadpool
+from fastapi.responses import Response, StreamingResponse
 
+from thermopt_core.errors import ThermoptError
 from thermopt_core.thermal import ThermalModel
-from thermopt_core.thermal.identification import ThermalDataset
+from thermopt_core.thermal.identification import ThermalDataset, check_identifiable
 
 from ...schemas.thermal_models import (
     DatasetCreate,
@@ -20,26 +24,26 @@ from ...schemas.thermal_models import (
 from ...store import datasets as dstore
 from ...store import robots as rstore
 from ...store import thermal_models as store
-from ..deps import DbDep, PathId, WriteAuth
+from ..deps import PathId, StoreDep, WriteAuth
 from ..errors import ApiError
 
 router = APIRouter(tags=["thermal models"])
 
 
 @router.get("/thermal-models")
-async def list_thermal_models(db: DbDep) -> list[ThermalModelPublic]:
-    return [ThermalModelPublic(**r) for r in store.list_thermal_models(db)]
+async def list_thermal_models(store_: StoreDep) -> list[ThermalModelPublic]:
+    return [ThermalModelPublic(**r) for r in await store_.run(store.list_thermal_models)]
 
 
 @router.get("/thermal-models/{thermal_model_id}", response_model=ThermalModelDetail)
-async def get_thermal_model(thermal_model_id: PathId, db: DbDep, request: Request) -> Response:
+async def get_thermal_model(thermal_model_id: PathId, store_: StoreDep, request: Request) -> Response:
     """The model and its identification report (parameters with 95 % intervals, residuals)."""
     # A stored version never changes: its JSON (~80 kB with the report) is built once.
     cache: dict[int, bytes] = request.app.state.model_cache
     body = cache.get(thermal_model_id)
     if body is None:
-        detail = ThermalModelDetail(**store.get_thermal_model(db, thermal_model_id))
-        body = cache[thermal_model_id] = detail.model_dump_json().encode()
+        row = await store_.run(store.get_thermal_model, thermal_model_id)
+        body = cache[thermal_model_id] = ThermalModelDetail(**row).model_dump_json().encode()
     return Response(body, media_type="application/json")
 
 
@@ -48,9 +52,9 @@ async def get_thermal_model(thermal_model_id: PathId, db: DbDep, request: Reques
     response_class=Response,
     responses={200: {"content": {"application/json": {}}}},
 )
-def export_thermal_model(thermal_model_id: PathId, db: DbDep) -> Response:
+async def export_thermal_model(thermal_model_id: PathId, store_: StoreDep) -> Response:
     """The ThermalModel JSON file, as ``thermopt identify --save-model`` writes it."""
-    row = store.get_thermal_model(db, thermal_model_id)
+    row = await store_.run(store.get_thermal_model, thermal_model_id)
     name = f"{row['name']}-v{row['version']}.json".replace(" ", "_")
     return Response(
         json.dumps(row["model"], indent=2) + "\n",
@@ -59,45 +63,78 @@ def export_thermal_model(thermal_model_id: PathId, db: DbDep) -> Response:
     )
 
 
-@router.post("/thermal-models", status_code=status.HTTP_201_CREATED, dependencies=[WriteAuth])
-def import_thermal_model(body: ThermalModelImport, db: DbDep) -> ThermalModelDetail:
-    """Store a model identified elsewhere as the next version of ``name``."""
-    rstore.get_robot(db, body.robot_id)
+def _model(body: ThermalModelImport) -> ThermalModel:
     try:
         model = ThermalModel.from_dict(body.model)
-    except (ValueError, KeyError, TypeError) as exc:
+    except ThermoptError as exc:
         raise ApiError(422, f"body.model: {exc}", [("body.model", str(exc))]) from None
     if model.n_joints != 6:
         raise ApiError(422, "body.model: the Rx90 has 6 joints", [("body.model.A", "needs 6 columns")])
-    model_id = store.add_thermal_model(db, body.name, body.robot_id, model.to_dict())
-    return ThermalModelDetail(**store.get_thermal_model(db, model_id))
+    return model
+
+
+@router.post("/thermal-models", status_code=status.HTTP_201_CREATED, dependencies=[WriteAuth])
+async def import_thermal_model(body: ThermalModelImport, store_: StoreDep) -> ThermalModelDetail:
+    """Store a model identified elsewhere as the next version of ``name``."""
+    await store_.run(rstore.get_robot, body.robot_id)
+    model = await run_in_threadpool(_model, body)
+
+    def write(db) -> dict[str, Any]:
+        model_id = store.add_thermal_model(db, body.name, body.robot_id, model.to_dict())
+        return store.get_thermal_model(db, model_id)
+
+    return ThermalModelDetail(**await store_.run(write))
 
 
 @router.get("/datasets")
-def list_datasets(db: DbDep) -> list[DatasetPublic]:
-    return [DatasetPublic(**r) for r in dstore.list_datasets(db)]
+async def list_datasets(store_: StoreDep) -> list[DatasetPublic]:
+    """The stored datasets' names and sizes (never their data: GET one for it)."""
+    return [DatasetPublic(**r) for r in await store_.run(dstore.list_datasets)]
 
 
-@router.get("/datasets/{dataset_id}")
-def get_dataset(dataset_id: PathId, db: DbDep) -> dict:
-    """The dataset as stored (JSON dataset format)."""
-    return dstore.get_dataset(db, dataset_id)
+@router.get("/datasets/{dataset_id}", responses={200: {"content": {"application/json": {}}}})
+async def get_dataset(dataset_id: PathId, store_: StoreDep) -> StreamingResponse:
+    """The dataset as stored (JSON dataset format), streamed 1 MiB at a time from the store."""
+
+    def head(db) -> tuple[dict[str, Any], int]:
+        return dstore.get_dataset(db, dataset_id, full=False), dstore.data_size(db, dataset_id)
+
+    meta, size = await store_.run(head)
+
+    async def body() -> AsyncIterator[bytes]:
+        yield json.dumps(meta)[:-1].encode() + b',"data":'
+        for offset in range(0, size, dstore.DATA_CHUNK):
+            yield await store_.run(dstore.read_data_chunk, dataset_id, offset)
+        yield b"}"
+
+    return StreamingResponse(body(), media_type="application/json")
 
 
-@router.post("/datasets", status_code=status.HTTP_201_CREATED, dependencies=[WriteAuth])
-def import_dataset(body: DatasetCreate, db: DbDep) -> DatasetPublic:
-    """Import a measured campaign (CSV or JSON, docs/thermal.md); identify it with an identification job."""
+def _dataset(body: DatasetCreate) -> ThermalDataset:
     try:
         ds = (
             ThermalDataset.from_csv(body.content)
             if body.format == "csv"
             else ThermalDataset.from_json(body.content)
         )
-    except (ValueError, KeyError, TypeError) as exc:
+        if ds.n_joints != 6:
+            raise ApiError(
+                422, f"body.content: {ds.n_joints} joints; the Rx90 has 6", [("body.content", "6 joints")]
+            )
+        check_identifiable(ds)  # a dataset no identification can use is refused now, not in a job
+    except ThermoptError as exc:
         raise ApiError(422, f"body.content: {exc}", [("body.content", str(exc))]) from None
-    if ds.n_joints != 6:
-        raise ApiError(
-            422, f"body.content: {ds.n_joints} joints; the Rx90 has 6", [("body.content", "6 joints")]
-        )
-    dataset_id = dstore.add_dataset(db, body.name, ds.to_dict(), ds.n_runs, ds.n_points)
-    return DatasetPublic(**dstore.get_dataset(db, dataset_id, full=False))
+    return ds
+
+
+@router.post("/datasets", status_code=status.HTTP_201_CREATED, dependencies=[WriteAuth])
+async def import_dataset(body: DatasetCreate, store_: StoreDep) -> DatasetPublic:
+    """Import a measured campaign (CSV or JSON, docs/thermal.md); identify it with an identification job."""
+    ds = await run_in_threadpool(_dataset, body)
+    data = ds.to_dict()
+
+    def write(db) -> dict[str, Any]:
+        dataset_id = dstore.add_dataset(db, body.name, data, ds.n_runs, ds.n_points)
+        return dstore.get_dataset(db, dataset_id, full=False)
+
+    return DatasetPublic(**await store_.run(write))

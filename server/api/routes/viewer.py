@@ -10,14 +10,15 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from ...schemas.common import RowId
 from ...store import jobs as store
-from ..deps import DbDep, WriteAuth
+from ...store.errors import NotFound
+from ..deps import StoreDep, WriteAuth
 from ..errors import ApiError
 
 router = APIRouter(prefix="/viewer", tags=["viewer"])
 
 
 class ReplayRequest(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True)  # true is not 1, "4" is not 4
 
     job_id: RowId = Field(description="an optimisation job with stored traces")
 
@@ -38,24 +39,28 @@ def get_viewer(request: Request) -> dict[str, Any]:
 
 
 @router.post("/replay", dependencies=[WriteAuth])
-def replay_job(body: ReplayRequest, request: Request, db: DbDep) -> dict[str, Any]:
+async def replay_job(body: ReplayRequest, request: Request, store_: StoreDep) -> dict[str, Any]:
     """Load the nominal and best cycles of a job into the 3D view (choose and play them there)."""
     viewer = request.app.state.viewer
     if viewer is None:
         raise ApiError(
             409, "the 3D viewer is not running (THERMOPT_VIEWER_ENABLED)", [("viewer", "disabled")]
         )
-    try:
-        store.get_job(db, body.job_id)
-    except Exception:
-        raise ApiError(
-            422, f"body.job_id: job {body.job_id} not found", [("body.job_id", "not found")]
-        ) from None
+
+    def read(db) -> dict[str, str | None]:
+        try:
+            store.get_job(db, body.job_id, public=True)
+        except NotFound:  # only a missing job is the request's fault; a failing store is a 503
+            raise ApiError(
+                422, f"body.job_id: job {body.job_id} not found", [("body.job_id", "not found")]
+            ) from None
+        return {name: store.get_artifact(db, body.job_id, f"trace:{name}") for name in ("nominal", "best")}
+
+    traces = await store_.run(read)
     from ...viewer import Trajectory
 
     loaded = {}
-    for name in ("nominal", "best"):
-        data = store.get_artifact(db, body.job_id, f"trace:{name}")
+    for name, data in traces.items():
         if data is None:
             continue
         tr = json.loads(data)
