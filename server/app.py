@@ -28,6 +28,7 @@ from .schemas.common import Problem
 from .seed import queue_demo_job, seed_demo_data
 from .settings import Settings
 from .store import migrate, open_database
+from .store.transactions import write_transaction
 
 __all__ = ["create_app", "web_directory"]
 
@@ -49,9 +50,13 @@ def web_directory(settings: Settings) -> Path | None:
     return None
 
 
-def _prepare_store(settings: Settings) -> None:
+def prepare_store(settings: Settings) -> None:
+    """Create or migrate the store, seed it, and check that it takes writes (a read-only store fails here)."""
     db = open_database(settings.database_path, create=True)
     try:
+        with write_transaction(db):  # a read-only file or disk refuses this (SQLITE_READONLY)
+            (version,) = db.execute("PRAGMA user_version").fetchone()
+            db.execute(f"PRAGMA user_version = {int(version)}")
         applied = migrate(db)
         if applied:
             log.info("store %s: applied migrations %s", settings.database_path, applied)
@@ -122,7 +127,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        _prepare_store(settings)
+        prepare_store(settings)
         runner = JobRunner(
             settings.database_path,
             settings.max_workers,

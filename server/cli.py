@@ -4,8 +4,40 @@ from __future__ import annotations
 
 import argparse
 import os
+import sqlite3
+import sys
 
-__all__ = ["register", "serve"]
+__all__ = ["register", "serve", "store_problem"]
+
+
+def _read_only(path) -> bool:
+    try:
+        return bool(os.statvfs(path).f_flag & os.ST_RDONLY)
+    except OSError:
+        return False
+
+
+def store_problem(settings) -> str | None:
+    """Why the store cannot be used (read-only, not writable, not a database), or None.
+
+    Checked before the server starts, so a bad data directory is one line and exit 2, not a traceback.
+    """
+    from .app import prepare_store
+    from .store.errors import store_fault
+
+    where = f"THERMOPT_DATA_DIR={settings.data_dir}"
+    try:
+        prepare_store(settings)
+    except PermissionError as exc:
+        return f"{where}: not writable ({exc.strerror}: {exc.filename})"
+    except (sqlite3.Error, OSError) as exc:
+        if _read_only(settings.data_dir):
+            return f"{where}: the store is on a read-only file system; the service needs to write there"
+        fault = store_fault(exc)
+        if fault is not None:
+            return f"{where}: {fault}"
+        return f"{where}: the store cannot be opened ({type(exc).__name__}: {exc})"
+    return None
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -37,6 +69,10 @@ def serve(args: argparse.Namespace) -> int:
         err = exc.errors()[0]
         field = "THERMOPT_" + str(err["loc"][0]).upper() if err.get("loc") else "settings"
         raise UsageError(f"{field}: {err['msg']}") from None
+    problem = store_problem(settings)
+    if problem is not None:
+        print(f"thermopt serve: error: {problem}", file=sys.stderr, flush=True)
+        return 2
     os.environ.setdefault("PYTHONUNBUFFERED", "1")
     print(
         f"thermopt: dashboard on http://{settings.host}:{settings.port}/ (data in {settings.data_dir})",

@@ -2,25 +2,49 @@
 
 At most ``max_workers`` jobs run at once; the rest wait in the queue (the store's ``queued``
 status, in creation order). At start-up, jobs a previous server left running go back to the
-queue and resume from their checkpoints. A worker that dies without finishing its job marks
-it failed, with its exit code as the reason.
+queue and resume from their checkpoints. A worker that dies without finishing its job (kill -9,
+the OOM killer, a full disk) sends the job back to the queue to resume from its checkpoint, the
+cause in its history; after ``MAX_WORKER_DEATHS`` deaths the job fails with every cause.
 """
 
 from __future__ import annotations
 
 import logging
+import signal
 import threading
 from dataclasses import dataclass
 from pathlib import Path
 
+from ..api.logs import RateLimitedLog
 from ..store import jobs as jobstore
 from ..store.database import open_database
-from ..store.errors import Conflict, Superseded
 from .launchers import ClusterLauncher, Launched, Launcher, ProcessLauncher
+from .worker import EXIT_DISK_FULL, EXIT_ORPHANED, EXIT_STORE_FAULT
 
-__all__ = ["JobRunner"]
+__all__ = ["JobRunner", "MAX_WORKER_DEATHS", "death_cause"]
 
 log = logging.getLogger("thermopt.jobs")
+
+MAX_WORKER_DEATHS = 3  # a job whose worker dies this often fails (a task that kills its worker)
+
+
+def death_cause(worker: Launched) -> str:
+    """Why a worker ended without finishing its job: the signal, the store fault, the exit code."""
+    code = getattr(getattr(worker, "process", None), "exitcode", None)
+    if code is None:
+        return worker.failure() or "the worker returned without finishing the job"
+    if code < 0:
+        name = signal.Signals(-code).name if -code in signal.valid_signals() else f"signal {-code}"
+        if -code == signal.SIGKILL:
+            return f"killed by {name} (kill -9, or the kernel's OOM killer when memory ran out)"
+        return f"killed by {name}"
+    known = {
+        EXIT_DISK_FULL: "the store's disk is full (SQLITE_FULL): the worker could not write its cycle",
+        EXIT_STORE_FAULT: "the store failed the worker's writes (read-only or I/O error)",
+        EXIT_ORPHANED: "the worker lost its server",
+        0: "the worker returned without finishing the job",
+    }
+    return known.get(code, f"the worker process exited with code {code}")
 
 
 @dataclass
@@ -53,6 +77,7 @@ class JobRunner:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._lock = threading.Lock()
+        self._errors = RateLimitedLog(log, period_s=60.0)
 
     def start(self) -> list[int]:
         """Re-queue interrupted jobs, then start the loop; returns the ids re-queued."""
@@ -85,8 +110,15 @@ class JobRunner:
                 try:
                     self._reap(db)
                     self._launch(db)
-                except Exception:  # the loop must outlive any one bad row
-                    log.exception("job runner iteration failed")
+                except Exception as exc:  # the loop must outlive any one bad row or a full disk
+                    # a fault that repeats every poll (a full disk) is logged once a minute
+                    self._errors.error(
+                        f"{type(exc).__name__}: {exc}",
+                        "job runner iteration failed: %s: %s",
+                        type(exc).__name__,
+                        exc,
+                        exc_info=True,
+                    )
                 self._wake.wait(self.poll_s)
                 self._wake.clear()
         finally:
@@ -122,15 +154,15 @@ class JobRunner:
         with self._lock:
             done = [(j, r) for j, r in self._running.items() if not r.worker.alive()]
         for job_id, r in done:
-            failure = r.worker.failure()
-            row = db.execute("SELECT status, attempt FROM jobs WHERE id = ?", [job_id]).fetchone()
-            if row is not None and row[0] == "running" and row[1] == r.attempt and not self._stop.is_set():
-                reason = f"{failure or 'the worker returned'} before finishing the job"
-                try:
-                    jobstore.finish_job(db, job_id, r.attempt, "failed", reason, error=reason)
-                except (Conflict, Superseded):
-                    pass
-                log.error("job %d: %s", job_id, reason)
+            if not self._stop.is_set():
+                cause = death_cause(r.worker)
+                # raises on a store fault: the worker stays listed and is reaped again next poll
+                status = jobstore.requeue_after_death(db, job_id, r.attempt, cause, MAX_WORKER_DEATHS)
+                if status == "queued":
+                    log.warning("job %d: worker of attempt %d died (%s); resuming", job_id, r.attempt, cause)
+                    self._wake.set()
+                elif status == "failed":
+                    log.error("job %d: worker died %d times; failed (%s)", job_id, MAX_WORKER_DEATHS, cause)
             with self._lock:
                 del self._running[job_id]
 

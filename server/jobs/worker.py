@@ -8,12 +8,14 @@ from that checkpoint (bit-identically, see :meth:`CellOptimisation.resume`).
 
 from __future__ import annotations
 
+import ctypes
 import json
 import math
 import os
 import signal
 import sqlite3
 import sys
+import threading
 import time
 import traceback
 from dataclasses import fields
@@ -32,12 +34,16 @@ from thermopt_core.thermal import ThermalModel
 
 from ..store import jobs as jobstore
 from ..store.database import open_database
-from ..store.errors import Superseded
+from ..store.errors import StoreFull, Superseded, is_busy, store_fault
 from .external_cell import CellCancelled, CellTimeout, ExternalCell
 
-__all__ = ["run_job", "jsonable"]
+__all__ = ["EXIT_DISK_FULL", "EXIT_ORPHANED", "EXIT_STORE_FAULT", "run_job", "jsonable"]
 
 WORKER_NICENESS = 10
+# How a worker that cannot write its job's outcome tells the runner why (its exit code).
+EXIT_DISK_FULL, EXIT_STORE_FAULT, EXIT_ORPHANED = 74, 75, 76
+PARENT_POLL_S = 0.2  # the parent watch: a server's death is noticed within this
+_PR_SET_PDEATHSIG = 1
 TRACE_PERIOD_S = 0.02  # the stored traces of the nominal and best cycles (plots, 3D replay)
 
 
@@ -87,7 +93,7 @@ def _retry_when_locked(fn, *args, patience_s: float = 300.0):
         try:
             return fn(*args)
         except sqlite3.OperationalError as exc:
-            if ("locked" not in str(exc) and "busy" not in str(exc)) or time.monotonic() > deadline:
+            if not is_busy(exc) or time.monotonic() > deadline:  # by error code, not message
                 raise
             time.sleep(delay)
             delay = min(2 * delay, 10.0)
@@ -381,6 +387,36 @@ def run_identification(job: _Job) -> None:
     )
 
 
+def watch_parent(parent_pid: int) -> None:
+    """Stop this worker within ``PARENT_POLL_S`` of its server's death (kill -9 included): the
+    kernel's parent-death signal (Linux) and a thread that polls the parent, either of which ends
+    the process. Its job stays running in the store; the next server resumes it from the checkpoint."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+    except (OSError, AttributeError):  # not Linux: the thread alone
+        pass
+
+    def poll() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(PARENT_POLL_S)
+        os._exit(EXIT_ORPHANED)  # mid-write is safe: SQLite rolls an open transaction back
+
+    if os.getppid() != parent_pid:  # the server died before the signal was armed
+        os._exit(EXIT_ORPHANED)
+    threading.Thread(target=poll, name="thermopt-parent-watch", daemon=True).start()
+
+
+def _exit_on_store_fault(exc: BaseException) -> None:
+    """A store that refuses writes (a full disk) cannot record the failure: one line on stderr and
+    an exit code that names it for the runner (:func:`~server.jobs.runner.death_cause`)."""
+    fault = store_fault(exc)
+    if fault is None:
+        return
+    print(f"thermopt worker: {fault}", file=sys.stderr, flush=True)
+    os._exit(EXIT_DISK_FULL if isinstance(fault, StoreFull) else EXIT_STORE_FAULT)
+
+
 def run_job(
     db_path: str,
     job_id: int,
@@ -393,8 +429,26 @@ def run_job(
     if parent_pid is not None:
         # Ctrl-C on the server reaches the whole process group: the server stops its workers itself.
         signal.signal(signal.SIGINT, signal.SIG_IGN)
+        watch_parent(parent_pid)
         # The API answers operators and PLCs while jobs compute: jobs yield the CPU to it.
         os.nice(WORKER_NICENESS)
+    try:
+        _run_job(db_path, job_id, attempt, parent_pid, executor, executor_address)
+    except (sqlite3.Error, OSError) as exc:
+        if parent_pid is None:  # a cluster task: its failure is the task's result
+            raise
+        _exit_on_store_fault(exc)
+        raise
+
+
+def _run_job(
+    db_path: str,
+    job_id: int,
+    attempt: int,
+    parent_pid: int | None,
+    executor: str,
+    executor_address: str | None,
+) -> None:
     db = open_database(db_path)
     try:
         job = _Job(db, job_id, attempt, parent_pid, executor, executor_address)
@@ -408,6 +462,8 @@ def run_job(
             except CellTimeout as exc:
                 job.finish("failed", str(exc), error=str(exc))
             except Exception as exc:
+                if parent_pid is not None:
+                    _exit_on_store_fault(exc)  # a full disk: no traceback, no write that must fail
                 traceback.print_exc(file=sys.stderr)
                 message = f"{type(exc).__name__}: {exc}"
                 try:

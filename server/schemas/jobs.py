@@ -86,6 +86,12 @@ class IdentificationCreate(BaseModel):
 JobCreate = Annotated[OptimisationCreate | IdentificationCreate, Field(discriminator="kind")]
 
 
+class WorkerDeath(BaseModel):
+    attempt: int
+    cause: str = Field(description="the signal (kill -9, OOM), the store fault (disk full) or the exit code")
+    at: str
+
+
 class JobPublic(BaseModel):
     id: int
     kind: str
@@ -102,6 +108,9 @@ class JobPublic(BaseModel):
     cycles: int
     error: str | None
     worker_pid: int | None = Field(None, description="the worker process running it, if any")
+    worker_deaths: list[WorkerDeath] = Field(
+        default_factory=list, description="every worker that died running it (the job resumed after each)"
+    )
     result: dict[str, Any] | None = None
     links: dict[str, str]
 

@@ -33,6 +33,8 @@ __all__ = [
     "queued_jobs",
     "record_cycle",
     "recover_interrupted",
+    "requeue_after_death",
+    "worker_deaths",
     "request_cancel",
     "set_worker_pid",
     "stream_after",
@@ -64,7 +66,7 @@ def get_job(db: sqlite_utils.Database, job_id: int, public: bool = False) -> dic
     row = db.execute(f"SELECT {cols} FROM jobs WHERE id = ?", [job_id]).fetchone()
     if row is None:
         raise NotFound(f"job {job_id} not found; GET /api/v1/jobs lists them", field="job_id")
-    return _job(dict(zip(_NAMES, row, strict=True)))
+    return _job(dict(zip(_NAMES, row, strict=True))) | {"worker_deaths": worker_deaths(db, job_id)}
 
 
 def list_jobs(
@@ -91,7 +93,7 @@ def list_jobs(
             [*args, limit, offset],
         ).fetchall()
     ]
-    return [_job(r) for r in rows], total
+    return [_job(r) | {"worker_deaths": worker_deaths(db, r["id"])} for r in rows], total
 
 
 def _append(db: sqlite_utils.Database, job_id: int, kind: str, data: dict[str, Any]) -> int:
@@ -324,6 +326,58 @@ def recover_interrupted(db: sqlite_utils.Database) -> list[int]:
             )
             out.append(int(job_id))
     return out
+
+
+def worker_deaths(db: sqlite_utils.Database, job_id: int) -> list[dict[str, Any]]:
+    """Every recorded death of a worker of the job: ``{attempt, cause, at}``, oldest first."""
+    rows = db.execute(
+        "SELECT json_extract(data, '$.attempt'), json_extract(data, '$.worker_death'), created_at"
+        " FROM events WHERE job_id = ? AND kind = 'status' AND json_extract(data, '$.worker_death')"
+        " IS NOT NULL ORDER BY seq",
+        [job_id],
+    ).fetchall()
+    return [{"attempt": a, "cause": c, "at": t} for a, c, t in rows]
+
+
+def requeue_after_death(
+    db: sqlite_utils.Database, job_id: int, attempt: int, cause: str, max_deaths: int
+) -> str | None:
+    """A worker died during ``attempt``: back to the queue to resume from the checkpoint, or failed
+    after ``max_deaths`` deaths. The cause is kept in the status event; the new status (None if the
+    job had moved on)."""
+    with write_transaction(db):
+        row = db.execute("SELECT status, attempt, cycles FROM jobs WHERE id = ?", [job_id]).fetchone()
+        if row is None or row[0] != "running" or row[1] != attempt:
+            return None
+        deaths = len(worker_deaths(db, job_id)) + 1
+        now = utc_now()
+        if deaths < max_deaths:
+            db.execute(
+                "UPDATE jobs SET status = 'queued', worker_pid = NULL, updated_at = ? WHERE id = ?",
+                [now, job_id],
+            )
+            reason = (
+                f"the worker of attempt {attempt} died ({cause}); resuming from the checkpoint after"
+                f" {row[2]} cycles (worker death {deaths} of at most {max_deaths})"
+            )
+            status = "queued"
+        else:
+            causes = "; ".join(d["cause"] for d in worker_deaths(db, job_id)) + f"; {cause}"
+            reason = f"its worker died {deaths} times, the most allowed ({causes})"
+            db.execute(
+                "UPDATE jobs SET status = 'failed', finished_at = ?, updated_at = ?, error = ?,"
+                " worker_pid = NULL WHERE id = ?",
+                [now, now, reason, job_id],
+            )
+            status = "failed"
+        _append(
+            db,
+            job_id,
+            "status",
+            {"status": status, "reason": reason, "attempt": attempt, "worker_death": cause}
+            | ({"error": reason} if status == "failed" else {}),
+        )
+        return status
 
 
 def queued_jobs(db: sqlite_utils.Database) -> list[int]:
