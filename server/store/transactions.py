@@ -22,7 +22,8 @@ def write_transaction(db: sqlite_utils.Database) -> Iterator[sqlite_utils.Databa
     try:
         yield db
     except BaseException:
-        db.execute("ROLLBACK")
+        if db.conn.in_transaction:  # SQLITE_FULL and some I/O errors roll back by themselves
+            db.execute("ROLLBACK")
         raise
     else:
         db.execute("COMMIT")
