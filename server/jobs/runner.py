@@ -4,7 +4,8 @@ At most ``max_workers`` jobs run at once; the rest wait in the queue (the store'
 status, in creation order). At start-up, jobs a previous server left running go back to the
 queue and resume from their checkpoints. A worker that dies without finishing its job (kill -9,
 the OOM killer, a full disk) sends the job back to the queue to resume from its checkpoint, the
-cause in its history; after ``MAX_WORKER_DEATHS`` deaths the job fails with every cause.
+cause in its history; a job whose worker dies more than ``MAX_WORKER_DEATHS`` times fails with
+every cause.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ __all__ = ["JobRunner", "MAX_WORKER_DEATHS", "death_cause"]
 
 log = logging.getLogger("thermopt.jobs")
 
-MAX_WORKER_DEATHS = 3  # a job whose worker dies this often fails (a task that kills its worker)
+MAX_WORKER_DEATHS = 3  # deaths resumed; one more fails the job (a task that kills its worker)
 
 
 def death_cause(worker: Launched) -> str:
@@ -162,7 +163,8 @@ class JobRunner:
                     log.warning("job %d: worker of attempt %d died (%s); resuming", job_id, r.attempt, cause)
                     self._wake.set()
                 elif status == "failed":
-                    log.error("job %d: worker died %d times; failed (%s)", job_id, MAX_WORKER_DEATHS, cause)
+                    deaths = MAX_WORKER_DEATHS + 1
+                    log.error("job %d: worker died %d times; failed (%s)", job_id, deaths, cause)
             with self._lock:
                 del self._running[job_id]
 

@@ -343,7 +343,7 @@ def requeue_after_death(
     db: sqlite_utils.Database, job_id: int, attempt: int, cause: str, max_deaths: int
 ) -> str | None:
     """A worker died during ``attempt``: back to the queue to resume from the checkpoint, or failed
-    after ``max_deaths`` deaths. The cause is kept in the status event; the new status (None if the
+    at death ``max_deaths + 1``. The cause is kept in the status event; the new status (None if the
     job had moved on)."""
     with write_transaction(db):
         row = db.execute("SELECT status, attempt, cycles FROM jobs WHERE id = ?", [job_id]).fetchone()
@@ -351,19 +351,19 @@ def requeue_after_death(
             return None
         deaths = len(worker_deaths(db, job_id)) + 1
         now = utc_now()
-        if deaths < max_deaths:
+        if deaths <= max_deaths:
             db.execute(
                 "UPDATE jobs SET status = 'queued', worker_pid = NULL, updated_at = ? WHERE id = ?",
                 [now, job_id],
             )
             reason = (
                 f"the worker of attempt {attempt} died ({cause}); resuming from the checkpoint after"
-                f" {row[2]} cycles (worker death {deaths} of at most {max_deaths})"
+                f" {row[2]} cycles (worker death {deaths}; at most {max_deaths} are resumed)"
             )
             status = "queued"
         else:
             causes = "; ".join(d["cause"] for d in worker_deaths(db, job_id)) + f"; {cause}"
-            reason = f"its worker died {deaths} times, the most allowed ({causes})"
+            reason = f"its worker died {deaths} times, more than the {max_deaths} resumed ({causes})"
             db.execute(
                 "UPDATE jobs SET status = 'failed', finished_at = ?, updated_at = ?, error = ?,"
                 " worker_pid = NULL WHERE id = ?",
