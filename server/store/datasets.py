@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import sqlite3
 from typing import Any
 
 import sqlite_utils
@@ -10,9 +11,9 @@ import sqlite_utils
 from .errors import NotFound
 from .transactions import utc_now, write_transaction
 
-__all__ = ["DATA_CHUNK", "add_dataset", "data_size", "get_dataset", "list_datasets", "read_data_chunk"]
+__all__ = ["DATA_CHUNK", "add_dataset", "get_dataset", "list_datasets", "read_data"]
 
-DATA_CHUNK = 1 << 20  # a stored dataset is read and sent 1 MiB at a time
+DATA_CHUNK = 1 << 18  # a stored dataset is sent 256 kiB at a time
 
 
 def add_dataset(db: sqlite_utils.Database, name: str, data: dict[str, Any], runs: int, points: int) -> int:
@@ -46,17 +47,15 @@ def get_dataset(db: sqlite_utils.Database, dataset_id: int, full: bool = True) -
     return _row(rows[0], full)
 
 
-def data_size(db: sqlite_utils.Database, dataset_id: int) -> int:
-    """Bytes of a dataset's stored JSON (UTF-8)."""
-    row = db.execute("SELECT length(CAST(data AS BLOB)) FROM datasets WHERE id = ?", [dataset_id]).fetchone()
-    if row is None:
-        raise NotFound(f"dataset {dataset_id} not found; GET /api/v1/datasets lists them", field="dataset_id")
-    return int(row[0])
-
-
-def read_data_chunk(db: sqlite_utils.Database, dataset_id: int, offset: int, size: int = DATA_CHUNK) -> bytes:
-    """``size`` bytes of a dataset's stored JSON from ``offset`` (incremental blob I/O: the value is
-    never loaded whole)."""
-    with db.conn.blobopen("datasets", "data", dataset_id, readonly=True) as blob:
-        blob.seek(offset)
-        return blob.read(size)
+def read_data(db: sqlite_utils.Database, dataset_id: int) -> bytes:
+    """A dataset's stored JSON as UTF-8 bytes, read by incremental blob I/O in one pass (no parse,
+    no text copy); the route streams it out in ``DATA_CHUNK`` slices."""
+    try:
+        with db.conn.blobopen("datasets", "data", dataset_id, readonly=True) as blob:
+            return blob.read()
+    except sqlite3.OperationalError:
+        if db.execute("SELECT 1 FROM datasets WHERE id = ?", [dataset_id]).fetchone() is None:
+            raise NotFound(
+                f"dataset {dataset_id} not found; GET /api/v1/datasets lists them", field="dataset_id"
+            ) from None
+        raise

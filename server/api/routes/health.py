@@ -68,8 +68,10 @@ class HealthProbe:
             self._pending, self._pending_since = self._executor.submit(self._query), now
             self._pending.add_done_callback(self._done)
         pending = self._pending
+        # A probe already stuck is not waited for again: the answer says how long it has been stuck.
+        wait = max(0.0, PROBE_WAIT_S - (now - self._pending_since))
         try:
-            await asyncio.wait_for(asyncio.shield(asyncio.wrap_future(pending)), PROBE_WAIT_S)
+            await asyncio.wait_for(asyncio.shield(asyncio.wrap_future(pending)), wait)
         except TimeoutError:
             waited = self.clock() - self._pending_since
             return {

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 import json
 from collections.abc import AsyncIterator
 from typing import Any
@@ -28,6 +29,10 @@ from ..deps import PathId, StoreDep, WriteAuth
 from ..errors import ApiError
 
 router = APIRouter(tags=["thermal models"])
+
+# A large download is paced (256 kiB, then this pause: ~20 MB/s per stream) so that a few of them
+# leave the event loop and the 2 cores to the API: /health stays under 100 ms (BENCHMARKS.md).
+STREAM_PAUSE_S = 0.0125
 
 
 @router.get("/thermal-models")
@@ -94,17 +99,19 @@ async def list_datasets(store_: StoreDep) -> list[DatasetPublic]:
 
 @router.get("/datasets/{dataset_id}", responses={200: {"content": {"application/json": {}}}})
 async def get_dataset(dataset_id: PathId, store_: StoreDep) -> StreamingResponse:
-    """The dataset as stored (JSON dataset format), streamed 1 MiB at a time from the store."""
+    """The dataset as stored (JSON dataset format), streamed 1 MiB at a time (never parsed)."""
 
-    def head(db) -> tuple[dict[str, Any], int]:
-        return dstore.get_dataset(db, dataset_id, full=False), dstore.data_size(db, dataset_id)
+    def read(db) -> tuple[dict[str, Any], bytes]:
+        return dstore.get_dataset(db, dataset_id, full=False), dstore.read_data(db, dataset_id)
 
-    meta, size = await store_.run(head)
+    meta, data = await store_.run(read)
 
     async def body() -> AsyncIterator[bytes]:
         yield json.dumps(meta)[:-1].encode() + b',"data":'
-        for offset in range(0, size, dstore.DATA_CHUNK):
-            yield await store_.run(dstore.read_data_chunk, dataset_id, offset)
+        view = memoryview(data)
+        for offset in range(0, len(data), dstore.DATA_CHUNK):
+            yield bytes(view[offset : offset + dstore.DATA_CHUNK])
+            await asyncio.sleep(STREAM_PAUSE_S)  # other requests between the chunks
         yield b"}"
 
     return StreamingResponse(body(), media_type="application/json")
