@@ -158,7 +158,14 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     problem = {"model": Problem, "content": {"application/problem+json": {}}}
     app = FastAPI(
         responses={
-            400: problem | {"description": "the body could not be read (not decodable)"},
+            400: problem
+            | {"description": "the body could not be read (not decodable), or a Host not allowed"},
+            401: problem | {"description": "a write without the bearer token (THERMOPT_API_TOKEN)"},
+            403: problem | {"description": "a state-changing request from another origin (CSRF)"},
+            405: problem
+            | {"description": "the method is not allowed on this path (Allow names the ones that are)"},
+            413: problem | {"description": "the body is over THERMOPT_MAX_BODY_BYTES"},
+            415: problem | {"description": "a state-changing request whose body is not application/json"},
             404: problem | {"description": "no such resource (the field names it)"},
             409: problem | {"description": "contradicts what is stored"},
             422: problem | {"description": "invalid input: each problem names its field"},

@@ -39,7 +39,7 @@ import math
 import socket
 import threading
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -176,19 +176,27 @@ class RobotViewer:
             (``thermopt_core.robot.DEFAULT_URDF``). It must have 6 actuated joints.
         host: address to bind.
         port: port to bind; 0 picks a free one (see :attr:`port`).
+        clock: the playback clock (s, monotonic); tests inject a manual one and call :meth:`tick`.
 
     Constructing loads the URDF but starts nothing; :meth:`start` starts the server and the
     playback thread, :meth:`stop` ends both. It can be started again after a stop; the
     trajectories, time and speed are kept. Also a context manager (start … stop).
     """
 
-    def __init__(self, urdf_path: Path = DEFAULT_URDF, host: str = "127.0.0.1", port: int = 8080) -> None:
+    def __init__(
+        self,
+        urdf_path: Path = DEFAULT_URDF,
+        host: str = "127.0.0.1",
+        port: int = 8080,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
         urdf_path = Path(urdf_path)
         if not urdf_path.is_file():
             raise FileNotFoundError(f"urdf_path: no such file {urdf_path}")
         if not isinstance(port, int) or not 0 <= port <= 65535:
             raise ValueError(f"port must be an int in [0, 65535], got {port!r}")
         self._urdf_path = urdf_path
+        self._clock = clock
         self._host = host
         self._requested_port = port
         self._urdf = yourdfpy.URDF.load(str(urdf_path), build_scene_graph=True, load_meshes=True)
@@ -206,7 +214,7 @@ class RobotViewer:
         self._playing = False
         self._speed = 1.0
         self._loop = True
-        self._last_tick = time.monotonic()
+        self._last_tick = self._clock()
         self._gui: _Gui | None = None
         self._thread: threading.Thread | None = None
         self._stop_event = threading.Event()
@@ -238,7 +246,7 @@ class RobotViewer:
                 raise
             self._sync_gui_locked()
             self._render_locked()
-            self._last_tick = time.monotonic()
+            self._last_tick = self._clock()
             self._stop_event = threading.Event()
             self._thread = threading.Thread(
                 target=self._run, args=(self._stop_event,), name="RobotViewer-playback", daemon=True
@@ -409,7 +417,7 @@ class RobotViewer:
                 self._time = trajectory.start
             self._q = trajectory.configuration_at(self._time)
             self._playing = True
-            self._last_tick = time.monotonic()
+            self._last_tick = self._clock()
             self._render_locked()
 
     def pause(self) -> None:
@@ -485,12 +493,12 @@ class RobotViewer:
         else:
             self._time = min(max(time_s, trajectory.start), trajectory.end)
             self._q = trajectory.configuration_at(self._time)
-        self._last_tick = time.monotonic()
+        self._last_tick = self._clock()
         self._render_locked()
 
     def _advance_locked(self) -> None:
         """Bring the time up to now if playing (wrapping or pausing at the end)."""
-        now = time.monotonic()
+        now = self._clock()
         elapsed, self._last_tick = now - self._last_tick, now
         trajectory = self._current_locked()
         if not self._playing or trajectory is None:
@@ -503,6 +511,13 @@ class RobotViewer:
                 t, self._playing = trajectory.end, False
         self._time = t
         self._q = trajectory.configuration_at(t)
+
+    def tick(self) -> None:
+        """Advance the playback to the clock now and render (what the playback thread does ~30×/s)."""
+        with self._lock:
+            if self._playing:
+                self._advance_locked()
+                self._render_locked()
 
     def _run(self, stop_event: threading.Event) -> None:
         """Playback thread: advance and render every tick until ``stop_event``."""

@@ -1,5 +1,4 @@
 import socket
-import time
 
 import httpx
 import numpy as np
@@ -28,9 +27,27 @@ def rx90():
     return default_rx90()
 
 
+class ManualClock:
+    """The viewer's playback clock, moved by the test: no test sleeps for the playback."""
+
+    def __init__(self) -> None:
+        self.now = 1000.0
+
+    def __call__(self) -> float:
+        return self.now
+
+    def advance(self, seconds: float) -> None:
+        self.now += seconds
+
+
 @pytest.fixture(scope="module")
-def running():
-    viewer = RobotViewer(port=0)
+def clock() -> ManualClock:
+    return ManualClock()
+
+
+@pytest.fixture(scope="module")
+def running(clock):
+    viewer = RobotViewer(port=0, clock=clock)
     viewer.start()
     yield viewer
     viewer.stop()
@@ -177,20 +194,22 @@ def test_load_trajectories_validates_and_selects(viewer):
         viewer.play()
 
 
-def test_playback_advances_at_speed_pauses_and_scrubs(viewer, rx90):
+def test_playback_advances_at_speed_pauses_and_scrubs(viewer, rx90, clock):
     trajectory = Trajectory.from_samples(*_samples(2.0), "nominal")
     viewer.load_trajectories({"nominal": trajectory})
     viewer.set_loop(False)
     viewer.set_speed(2.0)
     viewer.play()
-    time.sleep(0.5)
+    clock.advance(0.5)
+    viewer.tick()
     advanced = viewer.current_time()
-    assert 0.4 <= advanced <= 2.0  # about 1 s of trajectory time in 0.5 s of wall time at 2×
+    assert advanced == pytest.approx(1.0)  # 1 s of trajectory time in 0.5 s of clock time at 2×
 
     viewer.pause()
     paused_at = viewer.current_time()
-    assert paused_at >= advanced
-    time.sleep(0.2)
+    assert paused_at == advanced
+    clock.advance(0.2)
+    viewer.tick()
     assert not viewer.is_playing
     assert viewer.current_time() == paused_at
     np.testing.assert_allclose(viewer.current_configuration(), _interp(trajectory, paused_at), atol=1e-12)
@@ -210,23 +229,25 @@ def test_playback_advances_at_speed_pauses_and_scrubs(viewer, rx90):
         viewer.seek(float("nan"))
 
 
-def test_playback_loops_over_a_short_cycle(viewer):
+def test_playback_loops_over_a_short_cycle(viewer, clock):
     viewer.load_trajectories({"short": Trajectory.from_samples(*_samples(0.2, n=21), "short")})
     viewer.set_speed(1.0)
     viewer.play()
-    time.sleep(0.5)
+    clock.advance(0.53)
+    viewer.tick()
     assert viewer.is_playing
-    assert 0.0 <= viewer.current_time() <= 0.2
+    assert viewer.current_time() == pytest.approx(0.13)  # 0.53 s wrapped over a 0.2 s cycle
     viewer.pause()
 
 
-def test_without_loop_playback_stops_at_the_end(viewer):
+def test_without_loop_playback_stops_at_the_end(viewer, clock):
     trajectory = Trajectory.from_samples(*_samples(0.2, n=21), "short")
     viewer.load_trajectories({"short": trajectory})
     viewer.set_loop(False)
     viewer.set_speed(4.0)
     viewer.play()
-    time.sleep(0.4)
+    clock.advance(0.4)
+    viewer.tick()
     assert not viewer.is_playing
     assert viewer.current_time() == 0.2
     np.testing.assert_allclose(viewer.current_configuration(), trajectory.q[-1])
