@@ -91,14 +91,19 @@ def _add_api_fallback(app: FastAPI) -> None:
 
     Without it the dashboard's mount at ``/`` answers them (a static-file 404 or 405).
     """
-    known: list[tuple[re.Pattern, set[str]]] = []
+    known: list[tuple[re.Pattern, int, set[str]]] = []
 
     def methods_for(path: str) -> list[str]:
         if not known:  # the API's own description of itself, built once
             for template, ops in app.openapi()["paths"].items():
                 regex = compile_path(template)[0]
-                known.append((regex, {m.upper() for m in ops}))
-        return sorted({m for regex, ms in known if regex.match(path) for m in ms})
+                known.append((regex, template.count("{"), {m.upper() for m in ops}))
+        matches = [(params, ms) for regex, params, ms in known if regex.match(path)]
+        if not matches:
+            return []
+        # /tasks/validate is that path, not /tasks/{task_id}: the most literal template decides
+        fewest = min(params for params, _ in matches)
+        return sorted({m for params, ms in matches if params == fewest for m in ms})
 
     @app.api_route(
         "/api/{rest:path}",

@@ -8,8 +8,10 @@ from pydantic import BaseModel, Field
 
 __all__ = ["FieldProblem", "MAX_ID", "Problem", "Page", "RowId"]
 
-# SQLite integers are 64-bit signed: a larger id can name no row and must not reach the driver.
-MAX_ID = 2**63 - 1
+# Ids and log positions: at most 2^53 - 1, the largest integer every JSON parser holds exactly (a
+# schema's 2^63 - 1 reads back as 2^63 in a double, beyond SQLite's 64-bit integers). No store
+# comes near either.
+MAX_ID = 2**53 - 1
 RowId = Annotated[int, Field(ge=1, le=MAX_ID)]
 
 T = TypeVar("T")

@@ -6,7 +6,7 @@ import asyncio
 import hashlib
 import json
 from collections.abc import AsyncIterator
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 import numpy as np
 from fastapi import APIRouter, Body, Depends, Header, Query, Request, status
@@ -332,10 +332,8 @@ def _result(db, job_id: int) -> dict[str, Any]:
     response_class=Response,
     responses={200: {"content": {"application/json": {}, "text/csv": {}}}},
 )
-async def export_job_result(job_id: PathId, fmt: str, store_: StoreDep) -> Response:
+async def export_job_result(job_id: PathId, fmt: Literal["json", "csv"], store_: StoreDep) -> Response:
     """The result as a file: ``json`` (descriptors per motion) or ``csv`` (sampled trajectories)."""
-    if fmt not in ("json", "csv"):
-        raise _unprocessable("path.fmt", "choose json or csv")
 
     def read(db) -> str | None:
         store.get_job(db, job_id, public=True)
