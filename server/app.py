@@ -14,18 +14,21 @@ from fastapi.openapi.docs import get_swagger_ui_html
 from fastapi.responses import HTMLResponse, JSONResponse
 from fastapi.routing import APIRoute
 from fastapi.staticfiles import StaticFiles
+from starlette.middleware.trustedhost import TrustedHostMiddleware
 from starlette.routing import compile_path
 
-from .api.deps import ConnectionPool
+from .api.deps import ConnectionPool, StoreGate
 from .api.errors import install_error_handlers
 from .api.errors import problem as problem_response
 from .api.routes import cell, events, health, jobs, robots, tasks, thermal_models, viewer
+from .api.security import SameOriginWrites
 from .jobs import JobRunner
 from .limits import BodySizeLimit
 from .schemas.common import Problem
 from .seed import queue_demo_job, seed_demo_data
 from .settings import Settings
 from .store import migrate, open_database
+from .store.transactions import write_transaction
 
 __all__ = ["create_app", "web_directory"]
 
@@ -47,9 +50,13 @@ def web_directory(settings: Settings) -> Path | None:
     return None
 
 
-def _prepare_store(settings: Settings) -> None:
+def prepare_store(settings: Settings) -> None:
+    """Create or migrate the store, seed it, and check that it takes writes (a read-only store fails here)."""
     db = open_database(settings.database_path, create=True)
     try:
+        with write_transaction(db):  # a read-only file or disk refuses this (SQLITE_READONLY)
+            (version,) = db.execute("PRAGMA user_version").fetchone()
+            db.execute(f"PRAGMA user_version = {int(version)}")
         applied = migrate(db)
         if applied:
             log.info("store %s: applied migrations %s", settings.database_path, applied)
@@ -84,14 +91,19 @@ def _add_api_fallback(app: FastAPI) -> None:
 
     Without it the dashboard's mount at ``/`` answers them (a static-file 404 or 405).
     """
-    known: list[tuple[re.Pattern, set[str]]] = []
+    known: list[tuple[re.Pattern, int, set[str]]] = []
 
     def methods_for(path: str) -> list[str]:
         if not known:  # the API's own description of itself, built once
             for template, ops in app.openapi()["paths"].items():
                 regex = compile_path(template)[0]
-                known.append((regex, {m.upper() for m in ops}))
-        return sorted({m for regex, ms in known if regex.match(path) for m in ms})
+                known.append((regex, template.count("{"), {m.upper() for m in ops}))
+        matches = [(params, ms) for regex, params, ms in known if regex.match(path)]
+        if not matches:
+            return []
+        # /tasks/validate is that path, not /tasks/{task_id}: the most literal template decides
+        fewest = min(params for params, _ in matches)
+        return sorted({m for params, ms in matches if params == fewest for m in ms})
 
     @app.api_route(
         "/api/{rest:path}",
@@ -120,7 +132,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        _prepare_store(settings)
+        prepare_store(settings)
         runner = JobRunner(
             settings.database_path,
             settings.max_workers,
@@ -130,10 +142,16 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.runner = runner
         runner.start()
         app.state.viewer = _start_viewer(settings)
-        app.state.db_pool = ConnectionPool(settings.database_path)
+        # A lock gives SQLITE_BUSY a little before the gate's own deadline: both answer 503.
+        busy_s = max(0.1, 0.8 * settings.store_timeout_s)
+        app.state.db_pool = ConnectionPool(settings.database_path, busy_timeout_s=busy_s)
+        app.state.store = StoreGate(app.state.db_pool, timeout_s=settings.store_timeout_s)
+        app.state.health = health.HealthProbe(settings.database_path)
         try:
             yield
         finally:
+            app.state.health.close()
+            app.state.store.close()
             app.state.db_pool.close()
             runner.stop()
             if app.state.viewer is not None:
@@ -145,9 +163,23 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     problem = {"model": Problem, "content": {"application/problem+json": {}}}
     app = FastAPI(
         responses={
+            400: problem
+            | {"description": "the body could not be read (not decodable), or a Host not allowed"},
+            401: problem | {"description": "a write without the bearer token (THERMOPT_API_TOKEN)"},
+            403: problem | {"description": "a state-changing request from another origin (CSRF)"},
+            405: problem
+            | {"description": "the method is not allowed on this path (Allow names the ones that are)"},
+            413: problem | {"description": "the body is over THERMOPT_MAX_BODY_BYTES"},
+            415: problem | {"description": "a state-changing request whose body is not application/json"},
             404: problem | {"description": "no such resource (the field names it)"},
             409: problem | {"description": "contradicts what is stored"},
             422: problem | {"description": "invalid input: each problem names its field"},
+            503: problem
+            | {
+                "description": "the store is locked, frozen or failing; retry after Retry-After seconds",
+                "headers": {"Retry-After": {"schema": {"type": "integer"}}},
+            },
+            507: problem | {"description": "the store's disk is full"},
         },
         docs_url=None if local_docs else "/docs",
         redoc_url=None,
@@ -167,6 +199,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(api)
     _add_api_fallback(app)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
+    app.add_middleware(SameOriginWrites, allowed_origins=settings.origin_list())
+    # DNS rebinding: a page of another site resolved to 127.0.0.1 sends its own Host; refuse it.
+    app.add_middleware(TrustedHostMiddleware, allowed_hosts=settings.host_names(), www_redirect=False)
 
     if local_docs:
 

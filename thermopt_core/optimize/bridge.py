@@ -18,13 +18,14 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import ThermoptError
 from .driver import InnerSolverSettings, StopOptimisation, penalty_method
 from .penalties import ConstraintStrategy
 
 __all__ = ["SolverBridge", "ReplayMismatch", "SolverFinished"]
 
 
-class ReplayMismatch(RuntimeError):
+class ReplayMismatch(ThermoptError, RuntimeError):
     """A resumed solver asked for a different point than the log says: the run is not the same."""
 
 

@@ -21,6 +21,8 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
+from ..errors import InvalidInput
+
 __all__ = ["NoiseEstimate", "pooled_scatter", "allowance_from_scatter"]
 
 # Φ(−3) = 0.13 %: a statistical choice (the false-acceptance rate), the same for every cell.
@@ -53,7 +55,7 @@ def allowance_from_scatter(
 ) -> np.ndarray:
     """z · σ_up with σ_up = σ̂·sqrt(dof / χ²_{1−conf}(dof)) (the upper confidence bound of σ)."""
     if dof < 1:
-        raise ValueError("dof: need at least one degree of freedom (two cycles of one command)")
+        raise InvalidInput("dof: need at least one degree of freedom (two cycles of one command)")
     factor = math.sqrt(dof / stats.chi2.ppf(1.0 - sigma_confidence, dof))
     return z * factor * np.asarray(sigma, dtype=float)
 

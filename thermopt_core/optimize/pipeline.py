@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from ..cell import Cell, Task
+from ..errors import InvalidInput
 from ..robot import RobotModel
 from ..thermal import ThermalModel
 from .factor_search import UniformFactor
@@ -36,7 +37,7 @@ def make_problem(
     """The problem of ``method`` (one of :data:`~.results.METHODS`) for ``task``."""
     classes = {"uniform": UniformFactor, "bzb": BangZeroBangTuning, "two-level": TwoLevelResources}
     if method not in classes:
-        raise ValueError(f"method: one of {', '.join(METHODS)}, got {method!r}")
+        raise InvalidInput(f"method: one of {', '.join(METHODS)}, got {method!r}")
     return classes[method](task, robot, thermal, confidence=confidence)
 
 

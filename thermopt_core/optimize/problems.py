@@ -31,6 +31,7 @@ import numpy as np
 from ..cell import CycleCommand, CycleMeasurement, MotionPlanner, Task
 from ..cell.protocol import MotionCommand
 from ..cell.task import Descriptor, PlcWait
+from ..errors import InvalidInput
 from ..profiles import HARDWARE_MAX_PERCENT, InfeasibleBudgetError, Profile, SplineOptions, spline_optimum
 from ..robot import CONTROLLER_PERIOD_S, RobotModel
 from ..thermal import ThermalModel
@@ -88,7 +89,7 @@ def measured_mean_squares(
     i2, v2, tc = cycle_integrals(m.t, m.torque, m.qd)
     if wait_means_s and m.segments:
         if len(waits) != len(wait_means_s):
-            raise ValueError(
+            raise InvalidInput(
                 f"segments: the measurement has {len(waits)} PLC waits, the task {len(wait_means_s)}"
             )
         for seg, mean in zip(waits, wait_means_s, strict=True):
@@ -158,7 +159,7 @@ def motion_peaks(
         i1 = min(max(i1, i0 + 1), smooth.shape[0])  # a motion shorter than a tick: its first sample
         out[seg.motion_index] = max(out[seg.motion_index], float(np.max(smooth[i0:i1])))
     if np.any(np.isinf(out)):
-        raise ValueError(
+        raise InvalidInput(
             f"segments: the measurement has {int(np.sum(~np.isinf(out)))} of {n_motions} motions"
         )
     return out
@@ -180,7 +181,7 @@ class CellProblem(ABC):
         self, task: Task, planner_robot: RobotModel, thermal: ThermalModel, confidence: float = 0.95
     ) -> None:
         if not (isinstance(confidence, int | float) and 0.0 <= confidence < 1.0):
-            raise ValueError(f"confidence: must be in [0, 1), got {confidence!r}")
+            raise InvalidInput(f"confidence: must be in [0, 1), got {confidence!r}")
         self.task = task
         self.thermal = thermal
         self.confidence = float(confidence)
@@ -250,7 +251,7 @@ class CellProblem(ABC):
     def set_noise_allowance(self, allowance: np.ndarray) -> None:
         a = np.asarray(allowance, dtype=float)
         if a.shape != (self.n_constraints,) or not np.all(np.isfinite(a)) or np.any(a < 0):
-            raise ValueError(f"allowance: need {self.n_constraints} finite values >= 0, got {a!r}")
+            raise InvalidInput(f"allowance: need {self.n_constraints} finite values >= 0, got {a!r}")
         self._allowance = a.copy()
 
     def measured_band(self, m: CycleMeasurement) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -417,7 +418,7 @@ class TwoLevelResources(CellProblem):
         the motions' peak torques; the resource bounds follow."""
         arr = np.broadcast_to(np.asarray(margins, dtype=float), (len(self.motions),)).copy()
         if not np.all(np.isfinite(arr)) or np.any(arr < 0) or np.any(arr >= 0.5):
-            raise ValueError(f"limit_margin: each must be in [0, 0.5), got {arr.tolist()}")
+            raise InvalidInput(f"limit_margin: each must be in [0, 0.5), got {arr.tolist()}")
         # Rounded so that a command (a cache key of the controller) is the same after a JSON trip.
         arr = np.round(arr, 6)
         if getattr(self, "_margins", None) is None or not np.array_equal(arr, self._margins):
@@ -489,4 +490,4 @@ class TwoLevelResources(CellProblem):
         try:
             return super().command_profiles(command)
         except InfeasibleBudgetError as exc:  # pragma: no cover - the lower bound is achievable
-            raise ValueError(f"resources: {exc}") from exc
+            raise InvalidInput(f"resources: {exc}") from exc

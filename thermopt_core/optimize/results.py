@@ -13,6 +13,7 @@ from enum import StrEnum
 from typing import Any, Literal
 
 from ..cell import CycleCommand
+from ..errors import InvalidInput
 from .driver import SolverName
 from .penalties import STRATEGIES
 
@@ -83,13 +84,13 @@ class OptimisationConfig:
 
     def __post_init__(self) -> None:
         if self.penalty not in PENALTIES:
-            raise ValueError(f"penalty: one of {', '.join(PENALTIES)}, got {self.penalty!r}")
+            raise InvalidInput(f"penalty: one of {', '.join(PENALTIES)}, got {self.penalty!r}")
         if self.solver not in SOLVERS:
-            raise ValueError(f"solver: one of {', '.join(SOLVERS)}, got {self.solver!r}")
+            raise InvalidInput(f"solver: one of {', '.join(SOLVERS)}, got {self.solver!r}")
         if self.noise_repeats < 2:
-            raise ValueError(f"noise_repeats: at least 2 cycles to see a scatter, got {self.noise_repeats}")
+            raise InvalidInput(f"noise_repeats: at least 2 cycles to see a scatter, got {self.noise_repeats}")
         if self.max_cycles < self.noise_repeats + 1:
-            raise ValueError(f"max_cycles: at least noise_repeats + 1 = {self.noise_repeats + 1}")
+            raise InvalidInput(f"max_cycles: at least noise_repeats + 1 = {self.noise_repeats + 1}")
 
     def to_dict(self) -> dict[str, Any]:
         return {k: getattr(self, k) for k in self.__dataclass_fields__}

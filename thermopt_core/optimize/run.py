@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from ..cell import Cell, CycleCommand, CycleMeasurement, TrueThermalState
+from ..errors import InvalidInput
 from .bridge import ReplayMismatch, SolverBridge, SolverFinished
 from .driver import InnerSolverSettings
 from .expected import ExpectedWaits, deterministic_time_s
@@ -195,7 +196,7 @@ class CellOptimisation:
         stand, so no nominal cycle is repeated. ``x_best``: other's answer in this problem's
         parameters (a warm start, and the best point to beat), when it has one."""
         if other.problem.constraint_names != self.problem.constraint_names:
-            raise ValueError("continue_from: the runs measure different constraints")
+            raise InvalidInput("continue_from: the runs measure different constraints")
         self.cycle = other.cycle
         self.reports = list(other.reports)
         self.noise = NoiseEstimate.from_dict(other.noise.to_dict())
@@ -699,7 +700,7 @@ class CellOptimisation:
     def resume(cls, cell: Cell, problem: CellProblem, checkpoint: dict[str, Any]) -> CellOptimisation:
         """A run continuing from ``checkpoint`` on ``cell`` (restored to the checkpoint's state)."""
         if checkpoint.get("version") != 2:
-            raise ValueError("checkpoint: written by an older thermopt (version 1); start the job again")
+            raise InvalidInput("checkpoint: written by an older thermopt (version 1); start the job again")
         cfg = OptimisationConfig.from_dict(checkpoint["config"])
         run = cls(cell, problem, cfg)
         run.warm = bool(checkpoint["warm"])

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 import scipy.stats
 
+from ..errors import ThermoptError
 from .uncertainty import PredictionUncertainty, UncertaintyError, check_confidence
 
 __all__ = ["ThermalModel", "ThermalModelError", "cycle_integrals", "RX90_CASINGS"]
@@ -30,7 +31,7 @@ SCHEMA = "thermopt.thermal_model/1"
 RX90_CASINGS: tuple[tuple[int, ...], ...] = ((0, 1), (2, 3), (4, 5))
 
 
-class ThermalModelError(ValueError):
+class ThermalModelError(ThermoptError, ValueError):
     """Invalid thermal-model data; the message names the field and says what is expected."""
 
 
@@ -259,20 +260,30 @@ class ThermalModel:
             item = d[key]
             return item["value"] if isinstance(item, dict) and "value" in item else item
 
+        names, provenance = d.get("point_names", ()), d.get("provenance", {})
+        if not isinstance(names, list | tuple) or not all(isinstance(n, str) for n in names):
+            raise ThermalModelError("point_names: expected a list of names")
+        if not isinstance(provenance, dict):
+            raise ThermalModelError("provenance: expected an object")
         try:
             unc = None if d.get("uncertainty") is None else PredictionUncertainty.from_dict(d["uncertainty"])
         except UncertaintyError as exc:
             raise ThermalModelError(str(exc)) from None
-        return cls(
-            A=value("A"),
-            B=value("B"),
-            gamma=value("gamma"),
-            t_amb_c=value("t_amb"),
-            t_max_c=value("t_max"),
-            point_names=tuple(d.get("point_names", ())),
-            provenance=dict(d.get("provenance", {})),
-            uncertainty=unc,
-        )
+        try:
+            return cls(
+                A=value("A"),
+                B=value("B"),
+                gamma=value("gamma"),
+                t_amb_c=value("t_amb"),
+                t_max_c=value("t_max"),
+                point_names=tuple(names),
+                provenance=dict(provenance),
+                uncertainty=unc,
+            )
+        except ThermalModelError:
+            raise
+        except (TypeError, ValueError) as exc:  # numpy refusing a value that is not a number array
+            raise ThermalModelError(f"model: a value is not a number array ({exc})") from None
 
     @classmethod
     def from_json(cls, text: str) -> ThermalModel:
