@@ -1,9 +1,10 @@
 """Where a job's worker runs: a spawned process on this machine, or a task on a Dask / Ray cluster.
 
-Either way the worker is :func:`~server.jobs.worker.run_job`, writing to the store itself, so a
-job streams the same events wherever it runs. A cluster's workers must therefore reach the
-store's file at the same path (a cluster on this host, or the data directory on a volume they
-share; docs/deploy.md).
+A local process is :func:`~server.jobs.worker.run_job`, writing to the store itself. On Dask, an
+optimisation job is a task of the fleet (server/jobs/fleet.py): its worker may be on another machine
+without the data directory, it sends its cycles to the server, which alone writes the store. On Ray a
+job is still :func:`run_job` as a cluster task: its workers must reach the store's file at the same
+path (a cluster on this host; docs/deploy.md). Either way a job streams the same events.
 """
 
 from __future__ import annotations
@@ -112,17 +113,29 @@ class _ClusterTask:
 
 
 class ClusterLauncher:
-    """Jobs as tasks of a Dask or Ray cluster (``THERMOPT_EXECUTOR``, ``THERMOPT_EXECUTOR_ADDRESS``)."""
+    """Jobs as tasks of a Dask or Ray cluster (``THERMOPT_EXECUTOR``, ``THERMOPT_EXECUTOR_ADDRESS``):
+    on Dask the fleet's (no store on the workers), on Ray :func:`run_job` writing the store."""
 
     def __init__(self, kind: str, address: str | None) -> None:
         self.kind, self.address = kind, address
-        self.executor = make_executor(kind, address)  # type: ignore[arg-type]
+        self._fleet: Launcher | None = None
+        if kind == "dask":
+            from .fleet import FleetLauncher  # imports this module: here, not at the top
+
+            self._fleet = FleetLauncher(address)
+        else:
+            self.executor = make_executor(kind, address)  # type: ignore[arg-type]
 
     def launch(self, db_path: Path, job_id: int, attempt: int) -> Launched:
+        if self._fleet is not None:
+            return self._fleet.launch(db_path, job_id, attempt)
         # No parent to watch on a cluster: the attempt in the store is the lease.
         return _ClusterTask(
             self.executor.submit(run_job, str(db_path), job_id, attempt, None, self.kind, self.address)
         )
 
     def close(self) -> None:
-        self.executor.close()
+        if self._fleet is not None:
+            self._fleet.close()
+        else:
+            self.executor.close()

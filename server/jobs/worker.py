@@ -34,6 +34,7 @@ from ..store import jobs as jobstore
 from ..store.database import open_database
 from ..store.errors import Superseded
 from .external_cell import CellCancelled, CellTimeout, ExternalCell
+from .sink import JobSink
 
 __all__ = ["run_job", "jsonable"]
 
@@ -157,6 +158,31 @@ class _Job:
             lambda: jobstore.finish_job(self.db, self.job_id, self.attempt, status, reason, **kw)
         )
 
+    # What run_optimisation reads and writes: the JobSink of sink.py (fleet.py's sends it to the server).
+    def saved_checkpoint(self) -> dict[str, Any] | None:
+        saved = jobstore.get_checkpoint(self.db, self.job_id)
+        return None if saved is None else saved[1]
+
+    def reports(self) -> list[dict[str, Any]]:
+        return _resume_reports(self.db, self.job_id)
+
+    def has_meta(self) -> bool:
+        return bool(jobstore.events_after(self.db, self.job_id, 0, limit=1, kind="meta"))
+
+    def record_cycle(self, data: dict, checkpoint: dict, progress: float, cycles: int, artifacts: dict):
+        _retry_when_locked(
+            jobstore.record_cycle,
+            self.db,
+            self.job_id,
+            self.attempt,
+            "cycle",
+            data,
+            checkpoint,
+            progress,
+            cycles,
+            artifacts,
+        )
+
 
 def _problem(spec: dict[str, Any]):
     task = load_task(spec["task"])
@@ -187,10 +213,10 @@ def _restore_nonfinite(report: dict[str, Any]) -> dict[str, Any]:
     return report
 
 
-def _best_cycle(job: _Job, result) -> dict[str, Any]:
+def _best_cycle(job: JobSink, result) -> dict[str, Any]:
     """The cycle that measured the best feasible t_c, and what the model predicted of it (°C)."""
     best = None
-    for r in _resume_reports(job.db, job.job_id):
+    for r in job.reports():
         feasible = r["executed"] == "candidate" and max(r["constraints"]) <= 0
         if feasible and r["cycle_time_s"] == result.optimized_cycle_time_s:
             best = r
@@ -200,10 +226,12 @@ def _best_cycle(job: _Job, result) -> dict[str, Any]:
     return {"best_cycle": best["cycle"], "best_predicted_temperature_c": best["predicted_temperature_c"]}
 
 
-def run_optimisation(job: _Job) -> None:
+def run_optimisation(job: JobSink) -> None:
+    """Run (or resume) an optimisation job, every cycle to ``job`` (the store, or the fleet's server)."""
     spec = job.spec
     task, thermal, problem = _problem(spec)
     if spec["cell"] == "external":
+        # Next to the store only: the fleet (fleet.py) runs external cells in a local process.
         cell: Any = ExternalCell(
             job.db, job.job_id, task, job.should_stop, timeout_s=float(spec.get("external_timeout_s", 600))
         )
@@ -219,18 +247,17 @@ def run_optimisation(job: _Job) -> None:
         # Jobs stored before the field existed ran with its default.
         start_refinements=int(spec.get("start_refinements", 3)),
     )
-    saved = jobstore.get_checkpoint(job.db, job.job_id)
+    checkpoint = job.saved_checkpoint()
     elapsed0 = 0.0
-    if saved is not None:
-        checkpoint = saved[1]
+    if checkpoint is not None:
         elapsed0 = float(checkpoint.pop("elapsed_s", 0.0))
         if checkpoint["best"]["t"] is None:  # stored as null: no feasible cycle yet
             checkpoint["best"]["t"] = math.inf
-        checkpoint["reports"] = [_restore_nonfinite(r) for r in _resume_reports(job.db, job.job_id)]
+        checkpoint["reports"] = [_restore_nonfinite(r) for r in job.reports()]
         opt = CellOptimisation.resume(rec, problem, checkpoint)
     else:
         opt = CellOptimisation(rec, problem, config)
-    if not jobstore.events_after(job.db, job.job_id, 0, limit=1, kind="meta"):
+    if not job.has_meta():
         # once per job: a restart before the first checkpoint must not describe the job twice
         job.event(
             "meta",
@@ -284,12 +311,7 @@ def run_optimisation(job: _Job) -> None:
             "eta_s": eta,
             "max_cycles": config.max_cycles,
         }
-        _retry_when_locked(
-            jobstore.record_cycle,
-            job.db,
-            job.job_id,
-            job.attempt,
-            "cycle",
+        job.record_cycle(
             jsonable(data),
             jsonable(checkpoint),
             done / config.max_cycles,
