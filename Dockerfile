@@ -56,7 +56,7 @@ RUN if ! ldconfig -p | grep -q 'libgomp.so.1 ' \
       apt-get update \
       && apt-get install -y --no-install-recommends libgomp1 \
            $(apt-cache show libquadmath0 >/dev/null 2>&1 && echo libquadmath0) \
-      && rm -rf /var/lib/apt/lists/*; \
+      && apt-get clean && rm -rf /var/lib/apt/lists/* /var/cache/apt/*.bin; \
     fi \
  && groupadd --system --gid 10001 thermopt \
  && useradd --system --uid 10001 --gid thermopt --home-dir /home/thermopt --create-home \

@@ -27,7 +27,8 @@ mkdir -p "$CACHE"
 # This sandbox refuses podman's default ulimits; crun fails on its cgroups (runc works).
 export CONTAINERS_CONF="$CACHE/containers.conf"
 printf '[containers]\ndefault_ulimits = []\n' >"$CONTAINERS_CONF"
-pod() { podman --runtime runc "$@"; }
+# (podman's complaints about systemd, which has no timers here for HEALTHCHECK, are filtered out.)
+pod() { podman --runtime runc "$@" 2> >(grep -v 'unable to get systemd connection' >&2); }
 say() { printf '\n== %s\n' "$*"; }
 fail() {
   printf '\nFAIL: %s\n' "$*" >&2
@@ -60,6 +61,10 @@ if ! pod image exists "$PYTHON_BASE"; then
       rootfs=$(mktemp -d "$CACHE/rootfs.XXXXXX")
       debootstrap --variant=minbase "$SUITE" "$rootfs" >"$CACHE/debootstrap.log" 2>&1 \
         || { tail -20 "$CACHE/debootstrap.log" >&2; fail "debootstrap"; }
+      # What only an installer or a reader needs: the downloaded .debs, package lists, docs, locales.
+      rm -rf "$rootfs"/var/cache/apt/archives/*.deb "$rootfs"/var/cache/apt/*.bin "$rootfs"/var/lib/apt/lists/* \
+        "$rootfs"/usr/share/doc/* "$rootfs"/usr/share/man/* "$rootfs"/usr/share/info/* \
+        "$rootfs"/usr/share/locale/*
       tar -C "$rootfs" -cf "$tarball.tmp" . && mv "$tarball.tmp" "$tarball"
       rm -rf "$rootfs"
     fi

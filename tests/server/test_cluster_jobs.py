@@ -2,9 +2,19 @@
 
 from __future__ import annotations
 
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
 import numpy as np
 import pytest
 
+from server.jobs.worker import jsonable
 from thermopt_core.cell import SimulatedCell, builtin_task
 from thermopt_core.optimize.problems import BangZeroBangTuning
 from thermopt_core.optimize.run import CellOptimisation, OptimisationConfig
@@ -77,3 +87,124 @@ def test_jobs_on_dask_stream_like_local_ones(tmp_path, dask_cluster):
         np.asarray(model["model"]["A"]["value"]), local.model.A, rtol=1e-12, atol=1e-18
     )
     np.testing.assert_allclose(np.asarray(model["model"]["gamma"]["value"]), local.model.gamma, rtol=1e-12)
+
+
+# ----- the fleet: workers without the data directory, one killed mid-job ------------------------------
+
+PRELOAD = Path(__file__).with_name("fleet_worker_preload.py")
+TIMING = {"elapsed_s", "eta_s"}
+
+
+def _hiding(path: Path) -> list[str]:
+    """A command prefix that runs its command in a mount namespace where ``path`` is an empty tmpfs
+    (root: ``unshare --mount``; others: inside a user namespace too); [] if this machine allows neither."""
+    base = ["unshare", "--mount", "--propagation", "private"]
+    if os.geteuid() != 0:
+        base[1:1] = ["--user", "--map-root-user"]
+    hide = ["sh", "-c", 'mount -t tmpfs -o size=1m thermopt-hidden "$0" && exec "$@"', str(path)]
+    if shutil.which("unshare") is None:
+        return []
+    probe = subprocess.run([*base, *hide, "true"], capture_output=True)
+    return [*base, *hide] if probe.returncode == 0 else []
+
+
+def _start_worker(address: str, name: str, cwd: Path, hide: list[str]) -> subprocess.Popen:
+    """``dask worker`` in its own process (no nanny: a kill is final), in ``cwd``, the store hidden."""
+    env = os.environ | {
+        "PYTHONPATH": str(Path(__file__).resolve().parents[2]),
+        "THERMOPT_DATA_DIR": str(cwd / "no-data-here"),
+    }
+    return subprocess.Popen(
+        [*hide, sys.executable, "-m", "distributed.cli.dask_worker", address, "--no-nanny", "--nthreads"]
+        + ["1", "--name", name, "--no-dashboard", "--local-directory", str(cwd), "--preload", str(PRELOAD)],
+        cwd=cwd,
+        env=env,
+        stdout=(cwd / f"{name}.log").open("ab"),
+        stderr=subprocess.STDOUT,
+    )
+
+
+@pytest.fixture
+def fleet(tmp_path):
+    """A LocalCluster's scheduler and two workers in another directory, in whose mount namespace the
+    test's directory (the server's data) is an empty tmpfs: for them the store does not exist."""
+    hide = _hiding(tmp_path)
+    if not hide:
+        pytest.skip("no mount namespace here (unshare) to hide the data directory from the workers")
+    cwd = Path(tempfile.mkdtemp(prefix="thermopt-fleet-"))
+    cluster = distributed.LocalCluster(n_workers=0, processes=True, dashboard_address=None)
+    procs = {name: _start_worker(cluster.scheduler_address, name, cwd, hide) for name in ("w0", "w1")}
+    client = distributed.Client(cluster.scheduler_address)
+    try:
+        client.wait_for_workers(2, timeout=60)
+        yield client, procs
+    finally:
+        client.close()
+        for p in procs.values():
+            p.kill()
+            p.wait(10)
+        cluster.close()
+        shutil.rmtree(cwd, ignore_errors=True)
+
+
+def _worker_running(client, key_prefix: str) -> str | None:
+    """The name of the worker processing the task whose key starts with ``key_prefix``."""
+    info = client.scheduler_info(n_workers=-1)["workers"]
+    for addr, keys in client.processing().items():
+        if any(str(k).startswith(key_prefix) for k in keys):
+            return info[addr]["name"]
+    return None
+
+
+def _reference_reports(max_cycles: int, seed: int) -> list[dict]:
+    task, thermal = builtin_task("simple"), default_thermal_model()
+    reference = CellOptimisation(
+        SimulatedCell(task, thermal_model=thermal, seed=seed),
+        BangZeroBangTuning(task, default_rx90(), thermal),
+        OptimisationConfig(max_cycles=max_cycles),
+    )
+    reference.run()
+    return [json.loads(json.dumps(jsonable(r.to_dict()))) for r in reference.reports]
+
+
+def test_fleet_worker_killed_mid_job_resumes_on_another_without_the_store(tmp_path, fleet):
+    client, procs = fleet
+    data = tmp_path / "data"
+    server = LiveServer(
+        data, env={"THERMOPT_EXECUTOR": "dask", "THERMOPT_EXECUTOR_ADDRESS": client.scheduler.address}
+    ).start()
+    stores = sorted(p.name for p in data.iterdir())
+    assert any(name.endswith(".db") for name in stores), stores
+    seen = client.run(os.path.exists, str(data))  # what each worker sees at the store's path: nothing
+    assert set(seen.values()) == {False}, seen
+    max_cycles, seed = 24, 4
+    try:
+        with server.client() as c:
+            spec = {"kind": "optimisation", "task_id": 1, "max_cycles": max_cycles, "seed": seed}
+            job_id = c.post("/api/v1/jobs", json=spec | {"pace_s": 0.4}).json()["id"]
+            wait_for_job(c, job_id, statuses={"running"})
+            deadline = time.monotonic() + 120
+            while c.get(f"/api/v1/jobs/{job_id}").json()["cycles"] < 6:
+                assert time.monotonic() < deadline, "no cycles recorded"
+                time.sleep(0.1)
+            victim = _worker_running(client, f"thermopt-job-{job_id}-")
+            assert victim in procs, victim
+            procs[victim].kill()  # SIGKILL mid-job: no goodbye to the scheduler
+            procs[victim].wait(10)
+            job = wait_for_job(c, job_id)
+            stored = history(c, job_id)
+    finally:
+        server.stop()
+    assert job["status"] == "succeeded", job
+    (survivor,) = set(procs) - {victim}
+    assert procs[survivor].poll() is None
+    cycles = [e["data"] for e in stored if e["kind"] == "cycle"]
+    assert [cy["cycle"] for cy in cycles] == list(range(len(cycles)))  # each once, in order
+    assert sum(e["kind"] == "meta" for e in stored) == 1
+    reference = _reference_reports(max_cycles, seed)
+    assert len(cycles) == len(reference)
+    for got, want in zip(cycles, reference, strict=True):
+        assert {k: v for k, v in got.items() if k in want} == want
+    assert job["result"]["optimized_cycle_time_s"] == min(
+        r["cycle_time_s"] for r in reference if r["executed"] == "candidate" and max(r["constraints"]) <= 0
+    )
