@@ -4,7 +4,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.thermopt-installed
 
-.PHONY: serve test test-slow test-e2e test-all lint bench clean
+.PHONY: serve test test-slow test-e2e test-all lint bench image-test clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -31,6 +31,12 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) benchmarks/run_all.py
+
+# The container image: built from ./Dockerfile with podman and checked end to end (docs/deploy.md).
+# Root, podman, runc and debootstrap needed (.ci/run installs them); the base and the wheels are
+# cached under THERMOPT_IMAGE_CACHE (default /var/cache/thermopt-image).
+image-test: $(STAMP)
+	PYTHON=$(PY) tests/image/image-test.sh
 
 # The dashboard on http://127.0.0.1:8000 (THERMOPT_HOST / THERMOPT_PORT); first start seeds ./data
 # and queues a demo optimisation (THERMOPT_DEMO_JOB=false to skip it).

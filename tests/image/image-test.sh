@@ -50,6 +50,8 @@ for tool in podman runc debootstrap; do
   command -v "$tool" >/dev/null || fail "$tool is not installed (apt-get install podman runc debootstrap)"
 done
 [ "$(id -u)" = 0 ] || fail "run as root (podman here builds and runs images as root)"
+"$PYTHON" -c 'import sys; sys.exit(sys.version_info[:2] != (3, 11))' \
+  || fail "PYTHON=$PYTHON is not CPython 3.11, the base image's: its wheels would not install there"
 
 # ----- 1. the base: Debian 12 minbase by debootstrap, then Python 3.11 in a venv on it ----------------
 t_base=$(now)
