@@ -2,9 +2,12 @@
 #
 #   docker compose up --build -d            # the service: http://127.0.0.1:8000, viewer :8080
 #
-# Jobs on a Dask scheduler + worker (the "dask" profile; the image then needs the cluster extra):
+# Optimisation jobs on a Dask fleet (the "dask" profile): a scheduler and workers that compute the cycles
+# and send them to the service, the only process writing the store (server/jobs/fleet.py). The workers
+# mount nothing: more of them, here or on other machines (`dask worker tcp://HOST:8786`), need only the
+# same image and the scheduler's address.
 #
-#   THERMOPT_EXTRAS=cluster THERMOPT_EXECUTOR=dask THERMOPT_EXECUTOR_ADDRESS=tcp://scheduler:8786 \
+#   THERMOPT_EXECUTOR=dask THERMOPT_EXECUTOR_ADDRESS=tcp://scheduler:8786 \
 #     docker compose --profile dask up --build -d
 #
 # (or put those variables, and COMPOSE_PROFILES=dask, in a .env file next to this one).
@@ -16,7 +19,8 @@ x-thermopt-image: &thermopt-image
   build:
     context: .
     args:
-      EXTRAS: ${THERMOPT_EXTRAS:-}
+      # "dask": the scheduler and workers of the dask profile (~30 MB); "" for the service alone.
+      EXTRAS: ${THERMOPT_EXTRAS:-dask}
 
 services:
   thermopt:
@@ -52,12 +56,8 @@ services:
     profiles: ["dask"]
     restart: unless-stopped
     depends_on: [scheduler]
-    # Optimisation jobs run here as cluster tasks and write their cycles to the store themselves:
-    # the workers mount the service's data volume at the same path (one host: SQLite is not for NFS).
-    volumes:
-      - thermopt-data:/data
-    environment:
-      THERMOPT_DATA_DIR: /data
+    # Optimisation jobs run here as fleet tasks: no volume, the cycles go back to the service. A worker
+    # lost mid-job (restart, crash) hands its job to another, which resumes at the last recorded cycle.
     # One thread per worker process: thermopt's work is numpy/Pinocchio with single-threaded BLAS.
     command:
       - dask

@@ -341,8 +341,8 @@ class FleetLauncher:
             self._answer_hello(db, job_id, current, m["nonce"])
             return
         if not current:
-            # An attempt the store no longer runs (superseded, cancelled and finished): tell it to stop.
-            self.set_control(job_id, attempt, stop=True)
+            # An attempt the store no longer runs (superseded, or finished): tell it to stop.
+            self._stop_stale(job_id, attempt)
             return
         try:
             if kind == "cycle":
@@ -373,9 +373,18 @@ class FleetLauncher:
                     task = self._tasks.get(job_id)
                     if task is not None and task.attempt == attempt:
                         task.finished = True
+                        del self._tasks[job_id]
+                self._Variable(f"{self.prefix}-control-{job_id}", client=self.client).delete()
             else:
                 log.error("job %d: unknown fleet message %r", job_id, kind)
         except (Conflict, Superseded, NotFound):
+            self._stop_stale(job_id, attempt)
+
+    def _stop_stale(self, job_id: int, attempt: int) -> None:
+        """Stop ``attempt`` of the job, unless this service already runs a newer one (its control stays)."""
+        with self._lock:
+            task = self._tasks.get(job_id)
+        if task is None or task.attempt == attempt:
             self.set_control(job_id, attempt, stop=True)
 
     def _answer_hello(self, db, job_id: int, current: bool, nonce: str) -> None:
