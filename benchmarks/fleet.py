@@ -11,7 +11,9 @@ A scheduler (LocalCluster, no workers of its own), ``dask worker`` processes (no
   the worker count. Jobs per minute = JOBS / wall time from the first POST to the last success.
 * Capacity: 2 workers of ``THREADS`` threads; M jobs at once with ``pace_s`` = PACE (a simulated cell
   whose cycle lasts PACE s, as a real cell's takes its cycle time) for WINDOW s; the cycles recorded per
-  second against the M / PACE the cells ask for. A cell is held while its cycles keep their pace.
+  second against the M / PACE the cells ask for. A cell is held while its cycles keep their pace. These
+  jobs start from the nominal settings (``model_start`` false): the model-based start costs ~12 s of CPU
+  in the first three cycles, which would make the start-up, not the steady state, the measurement.
 """
 
 from __future__ import annotations
@@ -32,7 +34,7 @@ from _common import machine, replace_section
 ROOT = Path(__file__).resolve().parents[1]
 JOBS, CYCLES = 8, 12
 THREADS, PACE, WINDOW = 64, 2.0, 30.0
-CAPACITY_M = (8, 16, 32, 64)
+CAPACITY_M = (8, 16, 24, 32)
 
 
 def _cpu_s(pid: int) -> float:
@@ -98,8 +100,9 @@ class Fleet:
                 raise RuntimeError(f"service not up: {(tmp / 'server.log').read_text()[-2000:]}")
             time.sleep(0.2)
 
-    def post(self, seed: int, cycles: int, pace_s: float = 0.0) -> int:
+    def post(self, seed: int, cycles: int, pace_s: float = 0.0, model_start: bool = True) -> int:
         body = {"kind": "optimisation", "task_id": 1, "max_cycles": cycles, "seed": seed, "pace_s": pace_s}
+        body["model_start"] = model_start
         r = self.http.post("/api/v1/jobs", json=body)
         r.raise_for_status()
         return r.json()["id"]
@@ -143,9 +146,9 @@ def capacity(m: int, workers: int = 2) -> dict:
     tmp = Path(tempfile.mkdtemp(prefix="thermopt-fleet-bench-"))
     fleet = Fleet(tmp, workers, THREADS, m)
     try:
-        ids = [fleet.post(seed, 5000, PACE) for seed in range(m)]
+        ids = [fleet.post(seed, 5000, PACE, model_start=False) for seed in range(m)]
         deadline = time.monotonic() + 120
-        while sum(j["status"] == "running" and j["cycles"] >= 1 for j in fleet.jobs(ids)) < m:
+        while sum(j["status"] == "running" and j["cycles"] >= 2 for j in fleet.jobs(ids)) < m:
             if time.monotonic() > deadline:
                 raise RuntimeError("the jobs did not all start")
             time.sleep(0.5)
@@ -212,7 +215,9 @@ def main() -> int:
             *[f"| {r['workers']} | {r['wall_s']:.1f} s | {r['jobs_per_min']:.1f} |" for r in rows],
             "",
             f"Capacity: 2 workers of {THREADS} threads, M jobs of `simple` at once with `pace_s` = {PACE} s"
-            f" (a cell whose cycle lasts {PACE} s), cycles recorded over {WINDOW:.0f} s:",
+            f" (a cell whose cycle lasts {PACE} s), `model_start` false (steady-state cycles of ~0.1-0.2 s"
+            f" CPU, not the model-based start's ~12 s), cycles recorded over {WINDOW:.0f} s once every job"
+            " ran two:",
             "",
             "| cells (jobs) | cycles/s recorded | cycles/s asked | pace kept | GET /health p50"
             " | service CPU / cycle | workers' CPU / cycle |",

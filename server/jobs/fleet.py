@@ -217,7 +217,7 @@ class FleetLauncher:
 
     address: str | None = None
     max_workers: int | None = None
-    poll_s: float = 0.2
+    poll_s: float = 0.05
     prefix: str = field(default_factory=lambda: f"thermopt-fleet-{uuid.uuid4().hex[:12]}")
 
     def __post_init__(self) -> None:
@@ -311,13 +311,14 @@ class FleetLauncher:
             db.close()
 
     def _next_messages(self) -> list[str]:
+        """Every message queued now (none: a pause of ``poll_s``). A blocking get with a timeout would
+        make the scheduler log a TimeoutError at every pause."""
         t_asked = time.monotonic()
-        try:
-            first = self._queue.get(timeout=self.poll_s)
-        except TimeoutError:
+        messages = self._queue.get(batch=True)
+        if not messages:
             self.idle_since = t_asked
-            return []
-        return [first, *self._queue.get(batch=True)]
+            self._stop.wait(self.poll_s)
+        return messages
 
     def _forward_cancels(self, db, already: set[int]) -> set[int]:
         with self._lock:
