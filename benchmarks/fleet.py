@@ -136,10 +136,19 @@ def throughput(workers: int, jobs: int, cycles: int) -> dict:
             time.sleep(0.2)
         wall = time.monotonic() - t0
         assert states == ["succeeded"] * jobs, states
+        worker_cpu = sum(_cpu_s(p.pid) for p in fleet.procs)  # fresh processes: all of it this run
+        load = os.getloadavg()[0]
     finally:
         fleet.close()
         shutil.rmtree(tmp, ignore_errors=True)
-    return {"workers": workers, "wall_s": wall, "jobs_per_min": jobs / wall * 60}
+    return {
+        "workers": workers,
+        "wall_s": wall,
+        "jobs_per_min": jobs / wall * 60,
+        "cores": worker_cpu / wall,  # how many cores the workers obtained on this shared machine
+        "cpu_per_job_s": worker_cpu / jobs,
+        "load": load,
+    }
 
 
 def capacity(m: int, workers: int = 2) -> dict:
@@ -189,7 +198,11 @@ def main() -> int:
     jobs, cells = (3, (4,)) if args.quick else (JOBS, CAPACITY_M)
     rows = [throughput(n, jobs, CYCLES) for n in (1, 2)]
     for r in rows:
-        print(f"throughput: {r['workers']} worker(s): {r['jobs_per_min']:.1f} jobs/min ({r['wall_s']:.1f} s)")
+        print(
+            f"throughput: {r['workers']} worker(s): {r['jobs_per_min']:.1f} jobs/min ({r['wall_s']:.1f} s), "
+            f"workers got {r['cores']:.2f} cores, {r['cpu_per_job_s']:.1f} CPU s/job, load {r['load']:.1f}",
+            flush=True,
+        )
     caps = []
     for m in cells:
         caps.append(capacity(m))
@@ -210,9 +223,14 @@ def main() -> int:
             f"Throughput: {jobs} jobs of `simple`, {CYCLES} cycles each, unpaced, queued at once;"
             " workers of one thread; THERMOPT_MAX_WORKERS = workers.",
             "",
-            "| Dask workers | wall time | jobs per minute |",
-            "|---|---|---|",
-            *[f"| {r['workers']} | {r['wall_s']:.1f} s | {r['jobs_per_min']:.1f} |" for r in rows],
+            "| Dask workers | wall time | jobs per minute | cores the workers got | workers' CPU per job"
+            " | load average (1 min) at the end |",
+            "|---|---|---|---|---|---|",
+            *[
+                f"| {r['workers']} | {r['wall_s']:.1f} s | {r['jobs_per_min']:.1f} | {r['cores']:.2f} |"
+                f" {r['cpu_per_job_s']:.1f} s | {r['load']:.1f} |"
+                for r in rows
+            ],
             "",
             f"Capacity: 2 workers of {THREADS} threads, M jobs of `simple` at once with `pace_s` = {PACE} s"
             f" (a cell whose cycle lasts {PACE} s), `model_start` false (steady-state cycles of ~0.1-0.2 s"

@@ -40,7 +40,7 @@ since() { awk -v a="$1" -v b="$(now)" 'BEGIN { printf "%.1f", b - a }'; }
 
 cleanup() {
   [ "${THERMOPT_IMAGE_KEEP:-0}" = 1 ] && return
-  pod rm -f -t 0 "$NAME" >/dev/null 2>&1 || true
+  pod rm -f -t 0 "$NAME" "$NAME-scheduler" "$NAME-worker" "$NAME-fleet" >/dev/null 2>&1 || true
   pod volume rm -f "$VOLUME" >/dev/null 2>&1 || true
   rm -rf wheelhouse
 }
@@ -94,11 +94,15 @@ rm -rf wheelhouse && cp -al "$wheels" wheelhouse 2>/dev/null || cp -a "$wheels" 
 echo "wheelhouse ready in $(since "$t_wheels") s ($(du -sm wheelhouse | cut -f1) MB)"
 
 # ----- 3. the image, from the repository's Dockerfile -----------------------------------------------
-say "podman build ($TAG)"
 t_build=$(now)
-pod build --format docker --network=host -t "$TAG" -f Dockerfile \
-  --build-arg PYTHON_IMAGE="$PYTHON_BASE" --build-arg WHEELHOUSE=wheelhouse --build-arg EXTRAS=dask . \
-  >"$CACHE/build.log" 2>&1 || { tail -40 "$CACHE/build.log" >&2; fail "podman build"; }
+if [ "${THERMOPT_IMAGE_SKIP_BUILD:-0}" = 1 ] && pod image exists "$TAG"; then
+  say "podman build skipped (THERMOPT_IMAGE_SKIP_BUILD=1): testing $TAG as it is"
+else
+  say "podman build ($TAG)"
+  pod build --format docker --network=host -t "$TAG" -f Dockerfile \
+    --build-arg PYTHON_IMAGE="$PYTHON_BASE" --build-arg WHEELHOUSE=wheelhouse --build-arg EXTRAS=dask . \
+    >"$CACHE/build.log" 2>&1 || { tail -40 "$CACHE/build.log" >&2; fail "podman build"; }
+fi
 build_s=$(since "$t_build")
 size=$(pod image inspect --format '{{.Size}}' "$TAG")
 size_mb=$((size / 1000000))
@@ -178,6 +182,34 @@ term_s=$(since "$t_term")
 code=$(pod inspect --format '{{.State.ExitCode}}' "$NAME")
 [ "$code" != 137 ] || fail "killed, not stopped (exit code 137)"
 echo "stopped $term_s s after SIGTERM, exit code $code"
+
+say "the Dask fleet in containers: a scheduler, a worker without the store, the service"
+sport=$("$PYTHON" -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
+pod run -d --name "$NAME-scheduler" --network=host --no-healthcheck "$TAG" \
+  dask scheduler --host 127.0.0.1 --port "$sport" --no-dashboard >/dev/null
+pod run -d --name "$NAME-worker" --network=host --no-healthcheck "$TAG" \
+  dask worker "tcp://127.0.0.1:$sport" --host 127.0.0.1 --nthreads 1 --no-dashboard >/dev/null
+NAME=$NAME-fleet # the service, on the same volume: what wait_healthy and the job functions look at
+pod run -d --name "$NAME" --network=host -v "$VOLUME:/data" \
+  -e THERMOPT_PORT="$port" -e THERMOPT_VIEWER_ENABLED=false -e THERMOPT_HOST=127.0.0.1 \
+  -e THERMOPT_EXECUTOR=dask -e THERMOPT_EXECUTOR_ADDRESS="tcp://127.0.0.1:$sport" "$TAG" >/dev/null
+wait_healthy 60 >/dev/null
+job=$(curl -fsS -H 'content-type: application/json' \
+  -d '{"kind": "optimisation", "task_id": 1, "max_cycles": 6, "seed": 5}' "$url/api/v1/jobs" \
+  | "$PYTHON" -c 'import json, sys; print(json.load(sys.stdin)["id"])') || fail "POST /api/v1/jobs (fleet)"
+t_job=$(now)
+while :; do
+  st=$(job_status)
+  case $st in succeeded) break ;; failed | cancelled | interrupted) fail "fleet job $job: $st" ;; esac
+  awk -v t="$(since "$t_job")" 'BEGIN { exit !(t > 300) }' && fail "fleet job $job still $st after 300 s"
+  sleep 0.5
+done
+pid=$(curl -fsS "$url/api/v1/jobs/$job" | "$PYTHON" -c 'import json, sys; print(json.load(sys.stdin)["worker_pid"])')
+[ "$pid" = None ] || fail "fleet job $job ran in a local process ($pid), not on the worker"
+pod exec "$NAME-worker" sh -c '! ls /data/*.db 2>/dev/null' || fail "the worker sees a store"
+echo "fleet job $job succeeded on the Dask worker (whose /data holds no store) in $(since "$t_job") s"
+pod rm -f -t 5 "$NAME" "${NAME%-fleet}-worker" "${NAME%-fleet}-scheduler" >/dev/null
+NAME=${NAME%-fleet}
 
 say "what the image holds (MB)"
 pod run --rm --network=host --entrypoint sh "$TAG" -c \

@@ -208,3 +208,27 @@ def test_fleet_worker_killed_mid_job_resumes_on_another_without_the_store(tmp_pa
     assert job["result"]["optimized_cycle_time_s"] == min(
         r["cycle_time_s"] for r in reference if r["executed"] == "candidate" and max(r["constraints"]) <= 0
     )
+
+
+def test_fleet_job_cancelled_through_the_service(tmp_path, fleet):
+    client, _ = fleet
+    server = LiveServer(
+        tmp_path / "data",
+        env={"THERMOPT_EXECUTOR": "dask", "THERMOPT_EXECUTOR_ADDRESS": client.scheduler.address},
+    ).start()
+    try:
+        with server.client() as c:
+            spec = {"kind": "optimisation", "task_id": 1, "max_cycles": 200, "seed": 1, "pace_s": 0.3}
+            job_id = c.post("/api/v1/jobs", json=spec).json()["id"]
+            deadline = time.monotonic() + 120
+            while c.get(f"/api/v1/jobs/{job_id}").json()["cycles"] < 4:
+                assert time.monotonic() < deadline, "no cycles recorded"
+                time.sleep(0.1)
+            assert c.post(f"/api/v1/jobs/{job_id}/cancel").status_code == 202
+            job = wait_for_job(c, job_id, timeout_s=60)
+            cycles = [e["data"]["cycle"] for e in history(c, job_id, kind="cycle")]
+    finally:
+        server.stop()
+    assert job["status"] == "cancelled", job
+    assert 4 <= len(cycles) < 200 and cycles == list(range(len(cycles)))
+    assert job["result"] is not None  # the best feasible settings so far stand
