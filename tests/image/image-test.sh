@@ -183,13 +183,15 @@ code=$(pod inspect --format '{{.State.ExitCode}}' "$NAME")
 [ "$code" != 137 ] || fail "killed, not stopped (exit code 137)"
 echo "stopped $term_s s after SIGTERM, exit code $code"
 
+first_job=$job
 say "the Dask fleet in containers: a scheduler, a worker without the store, the service"
 sport=$("$PYTHON" -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
 pod run -d --name "$NAME-scheduler" --network=host --no-healthcheck "$TAG" \
   dask scheduler --host 127.0.0.1 --port "$sport" --no-dashboard >/dev/null
 pod run -d --name "$NAME-worker" --network=host --no-healthcheck "$TAG" \
   dask worker "tcp://127.0.0.1:$sport" --host 127.0.0.1 --nthreads 1 --no-dashboard >/dev/null
-NAME=$NAME-fleet # the service, on the same volume: what wait_healthy and the job functions look at
+BASE_NAME=$NAME
+NAME=$BASE_NAME-fleet # the service, on the same volume: what wait_healthy and the job functions look at
 pod run -d --name "$NAME" --network=host -v "$VOLUME:/data" \
   -e THERMOPT_PORT="$port" -e THERMOPT_VIEWER_ENABLED=false -e THERMOPT_HOST=127.0.0.1 \
   -e THERMOPT_EXECUTOR=dask -e THERMOPT_EXECUTOR_ADDRESS="tcp://127.0.0.1:$sport" "$TAG" >/dev/null
@@ -206,10 +208,10 @@ while :; do
 done
 pid=$(curl -fsS "$url/api/v1/jobs/$job" | "$PYTHON" -c 'import json, sys; print(json.load(sys.stdin)["worker_pid"])')
 [ "$pid" = None ] || fail "fleet job $job ran in a local process ($pid), not on the worker"
-pod exec "$NAME-worker" sh -c '! ls /data/*.db 2>/dev/null' || fail "the worker sees a store"
+pod exec "$BASE_NAME-worker" sh -c '! ls /data/*.db 2>/dev/null' || fail "the worker sees a store"
 echo "fleet job $job succeeded on the Dask worker (whose /data holds no store) in $(since "$t_job") s"
-pod rm -f -t 5 "$NAME" "${NAME%-fleet}-worker" "${NAME%-fleet}-scheduler" >/dev/null
-NAME=${NAME%-fleet}
+pod rm -f -t 0 "$NAME" "$BASE_NAME-worker" "$BASE_NAME-scheduler" >/dev/null
+NAME=$BASE_NAME
 
 say "what the image holds (MB)"
 pod run --rm --network=host --entrypoint sh "$TAG" -c \
@@ -218,6 +220,6 @@ pod run --rm --network=host --entrypoint sh "$TAG" -c \
 
 say "summary"
 printf 'image %s: %s MB; build %s s; healthy %s s after start; job %s ok; stop %s s; SIGTERM %s s\n' \
-  "$TAG" "$size_mb" "$build_s" "$healthy_s" "$job" "$stop_s" "$term_s"
+  "$TAG" "$size_mb" "$build_s" "$healthy_s" "$first_job" "$stop_s" "$term_s"
 [ "$size_mb" -le "$MAX_MB" ] || fail "image $size_mb MB > $MAX_MB MB"
 echo "image-test: OK"
