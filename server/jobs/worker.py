@@ -27,7 +27,7 @@ import sqlite_utils
 from thermopt_core._blas import single_threaded_blas
 from thermopt_core.cell import CycleCommand, CycleMeasurement, SimulatedCell, load_task
 from thermopt_core.optimize.export import export_descriptors, export_result_json, export_trajectory_csv
-from thermopt_core.optimize.problems import BangZeroBangTuning, TwoLevelResources
+from thermopt_core.optimize.pipeline import TaskOptimisation, make_optimisation, make_problem
 from thermopt_core.optimize.run import CellOptimisation, CycleReport, OptimisationConfig, ReplayMismatch
 from thermopt_core.robot import default_rx90
 from thermopt_core.thermal import ThermalModel
@@ -195,8 +195,9 @@ def _problem(spec: dict[str, Any]):
     thermal = ThermalModel.from_dict(spec["thermal_model"])
     if spec.get("t_max_c") is not None:
         thermal = thermal.with_limits(t_max_c=spec["t_max_c"])
-    cls = BangZeroBangTuning if spec["method"] == "bzb" else TwoLevelResources
-    return task, thermal, cls(task, default_rx90(), thermal)
+    # Jobs stored before the field existed ran with the point estimate.
+    confidence = float(spec.get("confidence", 0.0))
+    return task, thermal, make_problem(spec["method"], task, default_rx90(), thermal, confidence=confidence)
 
 
 def _resume_reports(db: sqlite_utils.Database, job_id: int) -> list[dict[str, Any]]:
@@ -220,16 +221,13 @@ def _restore_nonfinite(report: dict[str, Any]) -> dict[str, Any]:
 
 
 def _best_cycle(job: JobSink, result) -> dict[str, Any]:
-    """The cycle that measured the best feasible t_c, and what the model predicted of it (°C)."""
-    best = None
-    for r in job.reports():
-        feasible = r["executed"] == "candidate" and max(r["constraints"]) <= 0
-        if feasible and r["cycle_time_s"] == result.optimized_cycle_time_s:
-            best = r
-            break
-    if best is None:
+    """The cycle that measured the answer, and what the model predicted of it (°C)."""
+    if result.best_cycle is None:
         return {"best_cycle": None, "best_predicted_temperature_c": None}
-    return {"best_cycle": best["cycle"], "best_predicted_temperature_c": best["predicted_temperature_c"]}
+    for r in job.reports():
+        if r["cycle"] == result.best_cycle:
+            return {"best_cycle": r["cycle"], "best_predicted_temperature_c": r["predicted_temperature_c"]}
+    return {"best_cycle": result.best_cycle, "best_predicted_temperature_c": result.predicted_temperature_c}
 
 
 def run_optimisation(job: JobSink) -> None:
@@ -255,14 +253,15 @@ def run_optimisation(job: JobSink) -> None:
     )
     checkpoint = job.saved_checkpoint()
     elapsed0 = 0.0
+    baseline = bool(spec.get("baseline", True))
+    opt: CellOptimisation | TaskOptimisation
     if checkpoint is not None:
         elapsed0 = float(checkpoint.pop("elapsed_s", 0.0))
-        if checkpoint["best"]["t"] is None:  # stored as null: no feasible cycle yet
-            checkpoint["best"]["t"] = math.inf
         checkpoint["reports"] = [_restore_nonfinite(r) for r in job.reports()]
-        opt = CellOptimisation.resume(rec, problem, checkpoint)
+        cls = TaskOptimisation if "pipeline" in checkpoint else CellOptimisation
+        opt = cls.resume(rec, problem, checkpoint)
     else:
-        opt = CellOptimisation(rec, problem, config)
+        opt = make_optimisation(spec["method"], rec, problem, config, baseline=baseline)
     if not job.has_meta():
         # once per job: a restart before the first checkpoint must not describe the job twice
         job.event(
@@ -273,8 +272,12 @@ def run_optimisation(job: JobSink) -> None:
                 "labels": problem.labels,
                 "point_names": list(thermal.point_names),
                 "constraint_names": problem.constraint_names,
-                # A cycle becomes the best one only this far inside each limit (sensor noise).
-                "noise_allowance": problem.noise_allowance().tolist(),
+                # Estimated from the cell's own repeats (the first noise_repeats nominal cycles,
+                # then every repeated command); each cycle's event carries the values then.
+                "noise_allowance": "from the cell's repeated cycles; see each cycle's noise_allowance",
+                "noise_repeats": config.noise_repeats,
+                "confidence": problem.confidence,
+                "baseline": "uniform" if (baseline and spec["method"] != "uniform") else None,
                 "t_max_c": thermal.t_max_c.tolist(),
                 "max_cycles": config.max_cycles,
                 "lower": problem.bounds()[0].tolist(),
@@ -290,7 +293,7 @@ def run_optimisation(job: JobSink) -> None:
             opt.cancel()
             break
         t0 = time.monotonic()
-        best_before = opt.best_t
+        best_before = opt.expected_best_s
         try:
             report = opt.step()
         except CellCancelled:
@@ -303,7 +306,9 @@ def run_optimisation(job: JobSink) -> None:
         artifacts: dict[str, Any] = {}
         if report.cycle == 0 and rec.last is not None:
             artifacts["trace:nominal"] = trace(rec.last, 0)
-        if opt.best_t < best_before and rec.last is not None and report.executed == "candidate":
+        best_now = opt.expected_best_s
+        improved = best_now is not None and (best_before is None or best_now < best_before)
+        if improved and rec.last is not None and report.executed == "candidate":
             artifacts["trace:best"] = trace(rec.last, report.cycle)
         elapsed = elapsed0 + time.monotonic() - t_start
         done = opt.cycle
@@ -329,14 +334,14 @@ def run_optimisation(job: JobSink) -> None:
             time.sleep(wait)
     result = opt.result()
     out = result.to_dict() | {"descriptors": export_descriptors(problem, result)} | _best_cycle(job, result)
-    status = "cancelled" if opt.stop_reason == "cancelled" else "succeeded"
+    status = "cancelled" if result.status.value == "cancelled" else "succeeded"
     reason = (
         "cancelled by request; the best feasible settings so far stand"
         if status == "cancelled"
         else (result.stop_reason)
     )
     exports = {}
-    if result.x_best:
+    if result.best_cycle is not None:
         exports = {
             "export:json": export_result_json(problem, result),
             "export:csv": export_trajectory_csv(problem, result),

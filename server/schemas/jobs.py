@@ -7,6 +7,8 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from thermopt_core.optimize.results import MethodName, PenaltyName, SolverName
+
 from .common import RowId
 
 __all__ = [
@@ -20,8 +22,9 @@ __all__ = [
     "OptimisationCreate",
 ]
 
-Penalty = Literal["quadratic", "exponential", "exact-l1", "augmented-lagrangian"]
-Solver = Literal["newuoa", "newuoa-bound", "bobyqa", "cobyla", "cobyqa"]
+# The names come from the core (one home): thermopt_core.optimize.results.
+Penalty = PenaltyName
+Solver = SolverName
 Temperature = Annotated[float, Field(gt=-50, lt=250, allow_inf_nan=False)]
 
 
@@ -32,16 +35,28 @@ class OptimisationCreate(BaseModel):
 
     kind: Literal["optimisation"]
     task_id: RowId = Field(description="a stored task (GET /api/v1/tasks)")
-    method: Literal["bzb", "two-level"] = Field(
-        "bzb", description="bzb: accel/vel/decel % per motion; two-level: a thermal budget per motion"
+    method: MethodName = Field(
+        "bzb",
+        description="bzb: accel/vel/decel % per motion; two-level: a thermal budget per motion; uniform: "
+        "the integrator's baseline, one factor on every descriptor. bzb and two-level run the uniform "
+        "derating first (baseline) and never end slower than it",
     )
+    confidence: float = Field(
+        0.95,
+        ge=0,
+        lt=1,
+        allow_inf_nan=False,
+        description="the thermal limit holds at this confidence under the thermal model's prediction band "
+        "(0: the report's point estimate)",
+    )
+    baseline: bool = Field(True, description="bzb / two-level: run the uniform derating first")
     penalty: Penalty = "augmented-lagrangian"
     solver: Solver = "newuoa"
     thermal_model_id: RowId | None = Field(None, description="default: the newest stored model")
     t_max_c: Temperature | list[Temperature] | None = Field(
         None, description="override T_max, one value or one per thermal point (°C)"
     )
-    max_cycles: int = Field(150, ge=2, le=5000, description="cycle budget")
+    max_cycles: int = Field(150, ge=6, le=5000, description="cycle budget (the nominal repeats included)")
     seed: int = Field(0, ge=0, le=2**31 - 1, description="seed of the simulated cell")
     safety_screen: bool = True
     model_start: bool = True

@@ -22,6 +22,8 @@ __all__ = [
     "PENALTIES",
     "SOLVERS",
     "MethodName",
+    "PenaltyName",
+    "SolverName",
     "OptimisationStatus",
     "OptimisationConfig",
     "CycleReport",
@@ -29,9 +31,12 @@ __all__ = [
 ]
 
 MethodName = Literal["uniform", "bzb", "two-level"]
+PenaltyName = Literal["quadratic", "exponential", "exact-l1", "augmented-lagrangian"]
 METHODS: tuple[str, ...] = typing.get_args(MethodName)
-PENALTIES: tuple[str, ...] = tuple(STRATEGIES)
+PENALTIES: tuple[str, ...] = typing.get_args(PenaltyName)
 SOLVERS: tuple[str, ...] = typing.get_args(SolverName)
+if set(PENALTIES) != set(STRATEGIES):  # pragma: no cover - a strategy added without its name here
+    raise ImportError(f"PenaltyName {PENALTIES} and the strategies {tuple(STRATEGIES)} differ")
 
 
 class OptimisationStatus(StrEnum):
@@ -60,7 +65,7 @@ class OptimisationStatus(StrEnum):
 class OptimisationConfig:
     """What to optimise with: penalty strategy, inner solver, budgets, screen, start."""
 
-    penalty: Literal["quadratic", "exponential", "exact-l1", "augmented-lagrangian"] = "augmented-lagrangian"
+    penalty: PenaltyName = "augmented-lagrangian"
     solver: SolverName = "newuoa"
     max_cycles: int = 300
     rho_begin: float = 0.1
