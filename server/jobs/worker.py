@@ -28,7 +28,13 @@ from thermopt_core._blas import single_threaded_blas
 from thermopt_core.cell import CycleCommand, CycleMeasurement, SimulatedCell, load_task
 from thermopt_core.optimize.export import export_descriptors, export_result_json, export_trajectory_csv
 from thermopt_core.optimize.pipeline import TaskOptimisation, make_optimisation, make_problem
-from thermopt_core.optimize.run import CellOptimisation, CycleReport, OptimisationConfig, ReplayMismatch
+from thermopt_core.optimize.run import (
+    CellOptimisation,
+    CycleReport,
+    OptimisationConfig,
+    ReplayMismatch,
+    command_key,
+)
 from thermopt_core.robot import default_rx90
 from thermopt_core.thermal import ThermalModel
 
@@ -106,6 +112,11 @@ class _RecordingCell:
     def __init__(self, cell: Any) -> None:
         self.cell = cell
         self.last: CycleMeasurement | None = None
+        self.last_key: str | None = None
+
+    def __getattr__(self, name: str) -> Any:
+        # The simulator's truth channel (expected_truth) when the cell has one.
+        return getattr(self.cell, name)
 
     @property
     def task(self):
@@ -113,6 +124,7 @@ class _RecordingCell:
 
     def execute(self, command: CycleCommand | None = None) -> CycleMeasurement:
         self.last = self.cell.execute(command)
+        self.last_key = command_key(command or CycleCommand.nominal())
         return self.last
 
     def checkpoint(self) -> dict[str, Any]:
@@ -286,6 +298,7 @@ def run_optimisation(job: JobSink) -> None:
         )
     pace = float(spec.get("pace_s", 0.0))
     t_start = time.monotonic()
+    traced_key = None
     while True:
         if job.orphaned() or job.superseded():
             return  # the job stays running in the store; the next server resumes it
@@ -293,7 +306,6 @@ def run_optimisation(job: JobSink) -> None:
             opt.cancel()
             break
         t0 = time.monotonic()
-        best_before = opt.expected_best_s
         try:
             report = opt.step()
         except CellCancelled:
@@ -306,10 +318,12 @@ def run_optimisation(job: JobSink) -> None:
         artifacts: dict[str, Any] = {}
         if report.cycle == 0 and rec.last is not None:
             artifacts["trace:nominal"] = trace(rec.last, 0)
-        best_now = opt.expected_best_s
-        improved = best_now is not None and (best_before is None or best_now < best_before)
-        if improved and rec.last is not None and report.executed == "candidate":
+        # The best point's trace, from a cycle that ran it (the best may also move to an earlier
+        # candidate as the allowance tightens: its trace then comes with its next repeat).
+        best_key = opt.active.best_key if isinstance(opt, TaskOptimisation) else opt.best_key
+        if best_key is not None and best_key != traced_key and rec.last_key == best_key:
             artifacts["trace:best"] = trace(rec.last, report.cycle)
+            traced_key = best_key
         elapsed = elapsed0 + time.monotonic() - t_start
         done = opt.cycle
         eta = elapsed / done * max(config.max_cycles - done, 0) if done else None

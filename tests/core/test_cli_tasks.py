@@ -121,7 +121,7 @@ def test_export_into_a_missing_directory_fails_before_the_run(tmp_path):
 
 def test_export_keeps_a_dot_in_the_stem(tmp_path):
     stem = tmp_path / "line3.cell2"
-    r = _run("optimize", "--task", "simple", "--max-cycles", "3", "--json", "--export", str(stem))
+    r = _run("optimize", "--task", "simple", "--max-cycles", "6", "--json", "--export", str(stem))
     assert r.returncode == 0, r.stderr
     assert json.loads((tmp_path / "line3.cell2.json").read_text())["motions"]
     assert (tmp_path / "line3.cell2.csv").read_text().startswith("motion,t_s")
@@ -134,8 +134,8 @@ def test_optimize_uniform_method(tmp_path):
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
     assert out["method"] == "uniform" and out["penalty"] is None
-    assert out["cycles"] <= 12 and out["optimized_cycle_time_s"] < out["nominal_cycle_time_s"]
-    assert "f = " in out["stop_reason"]
+    assert out["cycles"] <= 20 and out["optimized_cycle_time_s"] < out["nominal_cycle_time_s"]
+    assert out["status"] == "converged" and "bracket" in out["stop_reason"]
     descriptors = json.loads(stem.with_suffix(".json").read_text())["motions"]
     # one factor: every motion's accel and decel scaled alike from the same nominal (30/40/30 %)
     assert len({round(d["accel_pct"] / 30.0, 9) for d in descriptors}) == 1

@@ -147,28 +147,30 @@ def test_optimisation_job_lifecycle(client: TestClient):
     assert statuses == ["queued", "running", "succeeded"]
     assert events[-1]["kind"] == "status"
     meta = next(e["data"] for e in events if e["kind"] == "meta")
-    assert meta["max_cycles"] == 12 and len(meta["labels"]) == len(cycles[0]["x"])
+    assert meta["max_cycles"] == 12 and meta["confidence"] == 0.95 and meta["baseline"] == "uniform"
+    # The uniform derating runs first (one factor), then the method continues on the same cell.
+    assert cycles[0]["problem"] == "uniform" and len(cycles[0]["x"]) == 1
+    assert all(len(c["x"]) == len(meta["labels"]) for c in cycles if c["problem"] == "bzb")
+    assert [c["phase"] for c in cycles[:4]] == ["nominal"] * 4
     result = client.get(f"/api/v1/jobs/{job_id}/result").json()
     res = result["result"]
     assert res["optimized_cycle_time_s"] < res["nominal_cycle_time_s"]
-    allowance = meta["noise_allowance"]
-    assert len(allowance) == len(meta["constraint_names"]) == len(cycles[0]["constraints"])
-    kept = [
-        c["cycle_time_s"]
-        for c in cycles
-        if all(g + a <= 0 for g, a in zip(c["constraints"], allowance, strict=True))
-    ]
-    assert res["optimized_cycle_time_s"] == min(kept)
+    assert res["optimized_cycle_time_s"] <= res["uniform_cycle_time_s"] and res["gain_over_uniform"] >= 0
+    names = meta["constraint_names"]
+    assert all(len(c["noise_allowance"]) == len(names) == len(c["constraints"]) for c in cycles)
+    assert res["status"] in ("converged", "budget") and res["confidence"] == 0.95
     assert 0 < res["gain"] < 1 and res["descriptors"]
     best = cycles[res["best_cycle"]]
-    assert best["cycle_time_s"] == res["optimized_cycle_time_s"]
+    assert best["expected_cycle_time_s"] == res["optimized_cycle_time_s"] and not best["events"]
+    assert len(res["predicted_upper_c"]) == len(res["t_max_c"])
     assert res["best_predicted_temperature_c"] == best["predicted_temperature_c"]
     exp = client.get(result["exports"]["json"])
     assert exp.status_code == 200 and json.loads(exp.text)["result"]["gain"] == pytest.approx(res["gain"])
     csv = client.get(result["exports"]["csv"])
     assert csv.headers["content-type"].startswith("text/csv") and csv.text.startswith("motion,t_s,q1_rad")
     traj = client.get(f"/api/v1/jobs/{job_id}/trajectories").json()
-    assert traj["nominal"]["cycle"] == 0 and traj["best"]["cycle_time_s"] == res["optimized_cycle_time_s"]
+    at_best = res["measured_at_best"]
+    assert traj["nominal"]["cycle"] == 0 and at_best["min"] <= traj["best"]["cycle_time_s"] <= at_best["max"]
     q = np.asarray(traj["best"]["q_rad"])
     assert q.shape == (len(traj["best"]["t_s"]), 6)
     _problem(client.post(f"/api/v1/jobs/{job_id}/cancel"), 409, "job_id")
@@ -177,13 +179,13 @@ def test_optimisation_job_lifecycle(client: TestClient):
 
 
 def test_idempotency_key_returns_the_same_job(client: TestClient):
-    body = {"kind": "optimisation", "task_id": 1, "max_cycles": 5}
+    body = {"kind": "optimisation", "task_id": 1, "max_cycles": 6}
     a = client.post("/api/v1/jobs", json=body, headers={"Idempotency-Key": "plc-42"})
     b = client.post("/api/v1/jobs", json=body, headers={"Idempotency-Key": "plc-42"})
     assert a.status_code == b.status_code == 202
     assert a.json()["id"] == b.json()["id"] and b.headers["idempotent-replayed"] == "true"
     _problem(
-        client.post("/api/v1/jobs", json=body | {"max_cycles": 6}, headers={"Idempotency-Key": "plc-42"}),
+        client.post("/api/v1/jobs", json=body | {"max_cycles": 7}, headers={"Idempotency-Key": "plc-42"}),
         422,
         "header.Idempotency-Key",
     )
@@ -218,7 +220,7 @@ def test_cancel_running_and_queued_jobs(tmp_path):
 def test_write_token_is_enforced(tmp_path):
     settings = Settings(data_dir=tmp_path / "data", viewer_enabled=False, api_token="s3cret")
     with TestClient(create_app(settings)) as client:
-        body = {"kind": "optimisation", "task_id": 1, "max_cycles": 2}
+        body = {"kind": "optimisation", "task_id": 1, "max_cycles": 6}
         r = client.post("/api/v1/jobs", json=body)
         _problem(r, 401, "header.Authorization")
         assert r.headers["www-authenticate"].startswith("Bearer")
@@ -349,7 +351,7 @@ def test_non_finite_numbers_are_refused_by_field(client: TestClient):
 
 def test_job_kind_is_required_and_idempotency_keys_are_not_empty(client: TestClient):
     _problem(client.post("/api/v1/jobs", json={"task_id": 1}), 422)
-    body = {"kind": "optimisation", "task_id": 1, "max_cycles": 2}
+    body = {"kind": "optimisation", "task_id": 1, "max_cycles": 6}
     _problem(
         client.post("/api/v1/jobs", json=body, headers={"Idempotency-Key": ""}), 422, "header.idempotency-key"
     )

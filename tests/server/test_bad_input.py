@@ -81,7 +81,7 @@ def _check(r) -> None:
 
 @pytest.mark.parametrize(("field", "value"), list(itertools.product(JOB_FIELDS, NASTY_VALUES)))
 def test_job_fields(client, field, value):
-    body = {"kind": "optimisation", "task_id": 1, "max_cycles": 2} | {field: value}
+    body = {"kind": "optimisation", "task_id": 1, "max_cycles": 6} | {field: value}
     r = client.post("/api/v1/jobs", json=body)
     _check(r)
     if r.status_code == 202:  # a legitimate value: do not leave it computing

@@ -16,8 +16,9 @@ import pytest
 
 from server.jobs.worker import jsonable
 from thermopt_core.cell import SimulatedCell, builtin_task
+from thermopt_core.optimize.pipeline import TaskOptimisation
 from thermopt_core.optimize.problems import BangZeroBangTuning
-from thermopt_core.optimize.run import CellOptimisation, OptimisationConfig
+from thermopt_core.optimize.run import OptimisationConfig
 from thermopt_core.robot import default_rx90
 from thermopt_core.thermal.defaults import T_AMB_C, default_thermal_model
 from thermopt_core.thermal.experiments import ExperimentSettings, run_experiments
@@ -70,7 +71,7 @@ def test_jobs_on_dask_stream_like_local_ones(tmp_path, dask_cluster):
     ]
     cycles = [e["data"] for e in stored if e["kind"] == "cycle"]
     task, thermal = builtin_task("simple"), default_thermal_model()
-    reference = CellOptimisation(
+    reference = TaskOptimisation(
         SimulatedCell(task, thermal_model=thermal, seed=2),
         BangZeroBangTuning(task, default_rx90(), thermal),
         OptimisationConfig(max_cycles=15),
@@ -158,7 +159,7 @@ def _worker_running(client, key_prefix: str) -> str | None:
 
 def _reference_reports(max_cycles: int, seed: int) -> list[dict]:
     task, thermal = builtin_task("simple"), default_thermal_model()
-    reference = CellOptimisation(
+    reference = TaskOptimisation(
         SimulatedCell(task, thermal_model=thermal, seed=seed),
         BangZeroBangTuning(task, default_rx90(), thermal),
         OptimisationConfig(max_cycles=max_cycles),

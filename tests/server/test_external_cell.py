@@ -64,7 +64,7 @@ def test_external_cell_job_converges_like_the_simulated_one(live_server: LiveSer
 def test_measurements_are_validated(live_server: LiveServer):
     with live_server.client() as c:
         ext = c.post(
-            "/api/v1/jobs", json={"kind": "optimisation", "task_id": 1, "max_cycles": 5, "cell": "external"}
+            "/api/v1/jobs", json={"kind": "optimisation", "task_id": 1, "max_cycles": 6, "cell": "external"}
         ).json()
         base = f"/api/v1/jobs/{ext['id']}/cell"
         for _ in range(100):

@@ -16,7 +16,7 @@ CANCEL = "/api/v1/jobs/1/cancel"
 
 
 def _queued_job(client) -> int:
-    body = {"kind": "optimisation", "task_id": 1, "max_cycles": 2}
+    body = {"kind": "optimisation", "task_id": 1, "max_cycles": 6}
     return client.post("/api/v1/jobs", json=body).json()["id"]
 
 
@@ -152,14 +152,14 @@ def test_tasks_that_cannot_run_are_refused_at_submission(client, change, field, 
     ],
 )
 def test_optimisations_that_cannot_run_are_refused_at_submission(client, extra, field):
-    r = client.post("/api/v1/jobs", json={"kind": "optimisation", "task_id": 1, "max_cycles": 5} | extra)
+    r = client.post("/api/v1/jobs", json={"kind": "optimisation", "task_id": 1, "max_cycles": 6} | extra)
     assert r.status_code == 422, r.text
     assert field in [e["field"] for e in r.json()["errors"]]
 
 
 def test_a_reachable_t_max_is_accepted(client):
     r = client.post(
-        "/api/v1/jobs", json={"kind": "optimisation", "task_id": 1, "max_cycles": 2, "t_max_c": 75}
+        "/api/v1/jobs", json={"kind": "optimisation", "task_id": 1, "max_cycles": 6, "t_max_c": 75}
     )
     assert r.status_code == 202
 

@@ -6,8 +6,9 @@ import os
 import time
 
 from thermopt_core.cell import SimulatedCell, builtin_task
+from thermopt_core.optimize.pipeline import TaskOptimisation
 from thermopt_core.optimize.problems import BangZeroBangTuning
-from thermopt_core.optimize.run import CellOptimisation, OptimisationConfig
+from thermopt_core.optimize.run import OptimisationConfig
 from thermopt_core.robot import default_rx90
 from thermopt_core.thermal.defaults import default_thermal_model
 
@@ -63,7 +64,7 @@ def test_kill_9_restart_resumes_without_gap_or_duplicate(tmp_path):
 
     # The resumed run is the run that was never interrupted, cycle for cycle.
     task, thermal = builtin_task("simple"), default_thermal_model()
-    reference = CellOptimisation(
+    reference = TaskOptimisation(
         SimulatedCell(task, thermal_model=thermal, seed=5),
         BangZeroBangTuning(task, default_rx90(), thermal),
         OptimisationConfig(max_cycles=CYCLES),

@@ -23,7 +23,7 @@ class _BrokenLauncher:
 
 def test_a_worker_that_cannot_start_fails_its_job(client: TestClient):
     client.app.state.runner._local = _BrokenLauncher()
-    job = client.post("/api/v1/jobs", json={"kind": "optimisation", "task_id": 1, "max_cycles": 3}).json()
+    job = client.post("/api/v1/jobs", json={"kind": "optimisation", "task_id": 1, "max_cycles": 6}).json()
     done = wait_for_job(client, job["id"], timeout_s=20)
     assert done["status"] == "failed" and "could not start the worker" in done["error"]
     assert "Too many open files" in done["error"]

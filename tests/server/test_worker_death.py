@@ -9,8 +9,9 @@ import time
 import pytest
 
 from thermopt_core.cell import SimulatedCell, builtin_task
+from thermopt_core.optimize.pipeline import TaskOptimisation
 from thermopt_core.optimize.problems import BangZeroBangTuning
-from thermopt_core.optimize.run import CellOptimisation, OptimisationConfig
+from thermopt_core.optimize.run import OptimisationConfig
 from thermopt_core.robot import default_rx90
 from thermopt_core.thermal.defaults import default_thermal_model
 
@@ -33,9 +34,9 @@ def _wait(c, job_id: int, cycles: int, other_than_pid: int | None = None) -> dic
         time.sleep(0.05)
 
 
-def _reference() -> CellOptimisation:
+def _reference() -> TaskOptimisation:
     task, thermal = builtin_task("simple"), default_thermal_model()
-    run = CellOptimisation(
+    run = TaskOptimisation(
         SimulatedCell(task, thermal_model=thermal, seed=7),
         BangZeroBangTuning(task, default_rx90(), thermal),
         OptimisationConfig(max_cycles=CYCLES),
@@ -91,7 +92,7 @@ def test_orphaned_worker_stops_within_two_seconds(tmp_path):
 
 def test_resume_after_the_last_cycle_keeps_the_truth(tmp_path):
     """Item 6: the checkpoint written with the last cycle carries the truth the result reports."""
-    from thermopt_core.optimize.run import CellOptimisation as Run
+    from thermopt_core.optimize.pipeline import TaskOptimisation as Run
 
     reference = _reference()
     task, thermal = builtin_task("simple"), default_thermal_model()

@@ -132,6 +132,7 @@ class CycleReport:
     violation: bool = False  # a measured constraint over its limit, or a limit event
     phase: str = ""  # nominal, backoff, start, solver
     noise_allowance: list[float] | None = None  # after this cycle, each constraint's (see .noise)
+    problem: str = ""  # whose candidate x is: "uniform" in a pipeline's baseline stage, or the method
 
     def to_dict(self) -> dict[str, Any]:
         return dict(self.__dict__)

@@ -545,6 +545,7 @@ class CellOptimisation:
             violation=run["violation"],
             phase=phase,
             noise_allowance=self.problem.noise_allowance().tolist(),
+            problem=self.problem.name,
         )
         self.reports.append(report)
         self.cycle += 1
