@@ -12,7 +12,7 @@ from thermopt_core.profiles import (
     spline_optimum,
 )
 from thermopt_core.profiles.spline import SplineTimeLaw, knot_accelerations
-from thermopt_core.profiles.spline_optimum import _initial_shape
+from thermopt_core.profiles.spline_optimum.start import _initial_shape
 from thermopt_core.robot import Payload
 from thermopt_core.thermal import ThermalModel
 
@@ -129,7 +129,7 @@ def test_first_iterate_is_feasible_and_slower(rx90, six_dof_path, casing_model):
     knots = res.profile.time_law.knots
     problem = SplineProblem(rx90, six_dof_path, casing_model, knots)
     assert res.initial_duration > res.duration
-    from thermopt_core.profiles.spline_optimum import _stretch_until_feasible
+    from thermopt_core.profiles.spline_optimum.start import _stretch_until_feasible
 
     h_start, _ = _stretch_until_feasible(problem, _initial_shape(rx90, six_dof_path, 30)[1])
     assert h_start.sum() == pytest.approx(res.initial_duration, rel=1e-12)  # the start the solver had

@@ -7,15 +7,12 @@ import pytest
 
 from thermopt_core.path import LinearPath, ViaPointPath, path_coefficients
 from thermopt_core.profiles import SolveStatus, SplineOptions, SplineProblem, spline_optimum
-from thermopt_core.profiles.spline_optimum import (
-    _CoefficientSplines,
+from thermopt_core.profiles.spline_optimum.coefficients import _CoefficientSplines
+from thermopt_core.profiles.spline_optimum.solvers import _Evaluator, _initial_working_set
+from thermopt_core.profiles.spline_optimum.start import (
     _dichotomy,
-    _Evaluator,
     _initial_shape,
-    _initial_working_set,
-    _openblas_thread_setters,
     _restore_feasibility,
-    _single_threaded_blas,
     _stretch_until_feasible,
 )
 
@@ -137,18 +134,6 @@ def test_evaluator_computes_jacobians_only_when_asked(rx90, six_dof_path, casing
     ev.jacobian(1.2 * h0)
     ev.jacobian(1.2 * h0)
     assert calls["jac"] == 1
-
-
-def test_single_threaded_blas_restores_the_thread_count():
-    setters = _openblas_thread_setters()
-    before = [fn(1) for fn in setters]  # read (and set) …
-    for fn, n in zip(setters, before, strict=True):
-        fn(n)  # … and put back
-    with _single_threaded_blas():
-        inside = [fn(1) for fn in setters]
-    after = [fn(n) for fn, n in zip(setters, before, strict=True)]
-    assert all(n == 1 for n in inside)
-    assert after == before
 
 
 @pytest.mark.slow

@@ -1,25 +1,17 @@
 """The SQP of thermopt_core.profiles._sqp on small problems, and as the spline optimum's solver."""
 
-import sys
-
 import numpy as np
 import pytest
 
 from thermopt_core.path import ViaPointPath
-from thermopt_core.profiles import SolveStatus, SplineOptions, spline_optimum
+from thermopt_core.profiles import SolveStatus, SplineOptions, SplineProblem, spline_optimum
 from thermopt_core.profiles._sqp import SQPStatus, damped_bfgs, solve_elastic_qp, solve_qp, sqp
-from thermopt_core.profiles.spline_optimum import (
-    _Evaluator,
-    _initial_shape,
-    _initial_working_set,
-    _SplineNLP,
-    _stretch_until_feasible,
-)
+from thermopt_core.profiles.spline_optimum.solve import _setup
+from thermopt_core.profiles.spline_optimum.solvers import _Evaluator, _initial_working_set, _SplineNLP
+from thermopt_core.profiles.spline_optimum.start import _initial_shape, _stretch_until_feasible
 from thermopt_core.robot import Payload
 
 from .conftest import single_axis_model
-
-so = sys.modules["thermopt_core.profiles.spline_optimum"]
 
 
 class Circle:
@@ -165,7 +157,7 @@ def test_own_sqp_matches_slsqp(rx90, six_dof_path, axis1_path, casing_model, cas
 
 def test_finite_difference_gauss_newton_matches_the_analytic_one(rx90, six_dof_path, casing_model):
     opt = SplineOptions()
-    problem, h0 = so._setup(rx90, six_dof_path, casing_model, None, opt)
+    problem, h0 = _setup(rx90, six_dof_path, casing_model, None, opt)
     h, _ = _stretch_until_feasible(problem, h0)
     rows = _initial_working_set(problem, problem._state(h))
     out = {}
@@ -182,7 +174,7 @@ def test_finite_difference_gauss_newton_matches_the_analytic_one(rx90, six_dof_p
 
 def test_working_set_grows_inside_the_sqp(rx90, six_dof_path, casing_model):
     knots, h0 = _initial_shape(rx90, six_dof_path, 30)
-    problem = so.SplineProblem(rx90, six_dof_path, casing_model, knots, None, SplineOptions())
+    problem = SplineProblem(rx90, six_dof_path, casing_model, knots, None, SplineOptions())
     h, _ = _stretch_until_feasible(problem, h0)
     rows = np.zeros(problem._n_con, dtype=bool)
     rows[problem._blocks["thermal"]] = True  # thermal rows only: the limits must join

@@ -1,0 +1,31 @@
+"""The numerical optimum of report §4.2: cubic-spline time law, SQP, analytic gradients.
+
+    min_h  t_f = Σ h_i
+    s.t.   ∫(AΓ² + Bq̇²) dt − (T_max − γ − T_amb)·t_f ≤ p          (eq. 35; eq. 6 with p)
+           |q̇_j| ≤ v_j,  |Γ_j| ≤ Γ_j^peak  at knots and between them, λ̇ ≥ 0,
+           optionally λ̈(0) = λ̈(t_f) = 0,
+
+with Γ from the path dynamics (eq. 37). Modules, one concept each:
+
+- :mod:`.coefficients` — m, c, g of eq. (37) interpolated in λ (per piece on a straight path);
+- :mod:`.problem` — the NLP on fixed knots: objective, constraints, analytic Jacobians;
+- :mod:`.start` — the knots, the stretched bang-zero-bang start (§4.2.2), the stretch repair;
+- :mod:`.solvers` — the own SQP with its working set, SciPy's and NLopt's SLSQP;
+- :mod:`.verify` — the dense re-check by direct RNEA;
+- :mod:`.solve` — :func:`spline_optimum`, which ties them together.
+"""
+
+from .options import InfeasibleBudgetError, SolveStatus, SplineOptions, SplineResult
+from .problem import SplineProblem
+from .solve import spline_optimum
+from .verify import dense_violation
+
+__all__ = [
+    "InfeasibleBudgetError",
+    "SolveStatus",
+    "SplineOptions",
+    "SplineProblem",
+    "SplineResult",
+    "dense_violation",
+    "spline_optimum",
+]

@@ -1,0 +1,191 @@
+"""Interpolants of the path coefficients m, c, g of eq. (37) in λ, with exact λ-derivatives."""
+
+from __future__ import annotations
+
+import functools
+import math
+from typing import TYPE_CHECKING
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+
+from ...path import JointPath, ViaPointPath, path_coefficients
+from ...robot import RobotModel
+
+if TYPE_CHECKING:
+    from .problem import SplineProblem
+
+
+class _CoefficientSplines:
+    """m, c, g of eq. (37) stacked, (3n, P), as piecewise cubics in λ with their λ-derivatives.
+
+    One batched RNEA pass (:func:`path_coefficients`) on a fine λ grid, then C² (not-a-knot)
+    cubic splines through it, one per smooth segment of the path: a via-point path's Q‴ jumps
+    at its knots, so c has kinks there (m and g jumps in higher derivatives), and a single
+    spline across them is ~1e-4 off.
+    Evaluation gathers each point's cubic from one table and runs Horner's scheme.
+    """
+
+    def __init__(self, robot: RobotModel, path: JointPath, n_grid: int) -> None:
+        breaks = (
+            np.asarray(path.knots, dtype=float) if isinstance(path, ViaPointPath) else np.array([0.0, 1.0])
+        )
+        grids = [
+            np.linspace(a, b, max(4, math.ceil((n_grid - 1) * (b - a))) + 1)
+            for a, b in zip(breaks[:-1], breaks[1:], strict=True)
+        ]
+        coef = path_coefficients(robot, path, np.concatenate(grids))
+        values = np.hstack([coef.m, coef.c, coef.g])
+        pieces, left, start = [], [], 0
+        for grid in grids:
+            pieces.append(CubicSpline(grid, values[start : start + grid.size], axis=0).c)  # (4, k, 3n)
+            left.append(grid[:-1])
+            start += grid.size
+        c = np.concatenate(pieces, axis=1)
+        self.n_cols = c.shape[2]
+        # One row per grid interval: the four coefficients (highest power first) side by side.
+        self._table = np.ascontiguousarray(c.transpose(1, 0, 2).reshape(c.shape[1], 4 * self.n_cols))
+        self._left = np.concatenate(left)
+        self._uniform = len(grids) == 1
+
+    def __call__(self, lam: np.ndarray) -> tuple[np.ndarray, tuple]:
+        """Values (3n, P) at ``lam`` in [0, 1], and what :meth:`derivative` needs."""
+        k = self._left.size
+        if self._uniform:
+            i = np.minimum((lam * k).astype(np.intp), k - 1)
+        else:
+            i = np.maximum(np.searchsorted(self._left, lam, side="right") - 1, 0)
+        t = (lam - self._left[i])[:, None]
+        r = np.take(self._table, i, axis=0)
+        nc = self.n_cols
+        v = r[:, :nc] * t
+        v += r[:, nc : 2 * nc]
+        v *= t
+        v += r[:, 2 * nc : 3 * nc]
+        v *= t
+        v += r[:, 3 * nc :]
+        return np.ascontiguousarray(v.T), (r, t)
+
+    def derivative(self, aux: tuple) -> np.ndarray:
+        """λ-derivatives (3n, P) at the points of the call that returned ``aux``."""
+        r, t = aux
+        nc = self.n_cols
+        dv = r[:, :nc] * (3 * t)
+        dv += 2 * r[:, nc : 2 * nc]
+        dv *= t
+        dv += r[:, 2 * nc : 3 * nc]
+        return np.ascontiguousarray(dv.T)
+
+
+@functools.cache
+def _chebyshev_tables(n_nodes: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Chebyshev nodes x_k on [−1, 1], the map from values there to the series' coefficients,
+    and the map from those to monomial coefficients."""
+    xk = np.cos(np.pi * (np.arange(n_nodes) + 0.5) / n_nodes)
+    from_values = np.linalg.inv(np.polynomial.chebyshev.chebvander(xk, n_nodes - 1))
+    to_mono = np.zeros((n_nodes, n_nodes))
+    for j in range(n_nodes):  # column j: T_j in monomials
+        mono = np.polynomial.chebyshev.cheb2poly(np.eye(n_nodes)[j])
+        to_mono[: mono.size, j] = mono
+    return xk, from_values, to_mono
+
+
+class _PieceChebyshev:
+    """m, c, g of eq. (37) along a straight path, per spline piece as a polynomial in λ.
+
+    On a straight joint path m, c, g are analytic in λ, and on each piece [Λ_i, Λ_{i+1}] of the
+    fixed knots an interpolant through a few Chebyshev nodes is accurate to ~1e-15 (the number
+    of nodes grows until the series' last coefficients say so). The knots themselves sit at
+    fixed λ (constant values); every other point stays in its piece while the time law is
+    monotone, so two small products per piece evaluate them all, in the local variable
+    x ∈ [−1, 1] (monomials of degree ≤ 7 there lose at most two digits to the Chebyshev form).
+    A point outside its piece (a trial time law running backwards) sends the whole call to the
+    global interpolant.
+    """
+
+    def __init__(self, robot: RobotModel, path: JointPath, problem: SplineProblem) -> None:
+        self._robot, self._path, self._grid = robot, path, problem.options.coefficient_grid
+        self._global: _CoefficientSplines | None = None
+        knots, piece, nl = problem.knots, problem.points.piece, problem._n_limit
+        n_pieces, n_k = knots.size - 1, knots.size
+        width = np.diff(knots)
+        # The other points, in their order: the inner limit points, then the Gauss nodes (each
+        # piece-major), so that each group is (pieces, points per piece).
+        self._n_k, self._n_in = n_k, nl - n_k
+        self._groups = ((nl - n_k) // n_pieces, (piece.size - nl) // n_pieces)
+        others = piece[n_k:]
+        self._scale = 2.0 / width[others]
+        self._shift = 2.0 * knots[others] / width[others] + 1.0
+        for n_nodes in (8, 12, 16, 24, 32, 48):
+            xk, from_values, to_mono = _chebyshev_tables(n_nodes)
+            nodes = knots[:-1, None] + (xk[None, :] + 1) / 2 * width[:, None]
+            coef = path_coefficients(robot, path, np.concatenate([nodes.ravel(), knots]))
+            values = np.hstack([coef.m, coef.c, coef.g])
+            cheb = from_values @ values[: nodes.size].reshape(n_pieces, n_nodes, -1)
+            # The last two coefficients bound the truncation error; m, c, g each on its own scale.
+            fam = values.shape[1] // 3
+            scale = np.repeat(np.abs(values).reshape(-1, 3, fam).max(axis=(0, 2)), fam)
+            if np.all(np.abs(cheb[:, -2:]) <= 1e-12 * scale + 1e-300):
+                break
+        if n_nodes > 8:  # long pieces (few knots): stay with the better-conditioned Chebyshev basis
+            self._basis, c = "chebyshev", cheb
+            dc = np.polynomial.chebyshev.chebder(cheb, axis=1) * (2.0 / width)[:, None, None]
+        else:
+            self._basis, c = "monomial", to_mono @ cheb  # (pieces, nodes, 3n)
+            dc = c[:, 1:] * np.arange(1, n_nodes)[None, :, None] * (2.0 / width)[:, None, None]
+        # λ-derivatives at the knots (each piece's left end, and the last knot at λ = 1).
+        knot_dv = np.vstack([self._local(dc, -1.0), self._local(dc[-1:], 1.0)])
+        # Stored transposed, coefficients last: (pieces, 3n, nodes); knot values (3n, knots).
+        self._c = np.ascontiguousarray(c.transpose(0, 2, 1))
+        self._dc = np.ascontiguousarray(dc.transpose(0, 2, 1))
+        self._knot_values = np.ascontiguousarray(values[nodes.size :].T)
+        self._knot_derivatives = np.ascontiguousarray(knot_dv.T)
+        self.n_cols = values.shape[1]
+
+    def _local(self, c: np.ndarray, x: float) -> np.ndarray:
+        """Σ_k c[:, k] φ_k(x) at one x for every piece of c (pieces, k, 3n)."""
+        k = np.arange(c.shape[1])
+        phi = np.cos(k * np.arccos(x)) if self._basis == "chebyshev" else x**k
+        return np.einsum("k,pkj->pj", phi, c)
+
+    def _vander(self, x: np.ndarray, k: int) -> np.ndarray:
+        """φ_j(x) for j < k, (k, len(x))."""
+        vander = np.empty((k, x.size))
+        vander[0] = 1.0
+        if self._basis == "monomial":
+            vander[1:] = x
+            return np.cumprod(vander, axis=0, out=vander)
+        vander[1] = x
+        for j in range(2, k):
+            vander[j] = 2 * x * vander[j - 1] - vander[j - 2]
+        return vander
+
+    def _assemble(self, knot_part: np.ndarray, vander: np.ndarray, c: np.ndarray) -> np.ndarray:
+        """(3n, P): the knots' values, then each group's (pieces, 3n, k) @ (pieces, k, points)."""
+        n_k, n_in = self._n_k, self._n_in
+        (g_in, g_q), n_p, k = self._groups, c.shape[0], c.shape[2]
+        out = np.empty((self.n_cols, n_k + vander.shape[1]))
+        out[:, :n_k] = knot_part
+        v = vander[:k, :n_in].reshape(k, n_p, g_in).transpose(1, 0, 2)
+        np.matmul(c, v, out=out[:, n_k : n_k + n_in].reshape(self.n_cols, n_p, g_in).transpose(1, 0, 2))
+        v = vander[:k, n_in:].reshape(k, n_p, g_q).transpose(1, 0, 2)
+        np.matmul(c, v, out=out[:, n_k + n_in :].reshape(self.n_cols, n_p, g_q).transpose(1, 0, 2))
+        return out
+
+    def __call__(self, lam: np.ndarray) -> tuple[np.ndarray, tuple]:
+        x = lam[self._n_k :] * self._scale
+        x -= self._shift
+        if x.max() > 1.1 or x.min() < -1.1:
+            if self._global is None:
+                self._global = _CoefficientSplines(self._robot, self._path, self._grid)
+            v, aux = self._global(lam)
+            return v, (None, aux)
+        vander = self._vander(x, self._c.shape[2])  # (k, P − knots)
+        return self._assemble(self._knot_values, vander, self._c), (vander, None)
+
+    def derivative(self, aux: tuple) -> np.ndarray:
+        """λ-derivatives (3n, P) at the points of the call that returned ``aux``."""
+        vander, fallback = aux
+        if vander is None:
+            return self._global.derivative(fallback)
+        return self._assemble(self._knot_derivatives, vander, self._dc)

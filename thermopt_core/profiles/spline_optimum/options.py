@@ -1,0 +1,86 @@
+"""What a spline solve takes and returns: options, status, result, the budget error."""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from ..base import Profile
+
+
+class SolveStatus(enum.Enum):
+    """Outcome of a spline optimisation; ``.message`` reads well in a log."""
+
+    OPTIMAL = "optimal"
+    ITERATION_LIMIT = "iteration_limit"
+    SOLVER_STOPPED = "solver_stopped"
+
+    @property
+    def message(self) -> str:
+        return {
+            "optimal": "converged: first-order optimality within tolerance",
+            "iteration_limit": "stopped at the iteration limit; the profile is feasible, maybe not optimal",
+            "solver_stopped": "the SQP solver stopped early; the best feasible profile found is returned",
+        }[self.value]
+
+
+class InfeasibleBudgetError(ValueError):
+    """No duration of the motion meets the thermal budget; ``smallest_budget`` says what would."""
+
+    def __init__(self, message: str, smallest_budget: np.ndarray | None = None) -> None:
+        super().__init__(message)
+        self.smallest_budget = smallest_budget
+
+
+@dataclass(frozen=True)
+class SplineOptions:
+    """Settings of :func:`spline_optimum`."""
+
+    knots: int = 30
+    quadrature: Literal["gauss", "trapezoid"] = "gauss"
+    gauss_points: int = 5
+    limit_points_per_piece: int = 2  # limit checks between knots, besides the knots themselves
+    zero_end_acceleration: bool = False
+    velocity_limits: bool = True
+    torque_limits: bool = True
+    limit_margin: float = 1e-3  # fraction of each velocity/torque limit kept free between check points
+    solver: Literal["sqp", "scipy", "nlopt"] = "sqp"
+    gradient: Literal["analytic", "finite-difference"] = "analytic"
+    # "sqp": the QP-predicted decrease and the complementarity, relative to t_f; SLSQP: its
+    # ftol on t_f relative to the start of each run (t_f to ~2e-7)
+    tol: float = 1e-7
+    max_iter: int = 300
+    coefficient_grid: int = 401  # λ grid of the cubic interpolant of m, c, g (paths other than straight)
+    verify_dt: float = 1e-3  # dense re-check of the result (s); 0 disables
+
+    def __post_init__(self) -> None:
+        if not 3 <= self.knots <= 400:
+            raise ValueError(f"knots: between 3 and 400, got {self.knots}")
+        if self.quadrature not in ("gauss", "trapezoid"):
+            raise ValueError(f"quadrature: 'gauss' or 'trapezoid', got {self.quadrature!r}")
+        if self.solver not in ("sqp", "scipy", "nlopt"):
+            raise ValueError(f"solver: 'sqp', 'scipy' or 'nlopt', got {self.solver!r}")
+        if self.gradient not in ("analytic", "finite-difference"):
+            raise ValueError(f"gradient: 'analytic' or 'finite-difference', got {self.gradient!r}")
+
+
+@dataclass
+class SplineResult:
+    """A solved motion: the profile and how the solver got there."""
+
+    profile: Profile
+    status: SolveStatus
+    iterations: int
+    evaluations: int
+    initial_duration: float
+    heat: np.ndarray  # K·s per point, T(M) of eq. (4), by the optimiser's quadrature
+    resource: np.ndarray  # p of eq. (6), K·s per point
+    stretch_after_verify: float = 1.0
+    info: dict = field(default_factory=dict)
+
+    @property
+    def duration(self) -> float:
+        return self.profile.duration

@@ -1,0 +1,537 @@
+"""The NLP of one motion on fixed knots (eqs. 33–39): objective, constraints, analytic Jacobians."""
+
+from __future__ import annotations
+
+import copy
+import functools
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import lapack
+
+from ...path import JointPath, LinearPath
+from ...robot import RobotModel
+from ...thermal import ThermalModel
+from .coefficients import _CoefficientSplines, _PieceChebyshev
+from .options import SplineOptions
+
+
+@dataclass(frozen=True)
+class _Points:
+    piece: np.ndarray
+    tau: np.ndarray
+
+
+@functools.cache
+def _gauss_nodes(k: int) -> tuple[np.ndarray, np.ndarray]:
+    x, w = np.polynomial.legendre.leggauss(k)
+    return (x + 1) / 2, w / 2
+
+
+# Row and column of each entry of a flattened 3 × 3 block.
+_BLOCK_ROWS, _BLOCK_COLS = np.divmod(np.arange(9), 3)
+
+
+class _State:
+    """Everything :class:`SplineProblem` computed at one h, kept for the Jacobian."""
+
+    __slots__ = (
+        "h", "t_f", "t_scale", "acc", "diag", "hi", "s_lam", "s_ld", "lam", "ld", "ldd", "coef_aux", "m",
+        "c", "tau_c", "dq", "ddq", "visc_dq", "qd", "torque", "kappa", "dkappa", "weights", "heat", "con",
+        "eq", "partials",
+    )  # fmt: skip
+
+
+class _RowPlan:
+    """Index arrays that assemble the Jacobian rows selected by a mask over c.
+
+    The Jacobian is W @ Q with Q = [∂Λ̈/∂h; I; 1ᵀ] (2n × (n−1)): a limit row at a point of piece
+    i has x_a0, x_a1 in columns i, i + 1 (through the knot accelerations), x_h in column n + i
+    (h_i directly) and, for λ̇ ≥ 0, λ̇ in the last column (through t_f).
+    """
+
+    def __init__(self, problem: SplineProblem, rows: np.ndarray) -> None:
+        blocks, n_j, n = problem._blocks, problem.robot.n_joints, problem.knots.size
+        self.rows = np.flatnonzero(rows)
+        self.thermal = np.flatnonzero(rows[blocks["thermal"]])
+        self.vel = np.flatnonzero(rows[blocks["velocity"]])
+        up = np.flatnonzero(rows[blocks["torque_upper"]])
+        lo = np.flatnonzero(rows[blocks["torque_lower"]])
+        tq = np.concatenate([up, lo])  # point-major: p·n + j
+        tq_p, tq_j = np.divmod(tq, n_j)
+        p_all = problem.points.piece.size
+        # into the (n, 3, P) array of ∂Γ/∂(h_i, a0, a1), raveled: one row per direction
+        self.tq_flat = tq_j * 3 * p_all + tq_p + p_all * np.arange(3)[:, None]
+        tlim = problem.tlim[tq_j]
+        self.tq_fac = np.concatenate([-1 / tlim[: up.size], 1 / tlim[up.size :]])
+        self.mono = problem._inner_idx[np.flatnonzero(rows[blocks["monotone"]])]
+        points = np.concatenate([self.vel, tq_p, self.mono]).astype(np.intp)
+        n_th, n_lim = self.thermal.size, points.size
+        self.n_limit_rows = n_lim
+        self.n_rows = n_th + n_lim
+        pc = problem.points.piece[points]
+        start = (n_th + np.arange(n_lim)) * (2 * n)
+        mono_rows = start[n_lim - self.mono.size :]
+        self.w_index = np.concatenate([start + pc, start + pc + 1, start + n + pc, mono_rows + 2 * n - 1])
+        if n_th:
+            th = problem.thermal
+            scale = -1.0 / problem._budget[self.thermal]
+            self.heat_a = th.A[self.thermal] * scale[:, None]  # −A / budget, rows of the plan
+            self.heat_b = th.B[self.thermal] * scale[:, None]
+
+
+class SplineProblem:
+    """The NLP of one motion on fixed knots; :meth:`evaluate` gives values and Jacobians in h."""
+
+    def __init__(
+        self,
+        robot: RobotModel,
+        path: JointPath,
+        thermal: ThermalModel | None,
+        knots: np.ndarray,
+        resource: np.ndarray | None = None,
+        options: SplineOptions | None = None,
+    ) -> None:
+        self.robot = robot
+        self.path = path
+        self.options = opt = options or SplineOptions()
+        self.knots = np.asarray(knots, dtype=float)
+        n = self.knots.size
+        self._check_resource(thermal, resource)
+
+        self.viscous = robot.viscous
+        self.coulomb = robot.coulomb
+        self.vlim = robot.velocity_limit * (1 - opt.limit_margin)
+        self.tlim = robot.peak_torque * (1 - opt.limit_margin)
+
+        # Points: the knots (τ = 0 of each piece, τ = 1 of the last) and evenly spaced points
+        # inside each piece carry the limit checks; the Gauss nodes carry the heat integral.
+        gx, gw = _gauss_nodes(opt.gauss_points)
+        pieces = np.arange(n - 1)
+        inside = np.arange(1, opt.limit_points_per_piece + 1) / (opt.limit_points_per_piece + 1)
+        self.points = _Points(
+            np.concatenate([pieces, [n - 2], np.repeat(pieces, inside.size), np.repeat(pieces, gx.size)]),
+            np.concatenate([np.zeros(n - 1), [1.0], np.tile(inside, n - 1), np.tile(gx, n - 1)]),
+        )
+        self._n_knot_pts = n
+        self._n_limit = nl = n + (n - 1) * inside.size
+        self._inner = np.ones(self._n_limit, dtype=bool)
+        self._inner[[0, n - 1]] = False
+        self._inner_idx = np.flatnonzero(self._inner)
+        self._gauss_w = np.tile(gw, n - 1)
+        self.n_var = n - 1
+
+        # Eq. (34) as constant maps of h and of the slopes ΔΛ/h: d = D s, diag(C) = E h.
+        self._dk = np.diff(self.knots)
+        self._eye = np.eye(n - 1)
+        self._d_of_s = np.zeros((n, n - 1))
+        self._d_of_s[pieces, pieces] = 6.0
+        self._d_of_s[pieces + 1, pieces] = -6.0
+        self._diag_of_h = np.abs(self._d_of_s) / 3.0
+
+        # h-independent parts of eq. (33) at every point (τ fixed within its piece):
+        # λ = Λ_i u + Λ_{i+1} τ + h_i² (a0 α0 + a1 α1), λ̇ = ΔΛ_i / h_i + h_i (a0 β0 + a1 β1),
+        # λ̈ = a0 u + a1 τ with u = 1 − τ and a0, a1 the knot accelerations of the piece; the
+        # three combinations of (a0, a1) come from one product with the knot accelerations.
+        piece, tau = self.points.piece, self.points.tau
+        p_all = piece.size
+        u = 1.0 - tau
+        self._u, self._w = u, tau
+        self._al0, self._al1 = (u**3 - u) / 6, (tau**3 - tau) / 6
+        self._be0, self._be1 = 1 / 6 - u**2 / 2, tau**2 / 2 - 1 / 6
+        self._al01, self._be01 = np.stack([self._al0, self._al1]), np.stack([self._be0, self._be1])
+        combine = np.zeros((3, p_all, n))
+        for row, (c0, c1) in enumerate(((self._al0, self._al1), (self._be0, self._be1), (u, tau))):
+            combine[row, np.arange(p_all), piece] = c0
+            combine[row, np.arange(p_all), piece + 1] += c1
+        self._combine = combine.reshape(3 * p_all, n)
+        l0, l1 = self.knots[piece], self.knots[piece + 1]
+        self._base = l0 * u + l1 * tau
+        self._dl = l1 - l0
+        self._ldd_x = np.stack([np.zeros(p_all), u, tau])  # ∂λ̈/∂(h_i, a0, a1)
+
+        # Quadrature of the heat integral: points and ∂w_p/∂h_i (constant: w is linear in h).
+        if opt.quadrature == "gauss":
+            self._quad = slice(nl, p_all)
+            dw = np.zeros((n - 1, p_all - nl))
+            dw[piece[nl:], np.arange(p_all - nl)] = self._gauss_w
+        else:
+            self._quad = slice(0, n)
+            dw = np.zeros((n - 1, n))
+            dw[pieces, pieces] += 0.5
+            dw[pieces, pieces + 1] += 0.5
+        self._dweights = dw
+        self._dweights_t = np.ascontiguousarray(dw.T)
+        qp = piece[self._quad]
+        self._by_piece_t = np.zeros((qp.size, n - 1))  # sums over the points of each piece
+        self._by_piece_t[np.arange(qp.size), qp] = 1.0
+        self._by_piece = np.ascontiguousarray(self._by_piece_t.T)
+        # Piece i's point values depend on (h_i, a0 = Λ̈_i, a1 = Λ̈_{i+1}): positions n + i, i,
+        # i + 1 of u = [Λ̈; h]; the flat indices of their 3 × 3 blocks in a (2n−1)² matrix.
+        lifted = np.stack([n + pieces, pieces, pieces + 1], axis=1)
+        self._lifted_flat = (lifted[:, :, None] * (2 * n - 1) + lifted[:, None, :]).ravel()
+
+        # A straight path has constant Q' and Q'' = 0: precompute what depends on them only.
+        self._const_path = None
+        if isinstance(path, LinearPath):
+            s = path.sample(np.zeros(p_all))
+            self._const_path = self._path_terms(np.ascontiguousarray(s.dq.T), None)
+            self._coef = _PieceChebyshev(robot, path, self)
+        else:
+            self._coef = _CoefficientSplines(robot, path, opt.coefficient_grid)
+        self._bind(thermal, resource)
+
+    @staticmethod
+    def _check_resource(thermal: ThermalModel | None, resource: np.ndarray | None) -> np.ndarray:
+        m = thermal.n_points if thermal is not None else 0
+        out = np.zeros(m) if resource is None else np.asarray(resource, dtype=float)
+        if out.shape != (m,):
+            raise ValueError(f"resource: expected {m} values (one per thermal point), got {out.shape}")
+        return out
+
+    def _bind(self, thermal: ThermalModel | None, resource: np.ndarray | None) -> None:
+        """Set what depends on the thermal model and the resource (the rest depends on the
+        robot, the path, the knots and the options only)."""
+        self.thermal = thermal
+        self.resource = self._check_resource(thermal, resource)
+        if thermal is not None:
+            self._ab = np.vstack([thermal.A.T, thermal.B.T])  # (2n, m)
+            self._budget = thermal.budget_rate
+        self._blocks = self.constraint_blocks()
+        self._n_con = self._blocks["monotone"].stop
+        self._plans: dict[bytes, _RowPlan] = {}
+        self._q: np.ndarray | None = None
+        self._q_key: bytes | None = None
+
+    def rebound(self, thermal: ThermalModel | None, resource: np.ndarray | None = None) -> SplineProblem:
+        """The same problem (robot, path, knots, options) for another thermal model or resource,
+        sharing everything that does not depend on them (the path coefficients above all)."""
+        other = copy.copy(self)
+        other._bind(thermal, resource)
+        return other
+
+    # ----- the model along the path at the check points -----------------------------------
+    def _path_terms(self, dq: np.ndarray, ddq: np.ndarray | None):
+        """Q'-dependent terms, each (n, P): Q', Q'', F_v Q', F_s sign(Q'); and (P_limit,) the
+        velocity-limit κ = max_j |Q'_j| / v_j and ∂κ/∂λ."""
+        nl = self._n_limit
+        kappa_j = np.abs(dq[:, :nl]) / self.vlim[:, None]
+        jstar = np.argmax(kappa_j, axis=0)
+        lim = np.arange(nl)
+        kappa = kappa_j[jstar, lim]
+        dkappa = None
+        if ddq is not None:
+            dkappa = np.sign(dq[jstar, lim]) * ddq[jstar, lim] / self.vlim[jstar]
+        # λ̇ ≥ 0 is a constraint, so q̇_j has the sign of Q'_j (eq. 39): Coulomb friction is
+        # smooth in h, including at the end points where the motion starts from rest.
+        visc, coul = self.viscous[:, None], self.coulomb[:, None]
+        return dq, ddq, visc * dq, coul * np.sign(dq), kappa, dkappa
+
+    def constraint_blocks(self) -> dict[str, slice]:
+        """Where each family of constraints sits in the vector returned by :meth:`evaluate`."""
+        n_pts, n_j = self._n_limit, self.robot.n_joints
+        sizes = [("thermal", self.thermal.n_points if self.thermal is not None else 0)]
+        sizes.append(("velocity", n_pts if self.options.velocity_limits else 0))
+        sizes.append(("torque_upper", n_pts * n_j if self.options.torque_limits else 0))
+        sizes.append(("torque_lower", n_pts * n_j if self.options.torque_limits else 0))
+        sizes.append(("monotone", int(self._inner.sum())))
+        out, start = {}, 0
+        for name, size in sizes:
+            out[name] = slice(start, start + size)
+            start += size
+        return out
+
+    def _state(self, h: np.ndarray) -> _State:
+        """Values of the objective and constraints at h, with the intermediates the Jacobian needs."""
+        s = _State()
+        s.h = h = np.asarray(h, dtype=float)
+        # Knot accelerations, eq. (34): C(h) Λ̈ = d(h), tridiagonal (LAPACK gtsv).
+        s.diag = self._diag_of_h @ h
+        *_, acc, info = lapack.dgtsv(h, s.diag, h, self._d_of_s @ (self._dk / h))
+        if info != 0:  # pragma: no cover - C is strictly diagonally dominant for h > 0
+            raise np.linalg.LinAlgError(f"tridiagonal solve failed (info={info})")
+        s.acc = acc
+        s.hi = hi = h[self.points.piece]
+        p_all = hi.size
+        s.s_lam, s.s_ld, s.ldd = (self._combine @ acc).reshape(3, p_all)
+        s.lam = self._base + hi * hi * s.s_lam
+        s.ld = ld = self._dl / hi + hi * s.s_ld
+        lam = np.minimum(np.maximum(s.lam, 0.0), 1.0)
+        v, s.coef_aux = self._coef(lam)  # (3n, P)
+        n = self.robot.n_joints
+        s.m, s.c = v[:n], v[n : 2 * n]
+        if self._const_path is not None:
+            dq, ddq, visc_dq, coul, kappa, dkappa = self._const_path
+        else:
+            ps = self.path.sample(lam)
+            dq, ddq, visc_dq, coul, kappa, dkappa = self._path_terms(
+                np.ascontiguousarray(ps.dq.T), np.ascontiguousarray(ps.ddq.T)
+            )
+        s.dq, s.ddq, s.visc_dq, s.kappa, s.dkappa = dq, ddq, visc_dq, kappa, dkappa
+        s.qd = dq * ld
+        # Γ = m λ̈ + c λ̇² + g + F_v Q' λ̇ + F_s sign(Q') (eq. 37), each (n, P).
+        s.tau_c = v[2 * n :] + coul
+        torque = s.m * s.ldd
+        torque += s.c * (ld * ld)
+        torque += s.tau_c
+        torque += visc_dq * ld
+        s.torque = torque
+        s.t_f = t_f = float(h.sum())
+        s.t_scale = t_scale = max(t_f, 1e-3)
+        blocks, nl = self._blocks, self._n_limit
+        con = np.empty(self._n_con)
+        s.heat = s.weights = None
+        if self.thermal is not None:
+            q = self._quad
+            s.weights = w = self._dweights_t @ h
+            tq, vq = torque[:, q], s.qd[:, q]
+            s.heat = self._ab.T @ np.concatenate([(tq * tq) @ w, (vq * vq) @ w])
+            budget = self._budget
+            con[blocks["thermal"]] = (budget * t_f + self.resource - s.heat) / budget
+        if self.options.velocity_limits:
+            con[blocks["velocity"]] = 1.0 - ld[:nl] * kappa
+        if self.options.torque_limits:
+            ratio = (torque[:, :nl] / self.tlim[:, None]).T.ravel()  # point-major
+            con[blocks["torque_upper"]] = 1.0 - ratio
+            con[blocks["torque_lower"]] = 1.0 + ratio
+        # Monotone time law; the two end points are at rest by construction (λ̇ ≡ 0 there).
+        con[blocks["monotone"]] = ld[self._inner_idx] * t_scale
+        s.con = con
+        s.eq = np.array([acc[0], acc[-1]]) * t_scale**2 if self.options.zero_end_acceleration else None
+        return s
+
+    def _plan(self, rows: np.ndarray) -> _RowPlan:
+        key = rows.tobytes()
+        plan = self._plans.get(key)
+        if plan is None:
+            if len(self._plans) > 16:
+                self._plans.clear()
+            plan = self._plans[key] = _RowPlan(self, rows)
+        return plan
+
+    def _q_buffer(self, col_scale: np.ndarray | None) -> np.ndarray:
+        """Q = [∂Λ̈/∂h; I; 1ᵀ] of :class:`_RowPlan` with its columns scaled; rows [n:] filled."""
+        key = None if col_scale is None else col_scale.tobytes()
+        if self._q_key != key or self._q is None:
+            n = self.knots.size
+            q = np.empty((2 * n, n - 1))
+            q[n : 2 * n - 1] = self._eye
+            q[-1] = 1.0
+            if col_scale is not None:
+                q[n:] *= col_scale
+            self._q, self._q_key = q, key
+        return self._q
+
+    def _acc_sensitivity(self, s: _State) -> np.ndarray:
+        """∂Λ̈/∂h (n, n−1): C ∂Λ̈/∂h_k = ∂d/∂h_k − (∂C/∂h_k) Λ̈, one banded solve for all k."""
+        h, acc = s.h, s.acc
+        n = acc.size
+        s6 = 6 * self._dk / (h * h)
+        a0, a1 = acc[:-1], acc[1:]
+        rhs = np.zeros((n, n - 1))
+        flat = rhs.reshape(-1)
+        # h_k appears in rows k and k+1 of C (2, 1 / 1, 2) and in d through the slope ΔΛ_k / h_k:
+        # entries (k, k) and (k + 1, k), every n-th of the flat array from 0 and from n − 1.
+        flat[::n] = -(s6 + 2 * a0 + a1)
+        flat[n - 1 :: n] = s6 - (a0 + 2 * a1)
+        *_, x, info = lapack.dgtsv(h, s.diag, h, rhs, overwrite_b=True)
+        if info != 0:  # pragma: no cover - see _state
+            raise np.linalg.LinAlgError(f"tridiagonal solve failed (info={info})")
+        return x
+
+    def _jacobian(
+        self, s: _State, plan: _RowPlan, col_scale: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray | None]:
+        """Rows ``plan`` of ∂c/∂h and ∂eq/∂h (eqs. 38–39 with the points moving in λ), each
+        column times ``col_scale`` if given."""
+        dacc = self._acc_sensitivity(s)  # (n, n−1)
+        # Every point depends on h through (h_i, a0, a1) of its piece: ∂x/∂h = x_h e_i +
+        # x_a0 ∂a0/∂h + x_a1 ∂a1/∂h. The partials of λ and λ̇ (λ̈ = a0 u + a1 τ), each (3, P):
+        hi = s.hi
+        hi2 = hi * hi
+        lam_x = np.empty((3, hi.size))
+        np.multiply(hi2, self._al01, out=lam_x[1:])
+        np.multiply(2 * hi, s.s_lam, out=lam_x[0])
+        ld_x = np.empty((3, hi.size))
+        np.multiply(hi, self._be01, out=ld_x[1:])
+        np.subtract(s.s_ld, self._dl / hi2, out=ld_x[0])
+        ld = s.ld
+        # ∂Γ = g_lam ∂λ + g_ld ∂λ̇ + m ∂λ̈ (eq. 38), per (direction, point, joint).
+        n = self.robot.n_joints
+        dv = self._coef.derivative(s.coef_aux)  # (3n, P)
+        g_lam = dv[:n] * s.ldd
+        g_lam += dv[n : 2 * n] * (ld * ld)
+        g_lam += dv[2 * n :]
+        if s.ddq is not None:
+            g_lam += self.viscous[:, None] * s.ddq * ld
+        g_ld = 2 * s.c * ld
+        g_ld += s.visc_dq
+        tq_x = g_lam[:, None, :] * lam_x  # (n, 3, P)
+        tq_x += g_ld[:, None, :] * ld_x
+        tq_x[:, 1:] += s.m[:, None, :] * self._ldd_x[1:]
+        s.partials = (dacc, lam_x, ld_x, tq_x)
+
+        n = self.knots.size
+        w = np.zeros((plan.n_rows, 2 * n))
+        n_th = plan.thermal.size
+        if n_th:
+            y = self._heat_jacobian(s, plan, lam_x, ld_x, tq_x)  # (rows, 3, n−1)
+            y_h, y_0, y_1 = y[:, 0], y[:, 1], y[:, 2]
+            w[:n_th, : n - 1] = y_0
+            w[:n_th, 1:n] += y_1
+            w[:n_th, n : 2 * n - 1] = y_h
+            w[:n_th, -1] = 1.0
+        if plan.n_limit_rows:
+            parts = []
+            if plan.vel.size:
+                p = plan.vel
+                val = -s.kappa[p] * ld_x[:, p]
+                if s.dkappa is not None:
+                    val -= (ld[p] * s.dkappa[p]) * lam_x[:, p]
+                parts.append(val)
+            if plan.tq_flat.size:
+                parts.append(tq_x.reshape(-1)[plan.tq_flat] * plan.tq_fac)
+            if plan.mono.size:
+                parts.append(s.t_scale * ld_x[:, plan.mono])
+            x_h, x_0, x_1 = np.concatenate(parts, axis=1) if len(parts) > 1 else parts[0]
+            mono = ld[plan.mono] if s.t_f > 1e-3 else np.zeros(plan.mono.size)
+            w.reshape(-1)[plan.w_index] = np.concatenate([x_0, x_1, x_h, mono])
+        q = self._q_buffer(col_scale)
+        if col_scale is None:
+            q[:n] = dacc
+        else:
+            np.multiply(dacc, col_scale, out=q[:n])
+        jac = w @ q
+        jac_eq = None
+        if s.eq is not None:
+            jac_eq = np.vstack([dacc[0], dacc[-1]]) * s.t_scale**2 + 2 * s.eq[:, None] / s.t_scale
+            if col_scale is not None:
+                jac_eq *= col_scale
+        return jac, jac_eq
+
+    def _heat_jacobian(self, s: _State, plan: _RowPlan, lam_x, ld_x, tq_x):
+        """The thermal rows ``plan.thermal`` of ∂c/∂h = 1 − ∂T(M)/∂h / budget, as (rows, 3, n−1):
+        the parts of −∂T(M)/∂h / budget per piece through h_i, a0 and a1, with
+        ∂T(M)/∂h = Σ_p w_p ∂(AΓ² + Bq̇²)_p/∂h + Σ_p (AΓ² + Bq̇²)_p ∂w_p/∂h."""
+        q = self._quad
+        n = self.robot.n_joints
+        tq, vq = s.torque[:, q], s.qd[:, q]
+        sum_w = self._by_piece_t * s.weights[:, None]  # Σ_p w_p (·) over each piece's points
+        # Σ_p w_p 2Γ ∂Γ/∂(h_i, a0, a1) per joint and piece, (n, 3, n−1); then through A.
+        z = (tq_x[:, :, q] * (2 * tq)[:, None, :]).reshape(3 * n, -1) @ sum_w
+        z = z.reshape(n, 3, -1)
+        z[:, 0] += (tq * tq) @ self._dweights_t
+        y = (plan.heat_a @ z.reshape(n, -1)).reshape(-1, 3, z.shape[2])
+        if s.ddq is None:
+            # Straight path: q̇ = Q' λ̇ with Q' constant, so Bq̇² = λ̇² (B Q'²) per point.
+            bq = plan.heat_b @ (s.dq[:, 0] * s.dq[:, 0])
+            ld = s.ld[q]
+            v = (ld_x[:, q] * (2 * ld)) @ sum_w  # (3, n−1)
+            v[0] += (ld * ld) @ self._dweights_t
+            y += bq[:, None, None] * v
+        else:
+            # ∂q̇ = Q'' λ̇ ∂λ + Q' ∂λ̇
+            vq_x = s.dq[:, None, q] * ld_x[:, q] + s.ddq[:, None, q] * (s.ld[q] * lam_x[:, q])
+            z = (vq_x * (2 * vq)[:, None, :]).reshape(3 * n, -1) @ sum_w
+            z = z.reshape(n, 3, -1)
+            z[:, 0] += (vq * vq) @ self._dweights_t
+            y += (plan.heat_b @ z.reshape(n, -1)).reshape(-1, 3, z.shape[2])
+        return y
+
+    def _gauss_newton(
+        self, s: _State, a: np.ndarray, b: np.ndarray, col_scale: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Σ_p w_p Σ_j (2a_j ∇Γ_jp ∇Γ_jpᵀ + 2b_j ∇q̇_jp ∇q̇_jpᵀ) over the quadrature points, in h
+        (its rows and columns times ``col_scale`` if given); at a state :meth:`_jacobian` has seen.
+
+        With a_j = Σ_k λ_k A_kj / budget_k and b_j likewise for the multipliers λ of the thermal
+        rows, this is the Gauss–Newton part of the Lagrangian's Hessian: the heat integral is a
+        weighted sum of squares, and the part left out (the squares' own curvature, the
+        weights' dependence on h) is what the SQP's BFGS correction learns. Every point's
+        gradient lies in the span of its piece's (h_i, a0, a1): the sum is assembled as 3 × 3
+        blocks per piece, then mapped through Q = [∂Λ̈/∂h; I].
+        """
+        dacc, lam_x, ld_x, tq_x = s.partials
+        q = self._quad
+        n = self.knots.size
+        vq_x = s.dq[:, None, q] * ld_x[None, :, q]
+        if s.ddq is not None:
+            vq_x = vq_x + s.ddq[:, None, q] * (s.ld[q] * lam_x[:, q])[None]
+        z = np.concatenate([tq_x[:, :, q], vq_x])  # (2n_j, 3, P_q)
+        coef = np.concatenate([a, b])[:, None] * (2 * s.weights)[None, :]  # (2n_j, P_q)
+        # The 3 × 3 blocks per point, entries (r, c) in the order of _BLOCK_ROWS/_BLOCK_COLS.
+        blocks = np.einsum("jkp,jkp->kp", (z * coef[:, None, :])[:, _BLOCK_ROWS], z[:, _BLOCK_COLS])
+        per_piece = blocks @ self._by_piece_t  # (9, n − 1)
+        big = np.bincount(self._lifted_flat, weights=per_piece.T.ravel(), minlength=(2 * n - 1) ** 2)
+        big = big.reshape(2 * n - 1, 2 * n - 1)
+        lift = np.vstack([dacc, self._eye])
+        if col_scale is not None:
+            lift = lift * col_scale
+        return lift.T @ big @ lift
+
+    def _scaled(self, s: _State):
+        """min c(k) over every c of :meth:`evaluate` for the time-scaled intervals k·h, in closed form.
+
+        With h → k h, λ at each point is unchanged, λ̇ → λ̇/k and λ̈ → λ̈/k², so
+        Γ = Γ_dyn/k² + Γ_v/k + Γ_c, the quadrature weights scale by k and the heat is a
+        polynomial in k and 1/k.
+        """
+        nl = self._n_limit
+        ld = s.ld
+        tau_dyn = s.m * s.ldd + s.c * ld * ld
+        tau_v = s.visc_dq * ld
+        kv = float(np.max(ld[:nl] * s.kappa)) if self.options.velocity_limits else None
+        a, b, c0 = (x[:, :nl] / self.tlim[:, None] for x in (tau_dyn, tau_v, s.tau_c))
+        ld_in = float(np.min(ld[self._inner_idx])) if self._inner_idx.size else np.inf
+        coef_heat = None
+        if self.thermal is not None:
+            q = self._quad
+            ta, tb, tc, vq = tau_dyn[:, q], tau_v[:, q], s.tau_c[:, q], s.qd[:, q]
+            terms = np.stack([ta * ta, 2 * ta * tb, tb * tb + 2 * ta * tc, 2 * tb * tc, tc * tc, vq * vq])
+            sq = terms @ s.weights  # (6, n)
+            a_m, b_m = self.thermal.A, self.thermal.B
+            coef_heat = (a_m @ sq[0], a_m @ sq[1], a_m @ sq[2] + b_m @ sq[5], a_m @ sq[3], a_m @ sq[4])
+        torque_limits = self.options.torque_limits
+
+        def min_con(k):
+            """min c at the scale k (float), or at each scale of an array k (K,) at once."""
+            kk = np.asarray(k, dtype=float)
+            kc = kk.reshape(-1, 1)  # (K, 1)
+            out = ld_in * np.maximum(kc[:, 0] * s.t_f, 1e-3) / kc[:, 0]  # λ̇ ≥ 0 does not depend on k
+            if coef_heat is not None:
+                e3, e2, e1, e0, em = coef_heat
+                heat = ((e3 / kc + e2) / kc + e1) / kc + e0 + em * kc  # (K, m)
+                budget = self._budget
+                out = np.minimum(out, np.min((budget * kc * s.t_f + self.resource - heat) / budget, axis=1))
+            if kv is not None:
+                out = np.minimum(out, 1.0 - kv / kc[:, 0])
+            if torque_limits:
+                kt = kc[:, :, None]
+                ratio = (a / kt + b) / kt
+                ratio += c0
+                out = np.minimum(out, 1.0 - np.abs(ratio).reshape(kk.size, -1).max(axis=1))
+            return float(out[0]) if kk.ndim == 0 else out
+
+        return min_con
+
+    def evaluate(self, h: np.ndarray, with_jacobian: bool = True, rows: np.ndarray | None = None):
+        """Objective t_f, constraints c(h) ≥ 0 (normalised), equalities, and Jacobians in h.
+
+        Returns ``(t_f, c, eq, jac, jac_eq)``, or ``(t_f, c, eq, extra)`` without Jacobians.
+        ``rows`` (bool mask over c) restricts the Jacobian to those constraints.
+        """
+        s = self._state(h)
+        if not with_jacobian:
+            return s.t_f, s.con, s.eq, {"heat": s.heat, "torque": s.torque.T}
+        rows = np.ones(self._n_con, dtype=bool) if rows is None else np.asarray(rows, dtype=bool)
+        jac, jac_eq = self._jacobian(s, self._plan(rows))
+        return s.t_f, s.con, s.eq, jac, jac_eq
+
+    # ----- helpers for the solver -----------------------------------------------------------
+    def feasible(self, h: np.ndarray, tol: float = 0.0) -> bool:
+        return bool(np.all(self._state(h).con >= -tol))
+
+    def thermal_residual(self, h: np.ndarray) -> np.ndarray:
+        """T(M) − budget·d(M) (K·s) per point for the spline with intervals h."""
+        s = self._state(h)
+        return s.heat - self.thermal.budget_rate * s.t_f

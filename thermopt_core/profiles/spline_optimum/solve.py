@@ -1,0 +1,152 @@
+"""spline_optimum: set-up cache, start, SQP rounds, verification."""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+import threading
+
+import numpy as np
+
+from ..._blas import single_threaded_blas
+from ...path import JointPath
+from ...robot import RobotModel
+from ...thermal import ThermalModel
+from ..base import Profile
+from ..spline import SplineTimeLaw
+from .options import SolveStatus, SplineOptions, SplineResult
+from .problem import SplineProblem
+from .solvers import _Evaluator, _grown_working_set, _initial_working_set, _solve_own, _sqp
+from .start import _FEASIBILITY_TOL, _initial_shape, _restore_feasibility, _stretch_until_feasible
+from .verify import _verify_and_stretch
+
+
+def spline_optimum(
+    robot: RobotModel,
+    path: JointPath,
+    thermal: ThermalModel | None,
+    resource: np.ndarray | None = None,
+    options: SplineOptions | None = None,
+) -> SplineResult:
+    """The shortest spline time law along ``path`` under the thermal budget and the limits.
+
+    ``resource`` is p of eq. (6) in K·s per thermal point; ``None`` means 0 — the motion on
+    its own respects T_max. Raises :class:`InfeasibleBudgetError` when no duration can.
+    """
+    with single_threaded_blas():
+        return _spline_optimum(robot, path, thermal, resource, options)
+
+
+# The set-up of a motion's problem (the knots, the path coefficients at every point, the
+# index arrays) depends on the robot, the path, the knot count and the options only. A planner
+# solves the same motions again and again (other resources, other thermal models): the last
+# few set-ups are kept, each with strong references to its robot and path, so an entry is
+# found again only for those very objects (robots and paths are not modified in place).
+_SETUP_CACHE_SIZE = 32
+_setup_cache: collections.OrderedDict = collections.OrderedDict()
+_setup_lock = threading.Lock()
+
+
+def _structure_key(opt: SplineOptions) -> SplineOptions:
+    """``opt`` less the settings that do not change the problem's set-up."""
+    return dataclasses.replace(opt, solver="scipy", gradient="analytic", tol=0.0, max_iter=1, verify_dt=0.0)
+
+
+def _setup(robot, path, thermal, resource, opt: SplineOptions) -> tuple[SplineProblem, np.ndarray]:
+    """The problem of one motion and the equal intervals of its initial shape, from the cache."""
+    key = (id(robot), id(path), _structure_key(opt))
+    with _setup_lock:
+        hit = _setup_cache.get(key)
+        if hit is not None and hit[0] is robot and hit[1] is path:
+            _setup_cache.move_to_end(key)
+            template, h0 = hit[2], hit[3]
+        else:
+            hit = None
+    if hit is None:
+        knots, h0 = _initial_shape(robot, path, opt.knots)
+        template = SplineProblem(robot, path, None, knots, None, opt)
+        with _setup_lock:
+            _setup_cache[key] = (robot, path, template, h0)
+            while len(_setup_cache) > _SETUP_CACHE_SIZE:
+                _setup_cache.popitem(last=False)
+    problem = template.rebound(thermal, resource)
+    problem.options = opt
+    return problem, h0.copy()
+
+
+def _spline_optimum(robot, path, thermal, resource, options) -> SplineResult:
+    opt = options or SplineOptions()
+    problem, h0 = _setup(robot, path, thermal, resource, opt)
+    knots = problem.knots
+    h_init, n_evals = _stretch_until_feasible(problem, h0)
+    h_min = 1e-4 * h_init.min()
+
+    h, iterations, status, message = h_init, 0, SolveStatus.SOLVER_STOPPED, ""
+    best = h_init
+    state = problem._state(h_init)
+    working = _initial_working_set(problem, state)
+    rounds: list[tuple[int, int, int, float]] = []
+    restored = None
+    fallbacks = 0
+    for _ in range(8):
+        if opt.solver == "sqp":
+            h, nit, nfev, status, message, ev = _solve_own(problem, working, h, h_min, opt)
+            working = ev.rows
+            if status is SolveStatus.SOLVER_STOPPED:
+                # A sub-problem DAQP could not solve (seen from ~150 knots on) or a failed line
+                # search: SciPy's SLSQP takes over from where the SQP stopped, on the same rows.
+                ev = _Evaluator(problem, opt.gradient, working)
+                h, nit2, nfev2, status, message2 = _sqp(
+                    ev, h, h_min, dataclasses.replace(opt, solver="scipy")
+                )
+                nit, nfev, message = nit + nit2, nfev + nfev2, f"{message}; then SLSQP: {message2}"
+                fallbacks += 1
+        else:
+            ev = _Evaluator(problem, opt.gradient, working)
+            h, nit, nfev, status, message = _sqp(ev, h, h_min, opt)
+        rounds.append((int(working.sum()), nit, nfev, float(h.sum())))
+        iterations += nit
+        n_evals += nfev
+        state = ev.state(h)
+        c = state.con
+        # A local optimum of the problem on the working set that satisfies every other
+        # constraint as well is a local optimum of the whole problem (the others inactive).
+        if np.all(c >= -_FEASIBILITY_TOL):
+            best = h
+            break
+        if np.all(working | (c >= 0)):
+            # The solver ended infeasible on its own constraints; if only by about its
+            # tolerance, the smallest uniform stretch of time makes the result feasible.
+            restored = _restore_feasibility(problem, state)
+            if restored is not None:
+                best = restored
+            break
+        working = working | _grown_working_set(problem, state)
+    best_state = problem._state(best)
+    ends_ok = not opt.zero_end_acceleration or np.max(np.abs(best_state.eq)) <= 1e-6
+    if best is h_init or not ends_ok:
+        status = SolveStatus.SOLVER_STOPPED if status is SolveStatus.OPTIMAL else status
+    stretch = 1.0
+    if opt.verify_dt > 0:
+        best, stretch = _verify_and_stretch(robot, path, thermal, problem.resource, knots, best, opt)
+        if stretch != 1.0:
+            best_state = problem._state(best)
+    law = SplineTimeLaw(knots, best)
+    heat = best_state.heat
+    return SplineResult(
+        profile=Profile(law, path, robot, generator="spline"),
+        status=status,
+        iterations=iterations,
+        evaluations=n_evals,
+        initial_duration=float(h_init.sum()),
+        heat=heat if heat is not None else np.zeros(0),
+        resource=problem.resource,
+        stretch_after_verify=stretch,
+        info={
+            "solver_message": message,
+            "rounds": rounds,
+            "constraints": int(working.size),
+            "restored": restored is not None,  # made feasible by a tiny stretch after the SQP
+            "slsqp_fallbacks": fallbacks,  # rounds the own SQP handed to SciPy's SLSQP
+        },
+    )

@@ -1,0 +1,205 @@
+"""The first iterate (§4.2.2): bang-zero-bang shape stretched until feasible; the stretch repair."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.optimize import minimize_scalar
+
+from ...path import JointPath
+from ...robot import RobotModel
+from ..bang_zero_bang import MotionDescriptor, bang_zero_bang
+from .options import InfeasibleBudgetError
+from .problem import SplineProblem, _State
+
+
+def _initial_shape(robot: RobotModel, path: JointPath, n_knots: int) -> tuple[np.ndarray, np.ndarray]:
+    """Knots Λ at equal times of the nominal bang-zero-bang profile, and those equal intervals."""
+    bzb = bang_zero_bang(robot, path, MotionDescriptor())
+    law = bzb.time_law
+    t = np.linspace(0.0, law.duration, n_knots)
+    lam, _, _ = law.evaluate(t)
+    lam[0], lam[-1] = 0.0, 1.0
+    lam = np.maximum.accumulate(lam)
+    if np.any(np.diff(lam) <= 0):  # pragma: no cover - a trapezoid is strictly increasing
+        raise RuntimeError("bang-zero-bang time law is not strictly increasing")
+    return lam, np.full(n_knots - 1, law.duration / (n_knots - 1))
+
+
+# The dichotomy on the time scale runs on the closed form c(k) of SplineProblem._scaled (one
+# evaluation of the problem for the whole search), down to this relative width.
+_STRETCH_REL_TOL = 1e-3
+
+
+def _dichotomy(ok, rel_tol: float) -> tuple[float | None, float | None]:
+    """(lo, hi) around the smallest feasible time scale: ``ok(hi)`` and not ``ok(lo)`` (§4.2.2)."""
+    lo, hi = None, None
+    k = 1.0
+    if ok(k):
+        hi = k
+        for _ in range(60):
+            k /= 2
+            if not ok(k):
+                lo = k
+                break
+            hi = k
+    else:
+        lo = k
+        for _ in range(45):
+            k *= 2
+            if ok(k):
+                hi = k
+                break
+            lo = k
+    if hi is None or lo is None:
+        return lo, hi
+    while hi / lo > 1 + rel_tol:
+        mid = math.sqrt(lo * hi)
+        if ok(mid):
+            hi = mid
+        else:
+            lo = mid
+    return lo, hi
+
+
+def _scale_search(min_con, rel_tol: float) -> tuple[float | None, float | None]:
+    """(lo, hi) around the smallest feasible time scale, like :func:`_dichotomy`, on batches.
+
+    ``min_con`` takes an array of scales: the powers of two that :func:`_dichotomy` would try
+    in turn are evaluated at once (eight at a time), and its bisection is replaced by geometric
+    grids of 32 points in the bracket until it is narrower than ``rel_tol``.
+    """
+    lo = hi = None
+    if min_con(1.0) >= 0:
+        hi = 1.0
+        for start in range(1, 61, 8):
+            ks = 2.0 ** -np.arange(start, min(start + 8, 61))
+            bad = np.flatnonzero(min_con(ks) < 0)
+            if bad.size:
+                lo = float(ks[bad[0]])
+                hi = 2 * lo
+                break
+            hi = float(ks[-1])
+    else:
+        lo = 1.0
+        for start in range(1, 46, 8):
+            ks = 2.0 ** np.arange(start, min(start + 8, 46))
+            good = np.flatnonzero(min_con(ks) >= 0)
+            if good.size:
+                hi = float(ks[good[0]])
+                lo = hi / 2
+                break
+            lo = float(ks[-1])
+    if hi is None or lo is None:
+        return lo, hi
+    while hi / lo > 1 + rel_tol:
+        ks = lo * (hi / lo) ** (np.arange(1, 32) / 32)
+        good = np.flatnonzero(min_con(ks) >= 0)
+        if good.size:
+            hi = float(ks[good[0]])
+            if good[0] > 0:
+                lo = float(ks[good[0] - 1])
+        else:
+            lo = float(ks[-1])
+    return lo, hi
+
+
+def _stretch_until_feasible(problem: SplineProblem, h0: np.ndarray) -> tuple[np.ndarray, int]:
+    """Dichotomy of §4.2.2 on the time scale k: the shortest k·h0 that satisfies every constraint."""
+    min_con = problem._scaled(problem._state(h0))
+    _, hi = _scale_search(min_con, _STRETCH_REL_TOL)
+    evals = 1
+    if hi is not None:
+        # The closed form is exact up to rounding: confirm on the problem itself.
+        for _ in range(4):
+            evals += 1
+            if problem.feasible(hi * h0):
+                return hi * h0, evals
+            hi *= 1 + 1e-9
+
+        def direct(k: float) -> bool:  # pragma: no cover - rounding never disagrees this much
+            nonlocal evals
+            evals += 1
+            return problem.feasible(k * h0)
+
+        _, hi = _dichotomy(direct, 1e-3)  # pragma: no cover
+        if hi is not None:  # pragma: no cover
+            return hi * h0, evals
+    if problem.thermal is None:
+        raise InfeasibleBudgetError("no duration satisfies the velocity and torque limits along this path")
+    _raise_infeasible(problem, h0)
+    raise AssertionError("unreachable")  # pragma: no cover - _raise_infeasible raises
+
+
+def _raise_infeasible(problem: SplineProblem, h0: np.ndarray) -> None:
+    """Explain why no stretch of the initial shape is feasible, with the smallest budget."""
+    limits_only = problem.rebound(None)
+    try:
+        h_fast, _ = _stretch_until_feasible(limits_only, h0)
+    except InfeasibleBudgetError:
+        raise InfeasibleBudgetError(
+            "no duration satisfies the velocity and torque limits along this path (e.g. a gravity torque "
+            "above a joint's peak torque)"
+        ) from None
+    if problem.thermal is None:  # pragma: no cover - then the limits-only stretch would have succeeded
+        raise InfeasibleBudgetError("no duration satisfies the limits")
+    k_fast = float(h_fast.sum() / h0.sum())
+
+    def excess(logk: float) -> float:
+        return float(np.max(problem.thermal_residual(math.exp(logk) * h0) - problem.resource))
+
+    best = minimize_scalar(
+        excess, bounds=(math.log(k_fast), math.log(k_fast) + math.log(1e6)), method="bounded"
+    )
+    k_best = math.exp(best.x)
+    smallest = problem.thermal_residual(k_best * h0)
+    names = problem.thermal.point_names
+    worst = int(np.argmax(smallest - problem.resource))
+    raise InfeasibleBudgetError(
+        f"no duration meets the thermal budget at {names[worst]}: the smallest achievable budget is "
+        f"{smallest[worst]:.4g} K·s (at a duration of {k_best * h0.sum():.3g} s), above the "
+        f"{problem.resource[worst]:.4g} K·s allowed; a slower motion does not help when even holding "
+        "still heats too much (a load held against gravity). Smallest budget per point: "
+        + ", ".join(f"{n}={v:.4g}" for n, v in zip(names, smallest, strict=True))
+        + " K·s",
+        smallest_budget=smallest,
+    )
+
+
+# A result is accepted when every constraint holds to this; SLSQP ends within about its ftol.
+_FEASIBILITY_TOL = 1e-9
+# Largest violation (normalised c) that _restore_feasibility repairs by stretching time.
+_RESTORE_MAX_VIOLATION = 1e-5
+
+
+def _restore_feasibility(problem: SplineProblem, state: _State) -> np.ndarray | None:
+    """k·h for the smallest k ≥ 1 (to 0.1 % of k − 1) with every c(k·h) ≥ 0, or None."""
+    violation = -float(state.con.min())
+    if not 0 < violation <= _RESTORE_MAX_VIOLATION:
+        return None
+    min_con = problem._scaled(state)
+
+    def ok(k: float) -> bool:
+        return min_con(k) >= 0
+
+    lo, hi = 0.0, violation
+    while not ok(1 + hi):
+        lo, hi = hi, 4 * hi
+        if hi > 100 * _RESTORE_MAX_VIOLATION:
+            return None
+    while hi - lo > 1e-3 * hi:  # grids of 32 stretches in the bracket (one batched call each)
+        mids = lo + (hi - lo) * np.arange(1, 32) / 32
+        good = np.flatnonzero(min_con(1 + mids) >= 0)
+        if good.size:
+            hi = float(mids[good[0]])
+            if good[0] > 0:
+                lo = float(mids[good[0] - 1])
+        else:
+            lo = float(mids[-1])
+    for _ in range(4):  # the closed form is exact up to rounding: confirm
+        h = (1 + hi) * state.h
+        if problem.feasible(h):
+            return h
+        hi *= 2
+    return None  # pragma: no cover - rounding never disagrees this much
