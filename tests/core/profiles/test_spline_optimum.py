@@ -28,7 +28,8 @@ def independent_check(robot, path, thermal, law, resource=None, dt=1e-3):
     qdd = s.ddq * ld[:, None] ** 2 + s.dq * ldd[:, None]
     data = robot.model.createData()
     tau = np.array([pin.rnea(robot.model, data, s.q[i], qd[i], qdd[i]) for i in range(t.size)])
-    tau += robot.viscous * qd + robot.coulomb * np.sign(qd)
+    # the side of the motion at the rest ends (λ̇ = 0 up to rounding there; λ̇ ≥ 0 is checked)
+    tau += robot.viscous * qd + robot.coulomb * np.sign(s.dq)
     out = {
         "velocity": np.max(np.abs(qd) / robot.velocity_limit),
         "torque": np.max(np.abs(tau) / robot.peak_torque),

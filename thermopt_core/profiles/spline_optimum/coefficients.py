@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import functools
 import math
 from typing import TYPE_CHECKING
@@ -106,16 +107,10 @@ class _PieceChebyshev:
     def __init__(self, robot: RobotModel, path: JointPath, problem: SplineProblem) -> None:
         self._robot, self._path, self._grid = robot, path, problem.options.coefficient_grid
         self._global: _CoefficientSplines | None = None
-        knots, piece, nl = problem.knots, problem.points.piece, problem._n_limit
-        n_pieces, n_k = knots.size - 1, knots.size
+        knots = problem.knots
+        n_pieces = knots.size - 1
         width = np.diff(knots)
-        # The other points, in their order: the inner limit points, then the Gauss nodes (each
-        # piece-major), so that each group is (pieces, points per piece).
-        self._n_k, self._n_in = n_k, nl - n_k
-        self._groups = ((nl - n_k) // n_pieces, (piece.size - nl) // n_pieces)
-        others = piece[n_k:]
-        self._scale = 2.0 / width[others]
-        self._shift = 2.0 * knots[others] / width[others] + 1.0
+        self._bind_points(problem)
         for n_nodes in (8, 12, 16, 24, 32, 48):
             xk, from_values, to_mono = _chebyshev_tables(n_nodes)
             nodes = knots[:-1, None] + (xk[None, :] + 1) / 2 * width[:, None]
@@ -141,6 +136,24 @@ class _PieceChebyshev:
         self._knot_values = np.ascontiguousarray(values[nodes.size :].T)
         self._knot_derivatives = np.ascontiguousarray(knot_dv.T)
         self.n_cols = values.shape[1]
+
+    def _bind_points(self, problem: SplineProblem) -> None:
+        """The point layout of ``problem``: the knots, then the inner limit points, then the Gauss
+        nodes (each piece-major), so that each group is (pieces, points per piece)."""
+        knots, piece, nl = problem.knots, problem.points.piece, problem._n_limit
+        n_pieces, n_k = knots.size - 1, knots.size
+        width = np.diff(knots)
+        self._n_k, self._n_in = n_k, nl - n_k
+        self._groups = ((nl - n_k) // n_pieces, (piece.size - nl) // n_pieces)
+        others = piece[n_k:]
+        self._scale = 2.0 / width[others]
+        self._shift = 2.0 * knots[others] / width[others] + 1.0
+
+    def for_points(self, problem: SplineProblem) -> _PieceChebyshev:
+        """The same interpolant for the points of ``problem`` (same knots, other limit points)."""
+        other = copy.copy(self)
+        other._bind_points(problem)
+        return other
 
     def _local(self, c: np.ndarray, x: float) -> np.ndarray:
         """Σ_k c[:, k] φ_k(x) at one x for every piece of c (pieces, k, 3n)."""

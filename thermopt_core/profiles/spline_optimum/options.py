@@ -15,13 +15,16 @@ class SolveStatus(enum.Enum):
     """Outcome of a spline optimisation; ``.message`` reads well in a log."""
 
     OPTIMAL = "optimal"
+    REPAIRED = "repaired"
     ITERATION_LIMIT = "iteration_limit"
     SOLVER_STOPPED = "solver_stopped"
 
     @property
     def message(self) -> str:
         return {
-            "optimal": "converged: first-order optimality within tolerance",
+            "optimal": "converged: first-order optimality within tolerance, every constraint met unrepaired",
+            "repaired": "the solver's result missed a constraint; time was stretched until it holds "
+            "(SplineResult.stretch), so the profile is feasible but not optimal",
             "iteration_limit": "stopped at the iteration limit; the profile is feasible, maybe not optimal",
             "solver_stopped": "the SQP solver stopped early; the best feasible profile found is returned",
         }[self.value]
@@ -42,7 +45,11 @@ class SplineOptions:
     knots: int = 30
     quadrature: Literal["gauss", "trapezoid"] = "gauss"
     gauss_points: int = 5
-    limit_points_per_piece: int = 2  # limit checks between knots, besides the knots themselves
+    limit_points_per_piece: int = 2  # evenly spaced limit checks between knots, besides the knots
+    # limit checks per piece that move, between solves, to where the limits bind (each piece's
+    # worst points on a fine scan) until no limit is exceeded between check points
+    adaptive_points: int = 2
+    adapt_rounds: int = 4  # re-solves with moved check points before a stretch repairs the rest
     zero_end_acceleration: bool = False
     velocity_limits: bool = True
     torque_limits: bool = True
@@ -63,6 +70,10 @@ class SplineOptions:
             raise ValueError(f"quadrature: 'gauss' or 'trapezoid', got {self.quadrature!r}")
         if self.solver not in ("sqp", "scipy", "nlopt"):
             raise ValueError(f"solver: 'sqp', 'scipy' or 'nlopt', got {self.solver!r}")
+        if self.limit_points_per_piece < 0 or self.adaptive_points < 0:
+            raise ValueError("limit_points_per_piece, adaptive_points: at least 0")
+        if self.limit_points_per_piece + self.adaptive_points < 1:
+            raise ValueError("limit_points_per_piece + adaptive_points: at least 1 check point per piece")
         if self.gradient not in ("analytic", "finite-difference"):
             raise ValueError(f"gradient: 'analytic' or 'finite-difference', got {self.gradient!r}")
 
@@ -78,9 +89,15 @@ class SplineResult:
     initial_duration: float
     heat: np.ndarray  # K·s per point, T(M) of eq. (4), by the optimiser's quadrature
     resource: np.ndarray  # p of eq. (6), K·s per point
-    stretch_after_verify: float = 1.0
+    stretch_after_verify: float = 1.0  # the dense re-check's stretch (part of ``stretch``)
     info: dict = field(default_factory=dict)
+    stretch: float = 1.0  # total uniform time stretch applied after the solver (1: none)
 
     @property
     def duration(self) -> float:
         return self.profile.duration
+
+    @property
+    def repaired(self) -> bool:
+        """Whether time was stretched after the solver to make the profile feasible."""
+        return self.stretch != 1.0

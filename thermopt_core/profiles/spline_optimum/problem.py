@@ -22,6 +22,11 @@ class _Points:
     tau: np.ndarray
 
 
+def _uniform_inner(n_knots: int, k: int) -> np.ndarray:
+    """k evenly spaced fractions inside each of the n − 1 pieces, (n − 1, k)."""
+    return np.tile(np.arange(1, k + 1) / (k + 1), (n_knots - 1, 1))
+
+
 @functools.cache
 def _gauss_nodes(k: int) -> tuple[np.ndarray, np.ndarray]:
     x, w = np.polynomial.legendre.leggauss(k)
@@ -104,17 +109,67 @@ class SplineProblem:
         self.vlim = robot.velocity_limit * (1 - opt.limit_margin)
         self.tlim = robot.peak_torque * (1 - opt.limit_margin)
 
+        self._set_points(_uniform_inner(n, opt.limit_points_per_piece + opt.adaptive_points))
+        self._set_friction()
+        # A straight path has constant Q' and Q'' = 0: precompute what depends on them only.
+        self._const_path = None
+        if isinstance(path, LinearPath):
+            s = path.sample(np.zeros(self.points.piece.size))
+            self._const_path = self._path_terms(np.ascontiguousarray(s.dq.T), None)
+            self._coef = _PieceChebyshev(robot, path, self)
+        else:
+            self._coef = _CoefficientSplines(robot, path, opt.coefficient_grid)
+        self._bind(thermal, resource)
+
+    def with_inner_points(self, inner_tau: np.ndarray) -> SplineProblem:
+        """The same problem with the limit points between the knots at ``inner_tau`` (n − 1, k),
+        any k; shares the path coefficients (their interpolant does not depend on the points)."""
+        inner_tau = np.asarray(inner_tau, dtype=float)
+        if inner_tau.ndim != 2 or inner_tau.shape[0] != self.knots.size - 1:
+            raise ValueError(f"inner_tau: expected shape ({self.knots.size - 1}, k), got {inner_tau.shape}")
+        other = copy.copy(self)
+        other._set_points(inner_tau)
+        other._set_friction()
+        if other._const_path is not None:
+            s = other.path.sample(np.zeros(other.points.piece.size))
+            other._const_path = other._path_terms(np.ascontiguousarray(s.dq.T), None)
+        if hasattr(other._coef, "for_points"):
+            other._coef = other._coef.for_points(other)
+        other._bind(other.thermal, other.resource)
+        return other
+
+    def _set_friction(self) -> None:
+        """Coulomb torque F_s sign(q̇) per point, (n_j, P), from the sign of Q' on its piece (a
+        piece holds no reversal, see :mod:`.knots`), and at each reversal knot the mean of its two
+        sides, with half their difference kept as a margin of the torque rows (both sides hold)."""
+        n = self.knots.size
+        mid = (self.knots[:-1] + self.knots[1:]) / 2
+        sign = np.sign(self.path.sample(mid).dq)  # (n − 1, n_j)
+        coul = self.coulomb[:, None] * sign.T[:, self.points.piece]  # (n_j, P)
+        left = self.coulomb[:, None] * sign[:-1].T  # inner knots 1 … n − 2: the piece before …
+        right = self.coulomb[:, None] * sign[1:].T  # … and after
+        coul[:, 1 : n - 1] = (left + right) / 2
+        margin = np.zeros((self.robot.n_joints, self._n_limit))
+        margin[:, 1 : n - 1] = np.abs(right - left) / 2
+        self._coul = coul
+        self._rev_margin = (margin / self.tlim[:, None]).T.ravel()  # point-major, like the torque rows
+
+    def _set_points(self, inner_tau: np.ndarray) -> None:
+        """Every point-dependent array, for limit points at fractions ``inner_tau`` (n − 1, k) of
+        each piece besides the knots (the same k on every piece)."""
+        opt, n = self.options, self.knots.size
         # Points: the knots (τ = 0 of each piece, τ = 1 of the last) and evenly spaced points
         # inside each piece carry the limit checks; the Gauss nodes carry the heat integral.
         gx, gw = _gauss_nodes(opt.gauss_points)
         pieces = np.arange(n - 1)
-        inside = np.arange(1, opt.limit_points_per_piece + 1) / (opt.limit_points_per_piece + 1)
+        inside = np.asarray(inner_tau, dtype=float)  # (n − 1, per piece)
+        self.inner_tau = inside
         self.points = _Points(
-            np.concatenate([pieces, [n - 2], np.repeat(pieces, inside.size), np.repeat(pieces, gx.size)]),
-            np.concatenate([np.zeros(n - 1), [1.0], np.tile(inside, n - 1), np.tile(gx, n - 1)]),
+            np.concatenate([pieces, [n - 2], np.repeat(pieces, inside.shape[1]), np.repeat(pieces, gx.size)]),
+            np.concatenate([np.zeros(n - 1), [1.0], inside.ravel(), np.tile(gx, n - 1)]),
         )
         self._n_knot_pts = n
-        self._n_limit = nl = n + (n - 1) * inside.size
+        self._n_limit = nl = n + inside.size
         self._inner = np.ones(self._n_limit, dtype=bool)
         self._inner[[0, n - 1]] = False
         self._inner_idx = np.flatnonzero(self._inner)
@@ -171,16 +226,6 @@ class SplineProblem:
         lifted = np.stack([n + pieces, pieces, pieces + 1], axis=1)
         self._lifted_flat = (lifted[:, :, None] * (2 * n - 1) + lifted[:, None, :]).ravel()
 
-        # A straight path has constant Q' and Q'' = 0: precompute what depends on them only.
-        self._const_path = None
-        if isinstance(path, LinearPath):
-            s = path.sample(np.zeros(p_all))
-            self._const_path = self._path_terms(np.ascontiguousarray(s.dq.T), None)
-            self._coef = _PieceChebyshev(robot, path, self)
-        else:
-            self._coef = _CoefficientSplines(robot, path, opt.coefficient_grid)
-        self._bind(thermal, resource)
-
     @staticmethod
     def _check_resource(thermal: ThermalModel | None, resource: np.ndarray | None) -> np.ndarray:
         m = thermal.n_points if thermal is not None else 0
@@ -224,8 +269,7 @@ class SplineProblem:
             dkappa = np.sign(dq[jstar, lim]) * ddq[jstar, lim] / self.vlim[jstar]
         # λ̇ ≥ 0 is a constraint, so q̇_j has the sign of Q'_j (eq. 39): Coulomb friction is
         # smooth in h, including at the end points where the motion starts from rest.
-        visc, coul = self.viscous[:, None], self.coulomb[:, None]
-        return dq, ddq, visc * dq, coul * np.sign(dq), kappa, dkappa
+        return dq, ddq, self.viscous[:, None] * dq, self._coul, kappa, dkappa
 
     def constraint_blocks(self) -> dict[str, slice]:
         """Where each family of constraints sits in the vector returned by :meth:`evaluate`."""
@@ -292,8 +336,8 @@ class SplineProblem:
             con[blocks["velocity"]] = 1.0 - ld[:nl] * kappa
         if self.options.torque_limits:
             ratio = (torque[:, :nl] / self.tlim[:, None]).T.ravel()  # point-major
-            con[blocks["torque_upper"]] = 1.0 - ratio
-            con[blocks["torque_lower"]] = 1.0 + ratio
+            con[blocks["torque_upper"]] = 1.0 - ratio - self._rev_margin
+            con[blocks["torque_lower"]] = 1.0 + ratio - self._rev_margin
         # Monotone time law; the two end points are at rest by construction (λ̇ ≡ 0 there).
         con[blocks["monotone"]] = ld[self._inner_idx] * t_scale
         s.con = con
@@ -509,7 +553,8 @@ class SplineProblem:
                 kt = kc[:, :, None]
                 ratio = (a / kt + b) / kt
                 ratio += c0
-                out = np.minimum(out, 1.0 - np.abs(ratio).reshape(kk.size, -1).max(axis=1))
+                excess = np.abs(ratio).transpose(0, 2, 1).reshape(kk.size, -1) + self._rev_margin
+                out = np.minimum(out, 1.0 - excess.max(axis=1))
             return float(out[0]) if kk.ndim == 0 else out
 
         return min_con

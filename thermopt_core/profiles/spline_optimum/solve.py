@@ -14,9 +14,10 @@ from ...robot import RobotModel
 from ...thermal import ThermalModel
 from ..base import Profile
 from ..spline import SplineTimeLaw
+from .checkpoints import adapted_points, probe, scan_limits
 from .options import SolveStatus, SplineOptions, SplineResult
 from .problem import SplineProblem
-from .solvers import _Evaluator, _grown_working_set, _initial_working_set, _solve_own, _sqp
+from .solvers import _GROW_SLACK, _Evaluator, _grown_working_set, _initial_working_set, _solve_own, _sqp
 from .start import _FEASIBILITY_TOL, _initial_shape, _restore_feasibility, _stretch_until_feasible
 from .verify import _verify_and_stretch
 
@@ -74,39 +75,31 @@ def _setup(robot, path, thermal, resource, opt: SplineOptions) -> tuple[SplinePr
     return problem, h0.copy()
 
 
-def _spline_optimum(robot, path, thermal, resource, options) -> SplineResult:
-    opt = options or SplineOptions()
-    problem, h0 = _setup(robot, path, thermal, resource, opt)
-    knots = problem.knots
-    h_init, n_evals = _stretch_until_feasible(problem, h0)
-    h_min = 1e-4 * h_init.min()
-
-    h, iterations, status, message = h_init, 0, SolveStatus.SOLVER_STOPPED, ""
-    best = h_init
-    state = problem._state(h_init)
-    working = _initial_working_set(problem, state)
-    rounds: list[tuple[int, int, int, float]] = []
-    restored = None
-    fallbacks = 0
+def _solve_on_points(problem: SplineProblem, working: np.ndarray, h: np.ndarray, h_min: float, opt):
+    """SQP rounds on fixed check points, growing the working set until no row outside it is
+    violated. Returns (h, working, status, message, log) with ``h`` feasible on ``problem`` to
+    _FEASIBILITY_TOL unless the status says otherwise; ``log`` counts iterations and the like."""
+    log = {"iterations": 0, "evaluations": 0, "rounds": [], "fallbacks": 0, "restored": None}
+    status, message, best = SolveStatus.SOLVER_STOPPED, "", None
     for _ in range(8):
         if opt.solver == "sqp":
             h, nit, nfev, status, message, ev = _solve_own(problem, working, h, h_min, opt)
             working = ev.rows
             if status is SolveStatus.SOLVER_STOPPED:
-                # A sub-problem DAQP could not solve (seen from ~150 knots on) or a failed line
-                # search: SciPy's SLSQP takes over from where the SQP stopped, on the same rows.
+                # A sub-problem DAQP could not solve or a failed line search: SciPy's SLSQP
+                # takes over from where the SQP stopped, on the same rows (counted, reported).
                 ev = _Evaluator(problem, opt.gradient, working)
                 h, nit2, nfev2, status, message2 = _sqp(
                     ev, h, h_min, dataclasses.replace(opt, solver="scipy")
                 )
                 nit, nfev, message = nit + nit2, nfev + nfev2, f"{message}; then SLSQP: {message2}"
-                fallbacks += 1
+                log["fallbacks"] += 1
         else:
             ev = _Evaluator(problem, opt.gradient, working)
             h, nit, nfev, status, message = _sqp(ev, h, h_min, opt)
-        rounds.append((int(working.sum()), nit, nfev, float(h.sum())))
-        iterations += nit
-        n_evals += nfev
+        log["rounds"].append((int(working.sum()), nit, nfev, float(h.sum())))
+        log["iterations"] += nit
+        log["evaluations"] += nfev
         state = ev.state(h)
         c = state.con
         # A local optimum of the problem on the working set that satisfies every other
@@ -119,34 +112,85 @@ def _spline_optimum(robot, path, thermal, resource, options) -> SplineResult:
             # tolerance, the smallest uniform stretch of time makes the result feasible.
             restored = _restore_feasibility(problem, state)
             if restored is not None:
+                log["restored"] = float(restored.sum() / h.sum())
                 best = restored
             break
         working = working | _grown_working_set(problem, state)
+    return best, working, status, message, log
+
+
+def _accept_slack(opt: SplineOptions) -> float:
+    """Largest normalised overshoot of a limit row between check points that still meets the true
+    limit with half the margin to spare (rows are normalised by the limit less its margin)."""
+    return 0.5 * opt.limit_margin / (1 - opt.limit_margin)
+
+
+def _spline_optimum(robot, path, thermal, resource, options) -> SplineResult:
+    opt = options or SplineOptions()
+    problem, h0 = _setup(robot, path, thermal, resource, opt)
+    knots = problem.knots
+    h_init, n_evals = _stretch_until_feasible(problem, h0)
+    h_min = 1e-4 * h_init.min()
+
+    h, best = h_init, None
+    working = _initial_working_set(problem, problem._state(h_init))
+    probe_problem = probe(problem)
+    totals = {"iterations": 0, "evaluations": n_evals, "rounds": [], "fallbacks": 0, "adapted": 0}
+    restored = None
+    status, message = SolveStatus.SOLVER_STOPPED, ""
+    for adapt in range(opt.adapt_rounds + 1):
+        result, working, status, message, log = _solve_on_points(problem, working, h, h_min, opt)
+        for key in ("iterations", "evaluations", "fallbacks"):
+            totals[key] += log[key]
+        totals["rounds"] += log["rounds"]
+        restored = log["restored"]
+        if result is None:
+            break
+        h = best = result
+        scan = scan_limits(probe_problem, h)
+        if scan.min_slack >= -_accept_slack(opt) or opt.adaptive_points == 0 or adapt == opt.adapt_rounds:
+            break
+        # A limit is exceeded between check points: move the adaptive points to where it binds.
+        problem = problem.with_inner_points(
+            adapted_points(scan, opt.limit_points_per_piece, opt.adaptive_points)
+        )
+        working = working | (problem._state(h).con < _GROW_SLACK)
+        totals["adapted"] += 1
+    if best is None:
+        best = h_init
     best_state = problem._state(best)
     ends_ok = not opt.zero_end_acceleration or np.max(np.abs(best_state.eq)) <= 1e-6
     if best is h_init or not ends_ok:
         status = SolveStatus.SOLVER_STOPPED if status is SolveStatus.OPTIMAL else status
-    stretch = 1.0
+    stretch_verify, first_check = 1.0, None
     if opt.verify_dt > 0:
-        best, stretch = _verify_and_stretch(robot, path, thermal, problem.resource, knots, best, opt)
-        if stretch != 1.0:
+        best, stretch_verify, first_check = _verify_and_stretch(
+            robot, path, thermal, problem.resource, knots, best, opt
+        )
+        if stretch_verify != 1.0:
             best_state = problem._state(best)
+    stretch = stretch_verify * (restored if restored is not None else 1.0)
+    if stretch != 1.0 and status in (SolveStatus.OPTIMAL, SolveStatus.ITERATION_LIMIT):
+        status = SolveStatus.REPAIRED
     law = SplineTimeLaw(knots, best)
     heat = best_state.heat
     return SplineResult(
         profile=Profile(law, path, robot, generator="spline"),
         status=status,
-        iterations=iterations,
-        evaluations=n_evals,
+        iterations=totals["iterations"],
+        evaluations=totals["evaluations"],
         initial_duration=float(h_init.sum()),
         heat=heat if heat is not None else np.zeros(0),
         resource=problem.resource,
-        stretch_after_verify=stretch,
+        stretch_after_verify=stretch_verify,
+        stretch=stretch,
         info={
             "solver_message": message,
-            "rounds": rounds,
+            "rounds": totals["rounds"],
             "constraints": int(working.size),
             "restored": restored is not None,  # made feasible by a tiny stretch after the SQP
-            "slsqp_fallbacks": fallbacks,  # rounds the own SQP handed to SciPy's SLSQP
+            "slsqp_fallbacks": totals["fallbacks"],  # rounds the own SQP handed to SciPy's SLSQP
+            "check_point_moves": totals["adapted"],  # re-solves with check points moved to the limits
+            "dense_check": first_check,  # the dense re-check of the unstretched result
         },
     )

@@ -9,22 +9,14 @@ from scipy.optimize import minimize_scalar
 
 from ...path import JointPath
 from ...robot import RobotModel
-from ..bang_zero_bang import MotionDescriptor, bang_zero_bang
+from .knots import knot_placement
 from .options import InfeasibleBudgetError
 from .problem import SplineProblem, _State
 
 
 def _initial_shape(robot: RobotModel, path: JointPath, n_knots: int) -> tuple[np.ndarray, np.ndarray]:
-    """Knots Λ at equal times of the nominal bang-zero-bang profile, and those equal intervals."""
-    bzb = bang_zero_bang(robot, path, MotionDescriptor())
-    law = bzb.time_law
-    t = np.linspace(0.0, law.duration, n_knots)
-    lam, _, _ = law.evaluate(t)
-    lam[0], lam[-1] = 0.0, 1.0
-    lam = np.maximum.accumulate(lam)
-    if np.any(np.diff(lam) <= 0):  # pragma: no cover - a trapezoid is strictly increasing
-        raise RuntimeError("bang-zero-bang time law is not strictly increasing")
-    return lam, np.full(n_knots - 1, law.duration / (n_knots - 1))
+    """Knots Λ (:func:`.knots.knot_placement`) and the nominal bang-zero-bang intervals between them."""
+    return knot_placement(robot, path, n_knots)
 
 
 # The dichotomy on the time scale runs on the closed form c(k) of SplineProblem._scaled (one

@@ -1,6 +1,16 @@
-"""Dense re-check of a solved time law by direct RNEA, and the minimal stretch that passes it."""
+"""Dense re-check of a solved time law by direct RNEA, and the minimal stretch that passes it.
+
+The heat T(M) = ∫(AΓ² + Bq̇²) dt (eq. 4) is integrated exactly up to rounding: Gauss–Legendre
+with :data:`HEAT_NODES` nodes on sub-intervals of at most :data:`HEAT_SPAN` seconds, split at
+every knot, path breakpoint and joint reversal (where the Coulomb torque jumps), so the
+integrand is smooth on each. The limits are checked every ``dt``, at every Gauss node and on
+both sides of every split point (the Coulomb torque takes both values at a reversal; at the
+two rest ends, the side of the motion).
+"""
 
 from __future__ import annotations
+
+import functools
 
 import numpy as np
 
@@ -8,13 +18,70 @@ from ...path import JointPath
 from ...robot import RobotModel
 from ...thermal import ThermalModel
 from ..spline import SplineTimeLaw
+from .knots import joint_reversals, path_breaks
 
-# Tolerances of the dense re-check. The limits are sampled values, exact up to rounding. The
-# thermal integral of the check is a trapezoid sum on its own grid: at 1 ms it is ~1e-5 off
-# (curvature of Γ², and sign(q̇) = 0 at the two rest samples), far less accurate than the
-# optimiser's Gauss–Legendre rule, so it only guards against gross errors.
+__all__ = ["DENSE_LIMIT_TOL", "DENSE_THERMAL_TOL", "dense_violation", "split_times", "exact_heat"]
+
+# Tolerances of the dense re-check, relative (to the limit; to budget·t_f for the heat).
 DENSE_LIMIT_TOL = 1e-9
-DENSE_THERMAL_TOL = 1e-4
+DENSE_THERMAL_TOL = 1e-9
+HEAT_NODES = 8
+HEAT_SPAN = 0.01  # s
+_SIDE = 1e-9  # s, the offset of the two sides of a split point
+
+
+@functools.cache
+def _gauss(k: int) -> tuple[np.ndarray, np.ndarray]:
+    return np.polynomial.legendre.leggauss(k)
+
+
+def _times_of(law: SplineTimeLaw, lam: np.ndarray) -> np.ndarray:
+    """t with λ(t) = lam (non-decreasing law), by vectorised bisection to rounding."""
+    lo, hi = np.zeros(lam.size), np.full(lam.size, law.duration)
+    for _ in range(64):
+        mid = (lo + hi) / 2
+        below = law.evaluate(mid)[0] < lam
+        lo, hi = np.where(below, mid, lo), np.where(below, hi, mid)
+    return (lo + hi) / 2
+
+
+def split_times(path: JointPath, law: SplineTimeLaw) -> np.ndarray:
+    """0, the knot times, the times of the path's breakpoints and joint reversals, t_f (sorted)."""
+    lam = np.concatenate([path_breaks(path), joint_reversals(path)])
+    return np.unique(np.concatenate([law.times, _times_of(law, lam)]))
+
+
+def _dynamics(robot: RobotModel, path: JointPath, law: SplineTimeLaw, t: np.ndarray):
+    """q̇ (N, n) and Γ (N, n) by one RNEA pass; Coulomb friction with the sign of the motion."""
+    lam, ld, ldd = law.evaluate(t)
+    s = path.sample(np.clip(lam, 0, 1))
+    qd = s.dq * ld[:, None]
+    qdd = s.ddq * (ld * ld)[:, None] + s.dq * ldd[:, None]
+    # λ̇ ≥ 0: q̇ has the sign of Q' (at the rest ends λ̇ is 0 up to rounding, of either sign).
+    tau = robot.rnea(s.q, qd, qdd) + robot.viscous * qd + robot.coulomb * np.sign(s.dq)
+    return qd, tau
+
+
+def exact_heat(
+    robot: RobotModel,
+    path: JointPath,
+    thermal: ThermalModel,
+    law: SplineTimeLaw,
+    cuts: np.ndarray | None = None,
+) -> np.ndarray:
+    """T(M) (K·s) per thermal point, (m,), exact up to rounding (see the module)."""
+    cuts = split_times(path, law) if cuts is None else cuts
+    xg, wg = _gauss(HEAT_NODES)
+    k = np.maximum(1, np.ceil(np.diff(cuts) / HEAT_SPAN).astype(int))
+    edges = np.concatenate(
+        [np.linspace(a, b, n + 1)[:-1] for a, b, n in zip(cuts[:-1], cuts[1:], k, strict=True)]
+    )
+    edges = np.append(edges, cuts[-1])
+    half, mid = np.diff(edges) / 2, (edges[:-1] + edges[1:]) / 2
+    t = (mid[:, None] + half[:, None] * xg).ravel()
+    w = (half[:, None] * wg).ravel()
+    qd, tau = _dynamics(robot, path, law, t)
+    return thermal.A @ (w @ (tau * tau)) + thermal.B @ (w @ (qd * qd))
 
 
 def dense_violation(
@@ -27,23 +94,22 @@ def dense_violation(
     velocity_limits: bool = True,
     torque_limits: bool = True,
 ) -> dict[str, float]:
-    """Largest relative violation per constraint family on a ``dt`` grid, by direct RNEA (≤ 0: none)."""
-    t = law.grid(dt)
-    lam, ld, ldd = law.evaluate(t)
-    s = path.sample(np.clip(lam, 0, 1))
-    qd = s.dq * ld[:, None]
-    # Γ = RNEA(q, q̇, q̈) + F_v q̇ + F_s sign(q̇): one RNEA pass, the torque of eq. (37) directly.
-    qdd = s.ddq * (ld * ld)[:, None] + s.dq * ldd[:, None]
-    tau = robot.rnea(s.q, qd, qdd) + robot.viscous * qd + robot.coulomb * np.sign(qd)
+    """Largest relative violation per constraint family (≤ 0: none), by direct RNEA: limits every
+    ``dt`` and on both sides of every split point, the heat by :func:`exact_heat`."""
+    cuts = split_times(path, law)
+    t_f = law.duration
+    sides = np.concatenate([cuts[1:] - _SIDE, cuts[:-1] + _SIDE])
+    t = np.unique(np.clip(np.concatenate([law.grid(dt), sides]), 0.0, t_f))
+    qd, tau = _dynamics(robot, path, law, t)
     out = {}
     if velocity_limits:
         out["velocity"] = float(np.max(np.abs(qd) / robot.velocity_limit - 1))
     if torque_limits:
         out["torque"] = float(np.max(np.abs(tau) / robot.peak_torque - 1))
     if thermal is not None:
-        heat = thermal.heat(t, tau, qd)
-        scale = thermal.budget_rate * law.duration
-        out["thermal"] = float(np.max((heat - thermal.budget_rate * law.duration - resource) / scale))
+        heat = exact_heat(robot, path, thermal, law, cuts)
+        scale = thermal.budget_rate * t_f
+        out["thermal"] = float(np.max((heat - thermal.budget_rate * t_f - resource) / scale))
     return out
 
 
@@ -51,49 +117,38 @@ def _dense_ok(violation: dict[str, float]) -> bool:
     return all(v <= (DENSE_THERMAL_TOL if k == "thermal" else DENSE_LIMIT_TOL) for k, v in violation.items())
 
 
-def _rest_ends_flipped(knots: np.ndarray, h: np.ndarray) -> bool:
-    """Whether λ̇ at t = 0 or t = t_f, zero by the spline's end conditions, comes out ≤ 0."""
-    return bool(np.any(SplineTimeLaw(knots, h).end_rates() <= 0))
-
-
-def _unflipped(knots: np.ndarray, h: np.ndarray, stretch: float) -> float:
-    """``stretch``, nudged by at most ~1e-8 until the rest samples come out with λ̇ > 0."""
-    for j in range(12):
-        if not _rest_ends_flipped(knots, h * stretch):
-            break
-        stretch *= 1.0 + 1e-10 * (j + 1)
-    return stretch
-
-
-def _verify_and_stretch(robot, path, thermal, resource, knots, h, opt):
-    """Re-check the result on a dense grid by direct RNEA; stretch time minimally if needed.
-
-    The stretches tried are 1, 1 + 1e-5, 1 + 2e-5, 1 + 4e-5, …, less those too short to bring
-    an excess joint velocity (∝ 1/stretch) under its limit. At the two rest samples λ̇ is zero
-    only up to rounding, and a rounding error below zero turns sign(q̇), hence the Coulomb
-    torque (≈ 10 % of the peak torque on the Rx90), against the motion the optimiser modelled
-    there: such a check fails by chance. So each stretch is first nudged (by ≤ 1e-8) to one
-    whose rest samples have λ̇ > 0, and a check that failed with flipped rest samples is
-    repeated so nudged before a longer stretch is tried.
-    """
-    step = 1e-5
-    # Nudged before the first check too: a check with flipped rest samples would fail by chance.
-    stretch = _unflipped(knots, h, 1.0)
-    for _ in range(30):
+def _verify_and_stretch(robot, path, thermal, resource, knots, h, opt) -> tuple[np.ndarray, float, dict]:
+    """Re-check the result densely; if it fails, the smallest uniform stretch k ≥ 1 (to 1e-6
+    relative, by bisection after doubling steps from 1e-6) that passes. Returns k·h, k and the
+    violation of the unstretched result."""
+    first = None
+    stretch, step = 1.0, 1e-6
+    lo = 1.0
+    for _ in range(60):
         law = SplineTimeLaw(knots, h * stretch)
         violation = dense_violation(
             robot, path, thermal, resource, law, opt.verify_dt, opt.velocity_limits, opt.torque_limits
         )
+        first = violation if first is None else first
         if _dense_ok(violation):
-            return h * stretch, stretch
-        if _rest_ends_flipped(knots, h * stretch):
-            nudged = _unflipped(knots, h, stretch)
-            if nudged != stretch:
-                stretch = nudged
-                continue
-        need = stretch * (1.0 + max(violation.get("velocity", 0.0), 0.0))
-        while 1.0 + step < need and step < 2**29 * 1e-5:
-            step *= 2
-        stretch = _unflipped(knots, h, 1.0 + step)
+            break
+        lo = stretch
+        need = 1.0 + max(violation.get("velocity", 0.0), 0.0)  # q̇ ∝ 1/k
+        stretch = max(stretch * need, 1.0 + step)
         step *= 2
-    raise RuntimeError(f"the optimised profile violates its constraints on the dense check grid: {violation}")
+    else:
+        raise RuntimeError(
+            f"the optimised profile violates its constraints on the dense check grid: {violation}"
+        )
+    hi = stretch
+    while hi > 1.0 and hi / lo - 1 > 1e-6 and lo > 1.0 - 1e-15:
+        mid = (lo + hi) / 2
+        law = SplineTimeLaw(knots, h * mid)
+        violation = dense_violation(
+            robot, path, thermal, resource, law, opt.verify_dt, opt.velocity_limits, opt.torque_limits
+        )
+        if _dense_ok(violation):
+            hi = mid
+        else:
+            lo = mid
+    return h * hi, hi, first
