@@ -67,25 +67,51 @@ def _refine(tau: np.ndarray, val: np.ndarray, k: int) -> float:
     return float(np.clip(tau[k] + 0.5 * step * (y0 - y2) / den, tau[k - 1], tau[k + 1]))
 
 
-def adapted_points(scan: LimitScan, fixed: int, adaptive: int) -> np.ndarray:
-    """Inner points (n − 1, fixed + adaptive): ``fixed`` evenly spaced, then per piece the
-    ``adaptive`` deepest local minima of the scan's slack (distinct; evenly spaced fillers when a
-    piece has fewer)."""
-    n_p, s = scan.slack.shape
-    out = np.empty((n_p, fixed + adaptive))
-    out[:, :fixed] = np.arange(1, fixed + 1) / (fixed + 1)
-    if adaptive == 0:
-        return out
-    filler = 0.013 + (np.arange(adaptive) + 0.5) / adaptive * 0.97  # off the fixed points
+def adapted_points(scan: LimitScan, current: np.ndarray, adaptive: int, accept: float) -> np.ndarray:
+    """The current inner points (n − 1, k) and ``adaptive`` more per piece, (n − 1, k + adaptive):
+    on a piece whose scan slack falls below −``accept``, its deepest local minima (refined); on
+    the others (and as fillers) the middles of the widest gaps between its points. Points are
+    added, never moved, so a limit that bound at an earlier point stays checked there."""
+    n_p = scan.slack.shape[0]
     val = scan.slack
-    # Local minima along each piece (the ends count against one neighbour).
     left = np.concatenate([np.full((n_p, 1), np.inf), val[:, :-1]], axis=1)
     right = np.concatenate([val[:, 1:], np.full((n_p, 1), np.inf)], axis=1)
-    is_min = (val <= left) & (val <= right)
+    is_min = (val <= left) & (val <= right) & (val < -accept)
+    out = np.empty((n_p, current.shape[1] + adaptive))
     for i in range(n_p):
         cand = np.flatnonzero(is_min[i])
         cand = cand[np.argsort(val[i, cand])][:adaptive]
-        taus = [_refine(scan.tau[i], val[i], int(k)) for k in cand]
-        taus += list(filler[len(taus) :])
-        out[i, fixed:] = np.sort(taus)
+        taus = list(current[i]) + [_refine(scan.tau[i], val[i], int(k)) for k in cand]
+        while len(taus) < out.shape[1]:
+            pts = np.concatenate([[0.0], np.sort(taus), [1.0]])
+            g = int(np.argmax(np.diff(pts)))
+            taus.append(0.5 * (pts[g] + pts[g + 1]))
+        out[i] = np.sort(taus)
+    return out
+
+
+def map_rows(old: SplineProblem, new: SplineProblem, rows: np.ndarray) -> np.ndarray:
+    """A row mask of ``old`` as a mask of ``new``, whose inner points include ``old``'s
+    (:func:`adapted_points` adds points, never moves them)."""
+    n, n_j = old.knots.size, old.robot.n_joints
+    point = np.arange(n)  # old limit point → new limit point; the knots stay in place
+    k_new = new.inner_tau.shape[1]
+    inner = []
+    for i in range(n - 1):
+        pos = np.searchsorted(new.inner_tau[i], old.inner_tau[i])
+        inner.append(n + i * k_new + pos)
+    point = np.concatenate([point, *inner])
+    ob, nb = old._blocks, new._blocks
+    out = np.zeros(new._n_con, dtype=bool)
+    out[nb["thermal"]] = rows[ob["thermal"]]
+    if ob["velocity"].stop > ob["velocity"].start:
+        out[nb["velocity"].start + point[rows[ob["velocity"]]]] = True
+    for name in ("torque_upper", "torque_lower"):
+        if ob[name].stop > ob[name].start:
+            p, j = np.divmod(np.flatnonzero(rows[ob[name]]), n_j)
+            out[nb[name].start + point[p] * n_j + j] = True
+    # monotone rows: one per limit point but the two ends, in point order
+    mono_old = np.flatnonzero(old._inner)[rows[ob["monotone"]]]
+    new_inner_pos = np.cumsum(new._inner) - 1
+    out[nb["monotone"].start + new_inner_pos[point[mono_old]]] = True
     return out

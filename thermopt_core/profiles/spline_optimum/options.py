@@ -44,7 +44,7 @@ class SplineOptions:
 
     knots: int = 30
     quadrature: Literal["gauss", "trapezoid"] = "gauss"
-    gauss_points: int = 5
+    gauss_points: int = 8  # per piece: heat to ~1e-13 relative at 30 knots, ~2e-9 at 8 (via paths)
     limit_points_per_piece: int = 2  # evenly spaced limit checks between knots, besides the knots
     # limit checks per piece that move, between solves, to where the limits bind (each piece's
     # worst points on a fine scan) until no limit is exceeded between check points

@@ -12,7 +12,7 @@ from scipy.linalg import lapack
 from ...path import JointPath, LinearPath
 from ...robot import RobotModel
 from ...thermal import ThermalModel
-from .coefficients import _CoefficientSplines, _PieceChebyshev
+from .coefficients import _PieceChebyshev
 from .options import SplineOptions
 
 
@@ -116,9 +116,9 @@ class SplineProblem:
         if isinstance(path, LinearPath):
             s = path.sample(np.zeros(self.points.piece.size))
             self._const_path = self._path_terms(np.ascontiguousarray(s.dq.T), None)
-            self._coef = _PieceChebyshev(robot, path, self)
-        else:
-            self._coef = _CoefficientSplines(robot, path, opt.coefficient_grid)
+        # Per piece a polynomial: m, c, g are analytic on every piece (no piece straddles a path
+        # breakpoint, see .knots), so the interpolant is exact to ~1e-15 (the heat to ~1e-14).
+        self._coef = _PieceChebyshev(robot, path, self)
         self._bind(thermal, resource)
 
     def with_inner_points(self, inner_tau: np.ndarray) -> SplineProblem:

@@ -14,7 +14,7 @@ from ...robot import RobotModel
 from ...thermal import ThermalModel
 from ..base import Profile
 from ..spline import SplineTimeLaw
-from .checkpoints import adapted_points, probe, scan_limits
+from .checkpoints import adapted_points, map_rows, probe, scan_limits
 from .options import SolveStatus, SplineOptions, SplineResult
 from .problem import SplineProblem
 from .solvers import _GROW_SLACK, _Evaluator, _grown_working_set, _initial_working_set, _solve_own, _sqp
@@ -150,11 +150,11 @@ def _spline_optimum(robot, path, thermal, resource, options) -> SplineResult:
         scan = scan_limits(probe_problem, h)
         if scan.min_slack >= -_accept_slack(opt) or opt.adaptive_points == 0 or adapt == opt.adapt_rounds:
             break
-        # A limit is exceeded between check points: move the adaptive points to where it binds.
-        problem = problem.with_inner_points(
-            adapted_points(scan, opt.limit_points_per_piece, opt.adaptive_points)
-        )
-        working = working | (problem._state(h).con < _GROW_SLACK)
+        # A limit is exceeded between check points: add check points where it binds.
+        inner = adapted_points(scan, problem.inner_tau, opt.adaptive_points, _accept_slack(opt))
+        adapted = problem.with_inner_points(inner)
+        working = map_rows(problem, adapted, working) | (adapted._state(h).con < _GROW_SLACK)
+        problem = adapted
         totals["adapted"] += 1
     if best is None:
         best = h_init

@@ -22,7 +22,9 @@ from .knots import joint_reversals, path_breaks
 
 __all__ = ["DENSE_LIMIT_TOL", "DENSE_THERMAL_TOL", "dense_violation", "split_times", "exact_heat"]
 
-# Tolerances of the dense re-check, relative (to the limit; to budget·t_f for the heat).
+# Tolerances of the dense re-check: relative to the limit; for the heat, in seconds of budget
+# ((T(M) − budget·t_f − p) / budget, the normalisation of the solver's thermal rows, whose
+# feasibility tolerance is the same 1e-9) — relative to budget·t_f that is 1e-9 / t_f.
 DENSE_LIMIT_TOL = 1e-9
 DENSE_THERMAL_TOL = 1e-9
 HEAT_NODES = 8
@@ -113,8 +115,12 @@ def dense_violation(
     return out
 
 
-def _dense_ok(violation: dict[str, float]) -> bool:
-    return all(v <= (DENSE_THERMAL_TOL if k == "thermal" else DENSE_LIMIT_TOL) for k, v in violation.items())
+def _dense_ok(violation: dict[str, float], t_f: float) -> bool:
+    """Whether a :func:`dense_violation` result (of a motion of duration t_f) passes."""
+    return all(
+        (v * t_f <= DENSE_THERMAL_TOL) if k == "thermal" else (v <= DENSE_LIMIT_TOL)
+        for k, v in violation.items()
+    )
 
 
 def _verify_and_stretch(robot, path, thermal, resource, knots, h, opt) -> tuple[np.ndarray, float, dict]:
@@ -130,7 +136,7 @@ def _verify_and_stretch(robot, path, thermal, resource, knots, h, opt) -> tuple[
             robot, path, thermal, resource, law, opt.verify_dt, opt.velocity_limits, opt.torque_limits
         )
         first = violation if first is None else first
-        if _dense_ok(violation):
+        if _dense_ok(violation, law.duration):
             break
         lo = stretch
         need = 1.0 + max(violation.get("velocity", 0.0), 0.0)  # q̇ ∝ 1/k
@@ -147,7 +153,7 @@ def _verify_and_stretch(robot, path, thermal, resource, knots, h, opt) -> tuple[
         violation = dense_violation(
             robot, path, thermal, resource, law, opt.verify_dt, opt.velocity_limits, opt.torque_limits
         )
-        if _dense_ok(violation):
+        if _dense_ok(violation, law.duration):
             hi = mid
         else:
             lo = mid
