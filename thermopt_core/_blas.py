@@ -4,13 +4,21 @@ a 30-knot spline solve at ~520 ms with the default threads against ~53 ms with o
 
 from __future__ import annotations
 
+import functools
 from contextlib import AbstractContextManager
 
-from threadpoolctl import threadpool_limits
+from threadpoolctl import ThreadpoolController
 
 __all__ = ["single_threaded_blas"]
 
 
+@functools.cache
+def _controller() -> ThreadpoolController:
+    """The thread pools loaded at the first call, found once (a scan of the process's libraries
+    costs ~0.5 ms; NumPy and SciPy load their BLAS on import, before any solve)."""
+    return ThreadpoolController()
+
+
 def single_threaded_blas() -> AbstractContextManager:
     """A context in which BLAS libraries (OpenBLAS, MKL) use one thread."""
-    return threadpool_limits(limits=1, user_api="blas")
+    return _controller().limit(limits=1, user_api="blas")

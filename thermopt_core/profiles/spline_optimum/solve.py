@@ -66,6 +66,7 @@ def _setup(robot, path, thermal, resource, opt: SplineOptions) -> tuple[SplinePr
     if hit is None:
         knots, h0 = _initial_shape(robot, path, opt.knots)
         template = SplineProblem(robot, path, None, knots, None, opt)
+        template.probe_problem = probe(template)  # shared by every problem rebound from it
         with _setup_lock:
             _setup_cache[key] = (robot, path, template, h0)
             while len(_setup_cache) > _SETUP_CACHE_SIZE:
@@ -134,7 +135,7 @@ def _spline_optimum(robot, path, thermal, resource, options) -> SplineResult:
 
     h, best = h_init, None
     working = _initial_working_set(problem, problem._state(h_init))
-    probe_problem = probe(problem)
+    probe_problem = getattr(problem, "probe_problem", None) or probe(problem.rebound(None))
     totals = {"iterations": 0, "evaluations": n_evals, "rounds": [], "fallbacks": 0, "adapted": 0}
     restored = None
     status, message = SolveStatus.SOLVER_STOPPED, ""

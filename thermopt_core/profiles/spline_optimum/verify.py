@@ -28,7 +28,7 @@ __all__ = ["DENSE_LIMIT_TOL", "DENSE_THERMAL_TOL", "dense_violation", "split_tim
 DENSE_LIMIT_TOL = 1e-9
 DENSE_THERMAL_TOL = 1e-9
 HEAT_NODES = 8
-HEAT_SPAN = 0.01  # s
+HEAT_SPAN = 0.02  # s
 _SIDE = 1e-9  # s, the offset of the two sides of a split point
 
 
@@ -38,13 +38,22 @@ def _gauss(k: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _times_of(law: SplineTimeLaw, lam: np.ndarray) -> np.ndarray:
-    """t with λ(t) = lam (non-decreasing law), by vectorised bisection to rounding."""
-    lo, hi = np.zeros(lam.size), np.full(lam.size, law.duration)
-    for _ in range(64):
-        mid = (lo + hi) / 2
-        below = law.evaluate(mid)[0] < lam
-        lo, hi = np.where(below, mid, lo), np.where(below, hi, mid)
-    return (lo + hi) / 2
+    """t with λ(t) = lam (non-decreasing law): a knot's time for a knot's λ, else by vectorised
+    bisection to rounding."""
+    out = np.empty(lam.size)
+    k = np.clip(np.searchsorted(law.knots, lam), 0, law.knots.size - 1)
+    at_knot = np.abs(law.knots[k] - lam) <= 1e-12
+    out[at_knot] = law.times[k[at_knot]]
+    rest = np.flatnonzero(~at_knot)
+    if rest.size:
+        target = lam[rest]
+        lo, hi = np.zeros(rest.size), np.full(rest.size, law.duration)
+        for _ in range(64):
+            mid = (lo + hi) / 2
+            below = law.evaluate(mid)[0] < target
+            lo, hi = np.where(below, mid, lo), np.where(below, hi, mid)
+        out[rest] = (lo + hi) / 2
+    return out
 
 
 def split_times(path: JointPath, law: SplineTimeLaw) -> np.ndarray:
