@@ -78,16 +78,20 @@ def joint_reversals(path: JointPath) -> np.ndarray:
     roots: list[float] = []
     for a, b in zip(edges[:-1], edges[1:], strict=True):
         roots += _segment_roots(path, float(a), float(b))
-    return np.unique(np.array(roots, dtype=float))
+    return _merged(np.array(roots, dtype=float))
+
+
+def _merged(lam: np.ndarray) -> np.ndarray:
+    """Sorted, one of each group closer than _MERGE (two joints reversing at the same λ)."""
+    lam = np.sort(lam)
+    if lam.size:
+        lam = lam[np.concatenate([[True], np.diff(lam) > _MERGE])]
+    return lam
 
 
 def _mandatory(path: JointPath) -> np.ndarray:
-    lam = np.sort(np.concatenate([path_breaks(path), joint_reversals(path)]))
-    lam = lam[(lam > _MERGE) & (lam < 1 - _MERGE)]
-    if lam.size:
-        keep = np.concatenate([[True], np.diff(lam) > _MERGE])
-        lam = lam[keep]
-    return lam
+    lam = _merged(np.concatenate([path_breaks(path), joint_reversals(path)]))
+    return lam[(lam > _MERGE) & (lam < 1 - _MERGE)]
 
 
 def _dyadic_order(count: int) -> np.ndarray:

@@ -1,0 +1,198 @@
+"""Issue 15: exact integrals across joint reversals, limits where they bind, an honest status,
+t_f non-increasing in the knot count — on seeded generated motions, checked by an independent
+verifier (tests/core/profiles/independent.py)."""
+
+import numpy as np
+import pytest
+
+from thermopt_core.path import LinearPath, ViaPointPath
+from thermopt_core.path.generate import PAYLOADS_KG, random_motion, random_motions, thermal_resource
+from thermopt_core.profiles import SolveStatus, SplineOptions, SplineProblem, spline_optimum
+from thermopt_core.profiles.spline import SplineTimeLaw
+from thermopt_core.profiles.spline_optimum.knots import joint_reversals, knot_placement, path_breaks
+from thermopt_core.profiles.spline_optimum.verify import exact_heat
+from thermopt_core.thermal.defaults import default_thermal_model
+
+from .independent import verify, worst
+
+
+@pytest.fixture(scope="module")
+def thermal():
+    return default_thermal_model()
+
+
+@pytest.fixture(scope="module")
+def reversal_path():
+    """Joints 1 and 3 go out and come back: each reverses once inside the path."""
+    return ViaPointPath(
+        np.array(
+            [
+                [-0.6, 0.2, -1.4, 0.1, 0.6, -0.5],
+                [0.4, -0.1, -0.8, 0.3, 0.9, 0.2],
+                [-0.2, 0.1, -1.2, 0.6, 1.1, 0.9],
+            ]
+        )
+    )
+
+
+def _solve(robot, path, thermal, resource=None, **opts):
+    return spline_optimum(robot, path, thermal, resource, SplineOptions(**opts))
+
+
+# ----- the generator -------------------------------------------------------------------------
+def test_generator_is_seeded_and_stays_inside_the_joint_ranges(rx90):
+    a, b = random_motions(rx90, 9, seed=11), random_motions(rx90, 9, seed=11)
+    assert [m.label for m in a] == [m.label for m in b]
+    assert all(np.array_equal(x.points, y.points) for x, y in zip(a, b, strict=True))
+    assert not np.array_equal(a[0].points, random_motions(rx90, 9, seed=12)[0].points)
+    for m in a:
+        lo, hi = m.path.joint_extrema()
+        assert np.all(lo >= rx90.lower) and np.all(hi <= rx90.upper)
+        assert m.n_via == 0 or 2 <= m.n_via <= 4
+    assert {m.payload_kg for m in a} == set(PAYLOADS_KG)
+    assert {m.thermal for m in a} == {"active", "inactive"}
+    assert sum(m.n_via > 0 for m in a) == round(0.4 * 9)
+
+
+def test_generated_resources_make_the_thermal_constraint_bind_or_not(rx90, thermal):
+    rng = np.random.default_rng(3)
+    for kind in ("active", "inactive"):
+        m = random_motion(rx90, rng, 0, 3.0, kind)
+        robot = m.robot(rx90)
+        res = _solve(robot, m.path, thermal, thermal_resource(robot, m, thermal))
+        slack = verify(robot, m.path, thermal, res.profile.time_law, thermal_resource(robot, m, thermal))
+        if kind == "active":
+            assert slack["thermal"] > -1e-6  # the budget binds
+        else:
+            assert slack["thermal"] < -0.1
+
+
+# ----- knots ---------------------------------------------------------------------------------
+def test_knots_hold_every_reversal_and_breakpoint_and_are_nested(rx90, reversal_path):
+    rev = joint_reversals(reversal_path)
+    assert rev.size >= 2
+    dq = reversal_path.sample(np.concatenate([rev - 1e-6, rev + 1e-6])).dq
+    flips = np.sign(dq[: rev.size]) != np.sign(dq[rev.size :])
+    assert np.all(flips.any(axis=1))  # each is a sign change of some joint
+    previous = None
+    for n in (5, 8, 15, 16, 30):
+        knots, h0 = knot_placement(rx90, reversal_path, n)
+        assert knots.size == n + rev.size + path_breaks(reversal_path).size
+        assert np.all(
+            np.min(np.abs(knots[:, None] - np.concatenate([rev, path_breaks(reversal_path)])), axis=0) < 1e-15
+        )
+        assert np.all(h0 > 0)
+        if previous is not None:
+            assert np.all(np.isin(previous, knots))
+        previous = knots
+
+
+# ----- exact heat across reversals -------------------------------------------------------------
+def test_heat_through_joint_reversals_equals_a_fine_reference(rx90, reversal_path, thermal):
+    res = _solve(rx90, reversal_path, thermal)
+    law = res.profile.time_law
+    ref = verify(rx90, reversal_path, thermal, law)["heat"]
+    # the optimiser's own quadrature, and the library's dense check
+    assert np.max(np.abs(res.heat - ref) / ref) <= 1e-9
+    assert np.max(np.abs(exact_heat(rx90, reversal_path, thermal, law) - ref) / ref) <= 1e-12
+    # the same Gauss rule on knots placed without the reversals is visibly off: the test can fail
+    lam = np.linspace(0.0, 1.0, 12)
+    t = np.concatenate([[0.0], np.cumsum(np.full(11, law.duration / 11))])
+    naive = SplineProblem(rx90, reversal_path, thermal, lam, None, SplineOptions(knots=12))
+    h = np.diff(t)
+    shifted = SplineTimeLaw(lam, h)
+    ref_naive = verify(rx90, reversal_path, thermal, shifted)["heat"]
+    assert np.max(np.abs(naive._state(h).heat - ref_naive) / ref_naive) > 1e-6
+
+
+def test_reversal_knots_check_the_torque_on_both_sides(rx90, reversal_path):
+    knots = knot_placement(rx90, reversal_path, 10)[0]
+    problem = SplineProblem(rx90, reversal_path, None, knots, None)
+    n, n_j = knots.size, rx90.n_joints
+    margin = problem._rev_margin.reshape(-1, n_j)[:n] * problem.tlim  # N·m, (knots, joints)
+    # which joint flips at which knot, from the path itself on both sides of each knot
+    eps = 1e-7
+    left = np.sign(reversal_path.sample(np.clip(knots - eps, 0, 1)).dq)
+    right = np.sign(reversal_path.sample(np.clip(knots + eps, 0, 1)).dq)
+    flips = (left != right)[1:-1]
+    assert flips.sum() >= 2
+    np.testing.assert_allclose(margin[1:-1], np.where(flips, rx90.coulomb, 0.0), rtol=1e-12, atol=1e-12)
+    # the torque rows at a reversal knot hold with the Coulomb torque on either side
+    h = knot_placement(rx90, reversal_path, 10)[1] * 3
+    s = problem._state(h)
+    k, j = np.argwhere(flips)[0]
+    k += 1
+    tq = s.torque[j, k]
+    up = problem._blocks["torque_upper"].start + k * n_j + j
+    lo = problem._blocks["torque_lower"].start + k * n_j + j
+    assert s.con[up] == pytest.approx(1 - (tq + rx90.coulomb[j]) / problem.tlim[j], abs=1e-12)
+    assert s.con[lo] == pytest.approx(1 + (tq - rx90.coulomb[j]) / problem.tlim[j], abs=1e-12)
+
+
+# ----- limits where they bind, honest status --------------------------------------------------
+def test_status_is_repaired_whenever_a_stretch_was_applied(rx90, reversal_path, thermal):
+    # one check point per piece and none added: the torque peaks between them, the dense check
+    # stretches time, and the status says so
+    sparse = _solve(rx90, reversal_path, None, knots=8, limit_points_per_piece=1, adaptive_points=0)
+    assert sparse.stretch > 1.0
+    assert sparse.status is SolveStatus.REPAIRED
+    assert sparse.repaired
+    assert sparse.info["dense_check"]["torque"] > 0 or sparse.info["dense_check"]["velocity"] > 0
+    # the adaptive check points find the peaks: no repair, optimal
+    good = _solve(rx90, reversal_path, None, knots=8)
+    assert good.status is SolveStatus.OPTIMAL and good.stretch == 1.0
+    assert good.duration <= sparse.duration
+
+
+def _generated(rx90, thermal, count, seed):
+    out = []
+    for m in random_motions(rx90, count, seed=seed):
+        robot = m.robot(rx90)
+        out.append((m, robot, m.path, thermal_resource(robot, m, thermal)))
+    return out
+
+
+@pytest.mark.parametrize("seed", [101])
+def test_generated_motions_pass_the_independent_verifier(rx90, thermal, seed):
+    for m, robot, path, p in _generated(rx90, thermal, 5, seed):
+        res = spline_optimum(robot, path, thermal, p)
+        v = verify(robot, path, thermal, res.profile.time_law, p)
+        assert worst(v) <= 1e-6, (m.label, v)
+        assert (res.stretch != 1.0) == (res.status is SolveStatus.REPAIRED) or res.status not in (
+            SolveStatus.OPTIMAL,
+            SolveStatus.REPAIRED,
+        )
+        assert res.info["slsqp_fallbacks"] == 0, m.label
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [7, 8])
+def test_generated_motions_pass_the_independent_verifier_slow(rx90, thermal, seed):
+    test_generated_motions_pass_the_independent_verifier(rx90, thermal, seed)
+
+
+def _knot_sweep(robot, path, thermal, p, counts):
+    return [spline_optimum(robot, path, thermal, p, SplineOptions(knots=k)).duration for k in counts]
+
+
+def test_duration_does_not_increase_with_the_knot_count(rx90, thermal, reversal_path):
+    cases = [(rx90, reversal_path, thermal, None)]
+    cases += [(robot, path, thermal, p) for _, robot, path, p in _generated(rx90, thermal, 3, 202)]
+    for robot, path, th, p in cases:
+        tf = _knot_sweep(robot, path, th, p, (8, 15, 30))
+        assert all(b <= a * (1 + 1e-9) for a, b in zip(tf, tf[1:], strict=False)), tf
+
+
+@pytest.mark.slow
+def test_duration_does_not_increase_with_the_knot_count_slow(rx90, thermal):
+    for _, robot, path, p in _generated(rx90, thermal, 8, 303):
+        tf = _knot_sweep(robot, path, thermal, p, (8, 15, 30, 60, 120))
+        assert all(b <= a * (1 + 1e-9) for a, b in zip(tf, tf[1:], strict=False)), tf
+
+
+def test_straight_path_has_no_reversal_knots(rx90):
+    path = LinearPath(
+        np.array([-1.0, 0.3, -1.6, 0.2, 0.5, -1.0]), np.array([1.2, -0.2, -0.9, -0.5, 1.0, 1.5])
+    )
+    assert joint_reversals(path).size == 0
+    assert knot_placement(rx90, path, 30)[0].size == 30
