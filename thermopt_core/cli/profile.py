@@ -68,6 +68,7 @@ def run(args: argparse.Namespace) -> int:
         extra |= {
             "status": res.status.value,
             "message": res.status.message,
+            "stretch": res.stretch,  # > 1 when time was stretched after the solver (status "repaired")
             "iterations": res.iterations,
             "knots": args.knots,
             "initial_duration_s": res.initial_duration,

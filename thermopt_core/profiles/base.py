@@ -52,13 +52,28 @@ class ProfileSample:
 
 
 class Profile:
-    """A time law along ``path`` for ``robot``; ``generator`` names what produced it."""
+    """A time law along ``path`` for ``robot``; ``generator`` names what produced it.
 
-    def __init__(self, time_law: TimeLaw, path: JointPath, robot: RobotModel, generator: str) -> None:
+    ``status`` is the solver's outcome for an optimised profile (``"optimal"``, ``"repaired"``,
+    …; None for a closed-form one) and ``stretch`` the uniform time stretch applied after the
+    solver (1: none), so that whoever executes or shows the profile can say how it was made.
+    """
+
+    def __init__(
+        self,
+        time_law: TimeLaw,
+        path: JointPath,
+        robot: RobotModel,
+        generator: str,
+        status: str | None = None,
+        stretch: float = 1.0,
+    ) -> None:
         self.time_law = time_law
         self.path = path
         self.robot = robot
         self.generator = generator
+        self.status = status
+        self.stretch = float(stretch)
 
     @property
     def duration(self) -> float:

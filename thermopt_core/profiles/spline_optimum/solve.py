@@ -176,7 +176,7 @@ def _spline_optimum(robot, path, thermal, resource, options) -> SplineResult:
     law = SplineTimeLaw(knots, best)
     heat = best_state.heat
     return SplineResult(
-        profile=Profile(law, path, robot, generator="spline"),
+        profile=Profile(law, path, robot, generator="spline", status=status.value, stretch=stretch),
         status=status,
         iterations=totals["iterations"],
         evaluations=totals["evaluations"],
