@@ -18,6 +18,7 @@ these motions). :class:`ViscousTorqueConstraint` adds it with a conservative lin
 x = ṡ² and a few fixed-point passes; see its docstring.
 
     .venv/bin/python benchmarks/profiles.py    # with OPENBLAS_NUM_THREADS=1 unless it is set
+    .venv/bin/python benchmarks/profiles.py --generated [COUNT [SEED]]   # issue 15, see _generated.py
 """
 
 from __future__ import annotations
@@ -447,6 +448,15 @@ def main() -> None:
         os.execve(sys.executable, [sys.executable, *sys.argv], {**os.environ, BLAS_VAR: "1"})
     if sys.argv[1:] == ["--blas-probe"]:
         _probe()
+        return
+    if sys.argv[1:2] == ["--generated"]:  # issue 15: generated motions, toppra-derated and COPP
+        from _generated import run_generated
+
+        count = int(sys.argv[2]) if len(sys.argv) > 2 else 32
+        seed = int(sys.argv[3]) if len(sys.argv) > 3 else 2026
+        print(f"machine: {machine()} ({datetime.date.today().isoformat()}), load {os.getloadavg()[0]:.1f}")
+        print(f"{count} motions, seed {seed}; toppra {version('toppra')}, copp-py {version('copp-py')}")
+        run_generated(default_rx90(), default_thermal_model(), ViscousTorqueConstraint, count, seed)
         return
     robot = default_rx90()
     thermal = default_thermal_model()

@@ -17,7 +17,7 @@ from ..spline import SplineTimeLaw
 from .checkpoints import adapted_points, map_rows, probe, scan_limits
 from .options import SolveStatus, SplineOptions, SplineResult
 from .problem import SplineProblem
-from .solvers import _GROW_SLACK, _Evaluator, _grown_working_set, _initial_working_set, _solve_own, _sqp
+from .solvers import _Evaluator, _grown_working_set, _initial_working_set, _solve_own, _sqp
 from .start import _FEASIBILITY_TOL, _initial_shape, _restore_feasibility, _stretch_until_feasible
 from .verify import _verify_and_stretch
 
@@ -120,6 +120,11 @@ def _solve_on_points(problem: SplineProblem, working: np.ndarray, h: np.ndarray,
     return best, working, status, message, log
 
 
+# Rows joining the working set after check points were added: those this close to their limit
+# (normalised) at the current iterate, the new points' violated rows among them.
+_ADAPT_SLACK = 0.02
+
+
 def _accept_slack(opt: SplineOptions) -> float:
     """Largest normalised overshoot of a limit row between check points that still meets the true
     limit with half the margin to spare (rows are normalised by the limit less its margin)."""
@@ -154,7 +159,7 @@ def _spline_optimum(robot, path, thermal, resource, options) -> SplineResult:
         # A limit is exceeded between check points: add check points where it binds.
         inner = adapted_points(scan, problem.inner_tau, opt.adaptive_points, _accept_slack(opt))
         adapted = problem.with_inner_points(inner)
-        working = map_rows(problem, adapted, working) | (adapted._state(h).con < _GROW_SLACK)
+        working = map_rows(problem, adapted, working) | (adapted._state(h).con < _ADAPT_SLACK)
         problem = adapted
         totals["adapted"] += 1
     if best is None:
