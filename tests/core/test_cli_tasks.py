@@ -20,6 +20,9 @@ def test_profile_json(generator):
     out = json.loads(r.stdout)
     assert out["generator"] == generator and out["duration_s"] > 0
     assert len(out["predicted_temperature_c"]) == 6 and len(out["t_max_c"]) == 6
+    if generator == "spline":  # the solver's status and the stretch applied after it (1: none)
+        assert out["status"] in ("optimal", "repaired", "iteration_limit", "solver_stopped")
+        assert out["stretch"] >= 1.0 and (out["status"] == "repaired") == (out["stretch"] > 1.0)
 
 
 def test_profile_spline_is_faster_than_bzb_and_analytic_matches_spline():
