@@ -155,3 +155,38 @@ def run_generated(base, thermal, viscous_constraint, count: int, seed: int) -> l
         )
     print_generated(rows)
     return rows
+
+
+def time_ours(base, thermal, count: int, seed: int, repeat: int = 7) -> None:
+    """Solve times only (no peers, no verifier): cold (set-up not cached) and warm (median of
+    ``repeat``) at 30 knots, wall and CPU time, on the same generated motions."""
+    rows = []
+    for m in random_motions(base, count, seed=seed):
+        robot, path = m.robot(base), m.path
+        p = thermal_resource(robot, m, thermal)
+        t0, c0 = time.perf_counter(), time.process_time()
+        res = spline_optimum(robot, path, thermal, p)
+        cold, cold_cpu = time.perf_counter() - t0, time.process_time() - c0
+        warm, warm_cpu = [], []
+        for _ in range(repeat):
+            t0, c0 = time.perf_counter(), time.process_time()
+            spline_optimum(robot, path, thermal, p)
+            warm.append(time.perf_counter() - t0)
+            warm_cpu.append(time.process_time() - c0)
+        w, wc = statistics.median(warm), statistics.median(warm_cpu)
+        rows.append((m.n_via, cold, cold_cpu, w, wc, res))
+        print(
+            f"{m.label}: cold {cold * 1e3:.1f} ms (CPU {cold_cpu * 1e3:.1f}), warm {w * 1e3:.1f} ms "
+            f"(CPU {wc * 1e3:.1f}), {res.status.value}, fallbacks {res.info['slsqp_fallbacks']}",
+            flush=True,
+        )
+    for name, sel in (
+        ("all", rows),
+        ("straight", [r for r in rows if not r[0]]),
+        ("via", [r for r in rows if r[0]]),
+    ):
+        med = [statistics.median(r[i] for r in sel) * 1e3 for i in (1, 2, 3, 4)]
+        print(
+            f"{name} ({len(sel)}): median cold {med[0]:.1f} ms (CPU {med[1]:.1f}), warm {med[2]:.1f} ms "
+            f"(CPU {med[3]:.1f})"
+        )

@@ -19,6 +19,7 @@ x = ṡ² and a few fixed-point passes; see its docstring.
 
     .venv/bin/python benchmarks/profiles.py    # with OPENBLAS_NUM_THREADS=1 unless it is set
     .venv/bin/python benchmarks/profiles.py --generated [COUNT [SEED]]   # issue 15, see _generated.py
+    .venv/bin/python benchmarks/profiles.py --generated-timing [COUNT [SEED]]   # our solve times alone
 """
 
 from __future__ import annotations
@@ -448,6 +449,15 @@ def main() -> None:
         os.execve(sys.executable, [sys.executable, *sys.argv], {**os.environ, BLAS_VAR: "1"})
     if sys.argv[1:] == ["--blas-probe"]:
         _probe()
+        return
+    if sys.argv[1:2] == ["--generated-timing"]:  # issue 15: our solve times alone
+        from _generated import time_ours
+
+        count = int(sys.argv[2]) if len(sys.argv) > 2 else 32
+        seed = int(sys.argv[3]) if len(sys.argv) > 3 else 2026
+        print(f"machine: {machine()} ({datetime.date.today().isoformat()}), load {os.getloadavg()[0]:.1f}")
+        time_ours(default_rx90(), default_thermal_model(), count, seed)
+        print(f"load at the end {os.getloadavg()[0]:.1f}")
         return
     if sys.argv[1:2] == ["--generated"]:  # issue 15: generated motions, toppra-derated and COPP
         from _generated import run_generated

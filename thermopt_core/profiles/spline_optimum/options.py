@@ -44,7 +44,9 @@ class SplineOptions:
 
     knots: int = 30
     quadrature: Literal["gauss", "trapezoid"] = "gauss"
-    gauss_points: int = 8  # per piece: heat to ~1e-13 relative at 30 knots, ~2e-9 at 8 (via paths)
+    # Gauss–Legendre nodes per piece; None: 6 on a straight path (heat to ~1e-15 relative at 30
+    # knots, ~2e-10 at 8), 8 on a via path (its m, c, g vary more: ~1e-13 at 30 knots, ~2e-9 at 8)
+    gauss_points: int | None = None
     limit_points_per_piece: int = 2  # evenly spaced limit checks between knots, besides the knots
     # limit checks per piece that move, between solves, to where the limits bind (each piece's
     # worst points on a fine scan) until no limit is exceeded between check points
@@ -70,6 +72,8 @@ class SplineOptions:
             raise ValueError(f"quadrature: 'gauss' or 'trapezoid', got {self.quadrature!r}")
         if self.solver not in ("sqp", "scipy", "nlopt"):
             raise ValueError(f"solver: 'sqp', 'scipy' or 'nlopt', got {self.solver!r}")
+        if self.gauss_points is not None and not 1 <= self.gauss_points <= 32:
+            raise ValueError(f"gauss_points: between 1 and 32 (or None), got {self.gauss_points}")
         if self.limit_points_per_piece < 0 or self.adaptive_points < 0:
             raise ValueError("limit_points_per_piece, adaptive_points: at least 0")
         if self.limit_points_per_piece + self.adaptive_points < 1:

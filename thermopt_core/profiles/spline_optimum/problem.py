@@ -106,6 +106,7 @@ class SplineProblem:
 
         self.viscous = robot.viscous
         self.coulomb = robot.coulomb
+        self.gauss_points = opt.gauss_points or (6 if isinstance(path, LinearPath) else 8)
         self.vlim = robot.velocity_limit * (1 - opt.limit_margin)
         self.tlim = robot.peak_torque * (1 - opt.limit_margin)
 
@@ -160,7 +161,7 @@ class SplineProblem:
         opt, n = self.options, self.knots.size
         # Points: the knots (τ = 0 of each piece, τ = 1 of the last) and evenly spaced points
         # inside each piece carry the limit checks; the Gauss nodes carry the heat integral.
-        gx, gw = _gauss_nodes(opt.gauss_points)
+        gx, gw = _gauss_nodes(self.gauss_points)
         pieces = np.arange(n - 1)
         inside = np.asarray(inner_tau, dtype=float)  # (n − 1, per piece)
         self.inner_tau = inside
