@@ -91,7 +91,9 @@ def test_iteration_limit_is_reported():
 
 def test_spline_optimum_reports_the_iteration_limit(rx90, six_dof_path, casing_model):
     res = spline_optimum(rx90, six_dof_path, casing_model, options=SplineOptions(max_iter=2))
-    assert res.status is SolveStatus.ITERATION_LIMIT
+    # stopped early; if time was then stretched the status says repaired, the solver's is kept
+    assert res.info["solver_status"] == "iteration_limit"
+    assert res.status is (SolveStatus.REPAIRED if res.stretch > 1 else SolveStatus.ITERATION_LIMIT)
     # the best feasible point so far (here the start), densely re-checked (and stretched if needed)
     assert res.duration <= res.initial_duration * 1.01
 

@@ -48,8 +48,8 @@ class SplineOptions:
     # knots, ~2e-10 at 8), 8 on a via path (its m, c, g vary more: ~1e-13 at 30 knots, ~2e-9 at 8)
     gauss_points: int | None = None
     limit_points_per_piece: int = 2  # evenly spaced limit checks between knots, besides the knots
-    # limit checks per piece that move, between solves, to where the limits bind (each piece's
-    # worst points on a fine scan) until no limit is exceeded between check points
+    # limit checks per piece added, between solves, where the limits bind (each piece's worst
+    # points on a fine scan) until no limit is exceeded between check points
     adaptive_points: int = 2
     adapt_rounds: int = 4  # re-solves with moved check points before a stretch repairs the rest
     zero_end_acceleration: bool = False

@@ -110,7 +110,7 @@ class SplineProblem:
         self.vlim = robot.velocity_limit * (1 - opt.limit_margin)
         self.tlim = robot.peak_torque * (1 - opt.limit_margin)
 
-        self._set_points(_uniform_inner(n, opt.limit_points_per_piece + opt.adaptive_points))
+        self._set_points(_uniform_inner(n, max(1, opt.limit_points_per_piece)))
         self._set_friction()
         # A straight path has constant Q' and Q'' = 0: precompute what depends on them only.
         self._const_path = None

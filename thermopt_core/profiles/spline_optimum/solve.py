@@ -176,8 +176,9 @@ def _spline_optimum(robot, path, thermal, resource, options) -> SplineResult:
         if stretch_verify != 1.0:
             best_state = problem._state(best)
     stretch = stretch_verify * (restored if restored is not None else 1.0)
+    solver_status = status
     if stretch != 1.0 and status in (SolveStatus.OPTIMAL, SolveStatus.ITERATION_LIMIT):
-        status = SolveStatus.REPAIRED
+        status = SolveStatus.REPAIRED  # info["solver_status"] keeps what the solver said
     law = SplineTimeLaw(knots, best)
     heat = best_state.heat
     return SplineResult(
@@ -192,6 +193,7 @@ def _spline_optimum(robot, path, thermal, resource, options) -> SplineResult:
         stretch=stretch,
         info={
             "solver_message": message,
+            "solver_status": solver_status.value,  # before any repair
             "rounds": totals["rounds"],
             "constraints": int(working.size),
             "restored": restored is not None,  # made feasible by a tiny stretch after the SQP
