@@ -1,5 +1,8 @@
 """The SQP of thermopt_core.profiles._sqp on small problems, and as the spline optimum's solver."""
 
+import dataclasses
+import sys
+
 import numpy as np
 import pytest
 
@@ -109,15 +112,38 @@ def test_more_equalities_than_free_directions_stop_with_a_status(rx90, six_dof_p
 
 
 @pytest.mark.slow
-def test_sub_problems_daqp_cannot_solve_go_to_slsqp(rx90, six_dof_path, casing_model):
-    """At 200 knots DAQP gives up on a sub-problem (exit flag 4): SciPy's SLSQP takes over
-    from there, and the result is the SLSQP optimum, not the SQP's iterate at the failure."""
+def test_two_hundred_knots_need_no_slsqp_fallback(rx90, six_dof_path, casing_model):
+    """At 200 knots DAQP used to give up on a sub-problem (exit flag 4) with equal-time knots;
+    with the nested knots the own SQP solves it, to SciPy's SLSQP optimum."""
     robot = rx90.with_payload(Payload.point_mass(6.0))
     ours = spline_optimum(robot, six_dof_path, casing_model, options=SplineOptions(knots=200))
     ref = spline_optimum(robot, six_dof_path, casing_model, options=SplineOptions(knots=200, solver="scipy"))
-    assert ours.info["slsqp_fallbacks"] >= 1
+    assert ours.info["slsqp_fallbacks"] == 0
     assert ours.status is SolveStatus.OPTIMAL
-    assert ours.duration == pytest.approx(ref.duration, rel=1e-6)
+    assert ours.duration <= ref.duration * (1 + 1e-6)
+
+
+def test_a_stopped_sqp_hands_over_to_slsqp(rx90, six_dof_path, casing_model, monkeypatch):
+    """When the own SQP stops early (a sub-problem DAQP cannot solve, a failed line search),
+    SciPy's SLSQP takes over from its iterate: the result is the SLSQP optimum, counted."""
+    solve_mod = sys.modules["thermopt_core.profiles.spline_optimum.solve"]
+    real = solve_mod._solve_own
+    calls = {"n": 0}
+
+    def stops_once(problem, rows, h, h_min, opt):
+        calls["n"] += 1
+        if calls["n"] > 1:
+            return real(problem, rows, h, h_min, opt)
+        out = real(problem, rows, h, h_min, dataclasses.replace(opt, max_iter=2))
+        return (*out[:3], SolveStatus.SOLVER_STOPPED, "stopped (test)", out[5])
+
+    monkeypatch.setattr(solve_mod, "_solve_own", stops_once)
+    ours = spline_optimum(rx90, six_dof_path, casing_model)
+    monkeypatch.undo()
+    ref = spline_optimum(rx90, six_dof_path, casing_model, options=SplineOptions(solver="scipy"))
+    assert ours.info["slsqp_fallbacks"] == 1 and calls["n"] >= 1
+    assert ours.status is SolveStatus.OPTIMAL
+    assert ours.duration == pytest.approx(ref.duration, rel=1e-5)
 
 
 def _via(path):
