@@ -1,25 +1,20 @@
 """The SQP of thermopt_core.profiles._sqp on small problems, and as the spline optimum's solver."""
 
+import dataclasses
 import sys
 
 import numpy as np
 import pytest
 
 from thermopt_core.path import ViaPointPath
-from thermopt_core.profiles import SolveStatus, SplineOptions, spline_optimum
+from thermopt_core.profiles import SolveStatus, SplineOptions, SplineProblem, spline_optimum
 from thermopt_core.profiles._sqp import SQPStatus, damped_bfgs, solve_elastic_qp, solve_qp, sqp
-from thermopt_core.profiles.spline_optimum import (
-    _Evaluator,
-    _initial_shape,
-    _initial_working_set,
-    _SplineNLP,
-    _stretch_until_feasible,
-)
+from thermopt_core.profiles.spline_optimum.solve import _setup
+from thermopt_core.profiles.spline_optimum.solvers import _Evaluator, _initial_working_set, _SplineNLP
+from thermopt_core.profiles.spline_optimum.start import _initial_shape, _stretch_until_feasible
 from thermopt_core.robot import Payload
 
 from .conftest import single_axis_model
-
-so = sys.modules["thermopt_core.profiles.spline_optimum"]
 
 
 class Circle:
@@ -99,7 +94,9 @@ def test_iteration_limit_is_reported():
 
 def test_spline_optimum_reports_the_iteration_limit(rx90, six_dof_path, casing_model):
     res = spline_optimum(rx90, six_dof_path, casing_model, options=SplineOptions(max_iter=2))
-    assert res.status is SolveStatus.ITERATION_LIMIT
+    # stopped early; if time was then stretched the status says repaired, the solver's is kept
+    assert res.info["solver_status"] == "iteration_limit"
+    assert res.status is (SolveStatus.REPAIRED if res.stretch > 1 else SolveStatus.ITERATION_LIMIT)
     # the best feasible point so far (here the start), densely re-checked (and stretched if needed)
     assert res.duration <= res.initial_duration * 1.01
 
@@ -115,15 +112,38 @@ def test_more_equalities_than_free_directions_stop_with_a_status(rx90, six_dof_p
 
 
 @pytest.mark.slow
-def test_sub_problems_daqp_cannot_solve_go_to_slsqp(rx90, six_dof_path, casing_model):
-    """At 200 knots DAQP gives up on a sub-problem (exit flag 4): SciPy's SLSQP takes over
-    from there, and the result is the SLSQP optimum, not the SQP's iterate at the failure."""
+def test_two_hundred_knots_need_no_slsqp_fallback(rx90, six_dof_path, casing_model):
+    """At 200 knots DAQP used to give up on a sub-problem (exit flag 4) with equal-time knots;
+    with the nested knots the own SQP solves it, to SciPy's SLSQP optimum."""
     robot = rx90.with_payload(Payload.point_mass(6.0))
     ours = spline_optimum(robot, six_dof_path, casing_model, options=SplineOptions(knots=200))
     ref = spline_optimum(robot, six_dof_path, casing_model, options=SplineOptions(knots=200, solver="scipy"))
-    assert ours.info["slsqp_fallbacks"] >= 1
+    assert ours.info["slsqp_fallbacks"] == 0
     assert ours.status is SolveStatus.OPTIMAL
-    assert ours.duration == pytest.approx(ref.duration, rel=1e-6)
+    assert ours.duration <= ref.duration * (1 + 1e-6)
+
+
+def test_a_stopped_sqp_hands_over_to_slsqp(rx90, six_dof_path, casing_model, monkeypatch):
+    """When the own SQP stops early (a sub-problem DAQP cannot solve, a failed line search),
+    SciPy's SLSQP takes over from its iterate: the result is the SLSQP optimum, counted."""
+    solve_mod = sys.modules["thermopt_core.profiles.spline_optimum.solve"]
+    real = solve_mod._solve_own
+    calls = {"n": 0}
+
+    def stops_once(problem, rows, h, h_min, opt):
+        calls["n"] += 1
+        if calls["n"] > 1:
+            return real(problem, rows, h, h_min, opt)
+        out = real(problem, rows, h, h_min, dataclasses.replace(opt, max_iter=2))
+        return (*out[:3], SolveStatus.SOLVER_STOPPED, "stopped (test)", out[5])
+
+    monkeypatch.setattr(solve_mod, "_solve_own", stops_once)
+    ours = spline_optimum(rx90, six_dof_path, casing_model)
+    monkeypatch.undo()
+    ref = spline_optimum(rx90, six_dof_path, casing_model, options=SplineOptions(solver="scipy"))
+    assert ours.info["slsqp_fallbacks"] == 1 and calls["n"] >= 1
+    assert ours.status is SolveStatus.OPTIMAL
+    assert ours.duration == pytest.approx(ref.duration, rel=1e-5)
 
 
 def _via(path):
@@ -165,7 +185,7 @@ def test_own_sqp_matches_slsqp(rx90, six_dof_path, axis1_path, casing_model, cas
 
 def test_finite_difference_gauss_newton_matches_the_analytic_one(rx90, six_dof_path, casing_model):
     opt = SplineOptions()
-    problem, h0 = so._setup(rx90, six_dof_path, casing_model, None, opt)
+    problem, h0 = _setup(rx90, six_dof_path, casing_model, None, opt)
     h, _ = _stretch_until_feasible(problem, h0)
     rows = _initial_working_set(problem, problem._state(h))
     out = {}
@@ -182,7 +202,7 @@ def test_finite_difference_gauss_newton_matches_the_analytic_one(rx90, six_dof_p
 
 def test_working_set_grows_inside_the_sqp(rx90, six_dof_path, casing_model):
     knots, h0 = _initial_shape(rx90, six_dof_path, 30)
-    problem = so.SplineProblem(rx90, six_dof_path, casing_model, knots, None, SplineOptions())
+    problem = SplineProblem(rx90, six_dof_path, casing_model, knots, None, SplineOptions())
     h, _ = _stretch_until_feasible(problem, h0)
     rows = np.zeros(problem._n_con, dtype=bool)
     rows[problem._blocks["thermal"]] = True  # thermal rows only: the limits must join

@@ -1,0 +1,204 @@
+"""spline_optimum: set-up cache, start, SQP rounds, verification."""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+import threading
+
+import numpy as np
+
+from ..._blas import single_threaded_blas
+from ...path import JointPath
+from ...robot import RobotModel
+from ...thermal import ThermalModel
+from ..base import Profile
+from ..spline import SplineTimeLaw
+from .checkpoints import adapted_points, map_rows, probe, scan_limits
+from .options import SolveStatus, SplineOptions, SplineResult
+from .problem import SplineProblem
+from .solvers import _Evaluator, _grown_working_set, _initial_working_set, _solve_own, _sqp
+from .start import _FEASIBILITY_TOL, _initial_shape, _restore_feasibility, _stretch_until_feasible
+from .verify import _verify_and_stretch
+
+
+def spline_optimum(
+    robot: RobotModel,
+    path: JointPath,
+    thermal: ThermalModel | None,
+    resource: np.ndarray | None = None,
+    options: SplineOptions | None = None,
+) -> SplineResult:
+    """The shortest spline time law along ``path`` under the thermal budget and the limits.
+
+    ``resource`` is p of eq. (6) in K·s per thermal point; ``None`` means 0 — the motion on
+    its own respects T_max. Raises :class:`InfeasibleBudgetError` when no duration can.
+    """
+    with single_threaded_blas():
+        return _spline_optimum(robot, path, thermal, resource, options)
+
+
+# The set-up of a motion's problem (the knots, the path coefficients at every point, the
+# index arrays) depends on the robot, the path, the knot count and the options only. A planner
+# solves the same motions again and again (other resources, other thermal models): the last
+# few set-ups are kept, each with strong references to its robot and path, so an entry is
+# found again only for those very objects (robots and paths are not modified in place).
+_SETUP_CACHE_SIZE = 32
+_setup_cache: collections.OrderedDict = collections.OrderedDict()
+_setup_lock = threading.Lock()
+
+
+def _structure_key(opt: SplineOptions) -> SplineOptions:
+    """``opt`` less the settings that do not change the problem's set-up."""
+    return dataclasses.replace(opt, solver="scipy", gradient="analytic", tol=0.0, max_iter=1, verify_dt=0.0)
+
+
+def _setup(robot, path, thermal, resource, opt: SplineOptions) -> tuple[SplineProblem, np.ndarray]:
+    """The problem of one motion and the equal intervals of its initial shape, from the cache."""
+    key = (id(robot), id(path), _structure_key(opt))
+    with _setup_lock:
+        hit = _setup_cache.get(key)
+        if hit is not None and hit[0] is robot and hit[1] is path:
+            _setup_cache.move_to_end(key)
+            template, h0 = hit[2], hit[3]
+        else:
+            hit = None
+    if hit is None:
+        knots, h0 = _initial_shape(robot, path, opt.knots)
+        template = SplineProblem(robot, path, None, knots, None, opt)
+        template.probe_problem = probe(template)  # shared by every problem rebound from it
+        with _setup_lock:
+            _setup_cache[key] = (robot, path, template, h0)
+            while len(_setup_cache) > _SETUP_CACHE_SIZE:
+                _setup_cache.popitem(last=False)
+    problem = template.rebound(thermal, resource)
+    problem.options = opt
+    return problem, h0.copy()
+
+
+def _solve_on_points(problem: SplineProblem, working: np.ndarray, h: np.ndarray, h_min: float, opt):
+    """SQP rounds on fixed check points, growing the working set until no row outside it is
+    violated. Returns (h, working, status, message, log) with ``h`` feasible on ``problem`` to
+    _FEASIBILITY_TOL unless the status says otherwise; ``log`` counts iterations and the like."""
+    log = {"iterations": 0, "evaluations": 0, "rounds": [], "fallbacks": 0, "restored": None}
+    status, message, best = SolveStatus.SOLVER_STOPPED, "", None
+    for _ in range(8):
+        if opt.solver == "sqp":
+            h, nit, nfev, status, message, ev = _solve_own(problem, working, h, h_min, opt)
+            working = ev.rows
+            if status is SolveStatus.SOLVER_STOPPED:
+                # A sub-problem DAQP could not solve or a failed line search: SciPy's SLSQP
+                # takes over from where the SQP stopped, on the same rows (counted, reported).
+                ev = _Evaluator(problem, opt.gradient, working)
+                h, nit2, nfev2, status, message2 = _sqp(
+                    ev, h, h_min, dataclasses.replace(opt, solver="scipy")
+                )
+                nit, nfev, message = nit + nit2, nfev + nfev2, f"{message}; then SLSQP: {message2}"
+                log["fallbacks"] += 1
+        else:
+            ev = _Evaluator(problem, opt.gradient, working)
+            h, nit, nfev, status, message = _sqp(ev, h, h_min, opt)
+        log["rounds"].append((int(working.sum()), nit, nfev, float(h.sum())))
+        log["iterations"] += nit
+        log["evaluations"] += nfev
+        state = ev.state(h)
+        c = state.con
+        # A local optimum of the problem on the working set that satisfies every other
+        # constraint as well is a local optimum of the whole problem (the others inactive).
+        if np.all(c >= -_FEASIBILITY_TOL):
+            best = h
+            break
+        if np.all(working | (c >= 0)):
+            # The solver ended infeasible on its own constraints; if only by about its
+            # tolerance, the smallest uniform stretch of time makes the result feasible.
+            restored = _restore_feasibility(problem, state)
+            if restored is not None:
+                log["restored"] = float(restored.sum() / h.sum())
+                best = restored
+            break
+        working = working | _grown_working_set(problem, state)
+    return best, working, status, message, log
+
+
+# Rows joining the working set after check points were added: those this close to their limit
+# (normalised) at the current iterate, the new points' violated rows among them.
+_ADAPT_SLACK = 0.02
+
+
+def _accept_slack(opt: SplineOptions) -> float:
+    """Largest normalised overshoot of a limit row between check points that still meets the true
+    limit with half the margin to spare (rows are normalised by the limit less its margin)."""
+    return 0.5 * opt.limit_margin / (1 - opt.limit_margin)
+
+
+def _spline_optimum(robot, path, thermal, resource, options) -> SplineResult:
+    opt = options or SplineOptions()
+    problem, h0 = _setup(robot, path, thermal, resource, opt)
+    knots = problem.knots
+    h_init, n_evals = _stretch_until_feasible(problem, h0)
+    h_min = 1e-4 * h_init.min()
+
+    h, best = h_init, None
+    working = _initial_working_set(problem, problem._state(h_init))
+    probe_problem = getattr(problem, "probe_problem", None) or probe(problem.rebound(None))
+    totals = {"iterations": 0, "evaluations": n_evals, "rounds": [], "fallbacks": 0, "adapted": 0}
+    restored = None
+    status, message = SolveStatus.SOLVER_STOPPED, ""
+    for adapt in range(opt.adapt_rounds + 1):
+        result, working, status, message, log = _solve_on_points(problem, working, h, h_min, opt)
+        for key in ("iterations", "evaluations", "fallbacks"):
+            totals[key] += log[key]
+        totals["rounds"] += log["rounds"]
+        restored = log["restored"]
+        if result is None:
+            break
+        h = best = result
+        scan = scan_limits(probe_problem, h)
+        if scan.min_slack >= -_accept_slack(opt) or opt.adaptive_points == 0 or adapt == opt.adapt_rounds:
+            break
+        # A limit is exceeded between check points: add check points where it binds.
+        inner = adapted_points(scan, problem.inner_tau, opt.adaptive_points, _accept_slack(opt))
+        adapted = problem.with_inner_points(inner)
+        working = map_rows(problem, adapted, working) | (adapted._state(h).con < _ADAPT_SLACK)
+        problem = adapted
+        totals["adapted"] += 1
+    if best is None:
+        best = h_init
+    best_state = problem._state(best)
+    ends_ok = not opt.zero_end_acceleration or np.max(np.abs(best_state.eq)) <= 1e-6
+    if best is h_init or not ends_ok:
+        status = SolveStatus.SOLVER_STOPPED if status is SolveStatus.OPTIMAL else status
+    stretch_verify, first_check = 1.0, None
+    if opt.verify_dt > 0:
+        best, stretch_verify, first_check = _verify_and_stretch(
+            robot, path, thermal, problem.resource, knots, best, opt
+        )
+        if stretch_verify != 1.0:
+            best_state = problem._state(best)
+    stretch = stretch_verify * (restored if restored is not None else 1.0)
+    solver_status = status
+    if stretch != 1.0 and status in (SolveStatus.OPTIMAL, SolveStatus.ITERATION_LIMIT):
+        status = SolveStatus.REPAIRED  # info["solver_status"] keeps what the solver said
+    law = SplineTimeLaw(knots, best)
+    heat = best_state.heat
+    return SplineResult(
+        profile=Profile(law, path, robot, generator="spline", status=status.value, stretch=stretch),
+        status=status,
+        iterations=totals["iterations"],
+        evaluations=totals["evaluations"],
+        initial_duration=float(h_init.sum()),
+        heat=heat if heat is not None else np.zeros(0),
+        resource=problem.resource,
+        stretch_after_verify=stretch_verify,
+        stretch=stretch,
+        info={
+            "solver_message": message,
+            "solver_status": solver_status.value,  # before any repair
+            "rounds": totals["rounds"],
+            "constraints": int(working.size),
+            "restored": restored is not None,  # made feasible by a tiny stretch after the SQP
+            "slsqp_fallbacks": totals["fallbacks"],  # rounds the own SQP handed to SciPy's SLSQP
+            "check_point_moves": totals["adapted"],  # re-solves with check points moved to the limits
+            "dense_check": first_check,  # the dense re-check of the unstretched result
+        },
+    )

@@ -1,0 +1,169 @@
+"""Dense re-check of a solved time law by direct RNEA, and the minimal stretch that passes it.
+
+The heat T(M) = ∫(AΓ² + Bq̇²) dt (eq. 4) is integrated exactly up to rounding: Gauss–Legendre
+with :data:`HEAT_NODES` nodes on sub-intervals of at most :data:`HEAT_SPAN` seconds, split at
+every knot, path breakpoint and joint reversal (where the Coulomb torque jumps), so the
+integrand is smooth on each. The limits are checked every ``dt``, at every Gauss node and on
+both sides of every split point (the Coulomb torque takes both values at a reversal; at the
+two rest ends, the side of the motion).
+"""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+
+from ...path import JointPath
+from ...robot import RobotModel
+from ...thermal import ThermalModel
+from ..spline import SplineTimeLaw
+from .knots import joint_reversals, path_breaks
+
+__all__ = ["DENSE_LIMIT_TOL", "DENSE_THERMAL_TOL", "dense_violation", "split_times", "exact_heat"]
+
+# Tolerances of the dense re-check: relative to the limit; for the heat, in seconds of budget
+# ((T(M) − budget·t_f − p) / budget, the normalisation of the solver's thermal rows, whose
+# feasibility tolerance is the same 1e-9) — relative to budget·t_f that is 1e-9 / t_f.
+DENSE_LIMIT_TOL = 1e-9
+DENSE_THERMAL_TOL = 1e-9
+HEAT_NODES = 8
+HEAT_SPAN = 0.02  # s
+_SIDE = 1e-9  # s, the offset of the two sides of a split point
+
+
+@functools.cache
+def _gauss(k: int) -> tuple[np.ndarray, np.ndarray]:
+    return np.polynomial.legendre.leggauss(k)
+
+
+def _times_of(law: SplineTimeLaw, lam: np.ndarray) -> np.ndarray:
+    """t with λ(t) = lam (non-decreasing law): a knot's time for a knot's λ, else by vectorised
+    bisection to rounding."""
+    out = np.empty(lam.size)
+    k = np.clip(np.searchsorted(law.knots, lam), 0, law.knots.size - 1)
+    at_knot = np.abs(law.knots[k] - lam) <= 1e-12
+    out[at_knot] = law.times[k[at_knot]]
+    rest = np.flatnonzero(~at_knot)
+    if rest.size:
+        target = lam[rest]
+        lo, hi = np.zeros(rest.size), np.full(rest.size, law.duration)
+        for _ in range(64):
+            mid = (lo + hi) / 2
+            below = law.evaluate(mid)[0] < target
+            lo, hi = np.where(below, mid, lo), np.where(below, hi, mid)
+        out[rest] = (lo + hi) / 2
+    return out
+
+
+def split_times(path: JointPath, law: SplineTimeLaw) -> np.ndarray:
+    """0, the knot times, the times of the path's breakpoints and joint reversals, t_f (sorted)."""
+    lam = np.concatenate([path_breaks(path), joint_reversals(path)])
+    return np.unique(np.concatenate([law.times, _times_of(law, lam)]))
+
+
+def _dynamics(robot: RobotModel, path: JointPath, law: SplineTimeLaw, t: np.ndarray):
+    """q̇ (N, n) and Γ (N, n) by one RNEA pass; Coulomb friction with the sign of the motion."""
+    lam, ld, ldd = law.evaluate(t)
+    s = path.sample(np.clip(lam, 0, 1))
+    qd = s.dq * ld[:, None]
+    qdd = s.ddq * (ld * ld)[:, None] + s.dq * ldd[:, None]
+    # λ̇ ≥ 0: q̇ has the sign of Q' (at the rest ends λ̇ is 0 up to rounding, of either sign).
+    tau = robot.rnea(s.q, qd, qdd) + robot.viscous * qd + robot.coulomb * np.sign(s.dq)
+    return qd, tau
+
+
+def exact_heat(
+    robot: RobotModel,
+    path: JointPath,
+    thermal: ThermalModel,
+    law: SplineTimeLaw,
+    cuts: np.ndarray | None = None,
+) -> np.ndarray:
+    """T(M) (K·s) per thermal point, (m,), exact up to rounding (see the module)."""
+    cuts = split_times(path, law) if cuts is None else cuts
+    xg, wg = _gauss(HEAT_NODES)
+    k = np.maximum(1, np.ceil(np.diff(cuts) / HEAT_SPAN).astype(int))
+    edges = np.concatenate(
+        [np.linspace(a, b, n + 1)[:-1] for a, b, n in zip(cuts[:-1], cuts[1:], k, strict=True)]
+    )
+    edges = np.append(edges, cuts[-1])
+    half, mid = np.diff(edges) / 2, (edges[:-1] + edges[1:]) / 2
+    t = (mid[:, None] + half[:, None] * xg).ravel()
+    w = (half[:, None] * wg).ravel()
+    qd, tau = _dynamics(robot, path, law, t)
+    return thermal.A @ (w @ (tau * tau)) + thermal.B @ (w @ (qd * qd))
+
+
+def dense_violation(
+    robot: RobotModel,
+    path: JointPath,
+    thermal: ThermalModel | None,
+    resource: np.ndarray,
+    law: SplineTimeLaw,
+    dt: float,
+    velocity_limits: bool = True,
+    torque_limits: bool = True,
+) -> dict[str, float]:
+    """Largest relative violation per constraint family (≤ 0: none), by direct RNEA: limits every
+    ``dt`` and on both sides of every split point, the heat by :func:`exact_heat`."""
+    cuts = split_times(path, law)
+    t_f = law.duration
+    sides = np.concatenate([cuts[1:] - _SIDE, cuts[:-1] + _SIDE])
+    t = np.unique(np.clip(np.concatenate([law.grid(dt), sides]), 0.0, t_f))
+    qd, tau = _dynamics(robot, path, law, t)
+    out = {}
+    if velocity_limits:
+        out["velocity"] = float(np.max(np.abs(qd) / robot.velocity_limit - 1))
+    if torque_limits:
+        out["torque"] = float(np.max(np.abs(tau) / robot.peak_torque - 1))
+    if thermal is not None:
+        heat = exact_heat(robot, path, thermal, law, cuts)
+        scale = thermal.budget_rate * t_f
+        out["thermal"] = float(np.max((heat - thermal.budget_rate * t_f - resource) / scale))
+    return out
+
+
+def _dense_ok(violation: dict[str, float], t_f: float) -> bool:
+    """Whether a :func:`dense_violation` result (of a motion of duration t_f) passes."""
+    return all(
+        (v * t_f <= DENSE_THERMAL_TOL) if k == "thermal" else (v <= DENSE_LIMIT_TOL)
+        for k, v in violation.items()
+    )
+
+
+def _verify_and_stretch(robot, path, thermal, resource, knots, h, opt) -> tuple[np.ndarray, float, dict]:
+    """Re-check the result densely; if it fails, the smallest uniform stretch k ≥ 1 (to 1e-6
+    relative, by bisection after doubling steps from 1e-6) that passes. Returns k·h, k and the
+    violation of the unstretched result."""
+    first = None
+    stretch, step = 1.0, 1e-6
+    lo = 1.0
+    for _ in range(60):
+        law = SplineTimeLaw(knots, h * stretch)
+        violation = dense_violation(
+            robot, path, thermal, resource, law, opt.verify_dt, opt.velocity_limits, opt.torque_limits
+        )
+        first = violation if first is None else first
+        if _dense_ok(violation, law.duration):
+            break
+        lo = stretch
+        need = 1.0 + max(violation.get("velocity", 0.0), 0.0)  # q̇ ∝ 1/k
+        stretch = max(stretch * need, 1.0 + step)
+        step *= 2
+    else:
+        raise RuntimeError(
+            f"the optimised profile violates its constraints on the dense check grid: {violation}"
+        )
+    hi = stretch
+    while hi > 1.0 and hi / lo - 1 > 1e-6 and lo > 1.0 - 1e-15:
+        mid = (lo + hi) / 2
+        law = SplineTimeLaw(knots, h * mid)
+        violation = dense_violation(
+            robot, path, thermal, resource, law, opt.verify_dt, opt.velocity_limits, opt.torque_limits
+        )
+        if _dense_ok(violation, law.duration):
+            hi = mid
+        else:
+            lo = mid
+    return h * hi, hi, first
