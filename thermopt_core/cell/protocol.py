@@ -23,6 +23,7 @@ __all__ = [
     "CycleMeasurement",
     "MotionCommand",
     "SegmentRecord",
+    "TemperatureReadings",
     "TrueThermalState",
 ]
 
@@ -117,11 +118,42 @@ class TrueThermalState:
 
 
 @dataclass(frozen=True)
+class TemperatureReadings:
+    """Motor temperature readings of a cycle: ``t_s`` (K,) time stamps (s since the cell started),
+    ``values_c`` (K, m) °C per representative point (NaN: no reading), ``ambient_c`` (K,) °C."""
+
+    t_s: np.ndarray
+    values_c: np.ndarray
+    ambient_c: np.ndarray
+
+    def __post_init__(self) -> None:
+        t = np.atleast_1d(np.asarray(self.t_s, dtype=float))
+        v = np.asarray(self.values_c, dtype=float)
+        a = np.atleast_1d(np.asarray(self.ambient_c, dtype=float))
+        if v.ndim == 1:
+            v = v[None, :]
+        if v.ndim != 2 or v.shape[0] != t.size or a.shape != t.shape:
+            raise ValueError(
+                f"temperatures: t_s {t.shape}, values_c {v.shape} and ambient_c {a.shape} "
+                "must be (K,), (K, m), (K,)"
+            )
+        if t.size and (np.any(~np.isfinite(t)) or np.any(np.diff(t) < 0)):
+            raise ValueError("temperatures.t_s: time stamps must be finite and non-decreasing")
+        if np.any(~np.isfinite(a)):
+            raise ValueError("temperatures.ambient_c: values must be finite")
+        object.__setattr__(self, "t_s", t)
+        object.__setattr__(self, "values_c", v)
+        object.__setattr__(self, "ambient_c", a)
+
+
+@dataclass(frozen=True)
 class CycleMeasurement:
     """One executed cycle as the controller records it.
 
     ``t`` (N,) s from the cycle start; ``q``, ``qd``, ``torque`` (N, n) in rad, rad/s, N·m,
-    sampled at the controller period (torques and velocities with sensor noise).
+    sampled at the controller period (torques and velocities with sensor noise). ``temperatures``: the
+    motor temperature readings taken during the cycle and ``ambient_c`` the workshop's temperature, when the
+    cell reports them (optional: None otherwise).
     """
 
     cycle_index: int
@@ -135,6 +167,8 @@ class CycleMeasurement:
     events: tuple[str, ...] = ()
     truth: TrueThermalState | None = None
     info: dict[str, Any] = field(default_factory=dict)
+    temperatures: TemperatureReadings | None = None
+    ambient_c: float | None = None
 
 
 @runtime_checkable

@@ -12,18 +12,19 @@ from __future__ import annotations
 import copy
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
 from ..robot import Payload, RobotModel, default_rx90, simulated_hardware_rx90
 from ..thermal import ThermalModel
 from ..thermal.plant import ThermalPlant
+from .ambient import AmbientProfile
 from .controller import MotionPlanner
-from .protocol import CycleCommand, CycleMeasurement, SegmentRecord, TrueThermalState
+from .protocol import CycleCommand, CycleMeasurement, SegmentRecord, TemperatureReadings, TrueThermalState
 from .task import Gripper, Motion, Pause, PlcWait, Task
 
-__all__ = ["CellSettings", "SimulatedCell"]
+__all__ = ["CellSettings", "ProductionSpan", "SimulatedCell"]
 
 
 @dataclass(frozen=True)
@@ -37,6 +38,26 @@ class CellSettings:
     noise: bool = True
     plc_jitter: bool = True  # False: every PLC wait takes its mean
     initial_temperature_c: float | None = None  # None: the robot starts at ambient
+    # The workshop's temperature over time (None: t_amb_c, constant); the plant follows it.
+    ambient: AmbientProfile | None = None
+    # Motor temperature readings in each measurement: none, one at the end of each cycle, or one a second.
+    temperature_sensor: Literal["off", "cycle", "second"] = "off"
+    temperature_noise_k: float = 0.3  # σ of the temperature sensor (K), its own random stream
+
+
+@dataclass(frozen=True)
+class ProductionSpan:
+    """Production fast-forwarded by :meth:`SimulatedCell.fast_forward`: ``t_s`` (K,) s since the cell
+    started, the sensor's ``readings_c`` (K, m) °C (noisy), ``ambient_c`` (K,), the plant's true
+    ``true_c`` (K, m) and stabilised ``true_stabilised_c`` (K, m) °C, and the real cycle it repeated."""
+
+    t_s: np.ndarray
+    readings_c: np.ndarray
+    ambient_c: np.ndarray
+    true_c: np.ndarray
+    true_stabilised_c: np.ndarray
+    cycles: int
+    measurement: CycleMeasurement
 
 
 @dataclass
@@ -46,6 +67,8 @@ class _State:
     max_transient: np.ndarray
     rng: np.random.Generator
     extra: dict[str, Any] = field(default_factory=dict)
+    clock_s: float = 0.0  # time since the cell started (s)
+    temperature_rng: np.random.Generator | None = None
 
 
 class SimulatedCell:
@@ -79,7 +102,28 @@ class SimulatedCell:
         self.plant = plant or default_plant(self.true_robot)
         t0 = s.t_amb_c if s.initial_temperature_c is None else s.initial_temperature_c
         state0 = self.plant.initial_state(t0)
-        self._state = _State(state0, 0, self.plant.representative(state0).copy(), np.random.default_rng(seed))
+        self._seed = seed
+        self._state = _State(
+            state0,
+            0,
+            self.plant.representative(state0).copy(),
+            np.random.default_rng(seed),
+            temperature_rng=self._new_temperature_rng(),
+        )
+
+    def _new_temperature_rng(self) -> np.random.Generator:
+        # Its own stream: switching the sensor on leaves the torque noise and PLC waits bit for bit.
+        return np.random.default_rng([int(self._seed), 0x7E5])
+
+    def ambient_at(self, t_s: float) -> float:
+        """The workshop's temperature (°C) at ``t_s`` s since the cell started."""
+        a = self.settings.ambient
+        return self.settings.t_amb_c if a is None else float(a.at(t_s))
+
+    @property
+    def clock_s(self) -> float:
+        """Time since the cell started (s): the sum of the cycles run and fast-forwarded."""
+        return self._state.clock_s
 
     # ----- the Cell protocol ----------------------------------------------------------------
     @property
@@ -155,12 +199,21 @@ class SimulatedCell:
         t = np.arange(ticks + 1) * dt
         cycle_time = ticks * dt
 
+        self._last_true_torque, self._last_true_velocity = tau_true, qd_true
         # The plant sees the true losses; the controller's sensors see noisy ones.
         load = self.plant.load(t, tau_true, qd_true)
-        st.plant_state = self.plant.advance(st.plant_state, load, t_amb_c=s.t_amb_c)
+        t_amb = s.t_amb_c if s.ambient is None else self.ambient_at(st.clock_s + 0.5 * cycle_time)
+        readings = None
+        if s.temperature_sensor == "second":
+            readings = self._advance_reading_seconds(load, cycle_time, t_amb)
+        else:
+            st.plant_state = self.plant.advance(st.plant_state, load, t_amb_c=t_amb)
+            if s.temperature_sensor == "cycle":
+                readings = self._read(np.array([st.clock_s + cycle_time]), st.plant_state[None], t_amb)
+        st.clock_s += cycle_time
         current = self.plant.representative(st.plant_state).copy()
         st.max_transient = np.maximum(st.max_transient, current)
-        stabilised = self.plant.representative(self.plant.steady_state(load, t_amb_c=s.t_amb_c)).copy()
+        stabilised = self.plant.representative(self.plant.steady_state(load, t_amb_c=t_amb)).copy()
         tau_meas, qd_meas = tau_true, qd_true
         if s.noise:
             sigma_tau = s.torque_noise_fraction * self.true_robot.peak_torque
@@ -178,7 +231,79 @@ class SimulatedCell:
             motion_durations_s=tuple(durations),
             events=tuple(events),
             truth=TrueThermalState(current, stabilised, st.max_transient.copy()),
+            temperatures=readings,
+            ambient_c=None if (s.ambient is None and readings is None) else float(t_amb),
         )
+
+    # ----- temperatures --------------------------------------------------------------------------
+    def _read(self, t_s: np.ndarray, states: np.ndarray, t_amb: float | np.ndarray) -> TemperatureReadings:
+        """The sensor's readings of the representative points of ``states`` (K, 3n) at times ``t_s`` (K,)."""
+        st = self._state
+        assert st.temperature_rng is not None
+        true = self.plant.representative(states)
+        noisy = true + st.temperature_rng.normal(0.0, self.settings.temperature_noise_k, true.shape)
+        return TemperatureReadings(
+            t_s, noisy, np.broadcast_to(np.asarray(t_amb, dtype=float), t_s.shape).copy()
+        )
+
+    def _advance_reading_seconds(self, load, cycle_time: float, t_amb: float) -> TemperatureReadings:
+        """Advance the plant over the cycle in 1 s steps (the rest last), reading after each full second."""
+        st = self._state
+        whole = int(math.floor(cycle_time + 1e-9))
+        states, stamps = [], []
+        for k in range(whole):
+            st.plant_state = self.plant.advance(st.plant_state, load, 1.0, t_amb_c=t_amb)
+            states.append(st.plant_state)
+            stamps.append(st.clock_s + k + 1.0)
+        rest = cycle_time - whole
+        if rest > 1e-9:
+            st.plant_state = self.plant.advance(st.plant_state, load, rest, t_amb_c=t_amb)
+        if not states:
+            return TemperatureReadings(np.zeros(0), np.zeros((0, self.plant.n)), np.zeros(0))
+        return self._read(np.array(stamps), np.array(states), t_amb)
+
+    def fast_forward(
+        self, duration_s: float, command: CycleCommand | None = None, group_s: float = 0.0
+    ) -> ProductionSpan:
+        """Production of ``command`` for ``duration_s`` s: one cycle run in full (:meth:`execute`), then its
+        loss means repeated cycle after cycle on the plant (exact exponential steps), the ambient following
+        its profile; a sensor reading per step. Steps hold whole cycles, as many as fit in ``group_s`` s
+        (0: one cycle a step). The PLC waits keep the draw of that one cycle."""
+        if not (np.isfinite(duration_s) and duration_s > 0):
+            raise ValueError(f"duration_s: must be > 0 s, got {duration_s}")
+        st = self._state
+        start = st.clock_s
+        m = self.execute(command)
+        load = self.plant.load(m.t, self._last_true_torque, self._last_true_velocity)
+        tc = m.cycle_time_s
+        per_step = max(1, int(group_s // tc)) if group_s > 0 else 1
+        h = per_step * tc
+        n_steps = max(0, int(math.floor((start + duration_s - st.clock_s) / h + 1e-9)))
+        ts = st.clock_s + h * np.arange(1, n_steps + 1)
+        amb = np.asarray(
+            self.ambient_at(0.0) if self.settings.ambient is None else self.settings.ambient.at(ts - 0.5 * h)
+        )
+        amb = np.broadcast_to(amb, ts.shape).astype(float)
+        states = np.empty((n_steps, 3 * self.plant.n))
+        stab = np.empty((n_steps, self.plant.n))
+        state = st.plant_state
+        stab_cache: dict[float, np.ndarray] = {}
+        for k in range(n_steps):
+            state = self.plant.advance(state, load, h, t_amb_c=amb[k], max_step_s=max(60.0, tc))
+            states[k] = state
+            key = round(float(amb[k]), 3)
+            if key not in stab_cache:
+                stab_cache[key] = self.plant.representative(self.plant.steady_state(load, t_amb_c=amb[k]))
+            stab[k] = stab_cache[key]
+        st.plant_state = state
+        st.clock_s = float(ts[-1]) if n_steps else st.clock_s
+        st.cycle_index += n_steps * per_step
+        true = self.plant.representative(states)
+        if n_steps:
+            st.max_transient = np.maximum(st.max_transient, true.max(axis=0))
+        assert st.temperature_rng is not None
+        noisy = true + st.temperature_rng.normal(0.0, self.settings.temperature_noise_k, true.shape)
+        return ProductionSpan(ts, noisy, amb, true, stab, 1 + n_steps * per_step, m)
 
     # ----- helpers ---------------------------------------------------------------------------
     def _true_robot(self, kg: float, com: float) -> RobotModel:
@@ -203,6 +328,10 @@ class SimulatedCell:
             "cycle_index": st.cycle_index,
             "max_transient": st.max_transient.tolist(),
             "rng": copy.deepcopy(st.rng.bit_generator.state),
+            "clock_s": st.clock_s,
+            "temperature_rng": copy.deepcopy(st.temperature_rng.bit_generator.state)
+            if st.temperature_rng is not None
+            else None,
         }
 
     def restore(self, checkpoint: dict[str, Any]) -> None:
@@ -214,7 +343,11 @@ class SimulatedCell:
             int(checkpoint["cycle_index"]),
             np.asarray(checkpoint["max_transient"], dtype=float),
             rng,
+            clock_s=float(checkpoint.get("clock_s", 0.0)),
+            temperature_rng=self._new_temperature_rng(),
         )
+        if checkpoint.get("temperature_rng") is not None:
+            self._state.temperature_rng.bit_generator.state = copy.deepcopy(checkpoint["temperature_rng"])
 
     @property
     def current_temperature_c(self) -> np.ndarray:
