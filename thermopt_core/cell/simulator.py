@@ -265,20 +265,28 @@ class SimulatedCell:
     def fast_forward(
         self, duration_s: float, command: CycleCommand | None = None, group_s: float = 0.0
     ) -> ProductionSpan:
-        """Production of ``command`` for ``duration_s`` s: one cycle run in full (:meth:`execute`), then its
-        loss means repeated cycle after cycle on the plant (exact exponential steps), the ambient following
-        its profile; a sensor reading per step. Steps hold whole cycles, as many as fit in ``group_s`` s
-        (0: one cycle a step). The PLC waits keep the draw of that one cycle."""
+        """Production of ``command`` for ``duration_s`` s: one cycle run in full (:meth:`execute`; not again
+        while the same command follows), then its loss means repeated cycle after cycle on the plant (exact
+        exponential steps), the ambient following its profile; a sensor reading per step. Steps hold whole
+        cycles, as many as fit in ``group_s`` s (0: one cycle a step). PLC waits keep that cycle's draw."""
         if not (np.isfinite(duration_s) and duration_s > 0):
             raise ValueError(f"duration_s: must be > 0 s, got {duration_s}")
         st = self._state
         start = st.clock_s
-        m = self.execute(command)
-        load = self.plant.load(m.t, self._last_true_torque, self._last_true_velocity)
+        key = command or CycleCommand.nominal()
+        cached = getattr(self, "_ff_cache", None)
+        if cached is not None and cached[0] == key:
+            # The same setting: its cycle's losses are known, production goes on without re-running it.
+            _, load, m = cached
+        else:
+            m = self.execute(command)
+            load = self.plant.load(m.t, self._last_true_torque, self._last_true_velocity)
+            self._ff_cache = (key, load, m)
         tc = m.cycle_time_s
         per_step = max(1, int(group_s // tc)) if group_s > 0 else 1
         h = per_step * tc
-        n_steps = max(0, int(math.floor((start + duration_s - st.clock_s) / h + 1e-9)))
+        # At least one step: production always moves on (the last may end up to a step past the span).
+        n_steps = max(1, int(math.floor((start + duration_s - st.clock_s) / h + 1e-9)))
         ts = st.clock_s + h * np.arange(1, n_steps + 1)
         amb = np.asarray(
             self.ambient_at(0.0) if self.settings.ambient is None else self.settings.ambient.at(ts - 0.5 * h)
@@ -303,7 +311,8 @@ class SimulatedCell:
             st.max_transient = np.maximum(st.max_transient, true.max(axis=0))
         assert st.temperature_rng is not None
         noisy = true + st.temperature_rng.normal(0.0, self.settings.temperature_noise_k, true.shape)
-        return ProductionSpan(ts, noisy, amb, true, stab, 1 + n_steps * per_step, m)
+        ran = 0 if cached is not None and cached[0] == key else 1
+        return ProductionSpan(ts, noisy, amb, true, stab, ran + n_steps * per_step, m)
 
     # ----- helpers ---------------------------------------------------------------------------
     def _true_robot(self, kg: float, com: float) -> RobotModel:

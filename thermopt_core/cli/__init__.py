@@ -16,7 +16,7 @@ from .._blas import single_threaded_blas
 __all__ = ["main", "UsageError"]
 
 # Subcommand modules, in the order ``thermopt --help`` lists them.
-COMMAND_MODULES = ("robot", "identify", "profile", "simulate", "optimize")
+COMMAND_MODULES = ("robot", "identify", "profile", "simulate", "optimize", "monitor")
 
 
 class UsageError(Exception):

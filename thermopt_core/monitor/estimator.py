@@ -51,7 +51,7 @@ class StabilisedEstimator:
         transient: TransientModel,
         offset_prior_k: np.ndarray,
         sensor_noise_k: float = 0.3,
-        shape_noise_k_per_sqrt_h: float = 2.0,
+        shape_noise_k_per_sqrt_h: float = 1.0,
         drift_k_per_sqrt_h: float = 0.1,
         rise0_k: np.ndarray | None = None,
     ) -> None:
@@ -65,6 +65,7 @@ class StabilisedEstimator:
         self.z = np.zeros((m, k + 1))
         self.p = np.zeros((m, k + 1, k + 1))
         self.model_rise = np.zeros(m)
+        self.a = transient.weights.copy()  # the running cycle's mode shares (m, K)
         self._started = False
         if rise0_k is not None:
             # A warm start: the modes settled at the current rise, split uncertain by the weights' spread.
@@ -74,10 +75,12 @@ class StabilisedEstimator:
                 spread = (transient.weight_std[i] * abs(float(np.sum(x0[i])))) ** 2
                 self.p[i, :k, :k] = np.diag(spread) + 0.25 * self.sigma_s**2
 
-    def set_model(self, model_rise_k: np.ndarray) -> None:
+    def set_model(self, model_rise_k: np.ndarray, weights: np.ndarray | None = None) -> None:
         """The steady-state model's stabilised rise (m,) of the cycle now running: the first call sets D's
         prior; a later one (a new setting) shifts D by the model's change, keeping the learnt offset."""
         new = np.asarray(model_rise_k, dtype=float)
+        if weights is not None:
+            self.a = np.asarray(weights, dtype=float)
         k = self.k
         if not self._started:
             self.z[:, k] = new
@@ -92,7 +95,7 @@ class StabilisedEstimator:
         if h_s <= 0:
             return
         k = self.k
-        a = self.tm.weights
+        a = self.a
         e = np.exp(-h_s / self.tm.tau_s)  # (m, K)
         lag = (d_ambient_k / h_s) * self.tm.tau_s  # ρ·τ_k, (m, K)
         for i in range(self.m):

@@ -62,6 +62,10 @@ class TransientModel:
     rms_k: np.ndarray
     point_names: tuple[str, ...] = ()
     provenance: dict[str, Any] = field(default_factory=dict)
+    # Load-dependent shares (m, K, 3): a_k = c_k0 + c_k1·g + c_k2·j, with g = γ/ΔT and j = (A·I)/ΔT the
+    # constant and Joule parts of the cycle's steady-state rise (the brake heats the motor body directly,
+    # the Joule loss through the winding: the heat's source shapes the warm-up). None: ``weights`` always.
+    share_coef: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         tau = np.atleast_2d(np.asarray(self.tau_s, dtype=float))
@@ -82,6 +86,26 @@ class TransientModel:
         if len(names) != m:
             raise TransientError(f"point_names: expected {m} names, got {len(names)}")
         object.__setattr__(self, "point_names", names)
+        if self.share_coef is not None:
+            object.__setattr__(self, "share_coef", _array("share_coef", self.share_coef, (m, k, 3)))
+
+    def shares(self, gamma_share: Any, joule_share: Any) -> np.ndarray:
+        """Mode weights (m, K) of a cycle whose steady-state rise is a share ``gamma_share`` (m,) constant and
+        ``joule_share`` (m,) Joule (see ``share_coef``); clipped at 0 and normalised to sum 1."""
+        if self.share_coef is None:
+            return self.weights.copy()
+        g = np.clip(_array("gamma_share", gamma_share, (self.n_points,)), 0.0, 1.5)
+        j = np.clip(_array("joule_share", joule_share, (self.n_points,)), 0.0, 1.5)
+        c = self.share_coef
+        a = np.clip(c[..., 0] + c[..., 1] * g[:, None] + c[..., 2] * j[:, None], 0.0, None)
+        total = a.sum(axis=1, keepdims=True)
+        return np.where(total > 0, a / np.where(total > 0, total, 1.0), self.weights)
+
+    def shares_for(self, model: ThermalModel, mean_sq_torque: Any, mean_sq_velocity: Any) -> np.ndarray:
+        """:meth:`shares` of a cycle with means I, V (n,) under the steady-state ``model``, (m, K)."""
+        rise = model.rise(mean_sq_torque, mean_sq_velocity)
+        safe = np.where(np.abs(rise) > 1e-9, rise, 1.0)
+        return self.shares(model.gamma / safe, (model.A @ np.asarray(mean_sq_torque, dtype=float)) / safe)
 
     @property
     def n_points(self) -> int:
@@ -144,12 +168,14 @@ class TransientModel:
             lo, hi = (mid, hi) if r(mid) < share else (lo, mid)
         return 0.5 * (lo + hi)
 
-    def predict_rise(self, rise_stab_k: Any, t_s: Any, modes0: Any = None) -> np.ndarray:
+    def predict_rise(self, rise_stab_k: Any, t_s: Any, modes0: Any = None, weights: Any = None) -> np.ndarray:
         """θ(t) (N, m) K of a cycle with stabilised rise ``rise_stab_k`` (m,), from cold or from the mode
-        state ``modes0`` (m, K) (see :meth:`modes_warming`, :meth:`modes_settled`), constant ambient."""
+        state ``modes0`` (m, K) (see :meth:`modes_warming`, :meth:`modes_settled`), constant ambient;
+        ``weights`` (m, K) the cycle's mode shares (:meth:`shares`; default the mean ``weights``)."""
         t = self._times(t_s)
         stab = _array("rise_stab_k", rise_stab_k, (self.n_points,))
-        target = self.weights * stab[:, None]
+        a = self.weights if weights is None else _array("weights", weights, self.weights.shape)
+        target = a * stab[:, None]
         x0 = np.zeros_like(target) if modes0 is None else _array("modes0", modes0, target.shape)
         e = np.exp(-t[:, None, None] / self.tau_s[None])
         return (target[None] + (x0 - target)[None] * e).sum(axis=2)
@@ -159,7 +185,8 @@ class TransientModel:
     ) -> np.ndarray:
         """T(t) (N, m) °C of a cycle with means I, V (n,) under the steady-state ``model`` (its T_amb)."""
         stab = model.rise(mean_sq_torque, mean_sq_velocity)
-        return model.t_amb_c + self.predict_rise(stab, t_s, modes0)
+        a = self.shares_for(model, mean_sq_torque, mean_sq_velocity)
+        return model.t_amb_c + self.predict_rise(stab, t_s, modes0, a)
 
     def time_to_within(self, rise_stab_k: Any, tolerance_k: float = 1.0) -> np.ndarray:
         """Time (s) from cold until each point is within ``tolerance_k`` of its stabilised rise, (m,)."""
@@ -189,6 +216,7 @@ class TransientModel:
             "tau": {"unit": "s", "value": self.tau_s.tolist(), "ci95": self.tau_ci95_s.tolist()},
             "weights": {"value": self.weights.tolist(), "std": self.weight_std.tolist()},
             "rms": {"unit": "K", "value": self.rms_k.tolist()},
+            "share_coef": None if self.share_coef is None else self.share_coef.tolist(),
             "provenance": self.provenance,
         }
 
@@ -210,6 +238,7 @@ class TransientModel:
                 rms_k=d["rms"]["value"],
                 point_names=tuple(d.get("point_names", ())),
                 provenance=dict(d.get("provenance", {})),
+                share_coef=d.get("share_coef"),
             )
         except (KeyError, TypeError) as exc:
             raise TransientError(f"transient model: missing field {exc}") from None

@@ -25,6 +25,8 @@ __all__ = [
     "TemperatureTraces",
     "TransientFit",
     "fit_point_transient",
+    "fit_share_coef",
+    "run_sources",
     "identify_transient",
     "select_modes",
     "simulate_traces",
@@ -168,10 +170,30 @@ def select_modes(
     return {k: fit_point_transient(t_s, rise_k, k) for k in candidates}
 
 
+def fit_share_coef(
+    fits: Sequence[TransientFit], gamma_share: np.ndarray, joule_share: np.ndarray
+) -> np.ndarray:
+    """Load-dependent shares (m, K, 3): per point and mode, least squares of the runs' shares b_rk/d_r on
+    [1, g_r, j_r] (``gamma_share``, ``joule_share`` (R, m)), runs of a rise above 3 K."""
+    out = []
+    for i, f in enumerate(fits):
+        d = f.b.sum(axis=1)
+        keep = np.abs(d) > 3.0
+        x = np.column_stack([np.ones(keep.sum()), gamma_share[keep, i], joule_share[keep, i]])
+        coef, *_ = np.linalg.lstsq(x, f.b[keep] / d[keep, None], rcond=None)  # (3, K)
+        out.append(coef.T)
+    return np.array(out)
+
+
 def identify_transient(
-    traces: TemperatureTraces, n_modes: int | Sequence[int] = 2, provenance: dict | None = None
+    traces: TemperatureTraces,
+    n_modes: int | Sequence[int] = 2,
+    provenance: dict | None = None,
+    sources: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[TransientModel, list[TransientFit]]:
-    """The :class:`TransientModel` of every point (``n_modes`` per point, one int for all) and the fits."""
+    """The :class:`TransientModel` of every point (``n_modes`` per point, one int for all) and the fits;
+    ``sources`` (g, j), each (R, m): the runs' constant and Joule shares of the steady-state rise, for
+    load-dependent mode shares (:func:`fit_share_coef`)."""
     m = traces.rise_k.shape[2]
     modes = [n_modes] * m if isinstance(n_modes, int) else list(n_modes)
     if len(modes) != m:
@@ -188,5 +210,15 @@ def identify_transient(
         point_names=traces.point_names,
         provenance=dict(provenance or {})
         | {"runs": int(traces.rise_k.shape[0]), "sample_s": float(traces.t_s[1] - traces.t_s[0])},
+        share_coef=None if sources is None else fit_share_coef(fits, *sources),
     )
     return model, fits
+
+
+def run_sources(model, result: ExperimentResult) -> tuple[np.ndarray, np.ndarray]:
+    """The campaign runs' (g, j), each (R, m): constant and Joule shares of ``model``'s steady-state rise."""
+    i = np.array([ld.mean_sq_torque for ld in result.loads])
+    v = np.array([ld.mean_sq_velocity for ld in result.loads])
+    rise = model.rise(i, v)
+    safe = np.where(np.abs(rise) > 1e-9, rise, 1.0)
+    return model.gamma[None, :] / safe, (i @ model.A.T) / safe

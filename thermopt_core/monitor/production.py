@@ -1,0 +1,338 @@
+"""The production monitor: follow a cell running one setting for hours, estimate each point's stabilised
+temperature from the measured transient, raise alarms, and re-optimise with the corrected model.
+
+Every ``step_s`` of production the monitor fuses the motor temperature readings into a
+:class:`~.estimator.StabilisedEstimator`; the steady-state model (eq. 1) of the cycle now running gives the
+prior, the learnt offset δ = estimate − model is the modifier adaptation on temperature. Alarms:
+
+* ``stabilized_above_limit`` — the stabilised temperature predicted at the ambient forecast ``lookahead_h``
+  ahead (the current ambient plus its rising trend) passes T_max − ``margin_k``;
+* ``offset_drift`` — the offset leaves the identification's band, |δ| > ``band_z``·σ_ident, with the
+  estimate confident (σ of δ below σ_ident).
+
+A re-optimisation (:meth:`ProductionMonitor.reoptimise`, automatic with ``reoptimise``) solves the same
+problem on the cell with the model corrected by δ at the forecast ambient and T_max − margin, warm-started
+from the setting running (:class:`~thermopt_core.optimize.run.CellOptimisation`, a small cycle budget).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from ..cell import CycleCommand, SimulatedCell
+from ..thermal.model import ThermalModel, cycle_integrals
+from ..thermal.transient import TransientModel
+from .estimator import StabilisedEstimate, StabilisedEstimator
+
+__all__ = ["Alarm", "MonitorConfig", "MonitorSample", "ProductionMonitor"]
+
+ALARM_KINDS = ("stabilized_above_limit", "offset_drift")
+
+
+@dataclass(frozen=True)
+class MonitorConfig:
+    """How the monitor follows production; times in hours unless named ``_s``."""
+
+    hours: float = 8.0
+    step_s: float = 60.0  # production between two looks at the estimate
+    margin_k: float = 0.5
+    band_z: float = 3.0
+    lookahead_h: float = 0.5
+    trend_window_h: float = 0.5
+    sensor_noise_k: float = 0.3
+    shape_noise_k_per_sqrt_h: float = 1.0
+    reoptimise: bool = False
+    reoptimise_cycles: int = 40
+    hysteresis_k: float = 0.3
+
+    def __post_init__(self) -> None:
+        checks = {
+            "hours": self.hours > 0,
+            "step_s": self.step_s > 0,
+            "margin_k": self.margin_k >= 0,
+            "band_z": self.band_z > 0,
+            "lookahead_h": self.lookahead_h >= 0,
+            "trend_window_h": self.trend_window_h > 0,
+            "sensor_noise_k": self.sensor_noise_k > 0,
+            "reoptimise_cycles": self.reoptimise_cycles >= 2,
+        }
+        for name, ok in checks.items():
+            value = getattr(self, name)
+            if not (ok and math.isfinite(value)):
+                raise ValueError(f"{name}: invalid value {value!r}")
+        if self.hours > 72:
+            raise ValueError(f"hours: at most 72 h of production, got {self.hours}")
+
+
+@dataclass(frozen=True)
+class Alarm:
+    """One alarm: when (h since the cell started), its kind, the point, the predicted stabilised °C."""
+
+    t_h: float
+    kind: str
+    point: str
+    predicted_stabilized_c: float
+    band_k: float
+    t_max_c: float
+    offset_k: float
+    message: str
+
+    def to_dict(self) -> dict[str, Any]:
+        return dict(self.__dict__)
+
+
+@dataclass(frozen=True)
+class MonitorSample:
+    """The monitor's view after one step, per point (m,): estimate, band (1.96σ), offset, true values."""
+
+    t_h: float
+    ambient_c: float
+    measured_c: list[float]
+    stabilized_c: list[float]
+    band_k: list[float]
+    offset_k: list[float]
+    model_c: list[float]
+    true_c: list[float] | None
+    true_stabilized_c: list[float] | None
+
+    def to_dict(self) -> dict[str, Any]:
+        return dict(self.__dict__)
+
+
+@dataclass
+class _Reoptimisation:
+    t_h: float
+    cycle_time_before_s: float
+    cycle_time_after_s: float
+    t_amb_c: float
+    offset_k: list[float]
+    stop_reason: str
+    x: list[float] | None
+
+    def to_dict(self) -> dict[str, Any]:
+        return dict(self.__dict__)
+
+
+@dataclass
+class _History:
+    samples: list[MonitorSample] = field(default_factory=list)
+    alarms: list[Alarm] = field(default_factory=list)
+    reoptimisations: list[_Reoptimisation] = field(default_factory=list)
+
+
+class ProductionMonitor:
+    """Monitor ``cell`` running ``command`` under ``thermal`` (eq. 1) and ``transient``; ``offset_prior_k``
+    (m,) the identification's σ of the stabilised rise. ``problem_factory`` (a thermal model → the
+    :class:`~thermopt_core.optimize.problems.CellProblem` of the setting) and ``x`` (the setting's
+    parameters) make re-optimisation possible."""
+
+    def __init__(
+        self,
+        cell: SimulatedCell,
+        thermal: ThermalModel,
+        transient: TransientModel,
+        offset_prior_k: np.ndarray,
+        command: CycleCommand | None = None,
+        config: MonitorConfig | None = None,
+        problem_factory: Callable[[ThermalModel], Any] | None = None,
+        x: np.ndarray | None = None,
+    ) -> None:
+        self.cell = cell
+        self.thermal = thermal
+        self.transient = transient
+        self.config = cfg = config or MonitorConfig()
+        self.command = command or CycleCommand.nominal()
+        self.problem_factory = problem_factory
+        self.x = None if x is None else np.asarray(x, dtype=float)
+        self.sigma_ident = np.asarray(offset_prior_k, dtype=float) * np.ones(thermal.n_points)
+        rise0 = cell.current_temperature_c - cell.ambient_at(cell.clock_s)
+        cold = bool(np.all(np.abs(rise0) < 0.5))
+        self.estimator = StabilisedEstimator(
+            transient,
+            self.sigma_ident,
+            cfg.sensor_noise_k,
+            cfg.shape_noise_k_per_sqrt_h,
+            rise0_k=None if cold else rise0,
+        )
+        self.history = _History()
+        self._active: set[tuple[str, int]] = set()
+        self._t_prev = cell.clock_s
+        self._amb_prev = cell.ambient_at(cell.clock_s)
+        self._amb_log: list[tuple[float, float]] = [(self._t_prev, self._amb_prev)]
+        self._end_s = cell.clock_s + cfg.hours * 3600.0
+        self.cycle_time_s: float | None = None
+        self.last_estimate: StabilisedEstimate | None = None
+        self.reoptimise_requested = False
+
+    # ----- one step -------------------------------------------------------------------------------
+    @property
+    def done(self) -> bool:
+        return self.cell.clock_s >= self._end_s - 1e-6
+
+    @property
+    def t_h(self) -> float:
+        return self.cell.clock_s / 3600.0
+
+    def _model_rise(self, m) -> tuple[np.ndarray, np.ndarray]:
+        """The steady-state model's stabilised rise (m,) of a measured cycle (its noisy traces) and the
+        transient's mode shares (m, K) for that cycle."""
+        i2, v2, tc = cycle_integrals(m.t, m.torque, m.qd)
+        return self.thermal.rise(i2 / tc, v2 / tc), self.transient.shares_for(self.thermal, i2 / tc, v2 / tc)
+
+    def ambient_forecast(self) -> tuple[float, float]:
+        """(ambient now, forecast ``lookahead_h`` ahead) °C: the trend over ``trend_window_h``, if rising."""
+        t_now, a_now = self._amb_log[-1]
+        window = self.config.trend_window_h * 3600.0
+        old = [p for p in self._amb_log if p[0] >= t_now - window]
+        t0, a0 = old[0]
+        rate = (a_now - a0) / (t_now - t0) if t_now - t0 > 60.0 else 0.0
+        return a_now, a_now + max(0.0, rate) * self.config.lookahead_h * 3600.0
+
+    def step(self) -> list[Alarm]:
+        """Run ``step_s`` of production, fuse the readings, and return the alarms raised."""
+        cfg = self.config
+        span = self.cell.fast_forward(
+            min(cfg.step_s, max(self._end_s - self.cell.clock_s, 1e-3)), self.command
+        )
+        self.cycle_time_s = span.measurement.cycle_time_s
+        model_rise, shares = self._model_rise(span.measurement)
+        if not self.estimator._started or not np.allclose(model_rise, self.estimator.model_rise, atol=0.2):
+            self.estimator.set_model(model_rise, shares)
+        for k in range(span.t_s.size):
+            t, amb = float(span.t_s[k]), float(span.ambient_c[k])
+            self.estimator.predict(t - self._t_prev, amb - self._amb_prev)
+            self.estimator.update(span.readings_c[k] - amb)
+            self._t_prev, self._amb_prev = t, amb
+        if span.t_s.size:
+            self._amb_log.append((self._t_prev, self._amb_prev))
+            window = 2 * cfg.trend_window_h * 3600.0
+            self._amb_log = [p for p in self._amb_log if p[0] >= self._t_prev - window]
+        amb_now, amb_ahead = self.ambient_forecast()
+        est = self.estimator.estimate(amb_now)
+        self.last_estimate = est
+        last = span.t_s.size - 1
+        self.history.samples.append(
+            MonitorSample(
+                t_h=self.t_h,
+                ambient_c=amb_now,
+                measured_c=span.readings_c[last].tolist() if last >= 0 else [],
+                stabilized_c=est.stabilised_c.tolist(),
+                band_k=(1.96 * est.stabilised_std_k).tolist(),
+                offset_k=est.offset_k.tolist(),
+                model_c=est.model_c.tolist(),
+                true_c=span.true_c[last].tolist() if last >= 0 else None,
+                true_stabilized_c=span.true_stabilised_c[last].tolist() if last >= 0 else None,
+            )
+        )
+        raised = self._alarms(est, amb_ahead - amb_now)
+        if raised and cfg.reoptimise and self.problem_factory is not None:
+            self.reoptimise_requested = True
+        if self.reoptimise_requested and self.problem_factory is not None and not self.done:
+            self.reoptimise()
+        return raised
+
+    def _alarms(self, est: StabilisedEstimate, ambient_rise_ahead_k: float) -> list[Alarm]:
+        cfg = self.config
+        t_max = self.thermal.t_max_c
+        predicted = est.stabilised_c + ambient_rise_ahead_k
+        band = 1.96 * est.stabilised_std_k
+        raised = []
+        for i, name in enumerate(self.thermal.point_names):
+            conditions = {
+                "stabilized_above_limit": (
+                    predicted[i] > t_max[i] - cfg.margin_k,
+                    predicted[i] < t_max[i] - cfg.margin_k - cfg.hysteresis_k,
+                    f"{name}: predicted stabilised {predicted[i]:.1f} °C (±{band[i]:.1f} K) passes "
+                    f"T_max − margin = {t_max[i] - cfg.margin_k:.1f} °C",
+                ),
+                "offset_drift": (
+                    abs(est.offset_k[i]) > cfg.band_z * self.sigma_ident[i]
+                    and est.stabilised_std_k[i] < self.sigma_ident[i],
+                    abs(est.offset_k[i]) < cfg.band_z * self.sigma_ident[i] - cfg.hysteresis_k,
+                    f"{name}: offset from the model {est.offset_k[i]:+.1f} K beyond the identification's "
+                    f"band ±{cfg.band_z * self.sigma_ident[i]:.1f} K",
+                ),
+            }
+            for kind, (on, off, message) in conditions.items():
+                key = (kind, i)
+                if on and key not in self._active:
+                    self._active.add(key)
+                    alarm = Alarm(
+                        self.t_h,
+                        kind,
+                        name,
+                        float(predicted[i]),
+                        float(band[i]),
+                        float(t_max[i]),
+                        float(est.offset_k[i]),
+                        message,
+                    )
+                    self.history.alarms.append(alarm)
+                    raised.append(alarm)
+                elif off and key in self._active:
+                    self._active.discard(key)
+        return raised
+
+    # ----- re-optimisation ------------------------------------------------------------------------
+    def corrected_model(self) -> ThermalModel:
+        """The steady-state model corrected by the learnt offset (γ + δ), at the forecast ambient and
+        T_max − margin: what a re-optimisation must respect."""
+        est = self.last_estimate
+        offset = np.zeros(self.thermal.n_points) if est is None else est.offset_k
+        _, amb_ahead = self.ambient_forecast()
+        return replace(
+            self.thermal,
+            gamma=self.thermal.gamma + offset,
+            t_amb_c=np.full(self.thermal.n_points, amb_ahead),
+            t_max_c=self.thermal.t_max_c - self.config.margin_k,
+        )
+
+    def reoptimise(self) -> _Reoptimisation:
+        """Re-optimise on the cell with :meth:`corrected_model`, warm-started from the running setting; the
+        new setting then runs. Its cycles are production too (the plant and clock go on)."""
+        from ..optimize.run import CellOptimisation, OptimisationConfig
+
+        self.reoptimise_requested = False
+        if self.problem_factory is None:
+            raise ValueError("reoptimise: the monitor was built without a problem (no parameters to tune)")
+        corrected = self.corrected_model()
+        problem = self.problem_factory(corrected)
+        before = self.cycle_time_s or math.nan
+        opt = CellOptimisation(
+            self.cell,
+            problem,
+            OptimisationConfig(max_cycles=self.config.reoptimise_cycles),
+            x0=self.x,
+        )
+        result = opt.run()
+        self.command = result.command
+        self.x = np.asarray(result.x_best, dtype=float)
+        rec = _Reoptimisation(
+            t_h=self.t_h,
+            cycle_time_before_s=before,
+            cycle_time_after_s=result.optimized_cycle_time_s,
+            t_amb_c=float(corrected.t_amb_c[0]),
+            offset_k=(corrected.gamma - self.thermal.gamma).tolist(),
+            stop_reason=result.stop_reason,
+            x=list(result.x_best),
+        )
+        self.history.reoptimisations.append(rec)
+        # The optimisation's cycles carried no temperature readings: the filter is carried over their time.
+        t_now, amb_now = self.cell.clock_s, self.cell.ambient_at(self.cell.clock_s)
+        self.estimator.predict(t_now - self._t_prev, amb_now - self._amb_prev)
+        self._t_prev, self._amb_prev = t_now, amb_now
+        self._active.clear()
+        return rec
+
+    def run(self, callback: Callable[[ProductionMonitor, list[Alarm]], None] | None = None) -> _History:
+        """Step until ``hours`` of production have run; ``callback(monitor, raised)`` after every step."""
+        while not self.done:
+            raised = self.step()
+            if callback is not None:
+                callback(self, raised)
+        return self.history

@@ -1,0 +1,137 @@
+"""A monitored production run from a task and (optionally) an optimiser's export: the cell, the models, the
+monitor, and the figures the CLI and the service report."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..cell import CellSettings, CycleCommand, SimulatedCell, Task
+from ..cell.ambient import AmbientProfile
+from ..robot import default_rx90
+from ..thermal.defaults import default_identification_report, default_thermal_model
+from ..thermal.model import ThermalModel
+from ..thermal.transient import transient_of
+from ..thermal.transient_defaults import default_transient_model
+from .production import MonitorConfig, ProductionMonitor
+
+__all__ = ["SettingsExport", "build_monitor", "load_settings_export", "summarize"]
+
+
+class SettingsExport:
+    """What ``thermopt optimize --export`` wrote: the command, the parameters, the problem kind, T_max."""
+
+    def __init__(self, command: CycleCommand, x: list[float] | None, problem: str, t_max_c: list[float]):
+        self.command, self.x, self.problem, self.t_max_c = command, x, problem, t_max_c
+
+    @classmethod
+    def from_dict(cls, d: Any) -> SettingsExport:
+        if not isinstance(d, dict) or not isinstance(d.get("result"), dict):
+            raise ValueError(
+                "settings: expected the JSON written by `thermopt optimize --export` (a 'result')"
+            )
+        r = d["result"]
+        for key in ("command", "x_best", "problem", "t_max_c"):
+            if key not in r:
+                raise ValueError(f"settings: result.{key} missing")
+        if r["problem"] not in ("bzb", "two-level"):
+            raise ValueError(f"settings: result.problem must be 'bzb' or 'two-level', got {r['problem']!r}")
+        try:
+            command = CycleCommand.model_validate(r["command"])
+        except Exception as exc:  # pydantic's ValidationError: named in the message
+            raise ValueError(f"settings: result.command invalid ({exc})") from None
+        return cls(command, [float(v) for v in r["x_best"]], r["problem"], [float(v) for v in r["t_max_c"]])
+
+
+def load_settings_export(path: str | Path) -> SettingsExport:
+    p = Path(path)
+    if not p.is_file():
+        raise ValueError(f"--settings: {str(p)!r} is not a readable file")
+    try:
+        return SettingsExport.from_dict(json.loads(p.read_text()))
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"--settings: not valid JSON ({exc})") from None
+
+
+def build_monitor(
+    task: Task,
+    settings: SettingsExport | None = None,
+    ambient: AmbientProfile | None = None,
+    config: MonitorConfig | None = None,
+    seed: int = 0,
+    thermal: ThermalModel | None = None,
+) -> ProductionMonitor:
+    """The simulated cell (following ``ambient``, from cold) running the task's own descriptors or the
+    exported setting, watched by a :class:`ProductionMonitor` (default models, the export's T_max)."""
+    from ..optimize.problems import BangZeroBangTuning, TwoLevelResources
+
+    ambient = ambient or AmbientProfile()
+    thermal = thermal or default_thermal_model()
+    if settings is not None:
+        thermal = thermal.with_limits(t_max_c=settings.t_max_c)
+    transient = transient_of(thermal) or default_transient_model()
+    sigma = np.asarray(default_identification_report()["sigma_k"], dtype=float)
+    cell = SimulatedCell(
+        task,
+        thermal_model=thermal,
+        settings=CellSettings(t_amb_c=ambient.base_c, ambient=ambient, temperature_sensor="cycle"),
+        seed=seed,
+    )
+    robot = default_rx90()
+    kind = "bzb" if settings is None else settings.problem
+    problem_cls = BangZeroBangTuning if kind == "bzb" else TwoLevelResources
+    x = None if settings is None else np.asarray(settings.x, dtype=float)
+    return ProductionMonitor(
+        cell,
+        thermal,
+        transient,
+        sigma,
+        command=None if settings is None else settings.command,
+        config=config,
+        problem_factory=lambda model: problem_cls(task, robot, model),
+        x=x,
+    )
+
+
+def summarize(monitor: ProductionMonitor) -> dict[str, Any]:
+    """The figures of a finished run (the CLI's ``--json``): alarms, when the truth first passed T_max,
+    the stabilised estimate's error after 1 h, the true maximum after the first re-optimisation."""
+    h = monitor.history
+    t_max = monitor.thermal.t_max_c
+    cross = next(
+        (s.t_h for s in h.samples if s.true_c is not None and np.any(np.asarray(s.true_c) > t_max)), None
+    )
+    at_1h = next((s for s in h.samples if s.t_h >= 1.0 - 1e-9), None)
+    err = None
+    if at_1h is not None and at_1h.true_stabilized_c is not None:
+        diff = np.asarray(at_1h.stabilized_c) - np.asarray(at_1h.true_stabilized_c)
+        err = float(diff[int(np.argmax(np.abs(diff)))])
+    out: dict[str, Any] = {
+        "task": monitor.cell.task.name,
+        "hours": monitor.config.hours,
+        "t_max_c": t_max.tolist(),
+        "margin_k": monitor.config.margin_k,
+        "cycle_time_s": monitor.cycle_time_s,
+        "alarms": [a.to_dict() for a in h.alarms],
+        "true_cross_t_h": cross,
+        "stabilized_estimate_error_k_at_1h": err,
+        "true_max_c": max((max(s.true_c) for s in h.samples if s.true_c), default=None),
+        "reoptimisations": [r.to_dict() for r in h.reoptimisations],
+        "time_constants_h": (monitor.transient.tau_s / 3600).tolist(),
+    }
+    if monitor.config.reoptimise:
+        after = None
+        if h.reoptimisations:
+            t0 = h.reoptimisations[0].t_h
+            vals = [max(s.true_c) for s in h.samples if s.true_c and s.t_h > t0]
+            after = max(vals) if vals else None
+        out["true_max_c_after_reoptimise"] = after
+    final = h.samples[-1] if h.samples else None
+    if final is not None:
+        out["final"] = final.to_dict()
+    out["finite"] = all(math.isfinite(v) for s in h.samples for v in s.stabilized_c)
+    return out
