@@ -17,7 +17,7 @@ from ..errors import ThermoptError
 __all__ = ["main", "UsageError"]
 
 # Subcommand modules, in the order ``thermopt --help`` lists them.
-COMMAND_MODULES = ("robot", "identify", "profile", "simulate", "optimize")
+COMMAND_MODULES = ("robot", "identify", "profile", "simulate", "optimize", "monitor")
 
 
 class UsageError(ThermoptError):
