@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import copy
-import functools
-from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg import lapack
@@ -14,75 +12,7 @@ from ...robot import RobotModel
 from ...thermal import ThermalModel
 from .coefficients import _PieceChebyshev
 from .options import SplineOptions
-
-
-@dataclass(frozen=True)
-class _Points:
-    piece: np.ndarray
-    tau: np.ndarray
-
-
-def _uniform_inner(n_knots: int, k: int) -> np.ndarray:
-    """k evenly spaced fractions inside each of the n − 1 pieces, (n − 1, k)."""
-    return np.tile(np.arange(1, k + 1) / (k + 1), (n_knots - 1, 1))
-
-
-@functools.cache
-def _gauss_nodes(k: int) -> tuple[np.ndarray, np.ndarray]:
-    x, w = np.polynomial.legendre.leggauss(k)
-    return (x + 1) / 2, w / 2
-
-
-# Row and column of each entry of a flattened 3 × 3 block.
-_BLOCK_ROWS, _BLOCK_COLS = np.divmod(np.arange(9), 3)
-
-
-class _State:
-    """Everything :class:`SplineProblem` computed at one h, kept for the Jacobian."""
-
-    __slots__ = (
-        "h", "t_f", "t_scale", "acc", "diag", "hi", "s_lam", "s_ld", "lam", "ld", "ldd", "coef_aux", "m",
-        "c", "tau_c", "dq", "ddq", "visc_dq", "qd", "torque", "kappa", "dkappa", "weights", "heat", "con",
-        "eq", "partials",
-    )  # fmt: skip
-
-
-class _RowPlan:
-    """Index arrays that assemble the Jacobian rows selected by a mask over c.
-
-    The Jacobian is W @ Q with Q = [∂Λ̈/∂h; I; 1ᵀ] (2n × (n−1)): a limit row at a point of piece
-    i has x_a0, x_a1 in columns i, i + 1 (through the knot accelerations), x_h in column n + i
-    (h_i directly) and, for λ̇ ≥ 0, λ̇ in the last column (through t_f).
-    """
-
-    def __init__(self, problem: SplineProblem, rows: np.ndarray) -> None:
-        blocks, n_j, n = problem._blocks, problem.robot.n_joints, problem.knots.size
-        self.rows = np.flatnonzero(rows)
-        self.thermal = np.flatnonzero(rows[blocks["thermal"]])
-        self.vel = np.flatnonzero(rows[blocks["velocity"]])
-        up = np.flatnonzero(rows[blocks["torque_upper"]])
-        lo = np.flatnonzero(rows[blocks["torque_lower"]])
-        tq = np.concatenate([up, lo])  # point-major: p·n + j
-        tq_p, tq_j = np.divmod(tq, n_j)
-        p_all = problem.points.piece.size
-        # into the (n, 3, P) array of ∂Γ/∂(h_i, a0, a1), raveled: one row per direction
-        self.tq_flat = tq_j * 3 * p_all + tq_p + p_all * np.arange(3)[:, None]
-        tlim = problem.tlim[tq_j]
-        self.tq_fac = np.concatenate([-1 / tlim[: up.size], 1 / tlim[up.size :]])
-        self.mono = problem._inner_idx[np.flatnonzero(rows[blocks["monotone"]])]
-        points = np.concatenate([self.vel, tq_p, self.mono]).astype(np.intp)
-        n_th, n_lim = self.thermal.size, points.size
-        self.n_limit_rows = n_lim
-        self.n_rows = n_th + n_lim
-        pc = problem.points.piece[points]
-        start = (n_th + np.arange(n_lim)) * (2 * n)
-        mono_rows = start[n_lim - self.mono.size :]
-        self.w_index = np.concatenate([start + pc, start + pc + 1, start + n + pc, mono_rows + 2 * n - 1])
-        if n_th:
-            th = problem.thermal
-            scale = -1.0 / problem._budget[self.thermal]
-            self.heat_a = th.A[self.thermal] * scale[:, None]  # −A / budget, rows of the plan
-            self.heat_b = th.B[self.thermal] * scale[:, None]
+from .rows import _BLOCK_COLS, _BLOCK_ROWS, _gauss_nodes, _Points, _RowPlan, _State, _uniform_inner
 
 
 class SplineProblem:
