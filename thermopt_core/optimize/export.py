@@ -17,7 +17,8 @@ __all__ = ["export_descriptors", "export_trajectory_csv", "export_result_json"]
 
 def export_descriptors(problem: CellProblem, result: OptimisationResult) -> list[dict[str, Any]]:
     """Per motion: its name, generator and settings (accel/vel/decel % for bang-zero-bang,
-    the resource for the two-level scheme) and the duration of the planner's profile (s)."""
+    the resource and limit margin for the two-level scheme), the duration of the planner's
+    profile (s), and the profile generator's status and time stretch."""
     commands = result.command.for_task(problem.task)
     profiles = problem.command_profiles(result.command)
     out = []
@@ -26,6 +27,10 @@ def export_descriptors(problem: CellProblem, result: OptimisationResult) -> list
             "motion": motion.label,
             "generator": cmd.generator,
             "duration_s": prof.duration,
+            # The spline optimum's own status: "repaired" when the solver's answer had to be
+            # stretched in time (by ``stretch``) to pass the dense check; None for closed forms.
+            "status": prof.status,
+            "stretch": prof.stretch,
         }
         if cmd.descriptor is not None:
             row |= {
@@ -35,6 +40,7 @@ def export_descriptors(problem: CellProblem, result: OptimisationResult) -> list
             }
         if cmd.resource_ks is not None:
             row["resource_ks"] = list(cmd.resource_ks)
+            row["limit_margin"] = cmd.limit_margin
         out.append(row)
     return out
 
