@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from ..robot import CONTROLLER_PERIOD_S
 from .problems import CellProblem
 from .run import OptimisationResult
 
@@ -45,7 +46,9 @@ def export_descriptors(problem: CellProblem, result: OptimisationResult) -> list
     return out
 
 
-def export_trajectory_csv(problem: CellProblem, result: OptimisationResult, dt: float = 0.004) -> str:
+def export_trajectory_csv(
+    problem: CellProblem, result: OptimisationResult, dt: float = CONTROLLER_PERIOD_S
+) -> str:
     """The optimised motions sampled every ``dt`` s: motion, t_s, q1..q6 (rad), qd1..qd6 (rad/s),
     tau1..tau6 (N·m, the planner's model) — one CSV a controller or a plotting tool can read."""
     buf = io.StringIO()

@@ -21,7 +21,14 @@ import numpy as np
 from scipy.optimize import brentq
 
 from ..errors import InvalidInput
-from ..robot import FLAT_CONFIGURATION, Payload, RobotModel, default_rx90, simulated_hardware_rx90
+from ..robot import (
+    CONTROLLER_PERIOD_S,
+    FLAT_CONFIGURATION,
+    Payload,
+    RobotModel,
+    default_rx90,
+    simulated_hardware_rx90,
+)
 from .experiments import ExperimentSettings, run_experiments
 from .identification import IdentificationReport, identify
 from .model import ThermalModel, cycle_integrals, now_iso
@@ -116,7 +123,7 @@ def simple_task_cycle(
     t_m: float,
     pause_s: float = 0.5,
     robot: RobotModel | None = None,
-    dt: float = 0.004,
+    dt: float = CONTROLLER_PERIOD_S,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Axis 1 in the flat configuration, −2.26 → +2.26 rad, pause, back, pause; q̇ ∝ sin²(πt/t_m).
 

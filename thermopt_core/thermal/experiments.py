@@ -24,7 +24,7 @@ import numpy as np
 
 from ..errors import InvalidInput
 from ..executor import Executor, LocalExecutor
-from ..robot import Payload, RobotModel, simulated_hardware_rx90
+from ..robot import CONTROLLER_PERIOD_S, Payload, RobotModel, simulated_hardware_rx90
 from .design import CampaignPlan, choose_pause_fraction, paused_load, plan_campaign
 from .identification import ThermalDataset, identify
 from .plant import CycleLoad, ThermalPlant
@@ -61,7 +61,7 @@ class ExperimentSettings:
     n_runs: int = 100
     seed: int = 2006
     duration_s: float = 6 * 3600.0
-    dt: float = 0.004
+    dt: float = CONTROLLER_PERIOD_S
     noise_k: float = 0.3
     payloads_kg: tuple[float, ...] = (0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0)
     payload_offset_m: tuple[float, float] = (0.0, 0.08)
@@ -191,7 +191,9 @@ class ExcitationTrajectory:
         peak = np.array([_stroke_integral(float(s))[1] for s in self.shape])
         return self.peak_speed * self.motion_s / (2 * np.pi * self.harmonics) * peak
 
-    def sample(self, dt: float = 0.004) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def sample(
+        self, dt: float = CONTROLLER_PERIOD_S
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """t (N,) s over one cycle (step ≤ dt, both ends included) and q, q̇, q̈ (N, n)."""
         n_steps = max(2, int(np.ceil(self.cycle_s / dt - 1e-9)))
         t = np.linspace(0.0, self.cycle_s, n_steps + 1)
@@ -326,7 +328,7 @@ def _carrying(robot: RobotModel, payload: Payload, cache: dict[Payload, RobotMod
     return cache[payload]
 
 
-def cycle_load(robot: RobotModel, traj: ExcitationTrajectory, dt: float = 0.004) -> CycleLoad:
+def cycle_load(robot: RobotModel, traj: ExcitationTrajectory, dt: float = CONTROLLER_PERIOD_S) -> CycleLoad:
     """The cycle's loss-relevant means: torques by inverse dynamics with the payload, sampled every ``dt``."""
     r = robot if robot.payload == traj.payload else robot.with_payload(traj.payload)
     t, q, qd, qdd = traj.sample(dt)
