@@ -36,6 +36,7 @@ import numpy as np
 from ..cell import Cell, CycleCommand, CycleMeasurement, TrueThermalState
 from ..errors import InvalidInput
 from .bridge import ReplayMismatch, SolverBridge, SolverFinished
+from .checkpoints import RunCheckpoints
 from .driver import InnerSolverSettings
 from .expected import ExpectedWaits, deterministic_time_s
 from .factor_search import FactorSearch
@@ -70,7 +71,7 @@ def _event_motion(event: str, m: CycleMeasurement) -> int | None:
     return None
 
 
-class CellOptimisation:
+class CellOptimisation(RunCheckpoints):
     """An optimisation of ``problem`` on ``cell``, one cycle per :meth:`step`."""
 
     def __init__(
@@ -636,129 +637,3 @@ class CellOptimisation:
             if r.best_cycle_time_s is not None and r.best_cycle_time_s <= 1.005 * final:
                 return r.cycle + 1
         return self.cycle
-
-    # ----- checkpoints -----------------------------------------------------------------------
-    def checkpoint(self) -> dict[str, Any]:
-        """Everything needed to continue bit-identically (JSON-ready); take it between steps."""
-
-        def arr(a):
-            return None if a is None else np.asarray(a).tolist()
-
-        def truth(t):
-            return None if t is None else {k: np.asarray(v).tolist() for k, v in t.__dict__.items()}
-
-        return {
-            "version": 2,
-            "config": self.config.to_dict(),
-            "x0": self.x0.tolist(),
-            "x0_raw": arr(self._x0_raw),
-            "warm": self.warm,
-            "nominal_left": self._nominal_left,
-            "start": arr(self._start_point),
-            "backoff": arr(self._backoff),
-            "refine": {"x": arr(self._refine_x), "left": self._refine_left},
-            "log": [dict(e) for e in self.log],
-            "cell": self.cell.checkpoint() if hasattr(self.cell, "checkpoint") else None,
-            "modifier": self.modifier.state(),
-            "noise": self.noise.to_dict(),
-            "waits": self.waits.state(),
-            "times": self.times,
-            "det_times": self._det_times,
-            "events_at": self._events_at,
-            "event_extra": self.event_extra.tolist(),
-            "candidates": self._candidates,
-            "event_log": self.event_log,
-            "limit_margins": arr(getattr(self.problem, "limit_margins", None)),
-            "search": self._bridge.state() if isinstance(self._bridge, FactorSearch) else None,
-            "best": {
-                "x": arr(self.best_x),
-                "key": self.best_key,
-                "command": None if self.best_command is None else self.best_command.model_dump(mode="json"),
-                "det_s": None if math.isinf(self.best_det_s) else self.best_det_s,
-                "cycle": self.best_cycle,
-                "at_cycle": self.best_at_cycle,
-                "f": None if math.isinf(self.best_f) else self.best_f,
-                "truth": truth(self.best_truth),
-                "band": self.best_band,
-            },
-            "nominal": {
-                "det_s": self.nominal_det_s,
-                "f": None if math.isinf(self._nominal_f) else self._nominal_f,
-                "truth": truth(self.nominal_truth),
-                "band": getattr(self, "_nominal_band", None),
-            },
-            "last_truth": truth(self.last_truth),
-            "counters": {
-                "cycle": self.cycle,
-                "violations": self.violations,
-                "limit_events": self.limit_events,
-                "screened": self.screened,
-            },
-            "reports": [r.to_dict() for r in self.reports],
-        }
-
-    @classmethod
-    def resume(cls, cell: Cell, problem: CellProblem, checkpoint: dict[str, Any]) -> CellOptimisation:
-        """A run continuing from ``checkpoint`` on ``cell`` (restored to the checkpoint's state)."""
-        if checkpoint.get("version") != 2:
-            raise InvalidInput("checkpoint: written by an older thermopt (version 1); start the job again")
-        cfg = OptimisationConfig.from_dict(checkpoint["config"])
-        run = cls(cell, problem, cfg)
-        run.warm = bool(checkpoint["warm"])
-        run._x0_raw = None if checkpoint["x0_raw"] is None else np.asarray(checkpoint["x0_raw"], dtype=float)
-        if checkpoint.get("cell") is not None:
-            cell.restore(checkpoint["cell"])
-        if checkpoint.get("limit_margins") is not None and hasattr(problem, "set_limit_margins"):
-            problem.set_limit_margins(checkpoint["limit_margins"])
-        run.x0 = np.asarray(checkpoint["x0"], dtype=float)
-        run._nominal_left = int(checkpoint["nominal_left"])
-        run.log = [dict(e) for e in checkpoint["log"]]
-        run._replay = [
-            dict(e) for e in run.log if not (e.get("nominal") or e.get("backoff") or e.get("refine"))
-        ]
-        refine = checkpoint["refine"]
-        run._refine_x = None if refine["x"] is None else np.asarray(refine["x"], dtype=float)
-        run._refine_left = int(refine["left"])
-        run._backoff = (
-            None if checkpoint["backoff"] is None else np.asarray(checkpoint["backoff"], dtype=float)
-        )
-        run._start_point = (
-            None if checkpoint["start"] is None else np.asarray(checkpoint["start"], dtype=float)
-        )
-        run.modifier.restore(checkpoint["modifier"])
-        run.noise = NoiseEstimate.from_dict(checkpoint["noise"])
-        run.waits.restore(checkpoint["waits"])
-        run.times = {k: list(v) for k, v in checkpoint["times"].items()}
-        run._det_times = {k: list(v) for k, v in checkpoint["det_times"].items()}
-        run._events_at = {k: list(v) for k, v in checkpoint["events_at"].items()}
-        run.event_extra = np.asarray(checkpoint["event_extra"], dtype=float)
-        run._candidates = {k: dict(v) for k, v in checkpoint["candidates"].items()}
-        run.event_log = list(checkpoint["event_log"])
-
-        def truth(d):
-            return None if d is None else TrueThermalState(**{k: np.asarray(v) for k, v in d.items()})
-
-        best = checkpoint["best"]
-        run.best_x = None if best["x"] is None else np.asarray(best["x"], dtype=float)
-        run.best_key, run.best_cycle = best["key"], int(best["cycle"])
-        run.best_det_s = math.inf if best["det_s"] is None else float(best["det_s"])
-        run.best_at_cycle = best["at_cycle"]
-        run.best_f = math.inf if best["f"] is None else float(best["f"])
-        run.best_truth, run.best_band = truth(best["truth"]), best["band"]
-        run.best_command = None if best["command"] is None else CycleCommand.model_validate(best["command"])
-        nominal = checkpoint["nominal"]
-        run.nominal_det_s, run.nominal_truth = nominal["det_s"], truth(nominal["truth"])
-        run._nominal_f = math.inf if nominal.get("f") is None else float(nominal["f"])
-        if nominal.get("band") is not None:
-            run._nominal_band = nominal["band"]
-        run.last_truth = truth(checkpoint.get("last_truth"))
-        k = checkpoint["counters"]
-        run.cycle, run.violations, run.screened = k["cycle"], k["violations"], k["screened"]
-        run.limit_events = k["limit_events"]
-        run.reports = [CycleReport.from_dict(r) for r in checkpoint["reports"]]
-        run._refresh_allowance()
-        if run._nominal_left == 0:
-            run.lower, run.upper = problem.bounds()
-        if checkpoint.get("search") is not None:
-            run._start_bridge(checkpoint["search"])
-        return run
