@@ -101,6 +101,7 @@ def execute_run(spec: RunSpec, out_dir: str | None = None) -> dict[str, Any]:
             {
                 "cycle": report.cycle,
                 "executed": report.executed,
+                "phase": report.phase,
                 "screened": report.screened,
                 "cycle_time_s": report.cycle_time_s,
                 "max_c": float(c.max()),
@@ -165,18 +166,13 @@ def summarise(record: dict[str, Any]) -> dict[str, Any]:
     excess = None if stab is None else float(np.max(np.asarray(stab) - t_max))
     hot = None if stab is None else int(np.argmax(np.asarray(stab) - t_max))
     best_cycle = None
-    if res["x_best"]:
+    if res.get("best_cycle") is not None:
         # The executed cycle that set the best: its binding constraint, for the "bound by" column.
-        for c in cyc:
-            if (
-                c["executed"] == "candidate"
-                and c["max_c"] <= 0
-                and c["cycle_time_s"] == res["optimized_cycle_time_s"]
-            ):
-                best_cycle = c
-                break
+        best_cycle = next((c for c in cyc if c["cycle"] == res["best_cycle"]), None)
     states = [json.dumps(c["penalty_state"], sort_keys=True) for c in cyc]
-    first = cyc[1] if len(cyc) > 1 else None
+    # The first cycle after the nominal repeats: what the start ran.
+    n_nominal = sum(c.get("phase") == "nominal" for c in cyc) or 1
+    first = cyc[n_nominal] if len(cyc) > n_nominal else None
     return {
         "penalty_updates": int(sum(a != b for a, b in zip(states, states[1:], strict=False))),
         "first_candidate": None
