@@ -168,9 +168,18 @@ def test_dashboard_end_to_end(page, server):
     assert time.monotonic() - t0 < 150
 
 
+def finished_optimisation(server) -> dict:
+    """A succeeded optimisation of ``server``: one an earlier test left, else a short one run now,
+    so every test here runs alone or in any order."""
+    for job in server.get_json("/jobs?kind=optimisation&status=succeeded")["items"]:
+        return job
+    created = server.post_json("/jobs", {"kind": "optimisation", "task_id": 1, "max_cycles": 6})
+    return server.wait_job(created["id"], {"succeeded"}, timeout_s=120)
+
+
 def test_trajectory_view_without_webgl(browser, server):
     """A browser without WebGL: the 3D view says so, the plots still work."""
-    job = next(j for j in server.get_json("/jobs?kind=optimisation")["items"] if j["status"] == "succeeded")
+    job = finished_optimisation(server)
     context = browser.new_context(viewport=VIEWPORT)
     context.add_init_script(
         """(() => {

@@ -45,7 +45,7 @@ MAX_SEGMENTS = 200
 MAX_POSES = 200
 MAX_VIA_POINTS = 32
 MAX_SEGMENT_S = 600.0  # one pause, PLC wait (mean, spread, floor) or gripper action
-MAX_HOLDS_S = 1800.0  # every non-motion segment of one cycle together, at its longest draw
+MAX_HOLDS_S = 900.0  # every non-motion segment of one cycle together, at its longest draw (225k samples)
 MAX_DESCRIPTION_CHARS = 4000
 MAX_NAME_CHARS = 80
 # Names are shown, logged and used as file names: printable text, no control characters (NUL).
