@@ -255,3 +255,42 @@ def test_job_shows_its_worker_deaths(client):
         db.close()
     assert client.get(f"/api/v1/jobs/{job}").json()["worker_deaths"] == []
     assert json.loads(json.dumps(client.get("/api/v1/jobs").json()))["items"][0]["worker_deaths"] == []
+
+
+def test_a_dead_workers_cause_is_named():
+    from server.jobs.runner import death_cause
+    from server.jobs.worker import EXIT_DISK_FULL
+
+    class Proc:
+        def __init__(self, code):
+            self.exitcode = code
+
+    class Worker:
+        def __init__(self, code):
+            self.process = Proc(code)
+
+        def failure(self):
+            return None
+
+    assert "SIGKILL" in death_cause(Worker(-9)) and "OOM" in death_cause(Worker(-9))
+    assert "disk is full" in death_cause(Worker(EXIT_DISK_FULL))
+    assert "code 3" in death_cause(Worker(3))
+
+
+def test_a_worker_death_requeues_then_fails_after_three(tmp_path):
+    from server.store import jobs as jobstore
+    from server.store.database import open_database
+    from server.store.migrations import migrate
+
+    db = open_database(tmp_path / "t.db", create=True)
+    migrate(db)
+    job_id, _ = jobstore.create_job(db, "optimisation", {"cell": "simulated"}, "x")
+    for attempt in range(1, 5):
+        assert jobstore.claim_job(db, job_id) == attempt
+        status = jobstore.requeue_after_death(db, job_id, attempt, f"cause {attempt}", max_deaths=3)
+        assert status == ("queued" if attempt <= 3 else "failed")
+    deaths = jobstore.worker_deaths(db, job_id)
+    assert [d["cause"] for d in deaths] == ["cause 1", "cause 2", "cause 3", "cause 4"]
+    job = jobstore.get_job(db, job_id)
+    assert job["status"] == "failed" and all(f"cause {k}" in job["error"] for k in range(1, 5))
+    assert jobstore.requeue_after_death(db, job_id, 4, "again", max_deaths=3) is None

@@ -7,6 +7,7 @@ import json
 import os
 import shutil
 import subprocess
+import sys
 import threading
 import time
 from pathlib import Path
@@ -135,3 +136,26 @@ def test_health_during_three_parallel_reads_of_a_300k_row_dataset(tmp_path):
         server.stop()
     assert [len(json.loads(o.read_bytes())["data"]["runs"]) for o in out] == [300_000] * 3
     assert p99 < 0.100 and bad == 0, f"/health p99 {p99 * 1000:.1f} ms during the reads"
+
+
+def test_a_read_only_store_at_start_is_one_line_and_exit_2(tmp_path):
+    if os.geteuid() != 0:
+        pytest.skip("needs root to mount a read-only file system")
+    mnt = tmp_path / "ro"
+    mnt.mkdir()
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=4m,ro", "tmpfs", str(mnt)]).returncode != 0:
+        pytest.skip("cannot mount a tmpfs here")
+    try:
+        env = os.environ | {"THERMOPT_DATA_DIR": str(mnt / "data"), "THERMOPT_VIEWER_ENABLED": "false"}
+        run = subprocess.run(
+            [sys.executable, "-m", "thermopt_core.cli", "serve", "--port", "0"],
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+    finally:
+        subprocess.run(["umount", "-l", str(mnt)])
+    assert run.returncode == 2, run.stderr
+    lines = run.stderr.strip().splitlines()
+    assert len(lines) == 1 and "read-only" in lines[0] and "THERMOPT_DATA_DIR" in lines[0], run.stderr
