@@ -246,3 +246,35 @@ def test_multiplexed_stream_survives_any_position(live: LiveServer, position: st
     url = f"{live.url}/api/v1/events"
     assert _stream_outcome(url, headers={"Last-Event-ID": position}) in (422, "open")
     assert _stream_outcome(url, params={"after": position}) in (422, "open")
+
+
+def test_cli_with_every_check(live: LiveServer) -> None:
+    """``schemathesis run --checks all`` (the v4 CLI, schemathesis.toml beside pyproject.toml): 0 failures."""
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parents[2]
+    cli = Path(sys.executable).with_name("schemathesis")
+    if not cli.exists():
+        pytest.skip("the schemathesis command is not installed beside this Python")
+    run = subprocess.run(
+        [
+            str(cli),
+            "--config-file",
+            str(root / "schemathesis.toml"),
+            "run",
+            f"{live.url}/openapi.json",
+            "--checks",
+            "all",
+            "-n",
+            "10",
+            "--generation-deterministic",
+            "-w",
+            "1",
+            *[a for p in STREAMS for a in ("--exclude-path", p)],
+        ],
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
+    assert run.returncode == 0, run.stdout[-6000:]
