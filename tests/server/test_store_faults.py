@@ -95,6 +95,7 @@ def test_health_during_a_20_s_store_freeze(tmp_path):
             t.join(30)
         finally:
             subprocess.run(["fsfreeze", "-u", str(mnt)], check=True)
+        print(f"/health during a 20 s freeze: p99 {p99 * 1000:.1f} ms, {bad} non-200")
         assert p99 < 0.100, f"/health p99 {p99 * 1000:.1f} ms during the freeze"
         assert bad == 0
         assert slow["post"][0] in (422, 503) and slow["post"][1] < 15, slow
@@ -135,6 +136,7 @@ def test_health_during_three_parallel_reads_of_a_300k_row_dataset(tmp_path):
     finally:
         server.stop()
     assert [len(json.loads(o.read_bytes())["data"]["runs"]) for o in out] == [300_000] * 3
+    print(f"/health during 3 parallel 300,000-row reads: p99 {p99 * 1000:.1f} ms, {bad} non-200")
     assert p99 < 0.100 and bad == 0, f"/health p99 {p99 * 1000:.1f} ms during the reads"
 
 
