@@ -7,6 +7,7 @@ import hmac
 import queue
 import sqlite3
 import threading
+import time
 from collections.abc import AsyncIterator, Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
@@ -88,8 +89,9 @@ class StoreGate:
     ``fn(db, ...)`` on one of ``threads`` store threads with a pooled connection.
 
     A store that does not answer in ``timeout_s`` (a lock, a frozen or failing disk) gives
-    :class:`StoreUnavailable` (503 + Retry-After) while the thread waits on; when every thread is
-    waiting, new requests are answered 503 at once instead of queueing behind them. The event
+    :class:`StoreUnavailable` (503 + Retry-After) while the thread waits on; when every thread has
+    been stuck for longer than that, new requests are answered 503 at once instead of queueing
+    behind them. Under ordinary load calls queue (at most ``64 × threads``). The event
     loop (``/health``, the streams) never waits for the store.
     """
 
@@ -97,7 +99,9 @@ class StoreGate:
         self.pool, self.threads, self.timeout_s = pool, threads, timeout_s
         self._executor = ThreadPoolExecutor(threads, thread_name_prefix="thermopt-store")
         self._lock = threading.Lock()
-        self._busy = 0
+        self._busy = 0  # calls submitted and not finished (running or queued)
+        self._started: dict[int, float] = {}  # running calls: thread id -> start (monotonic)
+        self.max_queued = 64 * threads
 
     @property
     def busy(self) -> int:
@@ -105,7 +109,17 @@ class StoreGate:
         with self._lock:
             return self._busy
 
+    def _stuck(self) -> bool:
+        """Every store thread busy with a call older than the timeout: the store is not answering."""
+        now = time.monotonic()
+        return len(self._started) >= self.threads and all(
+            now - t > self.timeout_s for t in self._started.values()
+        )
+
     def _call(self, fn: Callable[..., T], args: tuple) -> T:
+        me = threading.get_ident()
+        with self._lock:
+            self._started[me] = time.monotonic()
         try:
             db = self.pool.acquire()
             try:
@@ -120,10 +134,11 @@ class StoreGate:
         finally:
             with self._lock:
                 self._busy -= 1
+                self._started.pop(me, None)
 
     async def run(self, fn: Callable[..., T], *args: Any, timeout_s: float | None = None) -> T:
         with self._lock:
-            if self._busy >= self.threads:
+            if self._stuck() or self._busy >= self.threads + self.max_queued:
                 raise StoreUnavailable(
                     f"all {self.threads} store threads are waiting for the store (a lock or a frozen"
                     " disk); retry shortly"

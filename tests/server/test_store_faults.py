@@ -16,7 +16,7 @@ import httpx
 import numpy as np
 import pytest
 
-from .conftest import LiveServer
+from .conftest import LiveServer, wait_for_job
 
 pytestmark = pytest.mark.slow
 
@@ -61,7 +61,7 @@ def _loop_ext4(tmp_path: Path) -> Path:  # noqa: D103
     image, mnt = tmp_path / "store.img", tmp_path / "mnt"
     mnt.mkdir()
     subprocess.run(["truncate", "-s", "64M", str(image)], check=True)
-    subprocess.run(["mkfs.ext4", "-q", "-F", str(image)], check=True)
+    subprocess.run(["mkfs.ext4", "-q", "-F", "-m", "0", str(image)], check=True)  # no blocks kept for root
     if subprocess.run(["mount", "-o", "loop", str(image), str(mnt)]).returncode != 0:
         pytest.skip("cannot loop-mount here")
     return mnt
@@ -161,3 +161,58 @@ def test_a_read_only_store_at_start_is_one_line_and_exit_2(tmp_path):
     assert run.returncode == 2, run.stderr
     lines = run.stderr.strip().splitlines()
     assert len(lines) == 1 and "read-only" in lines[0] and "THERMOPT_DATA_DIR" in lines[0], run.stderr
+
+
+def _big_csv(copies: int) -> str:
+    """A valid dataset CSV of ``13 × copies`` runs (~80 bytes a run)."""
+    from thermopt_core.thermal.experiments import ExperimentSettings, run_experiments
+
+    lines = run_experiments(ExperimentSettings(n_runs=13, seed=4)).dataset.to_csv().splitlines()
+    header = [ln for ln in lines if ln.startswith("#") or ln.startswith("run")]
+    rows = [ln for ln in lines if ln and not ln.startswith(("#", "run"))]
+    out = [f"{13 * k + i + 1},{r.split(',', 1)[1]}" for k in range(copies) for i, r in enumerate(rows)]
+    return "\n".join(header + out) + "\n"
+
+
+def test_a_full_disk_pauses_the_job_names_the_cause_and_it_resumes(tmp_path):
+    """Items 4 and 9: the worker exits naming the full disk, writes answer 507, the runner logs the
+    repeating fault a few times only, and once space is freed the job resumes from its checkpoint."""
+    from .test_restart import _pid_alive
+
+    mnt = _loop_ext4(tmp_path)
+    server = LiveServer(mnt / "data")
+    server.log = tmp_path / "server.log"
+    filler = mnt / "filler"
+    big = {"name": "big", "format": "csv", "content": _big_csv(400)}  # ~0.5 MB
+    try:
+        server.start()
+        _prioritise(server)
+        with server.client() as c:
+            body = {"kind": "optimisation", "task_id": 1, "max_cycles": 400, "seed": 3, "pace_s": 0.05}
+            job_id = c.post("/api/v1/jobs", json=body).json()["id"]
+            deadline = time.monotonic() + 90
+            while (job := c.get(f"/api/v1/jobs/{job_id}").json())["cycles"] < 3:
+                assert time.monotonic() < deadline
+                time.sleep(0.1)
+            worker = job["worker_pid"]
+            subprocess.run(["dd", "if=/dev/zero", f"of={filler}", "bs=1M"], capture_output=True)
+            r = c.post("/api/v1/datasets", json=big)
+            assert r.status_code == 507, r.text
+            assert (
+                "disk is full" in r.json()["detail"]
+                and r.headers["content-type"] == "application/problem+json"
+            )
+            deadline = time.monotonic() + 60  # the worker's cycles fill what the WAL had left
+            while _pid_alive(worker):
+                assert time.monotonic() < deadline, "the worker kept running on a full disk"
+                time.sleep(0.2)
+            time.sleep(3)  # the runner cannot record the death yet: it retries, logging once
+            filler.unlink()
+            job = wait_for_job(c, job_id, timeout_s=240)
+    finally:
+        server.stop()
+        subprocess.run(["umount", "-l", str(mnt)])
+    assert job["status"] in ("succeeded",), job
+    assert job["worker_deaths"] and "disk is full" in job["worker_deaths"][0]["cause"], job["worker_deaths"]
+    log = server.log.read_text()
+    assert log.count("Traceback") <= 3, log[-3000:]
