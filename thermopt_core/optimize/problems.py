@@ -256,13 +256,15 @@ class CellProblem(ABC):
 
     def measured_band(self, m: CycleMeasurement) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The identified model's stabilised temperature on a measured cycle (°C, (m,)): point
-        estimate, and the two-sided band at the problem's confidence (the point twice when the
+        estimate, and the one-sided lower and upper bounds at the problem's confidence (the
+        upper one is what the thermal constraint holds under T_max; the point twice when the
         model has no uncertainty or the confidence is 0)."""
         i2, v2 = measured_mean_squares(m, self._wait_means_s)
         point = self.thermal.predict(i2, v2)
         if self.confidence > 0 and getattr(self.thermal, "has_uncertainty", False):
-            lower, upper = self.thermal.predict_band(i2, v2, self.confidence)
-            return point, np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
+            # The one-sided bounds at the confidence: the upper one is what the constraint holds.
+            upper = np.asarray(self.thermal.predict_upper(i2, v2, self.confidence), dtype=float)
+            return point, 2.0 * point - upper, upper
         return point, point.copy(), point.copy()
 
     def measured(self, m: CycleMeasurement, command: CycleCommand) -> tuple[np.ndarray, np.ndarray]:

@@ -172,7 +172,8 @@ class OptimisationResult:
     measured_at_best: dict[str, float] = field(default_factory=dict)  # mean, min, max, n of t_c
     measured_at_nominal: dict[str, float] = field(default_factory=dict)
     predicted_temperature_c: list[float] | None = None  # at the answer (measured traces)
-    predicted_lower_c: list[float] | None = None  # the band at ``confidence`` (two-sided)
+    predicted_lower_c: list[float] | None = None  # one-sided bounds at ``confidence`` (the upper
+    # one is the constrained one: ≤ T_max at a feasible answer)
     predicted_upper_c: list[float] | None = None
     true_stabilized_nominal_c: list[float] | None = None
     noise_allowance: list[float] = field(default_factory=list)
