@@ -168,6 +168,77 @@ def test_dashboard_end_to_end(page, server):
     assert time.monotonic() - t0 < 150
 
 
+def test_result_band_uniform_gain_and_profile_status(page, server):
+    """Issues 14/15 in the page: a short two-level job (uniform baseline first) at confidence 0.9
+    shows the upper band live, then the result's band per point, gain over uniform, status with
+    its message, limit events, and each motion's profile status on the trajectory view."""
+    pg = page
+    pg.goto(server.url + "/#/jobs")
+    pg.wait_for_selector("#f-task_id option", state="attached")
+    assert pg.locator("#f-method option[value=uniform]").count() == 1
+    pg.select_option("#f-task_id", label="simple (2 motions)")
+    pg.select_option("#f-method", "two-level")
+    pg.fill("#f-confidence", "0.9")
+    pg.fill("#f-max_cycles", "14")
+    pg.fill("#f-pace_s", "0")
+    before = pg.evaluate("location.hash")
+    pg.click("#start-job")
+    pg.wait_for_function("h => location.hash !== h && /^#\\/jobs\\/\\d+$/.test(location.hash)", arg=before)
+    job_id = int(pg.evaluate("location.hash").rsplit("/", 1)[1])
+    spec = server.get_json(f"/jobs/{job_id}")["spec"]
+    assert spec["confidence"] == 0.9 and spec["method"] == "two-level", spec
+
+    # live: the upper bound drawn beside each point's prediction, the stage of each cycle
+    pg.wait_for_function(
+        "() => +(document.querySelector('#chart-temperature')?.dataset.bandPoints || 0) > 0", timeout=60_000
+    )
+    assert "upper 90" in pg.inner_text("#chart-temperature")
+    pg.wait_for_selector("#stat-phase")
+    assert "·" in pg.inner_text("#stat-phase")
+
+    done = server.wait_job(job_id, {"succeeded", "failed", "cancelled", "interrupted"}, timeout_s=150)
+    assert done["status"] == "succeeded", done
+    r = done["result"]
+    pg.wait_for_selector("#result-panel", timeout=30_000)
+    pg.screenshot(path=str(OUT / "10-result-panel.png"), full_page=True)
+
+    # status badge with its message, the confidence used
+    assert pg.get_attribute("#result-status [data-status]", "data-status") == r["status"]
+    assert pg.inner_text("#result-status-message") == r["status_message"] != ""
+    assert pg.inner_text("#result-confidence").startswith("90")
+    # the band per point at the answer, from the result's lower/upper
+    rows = pg.locator("#result-band tbody tr")
+    assert rows.count() == len(r["predicted_upper_c"]) > 0
+    band = rows.first.locator("td.band").inner_text()
+    lo, up = (float(x.split()[0].replace("\u2212", "-")) for x in band.split("…"))
+    assert lo == pytest.approx(r["predicted_lower_c"][0], abs=0.006)
+    assert up == pytest.approx(r["predicted_upper_c"][0], abs=0.006)
+    assert lo <= r["predicted_temperature_c"][0] <= up
+    # gain over the uniform derating of the same task (the baseline ran first)
+    assert r["gain_over_uniform"] is not None
+    gu = pg.inner_text("#result-gain-uniform")
+    assert f"{r['gain_over_uniform'] * 100:.1f}".replace("-", "\u2212") in gu
+    assert ("uniform answer stands" in gu) == (r["answer_source"] == "uniform")
+    assert f"{r['violations']} executed cycles over a limit" in pg.inner_text("#result-violations")
+    assert pg.locator("#result-events li").count() == len(r["events"])
+
+    # the trajectory view: each motion's profile status (and stretch when repaired)
+    pg.goto(f"{server.url}/#/trajectory/{job_id}")
+    pg.wait_for_selector("#profiles-table tbody tr")
+    descriptors = r["descriptors"]
+    assert pg.locator("#profiles-table tbody tr").count() == len(descriptors)
+    badges = pg.locator("#profiles-table [data-profile-status]")
+    want = [d for d in descriptors if d["status"]]
+    assert want, descriptors  # two-level profiles come from the spline optimum
+    assert badges.count() == len(want)
+    for k, d in enumerate(want):
+        text = badges.nth(k).inner_text()
+        assert text.startswith(d["status"])
+        if d["status"] == "repaired":
+            assert f"×{d['stretch']:.3f}" in text
+    pg.screenshot(path=str(OUT / "11-profiles.png"), full_page=True)
+
+
 def test_trajectory_view_without_webgl(browser, server):
     """A browser without WebGL: the 3D view says so, the plots still work."""
     job = next(j for j in server.get_json("/jobs?kind=optimisation")["items"] if j["status"] == "succeeded")

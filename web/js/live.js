@@ -19,9 +19,17 @@ import {
   statusBadge,
   TERMINAL,
 } from "./format.js";
+import { overLimit, resultPanel, stageOf } from "./results.js";
 import { bestCycleEvent } from "./summaries.js";
 
 const RECENT_ROWS = 8;
+
+/** A cycle's limit events, shortened for the table (the full text is the cell's title). */
+function limitCell(c) {
+  const ev = c.events || [];
+  if (ev.length) return ev.length === 1 ? ev[0] : `${ev[0]} (+${ev.length - 1})`;
+  return c.violation ? "over a limit" : "";
+}
 
 export class LiveJob {
   constructor(container, jobId) {
@@ -54,6 +62,7 @@ export class LiveJob {
       charts: h("div#live-charts.live-charts"),
       recent: h("tbody"),
       recentWrap: h("div.table-wrap"),
+      result: h("div#live-result"),
     };
     const e = this.el;
     e.cancel.addEventListener("click", () => this.cancel());
@@ -69,12 +78,14 @@ export class LiveJob {
             "tr",
             {},
             h("th.num", { scope: "col" }, "Cycle"),
+            h("th", { scope: "col" }, "Stage · phase"),
             h("th", { scope: "col" }, "Ran"),
             h("th.num", { scope: "col" }, "Cycle time"),
             h("th.num", { scope: "col" }, "Best so far"),
             h("th.num", { scope: "col" }, "Hottest predicted"),
-            h("th.num", { scope: "col" }, "Margin"),
+            h("th.num", { scope: "col", title: "T_max − the upper bound at the job's confidence" }, "Margin (upper)"),
             h("th.num", { scope: "col" }, "Max constraint"),
+            h("th", { scope: "col" }, "Limit events"),
           ),
         ),
         e.recent,
@@ -90,6 +101,7 @@ export class LiveJob {
       h("div.progress-line", {}, e.progress, e.progressText, e.stream),
       e.msg,
       e.stats,
+      e.result,
       e.charts,
       e.recentWrap,
     );
@@ -238,6 +250,7 @@ export class LiveJob {
   }
 
   showResult(job) {
+    this.el.result.replaceChildren(resultPanel(job, this.meta?.point_names) ?? "");
     if (job.kind === "identification" && job.result?.thermal_model_id) {
       this.el.msg.replaceChildren(
         h(
@@ -285,6 +298,7 @@ export class LiveJob {
         line("measured", PALETTE[0], { points: { show: true, size: 4 }, value: valueFmt(3, " s") }),
         stepped("best so far", PALETTE[2], { value: valueFmt(3, " s") }),
         scatter("screened candidate (model)", "#b0b6bf", { value: valueFmt(3, " s") }),
+        ...this.cycleMarkSeries(),
       ],
     });
     const tSeries = points.map((name, i) => line(name, PALETTE[i % PALETTE.length], { value: valueFmt(1, " °C") }));
@@ -296,7 +310,8 @@ export class LiveJob {
       height: 190,
       scales: { x: { time: false } },
       axes: [cycleAxis(), axis("°C")],
-      series: [{ label: "cycle", value: valueFmt(0) }, ...tSeries, ...limits],
+      series: [{ label: "cycle", value: valueFmt(0) }, ...tSeries, ...limits, ...this.bandSeries(points)],
+      bands: this.bands(points.length, limits.length),
     });
     const names = m.constraint_names || [];
     this.gChart = new Chart(boxes[2], {
@@ -325,6 +340,7 @@ export class LiveJob {
         cs.map((c) => c.cycle_time_s),
         cs.map((c) => c.best_cycle_time_s ?? null),
         cs.map((c) => (c.screened ? c.answer_cycle_time_s : null)),
+        ...this.cycleMarkData(cs),
       ],
       cs.length,
     );
@@ -335,13 +351,49 @@ export class LiveJob {
     const limits = this.sameLimit
       ? [cs.map((c) => lim(c, 0))]
       : Array.from({ length: nP }, (_, i) => cs.map((c) => lim(c, i)));
-    this.tChart.set([x, ...temps, ...limits], cs.length);
+    this.tChart.set([x, ...temps, ...limits, ...this.bandData(cs, nP)], cs.length);
     const nG = this.meta.constraint_names?.length || 0;
     const g = [];
     for (let k = 0; k < nG; k++) g.push(cs.map((c) => c.constraints?.[k] ?? null));
     this.gChart.set([x, ...g, cs.map(() => 0)], cs.length);
     this.redrawStats();
     this.redrawRecent();
+  }
+
+  // ----- issue 14: expected cycle, cycles over a limit, the prediction band ---------------------------
+  cycleMarkSeries() {
+    return [
+      line("expected (waits at mean)", PALETTE[3], { dash: [2, 3], value: valueFmt(3, " s") }),
+      scatter("limit event / violation", LIMIT_COLOUR, { value: valueFmt(3, " s") }),
+    ];
+  }
+
+  cycleMarkData(cs) {
+    return [cs.map((c) => c.expected_cycle_time_s ?? null), cs.map((c) => (overLimit(c) ? c.cycle_time_s : null))];
+  }
+
+  bandSeries(points) {
+    const conf = this.meta?.confidence;
+    const tag = Number.isFinite(conf) && conf > 0 ? `upper ${percent(conf, 0)}` : "upper";
+    return points.map((name, i) =>
+      dashed(`${name} ${tag}`, PALETTE[i % PALETTE.length], { dash: [2, 3], width: 1, value: valueFmt(1, " °C") }),
+    );
+  }
+
+  /** uPlot bands between each point's prediction (series 1+i) and its upper bound (after the limits). */
+  bands(nP, nLimits) {
+    return Array.from({ length: nP }, (_, i) => ({
+      series: [1 + nP + nLimits + i, 1 + i],
+      fill: `${PALETTE[i % PALETTE.length]}22`,
+    }));
+  }
+
+  bandData(cs, nP) {
+    const up = [];
+    for (let i = 0; i < nP; i++) up.push(cs.map((c) => c.predicted_upper_c?.[i] ?? null));
+    const withBand = cs.filter((c) => Array.isArray(c.predicted_upper_c)).length;
+    if (this.tChart) this.tChart.container.dataset.bandPoints = String(withBand);
+    return up;
   }
 
   redrawProgress() {
@@ -375,19 +427,23 @@ export class LiveJob {
     const first = cs[0];
     const last = cs[cs.length - 1];
     const best = bestCycleEvent(cs);
-    const nominal = first.cycle_time_s;
+    const nominal = first.expected_cycle_time_s ?? first.cycle_time_s; // best so far is expected too
     const bestT = last.best_cycle_time_s;
-    const margin = best ? marginOf(best.t_max_c, best.predicted_temperature_c) : null;
-    const over = cs.filter((c) => (c.constraints || []).some((g) => g > 0)).length;
+    const margin = best ? marginOf(best.t_max_c, best.predicted_upper_c ?? best.predicted_temperature_c) : null;
+    const over = cs.filter((c) => overLimit(c) || (c.constraints || []).some((g) => g > 0)).length;
+    const withEvents = cs.filter((c) => (c.events?.length ?? 0) > 0).length;
     const screened = cs.filter((c) => c.screened).length;
     const stat = (k, v, id) => [h("dt", {}, k), h("dd", id ? { id } : {}, v)];
     this.el.stats.replaceChildren(
       ...stat("nominal cycle", seconds(nominal), "stat-nominal"),
       ...stat("best so far", seconds(bestT), "stat-best"),
       ...stat("gain", Number.isFinite(bestT) && nominal ? percent(1 - bestT / nominal) : "—", "stat-gain"),
-      ...stat("margin (best)", celsius(margin), "stat-margin"),
+      ...stat("margin (best, upper)", celsius(margin), "stat-margin"),
       ...stat("cycles received", String(cs.length), "stat-cycles"),
       ...stat("screened / over limit", `${screened} / ${over}`),
+      ...stat("cycles with a limit event", String(withEvents), "stat-limit-events"),
+      ...stat("stage · phase", `${stageOf(last, this.meta?.method)} · ${last.phase || "—"}`, "stat-phase"),
+      ...stat("confidence", this.meta?.confidence === undefined ? "—" : percent(this.meta.confidence, 0), "stat-confidence"),
     );
   }
 
@@ -401,18 +457,21 @@ export class LiveJob {
         temps.forEach((t, i) => {
           if (hot < 0 || t > temps[hot]) hot = i;
         });
-        const margin = marginOf(c.t_max_c, temps);
+        const upper = c.predicted_upper_c || null; // the constraint holds the upper bound to T_max
+        const margin = marginOf(c.t_max_c, upper || temps);
         const gmax = Math.max(...(c.constraints || [Number.NaN]));
         return h(
-          "tr",
+          `tr${overLimit(c) ? ".over-limit" : ""}`,
           {},
           h("td.num", {}, String(c.cycle)),
+          h("td", {}, `${stageOf(c, this.meta?.method)} · ${c.phase || "—"}`),
           h("td", {}, c.executed + (c.screened ? " (screened)" : "")),
           h("td.num", {}, seconds(c.cycle_time_s)),
           h("td.num", {}, seconds(c.best_cycle_time_s)),
-          h("td.num", {}, hot >= 0 ? `${celsius(temps[hot])} ${names[hot] ?? ""}` : "—"),
+          h("td.num", {}, hot >= 0 ? `${celsius(temps[hot])}${upper ? ` (≤ ${num(upper[hot], 1)})` : ""} ${names[hot] ?? ""}` : "—"),
           h(`td.num${margin !== null && margin < 0 ? ".bad" : ""}`, {}, celsius(margin)),
           h(`td.num${gmax > 0 ? ".bad" : ""}`, {}, num(gmax, 3)),
+          h(`td${overLimit(c) ? ".bad" : ""}`, { title: (c.events || []).join("\n") }, limitCell(c)),
         );
       }),
     );

@@ -42,13 +42,15 @@ export function bestCycleEvent(cycles) {
 export function summarise(result, cycles) {
   const ev = bestCycleEvent(cycles);
   const tMax = result?.t_max_c ?? ev?.t_max_c;
+  // a result of issue 14 carries the prediction at its answer (predicted_temperature_c)
+  const atAnswer = result?.best_predicted_temperature_c ?? result?.predicted_temperature_c;
   return {
     nominal: result?.nominal_cycle_time_s ?? cycles[0]?.cycle_time_s ?? null,
     best: result?.optimized_cycle_time_s ?? ev?.best_cycle_time_s ?? null,
     gain: gainOf(result),
     bestCycle: ev?.cycle ?? null,
-    predicted: result?.best_predicted_temperature_c ?? ev?.predicted_temperature_c ?? null,
-    margin: marginOf(tMax, result?.best_predicted_temperature_c ?? ev?.predicted_temperature_c),
+    predicted: atAnswer ?? ev?.predicted_temperature_c ?? null,
+    margin: marginOf(tMax, atAnswer ?? ev?.predicted_temperature_c),
     trueMargin: result ? marginOf(tMax, result.true_stabilized_temperature_c) : null,
     violations: result?.violations ?? null,
   };
@@ -63,7 +65,8 @@ export function jobSummary(job) {
   const p = (async () => {
     const full = job.result !== undefined && job.result !== null ? job : await api.get(`/jobs/${job.id}`);
     // a result that names the best cycle's predicted temperatures spares reading the history
-    const known = Array.isArray(full.result?.best_predicted_temperature_c);
+    const known =
+      Array.isArray(full.result?.best_predicted_temperature_c) || Array.isArray(full.result?.predicted_temperature_c);
     const { items } = known ? { items: [] } : await jobHistory(job.id, { kind: "cycle" });
     const s = summarise(
       full.result,

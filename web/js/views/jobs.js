@@ -11,6 +11,7 @@ const SOLVERS = ["newuoa", "newuoa-bound", "bobyqa", "cobyla", "cobyqa"];
 const METHODS = [
   ["bzb", "bzb"],
   ["two-level", "two-level"],
+  ["uniform", "uniform (one factor, the baseline)"],
 ];
 
 function field(name, label, control, hint) {
@@ -32,6 +33,32 @@ function field(name, label, control, hint) {
 
 const options = (items, selected) =>
   items.map(([v, t]) => h("option", { value: v, selected: String(v) === String(selected) }, t));
+
+/** The confidence of the thermal limit and the uniform baseline (issue 14). */
+function confidenceFields(c) {
+  c.baseline.id = "f-baseline";
+  c.baseline.name = "baseline";
+  return h(
+    "div.field-row",
+    {},
+    field("confidence", "Confidence", c.confidence, "0–<1: T_max holds for the model's upper bound; 0: point estimate"),
+    h(
+      "div.field.check",
+      { dataset: { field: "baseline" } },
+      c.baseline,
+      h("label", { for: "f-baseline" }, "Run the uniform derating first (bzb, two-level)"),
+      h("p.field-error", { id: "err-baseline" }),
+    ),
+  );
+}
+
+function confidenceBody(c, numberOrNull) {
+  const out = {};
+  const conf = numberOrNull(c.confidence);
+  if (conf !== null) out.confidence = conf;
+  if (c.method.value !== "uniform") out.baseline = c.baseline.checked;
+  return out;
+}
 
 export function mount(root, routeInfo) {
   const msg = h("div.msgs", { role: "status", "aria-live": "polite" });
@@ -61,6 +88,8 @@ export function mount(root, routeInfo) {
     pace_s: h("input", { type: "number", step: "0.05", value: "0.2", inputmode: "decimal" }),
     seed: h("input", { type: "number", step: "1", value: "0", inputmode: "numeric" }),
     safety_screen: h("input", { type: "checkbox", checked: true }),
+    confidence: h("input", { type: "number", step: "0.01", min: "0", max: "0.99", value: "0.95", inputmode: "decimal" }),
+    baseline: h("input", { type: "checkbox", checked: true }),
     label: h("input", { type: "text", maxlength: "200", placeholder: "default: task · method · penalty" }),
   };
   const submit = h("button#start-job", { type: "submit" }, "Start optimisation");
@@ -72,7 +101,7 @@ export function mount(root, routeInfo) {
     h(
       "div.field-row",
       {},
-      field("method", "Method", c.method, "bzb: accel/vel/decel %; two-level: thermal budgets"),
+      field("method", "Method", c.method, "bzb: accel/vel/decel %; two-level: thermal budgets; uniform: one factor"),
       field("solver", "Solver", c.solver),
     ),
     field("penalty", "Penalty", c.penalty),
@@ -89,6 +118,7 @@ export function mount(root, routeInfo) {
       field("seed", "Cell seed", c.seed),
     ),
     field("thermal_model_id", "Thermal model", c.thermal_model_id),
+    confidenceFields(c),
     h(
       "div.field.check",
       { dataset: { field: "safety_screen" } },
@@ -189,6 +219,7 @@ export function mount(root, routeInfo) {
       seed: numberOrNull(c.seed) ?? 0,
       safety_screen: c.safety_screen.checked,
     };
+    Object.assign(body, confidenceBody(c, numberOrNull));
     const tmax = numberOrNull(c.t_max_c);
     if (tmax !== null) body.t_max_c = tmax;
     const model = numberOrNull(c.thermal_model_id);

@@ -6,6 +6,7 @@
 import { api } from "../api.js";
 import { axis, Chart, dashed, LIMIT_COLOUR, line, NOMINAL_COLOUR, PALETTE, uPlotAvailable, valueFmt } from "../charts.js";
 import { h, num, percent, say, seconds, statusBadge } from "../format.js";
+import { profileTable } from "../results.js";
 
 export function webglAvailable() {
   try {
@@ -14,6 +15,12 @@ export function webglAvailable() {
   } catch {
     return false;
   }
+}
+
+/** Each motion's profile status and stretch at the answer (issue 15), from the result's descriptors. */
+function profilesPanel(job) {
+  const table = profileTable(job.result?.descriptors);
+  return table ? h("section.panel#traj-profiles", {}, table) : null;
 }
 
 export function mount(root, routeInfo) {
@@ -196,6 +203,7 @@ export function mount(root, routeInfo) {
           h("tbody", {}, segRows),
         ),
       ),
+      profilesPanel(job) ?? "",
     );
   }
 
