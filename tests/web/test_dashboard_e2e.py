@@ -101,7 +101,8 @@ def test_dashboard_end_to_end(page, server):
     pg.fill("#f-max_cycles", "1")
     pg.click("#start-job")
     pg.wait_for_selector("#err-max_cycles:not(:empty)")
-    assert "greater than or equal to 2" in pg.inner_text("#err-max_cycles")
+    # the bound is the server's (OptimisationCreate.max_cycles: ge=6 since issue 14)
+    assert "greater than or equal to 6" in pg.inner_text("#err-max_cycles")
     assert pg.get_attribute("#f-max_cycles", "aria-invalid") == "true"
     pg.screenshot(path=str(OUT / "02-validation.png"))
 

@@ -38,9 +38,7 @@ const options = (items, selected) =>
 function confidenceFields(c) {
   c.baseline.id = "f-baseline";
   c.baseline.name = "baseline";
-  return h(
-    "div.field-row",
-    {},
+  return [
     field("confidence", "Confidence", c.confidence, "0–<1: T_max holds for the model's upper bound; 0: point estimate"),
     h(
       "div.field.check",
@@ -49,7 +47,7 @@ function confidenceFields(c) {
       h("label", { for: "f-baseline" }, "Run the uniform derating first (bzb, two-level)"),
       h("p.field-error", { id: "err-baseline" }),
     ),
-  );
+  ];
 }
 
 function confidenceBody(c, numberOrNull) {
