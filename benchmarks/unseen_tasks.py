@@ -462,6 +462,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--write", action="store_true", help="write BENCHMARKS.md even for a partial run")
     p.add_argument("--no-write", action="store_true", help="never write BENCHMARKS.md")
     p.add_argument("--render-only", action="store_true", help="re-render from benchmarks/out/unseen_tasks/")
+    p.add_argument(
+        "--resume", action="store_true", help="keep the runs already in benchmarks/out/unseen_tasks/"
+    )
     args = p.parse_args(argv)
     for name in ("tasks", "seeds", "max_cycles", "uniform_cycles", "rerun_cycles", "jobs"):
         if getattr(args, name) < (2 if "cycles" in name else 1):
@@ -473,6 +476,10 @@ def main(argv: list[str] | None = None) -> int:
         records = [json.loads((out_dir / f"{s['name']}.json").read_text()) for s in specs]
     else:
         records = []
+        if args.resume:
+            done = [s for s in specs if (out_dir / f"{s['name']}.json").is_file()]
+            records = [json.loads((out_dir / f"{s['name']}.json").read_text()) for s in done]
+            specs = [s for s in specs if s not in done]
         with ProcessPoolExecutor(max_workers=args.jobs) as pool:
             futures = {pool.submit(execute_run, s, str(out_dir)): s for s in specs}
             for fut in as_completed(futures):
