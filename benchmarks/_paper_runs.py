@@ -66,6 +66,10 @@ class RecordingCell:
     def restore(self, checkpoint: dict[str, Any]) -> None:
         self._cell.restore(checkpoint)
 
+    def expected_truth(self, *args: Any, **kwargs: Any):
+        """The simulator's truth channel for a setting's expected cycle (not a cycle run)."""
+        return self._cell.expected_truth(*args, **kwargs)
+
 
 def build(spec: RunSpec):
     """Task, thermal model, problem and recording cell of a spec."""

@@ -55,9 +55,9 @@ sys.path.insert(0, str(ROOT))
 
 import numpy as np  # noqa: E402
 from _common import machine, replace_section  # noqa: E402
-from _paper_runs import convergence_index  # noqa: E402
+from _paper_runs import RecordingCell, convergence_index  # noqa: E402
 
-from thermopt_core.cell import CycleCommand, CycleMeasurement, SimulatedCell  # noqa: E402
+from thermopt_core.cell import CycleCommand, SimulatedCell  # noqa: E402
 from thermopt_core.cell.generate import GeneratedCase, generate_case  # noqa: E402
 from thermopt_core.optimize.expected import ExpectedWaits, deterministic_time_s  # noqa: E402
 from thermopt_core.optimize.pipeline import make_optimisation, make_problem  # noqa: E402
@@ -79,29 +79,6 @@ TARGETS = {
     "median_convergence": "median cycles to convergence ≤ 50",
     "confidence_cost": "cost of the 95 % confidence vs the point estimate stated per task (goal ≤ 2 %)",
 }
-
-
-class RecordingCell:
-    """A cell that keeps each executed cycle's events (what the optimiser ran, as the controller saw it)."""
-
-    def __init__(self, cell: SimulatedCell) -> None:
-        self._cell = cell
-        self.events: list[tuple[str, ...]] = []
-
-    @property
-    def task(self):
-        return self._cell.task
-
-    def execute(self, command: CycleCommand | None = None) -> CycleMeasurement:
-        m = self._cell.execute(command)
-        self.events.append(m.events)
-        return m
-
-    def checkpoint(self) -> dict[str, Any]:
-        return self._cell.checkpoint()
-
-    def restore(self, checkpoint: dict[str, Any]) -> None:
-        self._cell.restore(checkpoint)
 
 
 @functools.lru_cache(maxsize=64)

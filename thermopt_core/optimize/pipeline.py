@@ -112,14 +112,7 @@ class TaskOptimisation:
             self._start_main()
         return self.main.step()
 
-    def run(self, callback=None) -> OptimisationResult:
-        while True:
-            report = self.step()
-            if report is None:
-                break
-            if callback is not None:
-                callback(report)
-        return self.result()
+    run = CellOptimisation.run  # step until a stop criterion; callback(report) after every cycle
 
     def cancel(self) -> None:
         self._cancelled = True
