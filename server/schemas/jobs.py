@@ -50,6 +50,12 @@ class OptimisationCreate(BaseModel):
         "(0: the report's point estimate)",
     )
     baseline: bool = Field(True, description="bzb / two-level: run the uniform derating first")
+
+    @model_validator(mode="after")
+    def _confidence_is_an_upper_bound(self) -> OptimisationCreate:
+        if 0 < self.confidence < 0.5:
+            raise ValueError("confidence: 0 (the point estimate) or in [0.5, 1) (an upper bound)")
+        return self
     penalty: Penalty = "augmented-lagrangian"
     solver: Solver = "newuoa"
     thermal_model_id: RowId | None = Field(None, description="default: the newest stored model")

@@ -95,8 +95,8 @@ def run(args: argparse.Namespace) -> int:
         )
     if args.start_refinements < 0:
         raise UsageError(f"--start-refinements: must be >= 0, got {args.start_refinements}")
-    if not (0.0 <= args.confidence < 1.0):
-        raise UsageError(f"--confidence: must be in [0, 1), got {args.confidence}")
+    if not (args.confidence == 0.0 or 0.5 <= args.confidence < 1.0):
+        raise UsageError(f"--confidence: 0 (the point estimate) or in [0.5, 1), got {args.confidence}")
     export = export_paths(args.export) if args.export is not None else None
     task = task_from_name_or_file(args.task)
     thermal = thermal_with_t_max(default_thermal_model(), args.t_max)

@@ -99,6 +99,8 @@ class ModifierAdaptation:
     def corrected(self, problem: CellProblem, x: np.ndarray) -> tuple[float, np.ndarray]:
         """The corrected model's cycle time and constraints at x."""
         pred = problem.predict(x)
+        if not pred.plannable:
+            return pred.cycle_time_s + self.bias_t, pred.constraints.copy()
         return pred.cycle_time_s + self.bias_t, self.apply(pred.constraints)
 
     def solve(

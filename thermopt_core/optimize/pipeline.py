@@ -92,6 +92,16 @@ class TaskOptimisation:
     def active(self) -> CellOptimisation:
         return self.main or self.uniform
 
+    def _at_hardware_maxima(self) -> bool:
+        """The uniform answer has every descriptor at its hardware maximum: bang-zero-bang
+        tuning cannot go faster (the two-level splines can: they are not bang-zero-bang)."""
+        u = self.uniform
+        return (
+            isinstance(self.problem, BangZeroBangTuning)
+            and u.best_x is not None
+            and float(u.best_x[0]) >= float(self.uniform_problem.bounds()[1][0]) - 1e-12
+        )
+
     def _start_main(self) -> None:
         u = self.uniform
         self.main = CellOptimisation(self.cell, self.problem, self.config, x0=self._x0)
@@ -107,7 +117,8 @@ class TaskOptimisation:
             report = self.uniform.step()
             if report is not None:
                 return report
-            if self.uniform.stop_reason == "cancelled":
+            if self.uniform.stop_reason == "cancelled" or self._at_hardware_maxima():
+                self._cancelled = True  # nothing left to run
                 return None
             self._start_main()
         return self.main.step()
@@ -125,7 +136,8 @@ class TaskOptimisation:
         else:
             r = self.main.result()
         r.uniform_cycle_time_s = u.optimized_cycle_time_s if u.x_best else None
-        slower = not r.x_best or not (r.optimized_cycle_time_s <= u.optimized_cycle_time_s)
+        # A tie is the baseline's: the method is credited only with what it adds.
+        slower = not r.x_best or not (r.optimized_cycle_time_s < u.optimized_cycle_time_s)
         if u.x_best and slower and math.isfinite(u.optimized_cycle_time_s):
             # The method did not beat the baseline: the baseline's settings stand.
             for name in (

@@ -60,6 +60,9 @@ class Prediction:
     cycle_time_s: float
     constraints: np.ndarray
     temperature_c: np.ndarray
+    # False: the controller cannot even plan the command (a spline budget no duration meets); the
+    # constraints then read +1 and the cycle time is the nominal's, and it must never run.
+    plannable: bool = True
 
 
 def thermal_upper(
@@ -180,8 +183,10 @@ class CellProblem(ABC):
     def __init__(
         self, task: Task, planner_robot: RobotModel, thermal: ThermalModel, confidence: float = 0.95
     ) -> None:
-        if not (isinstance(confidence, int | float) and 0.0 <= confidence < 1.0):
-            raise InvalidInput(f"confidence: must be in [0, 1), got {confidence!r}")
+        if not (isinstance(confidence, int | float) and (confidence == 0.0 or 0.5 <= confidence < 1.0)):
+            raise InvalidInput(
+                f"confidence: 0 (the point estimate) or in [0.5, 1) (an upper bound), got {confidence!r}"
+            )
         self.task = task
         self.thermal = thermal
         self.confidence = float(confidence)
@@ -317,7 +322,13 @@ class CellProblem(ABC):
         PLC waits take their mean; pauses and gripper actions hold the gravity torque of the
         planner's robot with the declared payload.
         """
-        profiles = self.command_profiles(command)
+        try:
+            profiles = self.command_profiles(command)
+        except InfeasibleBudgetError:
+            nominal = self.predict_command(CycleCommand.nominal(), dt)
+            return Prediction(
+                nominal.cycle_time_s, np.ones(self.n_constraints), nominal.temperature_c, plannable=False
+            )
         thermal = self.thermal
         n = thermal.n_joints
         sq_torque, sq_velocity = np.zeros(n), np.zeros(n)
@@ -488,8 +499,6 @@ class TwoLevelResources(CellProblem):
             )
         )
 
-    def command_profiles(self, command: CycleCommand) -> list[Profile]:
-        try:
-            return super().command_profiles(command)
-        except InfeasibleBudgetError as exc:  # pragma: no cover - the lower bound is achievable
-            raise InvalidInput(f"resources: {exc}") from exc
+    # command_profiles raises InfeasibleBudgetError for resources no spline duration meets (an
+    # over-declared part can make even the lower bound unreachable under the learnt margins):
+    # predict_command then says the command is not plannable, and the run never executes it.

@@ -250,6 +250,13 @@ class CellOptimisation(RunCheckpoints):
             margin = allowance + np.where(mod.ratio, 0.5 * np.abs(mod.scale - 1.0), np.abs(mod.bias_c))
             self._refine_x = self.modifier.solve(problem, self.x0, margin, 30 * self.x0.size + 60)
         x = self._refine_x
+        if not problem.predict(x).plannable:
+            # The corrected model's start is a command the controller cannot plan: the solver
+            # starts from the best point kept instead.
+            self._refine_left, self._refine_x = 0, None
+            self._start_point = (self.best_x if self.best_x is not None else self.x0).copy()
+            self._anchor_at_best()
+            return self.step()
         command = problem.command(x)
         run = self._execute(command, local=True)
         self._offer_best(x, command, run)
@@ -309,8 +316,9 @@ class CellOptimisation(RunCheckpoints):
         except BaseException:
             self._finished = True
             raise
-        screened = False
-        if cfg.safety_screen and self.modifier.n > 0:
+        # A command the controller cannot plan never runs, screen or not.
+        screened = not problem.predict(x).plannable
+        if cfg.safety_screen and self.modifier.n > 0 and not screened:
             _, c_model = self.modifier.corrected(problem, x)
             screened = bool(np.max(c_model + problem.noise_allowance()) > cfg.screen_margin)
         if screened:

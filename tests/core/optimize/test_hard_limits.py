@@ -94,3 +94,18 @@ def test_generated_under_declared_thermal_task_answers_inside_every_limit():
     assert all(not fresh.execute(res.command).events for _ in range(8))
     truth = fresh.expected_truth(res.command).stabilised_c
     assert np.max(truth - thermal.t_max_c) <= 0.5
+
+
+@pytest.mark.slow
+def test_a_command_the_controller_cannot_plan_never_runs_and_the_answer_stands():
+    """Generated task 11 declares 12.7 kg for an 8.5 kg part: under the learnt margins some
+    resources have no spline duration meeting their budget. Such candidates are screened (never
+    executed, answered as infeasible) instead of ending the run with an input error."""
+    case = generate_case(11)
+    thermal = default_thermal_model().with_limits(t_max_c=case.t_max_c)
+    problem = make_problem("two-level", case.task, default_rx90(), thermal)
+    cell = SimulatedCell(case.task, thermal_model=thermal, seed=1)
+    res = make_optimisation("two-level", cell, problem, OptimisationConfig(max_cycles=30)).run()
+    assert res.status.value in ("converged", "budget")
+    assert res.optimized_cycle_time_s <= res.uniform_cycle_time_s
+    assert res.command is not None and not cell.execute(res.command).events
