@@ -47,8 +47,11 @@ class MonitorConfig:
     sensor_noise_k: float = 0.3
     shape_noise_k_per_sqrt_h: float = 1.0
     reoptimise: bool = False
-    reoptimise_cycles: int = 40
+    reoptimise_cycles: int = 30
+    reoptimise_cooldown_h: float = 1.0  # automatic re-optimisations at most this often
+    reoptimise_margin_k: float = 1.0  # a re-optimised setting aims this far below T_max − margin
     hysteresis_k: float = 0.3
+    confident_fraction: float = 0.6  # an estimate counts once its σ is below this share of the prior's
 
     def __post_init__(self) -> None:
         checks = {
@@ -230,7 +233,9 @@ class ProductionMonitor:
             )
         )
         raised = self._alarms(est, amb_ahead - amb_now)
-        if raised and cfg.reoptimise and self.problem_factory is not None:
+        over = np.any(est.stabilised_c + amb_ahead - amb_now > self.thermal.t_max_c - cfg.margin_k)
+        last = self.history.reoptimisations[-1].t_h if self.history.reoptimisations else -math.inf
+        if cfg.reoptimise and over and self.t_h - last >= cfg.reoptimise_cooldown_h:
             self.reoptimise_requested = True
         if self.reoptimise_requested and self.problem_factory is not None and not self.done:
             self.reoptimise()
@@ -240,12 +245,19 @@ class ProductionMonitor:
         cfg = self.config
         t_max = self.thermal.t_max_c
         predicted = est.stabilised_c + ambient_rise_ahead_k
+        model_ahead = est.model_c + ambient_rise_ahead_k
         band = 1.96 * est.stabilised_std_k
         raised = []
         for i, name in enumerate(self.thermal.point_names):
             conditions = {
                 "stabilized_above_limit": (
-                    predicted[i] > t_max[i] - cfg.margin_k,
+                    predicted[i] > t_max[i] - cfg.margin_k
+                    # The model's own prediction, or an estimate the readings have made confident: the
+                    # first minutes' readings alone do not decide (their σ is still the prior's).
+                    and (
+                        model_ahead[i] > t_max[i] - cfg.margin_k
+                        or est.stabilised_std_k[i] < cfg.confident_fraction * self.sigma_ident[i]
+                    ),
                     predicted[i] < t_max[i] - cfg.margin_k - cfg.hysteresis_k,
                     f"{name}: predicted stabilised {predicted[i]:.1f} °C (±{band[i]:.1f} K) passes "
                     f"T_max − margin = {t_max[i] - cfg.margin_k:.1f} °C",
@@ -282,14 +294,18 @@ class ProductionMonitor:
     def corrected_model(self) -> ThermalModel:
         """The steady-state model corrected by the learnt offset (γ + δ), at the forecast ambient and
         T_max − margin: what a re-optimisation must respect."""
+        cfg = self.config
         est = self.last_estimate
         offset = np.zeros(self.thermal.n_points) if est is None else est.offset_k
-        _, amb_ahead = self.ambient_forecast()
+        amb_now, amb_ahead = self.ambient_forecast()
+        # The new setting must hold until the next automatic re-optimisation may come.
+        rate = (amb_ahead - amb_now) / max(cfg.lookahead_h, 1e-9) if cfg.lookahead_h > 0 else 0.0
+        amb_target = amb_now + rate * (cfg.lookahead_h + cfg.reoptimise_cooldown_h)
         return replace(
             self.thermal,
             gamma=self.thermal.gamma + offset,
-            t_amb_c=np.full(self.thermal.n_points, amb_ahead),
-            t_max_c=self.thermal.t_max_c - self.config.margin_k,
+            t_amb_c=np.full(self.thermal.n_points, amb_target),
+            t_max_c=self.thermal.t_max_c - cfg.margin_k - cfg.reoptimise_margin_k,
         )
 
     def reoptimise(self) -> _Reoptimisation:
@@ -306,12 +322,14 @@ class ProductionMonitor:
         opt = CellOptimisation(
             self.cell,
             problem,
-            OptimisationConfig(max_cycles=self.config.reoptimise_cycles),
+            # One modifier-adapted re-solve of the start: the offset is already learnt.
+            OptimisationConfig(max_cycles=self.config.reoptimise_cycles, start_refinements=1),
             x0=self.x,
         )
         result = opt.run()
+        # No feasible point in the budget: the result's command is the task's nominal (the safe setting).
         self.command = result.command
-        self.x = np.asarray(result.x_best, dtype=float)
+        self.x = np.asarray(result.x_best, dtype=float) if result.x_best else None
         rec = _Reoptimisation(
             t_h=self.t_h,
             cycle_time_before_s=before,
@@ -326,7 +344,6 @@ class ProductionMonitor:
         t_now, amb_now = self.cell.clock_s, self.cell.ambient_at(self.cell.clock_s)
         self.estimator.predict(t_now - self._t_prev, amb_now - self._amb_prev)
         self._t_prev, self._amb_prev = t_now, amb_now
-        self._active.clear()
         return rec
 
     def run(self, callback: Callable[[ProductionMonitor, list[Alarm]], None] | None = None) -> _History:

@@ -1,0 +1,94 @@
+"""The production monitor: stabilised estimate after 1 h, alarms before the truth passes T_max, the offset."""
+
+import json
+import subprocess
+import sys
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from thermopt_core.cell import builtin_task
+from thermopt_core.cell.ambient import AmbientProfile
+from thermopt_core.monitor import MonitorConfig, build_monitor, summarize
+from thermopt_core.thermal.defaults import default_thermal_model
+
+
+def _run_cli(*args):
+    return subprocess.run([sys.executable, "-m", "thermopt_core.cli", *args], capture_output=True, text=True)
+
+
+@pytest.mark.parametrize("task", ["pick_and_place", "load_unload"])
+def test_stabilised_estimate_after_one_hour_from_cold_within_1k(task):
+    mon = build_monitor(builtin_task(task), config=MonitorConfig(hours=1.05), seed=3)
+    mon.run()
+    out = summarize(mon)
+    assert abs(out["stabilized_estimate_error_k_at_1h"]) <= 1.0
+    at_1h = next(s for s in mon.history.samples if s.t_h >= 1.0)
+    # The band (1.96σ) holds the truth.
+    err = np.abs(np.asarray(at_1h.stabilized_c) - np.asarray(at_1h.true_stabilized_c))
+    assert np.all(err <= np.asarray(at_1h.band_k))
+
+
+def _edge_model(task_name: str, headroom_k: float):
+    """The default model with T_max ``headroom_k`` above the model's stabilised temperature of the task."""
+    probe = build_monitor(builtin_task(task_name), config=MonitorConfig(hours=0.02), seed=0)
+    probe.step()
+    t_max = float(np.max(probe.last_estimate.model_c)) + headroom_k
+    return default_thermal_model().with_limits(t_max_c=t_max)
+
+
+def test_ambient_ramp_alarm_comes_30_min_before_the_truth_passes_t_max():
+    thermal = _edge_model("pick_and_place", 1.5)
+    mon = build_monitor(
+        builtin_task("pick_and_place"),
+        ambient=AmbientProfile.ramp(25.0, 8.0, 2.0, 4.0),
+        config=MonitorConfig(hours=6.0),
+        seed=1,
+        thermal=thermal,
+    )
+    mon.run()
+    out = summarize(mon)
+    assert out["true_cross_t_h"] is not None  # the scenario does overheat without re-optimisation
+    first = min(a["t_h"] for a in out["alarms"] if a["kind"] == "stabilized_above_limit")
+    assert first <= out["true_cross_t_h"] - 0.5
+    assert first >= 2.0  # not before the ambient started to rise: the cycle had 1.5 K of room
+
+
+def test_constant_ambient_with_room_raises_no_alarm():
+    thermal = _edge_model("pick_and_place", 3.0)
+    mon = build_monitor(
+        builtin_task("pick_and_place"), config=MonitorConfig(hours=3.0), seed=2, thermal=thermal
+    )
+    mon.run()
+    assert summarize(mon)["alarms"] == []
+
+
+def test_a_model_error_no_torque_shows_is_an_offset_drift():
+    # The model believes the brakes heat 6 K less than they do: the measured transient shows the offset.
+    base = default_thermal_model()
+    wrong = replace(base, gamma=base.gamma - 6.0)
+    mon = build_monitor(
+        builtin_task("pick_and_place"), config=MonitorConfig(hours=2.0), seed=4, thermal=wrong
+    )
+    mon.run()
+    kinds = {a.kind for a in mon.history.alarms}
+    assert "offset_drift" in kinds
+    assert np.all(np.asarray(mon.history.samples[-1].offset_k) > 3.0)
+
+
+def test_monitor_cli_json_fields_and_bad_input():
+    r = _run_cli("monitor", "--task", "simple", "--hours", "1.1", "--ambient-c", "22", "--json")
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    for key in ("alarms", "true_cross_t_h", "stabilized_estimate_error_k_at_1h"):
+        assert key in out
+    assert "true_max_c_after_reoptimise" not in out
+    for args, field in (
+        (("--hours", "-1"), "--hours"),
+        (("--ramp-hours", "0", "--ambient-ramp", "3"), "--ramp-hours"),
+        (("--settings", "/nonexistent.json"), "--settings"),
+        (("--ambient-c", "nan"), "--ambient-c"),
+    ):
+        bad = _run_cli("monitor", "--task", "simple", *args)
+        assert bad.returncode == 2 and field in bad.stderr and "Traceback" not in bad.stderr
