@@ -4,6 +4,7 @@ and re-optimisation with the corrected model (docs/thermal-transient.md)."""
 from .estimator import StabilisedEstimate, StabilisedEstimator
 from .production import ALARM_KINDS, Alarm, MonitorConfig, MonitorSample, ProductionMonitor
 from .session import SettingsExport, build_monitor, load_settings_export, summarize
+from .warmup import warmup_view
 
 __all__ = [
     "ALARM_KINDS",
@@ -17,4 +18,5 @@ __all__ = [
     "build_monitor",
     "load_settings_export",
     "summarize",
+    "warmup_view",
 ]

@@ -137,7 +137,8 @@ class TransientModel:
         t = self._times(t_s)[:, None, None]
         e = np.exp(-t / self.tau_s[None])
         d_tau = self.weights[None] * t / self.tau_s[None] ** 2 * e * self.tau_std_s[None]
-        d_w = e * self.weight_std[None]
+        # The shares sum to 1: a share moves against the last mode's, so r(0) = 0 whatever the spread.
+        d_w = (e - e[..., -1:]) * self.weight_std[None]
         return np.sqrt((d_tau**2).sum(axis=2) + (d_w**2).sum(axis=2))
 
     def modes_settled(self, rise_k: Any) -> np.ndarray:

@@ -92,3 +92,24 @@ def test_monitor_cli_json_fields_and_bad_input():
     ):
         bad = _run_cli("monitor", "--task", "simple", *args)
         assert bad.returncode == 2 and field in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_warmup_view_of_nominal_and_faster_cycles():
+    from thermopt_core.cell import SimulatedCell
+    from thermopt_core.monitor import warmup_view
+    from thermopt_core.thermal.defaults import default_identification_report
+    from thermopt_core.thermal.transient_defaults import default_transient_model
+
+    thermal = default_thermal_model()
+    sigma = np.asarray(default_identification_report()["sigma_k"])
+    cell = SimulatedCell(builtin_task("simple"), seed=0, settings=None)
+    m = cell.execute()
+    view = warmup_view(thermal, default_transient_model(), m.t, m.torque, m.qd, sigma, hours=8.0)
+    temp = np.asarray(view["temperature_c"])
+    assert temp.shape == (481, 6) and np.allclose(temp[0], thermal.t_amb_c)
+    assert np.all(np.abs(temp[-1] - np.asarray(view["stabilized_c"])) < 1.0)  # 8 h: within 1 K
+    assert all(1.0 < h < 8.0 for h in view["time_to_within_h"])
+    band = np.asarray(view["band_k"])
+    assert np.all(band[0] == 0) and np.all(band[-1] > 1.0)
+    with pytest.raises(ValueError, match="hours"):
+        warmup_view(thermal, default_transient_model(), m.t, m.torque, m.qd, sigma, hours=0)
