@@ -19,7 +19,7 @@ from starlette.routing import compile_path
 from .api.deps import ConnectionPool
 from .api.errors import install_error_handlers
 from .api.errors import problem as problem_response
-from .api.routes import cell, events, health, jobs, robots, tasks, thermal_models, viewer
+from .api.routes import cell, events, health, jobs, monitor, robots, tasks, thermal_models, viewer
 from .jobs import JobRunner
 from .limits import BodySizeLimit
 from .schemas.common import Problem
@@ -162,7 +162,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.model_cache = {}
     install_error_handlers(app)
     api = APIRouter(prefix="/api/v1")
-    for module in (health, robots, thermal_models, tasks, jobs, cell, events, viewer):
+    for module in (health, robots, thermal_models, tasks, jobs, monitor, cell, events, viewer):
         api.include_router(module.router)
     app.include_router(api)
     _add_api_fallback(app)

@@ -400,7 +400,12 @@ def run_job(
         job = _Job(db, job_id, attempt, parent_pid, executor, executor_address)
         with single_threaded_blas():
             try:
-                (run_optimisation if job.row["kind"] == "optimisation" else run_identification)(job)
+                if job.row["kind"] == "monitor":
+                    from .monitor_worker import run_monitor
+
+                    run_monitor(job)
+                else:
+                    (run_optimisation if job.row["kind"] == "optimisation" else run_identification)(job)
             except Superseded:
                 return
             except ReplayMismatch as exc:

@@ -17,6 +17,7 @@ __all__ = [
     "IdentificationCreate",
     "JobCreate",
     "JobPublic",
+    "MonitorCreate",
     "OptimisationCreate",
 ]
 
@@ -83,7 +84,30 @@ class IdentificationCreate(BaseModel):
         return self
 
 
-JobCreate = Annotated[OptimisationCreate | IdentificationCreate, Field(discriminator="kind")]
+class MonitorCreate(BaseModel):
+    """Follow hours of a cell's production under thermal supervision (alarms, re-optimisation), issue 17."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    kind: Literal["monitor"]
+    task_id: RowId = Field(description="a stored task (GET /api/v1/tasks)")
+    optimisation_job_id: RowId | None = Field(
+        None, description="run the best setting of this finished optimisation job; default: the task's own"
+    )
+    thermal_model_id: RowId | None = Field(None, description="default: the newest stored model")
+    t_max_c: Temperature | list[Temperature] | None = Field(None, description="override T_max (°C)")
+    hours: float = Field(8.0, gt=0, le=72, description="hours of simulated production")
+    ambient_c: float = Field(25.0, ge=-20, le=60, allow_inf_nan=False)
+    ambient_ramp_k: float = Field(0.0, ge=-40, le=40, allow_inf_nan=False)
+    ramp_start_h: float = Field(0.0, ge=0, le=1000, allow_inf_nan=False)
+    ramp_hours: float = Field(1.0, gt=0, le=1000, allow_inf_nan=False)
+    margin_k: float = Field(0.5, ge=0, le=50, allow_inf_nan=False)
+    reoptimise: bool = Field(False, description="re-optimise automatically on alarm")
+    seed: int = Field(0, ge=0, le=2**31 - 1)
+    label: str | None = Field(None, max_length=120)
+
+
+JobCreate = Annotated[OptimisationCreate | IdentificationCreate | MonitorCreate, Field(discriminator="kind")]
 
 
 class JobPublic(BaseModel):
@@ -110,7 +134,7 @@ class EventPublic(BaseModel):
     id: int = Field(description="position in the log of all jobs")
     job_id: int
     seq: int = Field(description="position in this job's log (the SSE id of the job's stream)")
-    kind: Literal["status", "meta", "cycle", "progress"]
+    kind: Literal["status", "meta", "cycle", "progress", "monitor", "alarm", "reoptimisation", "request"]
     data: dict[str, Any]
     created_at: str
 

@@ -19,6 +19,7 @@ from ...schemas.jobs import (
     IdentificationCreate,
     JobCreate,
     JobPublic,
+    MonitorCreate,
     OptimisationCreate,
 )
 from ...store import datasets as dstore
@@ -132,6 +133,10 @@ def create_job(
             raise _key_reused(f"job {row[0]}")
     if isinstance(body, OptimisationCreate):
         spec, label = resolve_optimisation(db, body)
+    elif isinstance(body, MonitorCreate):
+        from .monitor import resolve_monitor
+
+        spec, label = resolve_monitor(db, body)
     else:
         spec, label = _resolve_identification(db, body)
     try:
@@ -155,7 +160,7 @@ async def list_jobs(
     status_: Annotated[
         str | None, Query(alias="status", pattern="^(queued|running|succeeded|failed|cancelled|interrupted)$")
     ] = None,
-    kind: Annotated[str | None, Query(pattern="^(identification|optimisation)$")] = None,
+    kind: Annotated[str | None, Query(pattern="^(identification|optimisation|monitor)$")] = None,
     limit: Annotated[int, Query(ge=1, le=500)] = 50,
     offset: Annotated[int, Query(ge=0, le=MAX_ID)] = 0,
 ) -> dict[str, Any]:
@@ -190,7 +195,9 @@ async def get_job_history(
     db: DbDep,
     after: Annotated[int, Query(ge=0, le=MAX_ID, description="return events with seq > after")] = 0,
     limit: Annotated[int, Query(ge=1, le=1000)] = 200,
-    kind: Annotated[str | None, Query(pattern="^(status|meta|cycle|progress)$")] = None,
+    kind: Annotated[
+        str | None, Query(pattern="^(status|meta|cycle|progress|monitor|alarm|reoptimisation|request)$")
+    ] = None,
 ) -> Response:
     """The job's event log, a page at a time: pass ``next_after`` back as ``after``."""
     (st,) = db.execute("SELECT status FROM jobs WHERE id = ?", [job_id]).fetchone() or (None,)

@@ -1,0 +1,40 @@
+"""Monitor jobs over REST: alarms in the log and at /alarms, the re-optimisation request, bad input."""
+
+from fastapi.testclient import TestClient
+
+from .conftest import history, wait_for_job
+
+
+def test_monitor_job_raises_alarms_and_reports(client: TestClient):
+    body = {"kind": "monitor", "task_id": 1, "hours": 0.3, "t_max_c": 50.0, "ambient_ramp_k": 2.0}
+    r = client.post("/api/v1/jobs", json=body)
+    assert r.status_code == 202, r.text
+    job_id = r.json()["id"]
+    job = wait_for_job(client, job_id)
+    assert job["status"] == "succeeded", job
+    alarms = client.get(f"/api/v1/jobs/{job_id}/alarms").json()["alarms"]
+    assert (
+        alarms
+        and alarms[0]["kind"] == "stabilized_above_limit"
+        and alarms[0]["predicted_stabilized_c"] > 49.0
+    )
+    assert [e["data"] for e in history(client, job_id, "alarm")] == alarms
+    samples = history(client, job_id, "monitor")
+    assert samples and len(samples[-1]["data"]["stabilized_c"]) == 6
+    result = client.get(f"/api/v1/jobs/{job_id}/result").json()["result"]
+    assert {"alarms", "true_cross_t_h", "stabilized_estimate_error_k_at_1h"} <= set(result)
+    # A finished job takes no request; an optimisation is no monitor.
+    assert client.post(f"/api/v1/jobs/{job_id}/reoptimise").status_code == 409
+
+
+def test_monitor_job_bad_input_is_422_by_field(client: TestClient):
+    for extra, field in (
+        ({"hours": 0}, "body.monitor.hours"),
+        ({"ramp_hours": 0}, "body.monitor.ramp_hours"),
+        ({"task_id": 99}, "body.task_id"),
+        ({"optimisation_job_id": 99}, "body.optimisation_job_id"),
+        ({"t_max_c": 30.0}, "body.t_max_c"),
+    ):
+        r = client.post("/api/v1/jobs", json={"kind": "monitor", "task_id": 1} | extra)
+        assert r.status_code == 422, r.text
+        assert any(e["field"].endswith(field.split(".")[-1]) for e in r.json()["errors"]), r.json()
