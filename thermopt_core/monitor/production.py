@@ -233,7 +233,7 @@ class ProductionMonitor:
             )
         )
         raised = self._alarms(est, amb_ahead - amb_now)
-        over = np.any(est.stabilised_c + amb_ahead - amb_now > self.thermal.t_max_c - cfg.margin_k)
+        over = any(kind == "stabilized_above_limit" for kind, _ in self._active)
         last = self.history.reoptimisations[-1].t_h if self.history.reoptimisations else -math.inf
         if cfg.reoptimise and over and self.t_h - last >= cfg.reoptimise_cooldown_h:
             self.reoptimise_requested = True
