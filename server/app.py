@@ -131,9 +131,17 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         runner.start()
         app.state.viewer = _start_viewer(settings)
         app.state.db_pool = ConnectionPool(settings.database_path)
+        app.state.opcua = None
+        if settings.opcua_endpoint:
+            from .opcua import OpcUaBridge
+
+            app.state.opcua = OpcUaBridge(settings.database_path, settings.opcua_endpoint)
+            await app.state.opcua.start()
         try:
             yield
         finally:
+            if app.state.opcua is not None:
+                await app.state.opcua.stop()
             app.state.db_pool.close()
             runner.stop()
             if app.state.viewer is not None:

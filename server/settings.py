@@ -25,6 +25,8 @@ class Settings(BaseSettings):
     seed_demo: bool = True  # first start: the Rx90, its identified model, the built-in tasks
     demo_job: bool = False  # first start also queues a short optimisation to look at (make serve sets it)
     viewer_enabled: bool = True
+    # OPC UA server for SCADA/PLCs (server/opcua.py), e.g. opc.tcp://0.0.0.0:4840/thermopt/; unset: off.
+    opcua_endpoint: str | None = None
     viewer_host: str = "127.0.0.1"
     viewer_port: int = Field(8080, ge=0, le=65535)
     # The address a browser reaches the viewer at; default http://<viewer_host>:<port>.
