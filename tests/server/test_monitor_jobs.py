@@ -38,3 +38,20 @@ def test_monitor_job_bad_input_is_422_by_field(client: TestClient):
         r = client.post("/api/v1/jobs", json={"kind": "monitor", "task_id": 1} | extra)
         assert r.status_code == 422, r.text
         assert any(e["field"].endswith(field.split(".")[-1]) for e in r.json()["errors"]), r.json()
+
+
+def test_warmup_of_an_optimisation_job(client: TestClient):
+    job_id = client.post(
+        "/api/v1/jobs", json={"kind": "optimisation", "task_id": 1, "max_cycles": 12}
+    ).json()["id"]
+    assert wait_for_job(client, job_id)["status"] == "succeeded"
+    r = client.get(f"/api/v1/jobs/{job_id}/warmup", params={"hours": 8})
+    assert r.status_code == 200, r.text
+    w = r.json()
+    nominal, optimized = w["nominal"], w["optimized"]
+    assert len(nominal["t_h"]) == 241 and len(nominal["temperature_c"][0]) == 6
+    assert optimized["cycle_time_s"] < nominal["cycle_time_s"]
+    # Faster cycle, hotter: its stabilised prediction is above the nominal's at the hottest point.
+    assert max(optimized["stabilized_c"]) > max(nominal["stabilized_c"])
+    assert len(nominal["time_constants_h"][0]) == 2 and len(nominal["time_to_within_h"]) == 6
+    assert client.get(f"/api/v1/jobs/{job_id}/warmup", params={"hours": 0}).status_code == 422

@@ -87,3 +87,53 @@ def request_reoptimisation(job_id: PathId, db: DbDep) -> dict[str, Any]:
         raise ApiError(409, f"job {job_id} is {job['status']}", [("job_id", job["status"])])
     seq = store.append_event(db, job_id, "request", {"action": "reoptimise"})
     return {"job_id": job_id, "requested": "reoptimise", "seq": seq}
+
+
+def _warmup(spec: dict[str, Any], command_dict: dict[str, Any] | None, hours: float) -> dict[str, Any]:
+    """The warm-up view of one cycle of the job's task: the task's own (``None``) or an exported command."""
+    import numpy as np
+
+    from thermopt_core.cell import CellSettings, CycleCommand, SimulatedCell, load_task
+    from thermopt_core.monitor import warmup_view
+    from thermopt_core.thermal.defaults import default_identification_report
+    from thermopt_core.thermal.model import ThermalModel
+    from thermopt_core.thermal.transient import transient_of
+    from thermopt_core.thermal.transient_defaults import default_transient_model
+
+    task = load_task(spec["task"])
+    thermal = ThermalModel.from_dict(spec["thermal_model"])
+    if spec.get("t_max_c") is not None:
+        thermal = thermal.with_limits(t_max_c=spec["t_max_c"])
+    transient = transient_of(thermal) or default_transient_model()
+    sigma = np.asarray(default_identification_report()["sigma_k"], dtype=float)
+    if sigma.size != thermal.n_points:
+        sigma = np.full(thermal.n_points, float(np.max(sigma)))
+    cell = SimulatedCell(task, thermal_model=thermal, settings=CellSettings(noise=False, plc_jitter=False))
+    command = None if command_dict is None else CycleCommand.model_validate(command_dict)
+    m = cell.execute(command)
+    return warmup_view(thermal, transient, m.t, m.torque, m.qd, sigma, hours=hours, step_s=120.0) | {
+        "cycle_time_s": m.cycle_time_s
+    }
+
+
+@router.get("/{job_id}/warmup")
+def get_job_warmup(job_id: PathId, db: DbDep, hours: float = 8.0) -> dict[str, Any]:
+    """Predicted warm-up from cold per point over ``hours`` for the task's nominal cycle and, for a finished
+    optimisation, its optimised cycle: temperatures, 95 % band, T_max, time to within 1 K, time constants."""
+    if not (0 < hours <= 24):
+        raise _unprocessable("query.hours", f"must lie in (0, 24] h, got {hours}")
+    job = store.get_job(db, job_id)
+    if job["kind"] not in ("optimisation", "monitor"):
+        raise ApiError(
+            409, f"job {job_id} is an {job['kind']} job: no cycle to warm up", [("job_id", job["kind"])]
+        )
+    spec = job["spec"]
+    out: dict[str, Any] = {"job_id": job_id, "nominal": _warmup(spec, None, hours), "optimized": None}
+    command = None
+    if job["kind"] == "optimisation" and job["result"] is not None and job["result"].get("x_best"):
+        command = job["result"]["command"]
+    elif job["kind"] == "monitor" and spec.get("settings"):
+        command = spec["settings"]["result"]["command"]
+    if command is not None:
+        out["optimized"] = _warmup(spec, command, hours)
+    return out
