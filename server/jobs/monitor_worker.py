@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import time
 from typing import Any
 
 from thermopt_core.cell import load_task
@@ -61,6 +62,7 @@ def run_monitor(job) -> None:
             if json.loads(r["data"]).get("action") == "reoptimise":
                 mon.reoptimise_requested = True
         n_reopt = len(mon.history.reoptimisations)
+        t0 = time.monotonic()
         raised = mon.step()
         steps += 1
         for a in raised:
@@ -72,6 +74,9 @@ def run_monitor(job) -> None:
                 "monitor",
                 mon.history.samples[-1].to_dict() | {"progress": min(1.0, mon.t_h / mon.config.hours)},
             )
+        wait = float(job.spec.get("pace_s", 0.0)) - (time.monotonic() - t0)
+        if wait > 0:
+            time.sleep(wait)
     job.finish(
         "succeeded", f"{mon.config.hours:g} h of production monitored", result=jsonable(summarize(mon))
     )

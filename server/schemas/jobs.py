@@ -104,6 +104,7 @@ class MonitorCreate(BaseModel):
     margin_k: float = Field(0.5, ge=0, le=50, allow_inf_nan=False)
     reoptimise: bool = Field(False, description="re-optimise automatically on alarm")
     seed: int = Field(0, ge=0, le=2**31 - 1)
+    pace_s: float = Field(0.0, ge=0, le=60, description="least wall time per minute of production (demos)")
     label: str | None = Field(None, max_length=120)
 
 

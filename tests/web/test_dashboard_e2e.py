@@ -161,11 +161,41 @@ def test_dashboard_end_to_end(page, server):
     (OUT / "05-viewer-iframe.png").write_bytes(shot)
     pg.screenshot(path=str(OUT / "05-trajectory.png"))
 
+    # --- the warm-up view of job A: nominal and optimised curves, time to within 1 K, time constants ------
+    pg.goto(f"{server.url}/#/warmup/{job_a}")
+    wait_points(pg, "[data-cycle=Nominal]", 10)
+    wait_points(pg, "[data-cycle=Optimised]", 10)
+    assert pg.locator(".warmup-table").count() == 2
+    assert pg.locator(".warmup-table td.time-to-within").count() == 12
+    pg.screenshot(path=str(OUT / "07-warmup.png"))
+
+    # --- a monitor job paced for the eye: its alarm appears live while it runs --------------------------
+    warm = server.get_json(f"/jobs/{job_a}/warmup")
+    t_max = max(warm["nominal"]["stabilized_c"]) + 3.0
+    monitor = server.post_json(
+        "/jobs",
+        {
+            "kind": "monitor",
+            "task_id": done["spec"]["task_id"],
+            "hours": 3.0,
+            "t_max_c": t_max,
+            "ambient_ramp_k": 10.0,
+            "ramp_start_h": 0.5,
+            "ramp_hours": 1.0,
+            "pace_s": 0.1,
+        },
+    )
+    pg.goto(f"{server.url}/#/warmup/{monitor['id']}")
+    pg.wait_for_selector("#alarm-list li.muted")  # the list starts empty ...
+    pg.wait_for_selector("#alarm-list .alarm[data-kind=stabilized_above_limit]", timeout=60_000)  # ... then
+    assert server.get_json(f"/jobs/{monitor['id']}")["status"] in ("running", "succeeded")
+    pg.screenshot(path=str(OUT / "08-alarm-live.png"))
+
     pg.goto(server.url + "/#/overview")
     row = pg.locator(f"#jobs-table tr[data-job-id='{job_a}']")
     row.locator("td", has_text="%").first.wait_for()
     pg.screenshot(path=str(OUT / "06-overview-after.png"))
-    assert time.monotonic() - t0 < 150
+    assert time.monotonic() - t0 < 200
 
 
 def test_trajectory_view_without_webgl(browser, server):

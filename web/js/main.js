@@ -6,13 +6,15 @@ import * as jobs from "./views/jobs.js";
 import * as models from "./views/models.js";
 import * as overview from "./views/overview.js";
 import * as trajectory from "./views/trajectory.js";
+import * as warmup from "./views/warmup.js";
 
-const VIEWS = { overview, models, jobs, trajectory };
+const VIEWS = { overview, models, jobs, trajectory, warmup };
 const TITLES = {
   overview: "Overview",
   models: "Thermal models",
   jobs: "Jobs",
   trajectory: "Trajectory",
+  warmup: "Warm-up",
 };
 
 const main = document.getElementById("main");
