@@ -55,3 +55,14 @@ def test_warmup_of_an_optimisation_job(client: TestClient):
     assert max(optimized["stabilized_c"]) > max(nominal["stabilized_c"])
     assert len(nominal["time_constants_h"][0]) == 2 and len(nominal["time_to_within_h"]) == 6
     assert client.get(f"/api/v1/jobs/{job_id}/warmup", params={"hours": 0}).status_code == 422
+
+
+def test_thermal_model_transient(client: TestClient):
+    t = client.get("/api/v1/thermal-models/1/transient").json()
+    assert len(t["time_constants_h"]) == 6 and all(a > b for a, b in t["time_constants_h"])
+    assert all(
+        lo <= tau <= hi
+        for taus, cis in zip(t["time_constants_h"], t["time_constants_ci95_h"], strict=True)
+        for tau, (lo, hi) in zip(taus, cis, strict=True)
+    )
+    assert client.get("/api/v1/thermal-models/99/transient").status_code == 404

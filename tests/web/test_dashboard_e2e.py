@@ -161,6 +161,11 @@ def test_dashboard_end_to_end(page, server):
     (OUT / "05-viewer-iframe.png").write_bytes(shot)
     pg.screenshot(path=str(OUT / "05-trajectory.png"))
 
+    # --- the thermal-model view shows the warm-up time constants ---------------------------------------
+    pg.goto(f"{server.url}/#/models")
+    pg.wait_for_selector("#transient td.tau")
+    assert pg.locator("#transient td.tau").count() == 6
+
     # --- the warm-up view of job A: nominal and optimised curves, time to within 1 K, time constants ------
     pg.goto(f"{server.url}/#/warmup/{job_a}")
     wait_points(pg, "[data-cycle=Nominal]", 10)

@@ -1,4 +1,5 @@
-"""Monitor jobs (issue 17): their spec, the alarms so far, and the one-call re-optimisation."""
+"""Monitor jobs (issue 17): their spec, the alarms so far, the one-call re-optimisation, the warm-up view,
+and a thermal model's transient part (time constants)."""
 
 from __future__ import annotations
 
@@ -9,12 +10,13 @@ from fastapi import APIRouter, status
 
 from ...schemas.jobs import MonitorCreate
 from ...store import jobs as store
+from ...store import thermal_models as mstore
 from ...store.errors import NotFound
 from ..deps import DbDep, PathId, WriteAuth
 from ..errors import ApiError
 from .jobs import resolve_optimisation
 
-router = APIRouter(prefix="/jobs", tags=["jobs"])
+router = APIRouter(tags=["jobs"])
 
 
 def _unprocessable(field: str, message: str) -> ApiError:
@@ -71,7 +73,7 @@ def _monitor_job(db, job_id: int) -> dict[str, Any]:
     return job
 
 
-@router.get("/{job_id}/alarms")
+@router.get("/jobs/{job_id}/alarms")
 def get_job_alarms(job_id: PathId, db: DbDep) -> dict[str, Any]:
     """The alarms a monitor job raised so far, oldest first."""
     _monitor_job(db, job_id)
@@ -79,7 +81,7 @@ def get_job_alarms(job_id: PathId, db: DbDep) -> dict[str, Any]:
     return {"job_id": job_id, "alarms": [json.loads(r["data"]) for r in rows]}
 
 
-@router.post("/{job_id}/reoptimise", status_code=status.HTTP_202_ACCEPTED, dependencies=[WriteAuth])
+@router.post("/jobs/{job_id}/reoptimise", status_code=status.HTTP_202_ACCEPTED, dependencies=[WriteAuth])
 def request_reoptimisation(job_id: PathId, db: DbDep) -> dict[str, Any]:
     """Ask a running monitor job to re-optimise with its corrected model (warm start), at its next step."""
     job = _monitor_job(db, job_id)
@@ -116,7 +118,7 @@ def _warmup(spec: dict[str, Any], command_dict: dict[str, Any] | None, hours: fl
     }
 
 
-@router.get("/{job_id}/warmup")
+@router.get("/jobs/{job_id}/warmup")
 def get_job_warmup(job_id: PathId, db: DbDep, hours: float = 8.0) -> dict[str, Any]:
     """Predicted warm-up from cold per point over ``hours`` for the task's nominal cycle and, for a finished
     optimisation, its optimised cycle: temperatures, 95 % band, T_max, time to within 1 K, time constants."""
@@ -137,3 +139,33 @@ def get_job_warmup(job_id: PathId, db: DbDep, hours: float = 8.0) -> dict[str, A
     if command is not None:
         out["optimized"] = _warmup(spec, command, hours)
     return out
+
+
+@router.get("/thermal-models/{thermal_model_id}/transient", tags=["thermal models"])
+def get_thermal_model_transient(thermal_model_id: PathId, db: DbDep) -> dict[str, Any]:
+    """The model's transient part (time constants per point with 95 % intervals, mode weights): the one
+    stored with it, else the default Rx90 transient model, said so in ``source``."""
+    from thermopt_core.thermal.model import ThermalModel
+    from thermopt_core.thermal.transient import transient_of
+    from thermopt_core.thermal.transient_defaults import default_transient_model
+
+    row = mstore.get_thermal_model(db, thermal_model_id)
+    model = ThermalModel.from_dict(row["model"])
+    tm = transient_of(model)
+    source = "stored with the model"
+    if tm is None:
+        tm = default_transient_model()
+        source = "the default Rx90 transient model (thermal/data/rx90_default_transient.json)"
+    if tm.n_points != model.n_points:
+        raise ApiError(
+            409, f"model {thermal_model_id} has {model.n_points} points, no transient model fits", []
+        )
+    return {
+        "thermal_model_id": thermal_model_id,
+        "source": source,
+        "point_names": list(model.point_names),
+        "time_constants_h": (tm.tau_s / 3600).tolist(),
+        "time_constants_ci95_h": (tm.tau_ci95_s / 3600).tolist(),
+        "weights": tm.weights.tolist(),
+        "rms_k": tm.rms_k.tolist(),
+    }

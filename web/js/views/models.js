@@ -422,6 +422,7 @@ export function mount(root, routeInfo) {
     current = detail;
     picker.value = String(id);
     renderSummary(detail);
+    renderTransient(id);
     for (const c of charts) c.destroy();
     charts = [];
     const rep = detail.report;
@@ -434,6 +435,40 @@ export function mount(root, routeInfo) {
     }
     renderParams(rep);
     renderCharts(rep);
+  }
+
+  async function renderTransient(id) {
+    // The time constants of the warm-up (issue 17), below the summary.
+    const box = h("div#transient.transient", {}, h("h3", {}, "Warm-up time constants"));
+    summary.append(box);
+    try {
+      const t = await api.get(`/thermal-models/${id}/transient`);
+      const rows = t.point_names.map((n, j) =>
+        h(
+          "tr",
+          {},
+          h("th", { scope: "row" }, n),
+          h("td.tau", {}, t.time_constants_h[j].map((x) => x.toFixed(2)).join(" / ")),
+          h("td", {}, t.time_constants_ci95_h[j].map((c) => `${c[0].toFixed(2)}–${c[1].toFixed(2)}`).join(" / ")),
+          h("td", {}, t.weights[j].map((x) => x.toFixed(2)).join(" / ")),
+        ),
+      );
+      box.append(
+        h("p.small.muted", {}, `Source: ${t.source}.`),
+        h(
+          "table.table",
+          {},
+          h(
+            "thead",
+            {},
+            h("tr", {}, h("th", {}, "point"), h("th", {}, "τ (h)"), h("th", {}, "95 % intervals (h)"), h("th", {}, "weights")),
+          ),
+          h("tbody", {}, ...rows),
+        ),
+      );
+    } catch (err) {
+      box.append(h("p.muted", {}, `No transient model: ${err.message}`));
+    }
   }
 
   function renderSummary(d) {
