@@ -20,7 +20,7 @@ from starlette.routing import compile_path
 from .api.deps import ConnectionPool, StoreGate
 from .api.errors import install_error_handlers
 from .api.errors import problem as problem_response
-from .api.routes import cell, events, health, jobs, robots, tasks, thermal_models, viewer
+from .api.routes import cell, events, health, jobs, monitor, robots, tasks, thermal_models, viewer
 from .api.security import SameOriginWrites
 from .jobs import JobRunner
 from .limits import BodySizeLimit
@@ -147,9 +147,17 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.db_pool = ConnectionPool(settings.database_path, busy_timeout_s=busy_s)
         app.state.store = StoreGate(app.state.db_pool, timeout_s=settings.store_timeout_s)
         app.state.health = health.HealthProbe(settings.database_path)
+        app.state.opcua = None
+        if settings.opcua_endpoint:
+            from .opcua import OpcUaBridge
+
+            app.state.opcua = OpcUaBridge(settings.database_path, settings.opcua_endpoint)
+            await app.state.opcua.start()
         try:
             yield
         finally:
+            if app.state.opcua is not None:
+                await app.state.opcua.stop()
             app.state.health.close()
             app.state.store.close()
             app.state.db_pool.close()
@@ -194,7 +202,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.model_cache = {}
     install_error_handlers(app)
     api = APIRouter(prefix="/api/v1")
-    for module in (health, robots, thermal_models, tasks, jobs, cell, events, viewer):
+    for module in (health, robots, thermal_models, tasks, jobs, monitor, cell, events, viewer):
         api.include_router(module.router)
     app.include_router(api)
     _add_api_fallback(app)

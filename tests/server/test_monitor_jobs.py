@@ -1,0 +1,68 @@
+"""Monitor jobs over REST: alarms in the log and at /alarms, the re-optimisation request, bad input."""
+
+from fastapi.testclient import TestClient
+
+from .conftest import history, wait_for_job
+
+
+def test_monitor_job_raises_alarms_and_reports(client: TestClient):
+    body = {"kind": "monitor", "task_id": 1, "hours": 0.3, "t_max_c": 50.0, "ambient_ramp_k": 2.0}
+    r = client.post("/api/v1/jobs", json=body)
+    assert r.status_code == 202, r.text
+    job_id = r.json()["id"]
+    job = wait_for_job(client, job_id)
+    assert job["status"] == "succeeded", job
+    alarms = client.get(f"/api/v1/jobs/{job_id}/alarms").json()["alarms"]
+    assert (
+        alarms
+        and alarms[0]["kind"] == "stabilized_above_limit"
+        and alarms[0]["predicted_stabilized_c"] > 49.0
+    )
+    assert [e["data"] for e in history(client, job_id, "alarm")] == alarms
+    samples = history(client, job_id, "monitor")
+    assert samples and len(samples[-1]["data"]["stabilized_c"]) == 6
+    result = client.get(f"/api/v1/jobs/{job_id}/result").json()["result"]
+    assert {"alarms", "true_cross_t_h", "stabilized_estimate_error_k_at_1h"} <= set(result)
+    # A finished job takes no request; an optimisation is no monitor.
+    assert client.post(f"/api/v1/jobs/{job_id}/reoptimise").status_code == 409
+
+
+def test_monitor_job_bad_input_is_422_by_field(client: TestClient):
+    for extra, field in (
+        ({"hours": 0}, "body.monitor.hours"),
+        ({"ramp_hours": 0}, "body.monitor.ramp_hours"),
+        ({"task_id": 99}, "body.task_id"),
+        ({"optimisation_job_id": 99}, "body.optimisation_job_id"),
+        ({"t_max_c": 30.0}, "body.t_max_c"),
+    ):
+        r = client.post("/api/v1/jobs", json={"kind": "monitor", "task_id": 1} | extra)
+        assert r.status_code == 422, r.text
+        assert any(e["field"].endswith(field.split(".")[-1]) for e in r.json()["errors"]), r.json()
+
+
+def test_warmup_of_an_optimisation_job(client: TestClient):
+    job_id = client.post(
+        "/api/v1/jobs", json={"kind": "optimisation", "task_id": 1, "max_cycles": 12}
+    ).json()["id"]
+    assert wait_for_job(client, job_id)["status"] == "succeeded"
+    r = client.get(f"/api/v1/jobs/{job_id}/warmup", params={"hours": 8})
+    assert r.status_code == 200, r.text
+    w = r.json()
+    nominal, optimized = w["nominal"], w["optimized"]
+    assert len(nominal["t_h"]) == 241 and len(nominal["temperature_c"][0]) == 6
+    assert optimized["cycle_time_s"] < nominal["cycle_time_s"]
+    # Faster cycle, hotter: its stabilised prediction is above the nominal's at the hottest point.
+    assert max(optimized["stabilized_c"]) > max(nominal["stabilized_c"])
+    assert len(nominal["time_constants_h"][0]) == 2 and len(nominal["time_to_within_h"]) == 6
+    assert client.get(f"/api/v1/jobs/{job_id}/warmup", params={"hours": 0}).status_code == 422
+
+
+def test_thermal_model_transient(client: TestClient):
+    t = client.get("/api/v1/thermal-models/1/transient").json()
+    assert len(t["time_constants_h"]) == 6 and all(a > b for a, b in t["time_constants_h"])
+    assert all(
+        lo <= tau <= hi
+        for taus, cis in zip(t["time_constants_h"], t["time_constants_ci95_h"], strict=True)
+        for tau, (lo, hi) in zip(taus, cis, strict=True)
+    )
+    assert client.get("/api/v1/thermal-models/99/transient").status_code == 404
