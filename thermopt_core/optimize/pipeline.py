@@ -25,7 +25,7 @@ from ..robot import RobotModel
 from ..thermal import ThermalModel
 from .factor_search import UniformFactor
 from .problems import BangZeroBangTuning, CellProblem, TwoLevelResources
-from .results import METHODS, CycleReport, OptimisationConfig, OptimisationResult
+from .results import METHODS, CycleReport, OptimisationConfig, OptimisationResult, OptimisationStatus
 from .run import CellOptimisation
 
 __all__ = ["TaskOptimisation", "make_problem", "make_optimisation", "uniform_budget"]
@@ -153,6 +153,9 @@ class TaskOptimisation:
                 setattr(r, name, getattr(u, name))
             r.x_best = []
             r.answer_source = "uniform"
+            if r.status is OptimisationStatus.INFEASIBLE:
+                # The method kept nothing of its own, but the baseline's answer is feasible.
+                r.status = u.status
             r.stop_reason = f"{r.stop_reason}; the uniform derating's answer is not slower and stands"
         r.cycles = self.cycle
         return r
