@@ -460,9 +460,12 @@ class CellOptimisation(RunCheckpoints):
             sl = problem.velocity_slice if "velocity" in e else problem.torque_slice
             i = sl.start + k
             # The measurement said this far inside, and the limit was passed: from now on the
-            # motion must measure inside by that much more than the noise allowance.
+            # motion must measure inside by that much more, and one noise allowance more for
+            # each event (a ratchet: a limit-bound motion that keeps touching its limit is
+            # pushed off it by the screen instead of repeating).
             gap = max(0.0, -float(c[i]))
-            self.event_extra[i] = max(self.event_extra[i], gap)
+            base = max(float(problem.noise_allowance()[i] - self.event_extra[i]), 1e-3)
+            self.event_extra[i] = max(self.event_extra[i], gap) + base
 
     def _refresh_allowance(self) -> None:
         if self.noise.dof >= 1:
