@@ -11,6 +11,8 @@ import math
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
+from ..errors import InvalidInput
+
 __all__ = ["AmbientProfile", "AmbientRamp"]
 
 
@@ -38,7 +40,7 @@ class AmbientProfile(BaseModel):
     @classmethod
     def _few_ramps(cls, v: tuple[AmbientRamp, ...]) -> tuple[AmbientRamp, ...]:
         if len(v) > 50:
-            raise ValueError("at most 50 ramps")
+            raise InvalidInput("at most 50 ramps")
         return v
 
     @classmethod

@@ -26,6 +26,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from ..errors import InvalidInput
 from ..robot import RobotModel, default_rx90
 from ..thermal import ThermalModel
 from .protocol import CycleCommand
@@ -77,17 +78,17 @@ class GeneratorOptions:
 
     def __post_init__(self) -> None:
         if not 2 <= self.min_motions <= self.max_motions:
-            raise ValueError(
+            raise InvalidInput(
                 f"min_motions, max_motions: need 2 <= min <= max, got {self.min_motions}, {self.max_motions}"
             )
         if self.bound not in (None, "thermal", "torque"):
-            raise ValueError(f"bound: 'thermal', 'torque' or None, got {self.bound!r}")
+            raise InvalidInput(f"bound: 'thermal', 'torque' or None, got {self.bound!r}")
         for name in ("p_thermal", "p_via", "p_pause", "p_wait"):
             if not 0.0 <= getattr(self, name) <= 1.0:
-                raise ValueError(f"{name}: a probability in [0, 1], got {getattr(self, name)}")
+                raise InvalidInput(f"{name}: a probability in [0, 1], got {getattr(self, name)}")
         lo, hi = self.mass_kg
         if not 0 < lo <= hi <= 50:
-            raise ValueError(f"mass_kg: need 0 < low <= high <= 50, got {self.mass_kg}")
+            raise InvalidInput(f"mass_kg: need 0 < low <= high <= 50, got {self.mass_kg}")
 
 
 @dataclass(frozen=True)
@@ -416,7 +417,7 @@ def generate_case(seed: int, **options: Any) -> GeneratedCase:
         opts = GeneratorOptions(**options)
     except TypeError as exc:
         names = ", ".join(f.name for f in fields(GeneratorOptions))
-        raise ValueError(f"options: {exc} (known: {names})") from None
+        raise InvalidInput(f"options: {exc} (known: {names})") from None
     robot = default_rx90()
     thermal = default_thermal_model()
     rng = np.random.default_rng([seed, 14])

@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from ..cell import CycleCommand, SimulatedCell
+from ..errors import InvalidInput
 from ..thermal.model import ThermalModel, cycle_integrals
 from ..thermal.transient import TransientModel
 from .estimator import StabilisedEstimate, StabilisedEstimator
@@ -67,9 +68,9 @@ class MonitorConfig:
         for name, ok in checks.items():
             value = getattr(self, name)
             if not (ok and math.isfinite(value)):
-                raise ValueError(f"{name}: invalid value {value!r}")
+                raise InvalidInput(f"{name}: invalid value {value!r}")
         if self.hours > 72:
-            raise ValueError(f"hours: at most 72 h of production, got {self.hours}")
+            raise InvalidInput(f"hours: at most 72 h of production, got {self.hours}")
 
 
 @dataclass(frozen=True)
@@ -315,7 +316,7 @@ class ProductionMonitor:
 
         self.reoptimise_requested = False
         if self.problem_factory is None:
-            raise ValueError("reoptimise: the monitor was built without a problem (no parameters to tune)")
+            raise InvalidInput("reoptimise: the monitor was built without a problem (no parameters to tune)")
         corrected = self.corrected_model()
         problem = self.problem_factory(corrected)
         before = self.cycle_time_s or math.nan

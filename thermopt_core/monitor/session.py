@@ -12,6 +12,7 @@ import numpy as np
 
 from ..cell import CellSettings, CycleCommand, SimulatedCell, Task
 from ..cell.ambient import AmbientProfile
+from ..errors import InvalidInput
 from ..robot import default_rx90
 from ..thermal.defaults import default_identification_report, default_thermal_model
 from ..thermal.model import ThermalModel
@@ -31,30 +32,37 @@ class SettingsExport:
     @classmethod
     def from_dict(cls, d: Any) -> SettingsExport:
         if not isinstance(d, dict) or not isinstance(d.get("result"), dict):
-            raise ValueError(
+            raise InvalidInput(
                 "settings: expected the JSON written by `thermopt optimize --export` (a 'result')"
             )
         r = d["result"]
         for key in ("command", "x_best", "problem", "t_max_c"):
             if key not in r:
-                raise ValueError(f"settings: result.{key} missing")
-        if r["problem"] not in ("bzb", "two-level"):
-            raise ValueError(f"settings: result.problem must be 'bzb' or 'two-level', got {r['problem']!r}")
+                raise InvalidInput(f"settings: result.{key} missing")
+        if r["problem"] not in ("uniform", "bzb", "two-level"):
+            raise InvalidInput(
+                f"settings: result.problem must be 'uniform', 'bzb' or 'two-level', got {r['problem']!r}"
+            )
         try:
             command = CycleCommand.model_validate(r["command"])
         except Exception as exc:  # pydantic's ValidationError: named in the message
-            raise ValueError(f"settings: result.command invalid ({exc})") from None
-        return cls(command, [float(v) for v in r["x_best"]], r["problem"], [float(v) for v in r["t_max_c"]])
+            raise InvalidInput(f"settings: result.command invalid ({exc})") from None
+        problem, x = r["problem"], [float(v) for v in r["x_best"]]
+        if problem == "uniform" or r.get("answer_source") == "uniform" or not x:
+            # The uniform derating's settings (alone, or standing as a method's answer): the
+            # re-optimisation tunes them as bang-zero-bang descriptors, from the task's own.
+            problem, x = "bzb", None
+        return cls(command, x, problem, [float(v) for v in r["t_max_c"]])
 
 
 def load_settings_export(path: str | Path) -> SettingsExport:
     p = Path(path)
     if not p.is_file():
-        raise ValueError(f"--settings: {str(p)!r} is not a readable file")
+        raise InvalidInput(f"--settings: {str(p)!r} is not a readable file")
     try:
         return SettingsExport.from_dict(json.loads(p.read_text()))
     except json.JSONDecodeError as exc:
-        raise ValueError(f"--settings: not valid JSON ({exc})") from None
+        raise InvalidInput(f"--settings: not valid JSON ({exc})") from None
 
 
 def build_monitor(
@@ -84,7 +92,7 @@ def build_monitor(
     robot = default_rx90()
     kind = "bzb" if settings is None else settings.problem
     problem_cls = BangZeroBangTuning if kind == "bzb" else TwoLevelResources
-    x = None if settings is None else np.asarray(settings.x, dtype=float)
+    x = None if settings is None or settings.x is None else np.asarray(settings.x, dtype=float)
     return ProductionMonitor(
         cell,
         thermal,

@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import InvalidInput
 from ..thermal.model import ThermalModel, cycle_integrals
 from ..thermal.transient import TransientModel
 
@@ -31,9 +32,9 @@ def warmup_view(
     """The curves of a sampled cycle (t (N,), torque, velocity (N, n)) at ``thermal``'s ambient: times (h),
     temperature (N, m) °C, band (N, m) K, stabilised °C, time to within ``tolerance_k`` of it (h), T_max."""
     if not (np.isfinite(hours) and 0 < hours <= 72):
-        raise ValueError(f"hours: must lie in (0, 72], got {hours}")
+        raise InvalidInput(f"hours: must lie in (0, 72], got {hours}")
     if not (np.isfinite(step_s) and step_s > 0):
-        raise ValueError(f"step_s: must be > 0 s, got {step_s}")
+        raise InvalidInput(f"step_s: must be > 0 s, got {step_s}")
     i2, v2, tc = cycle_integrals(t, torque, velocity)
     i, v = i2 / tc, v2 / tc
     rise = thermal.rise(i, v)

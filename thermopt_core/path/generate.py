@@ -18,6 +18,7 @@ from typing import Literal
 
 import numpy as np
 
+from ..errors import InvalidInput
 from ..robot.model import RobotModel
 from ..robot.parameters import Payload
 from .geometry import JointPath, LinearPath, ViaPointPath, check_path_limits
@@ -74,7 +75,7 @@ def random_motion(
     spline leaves the joint ranges is drawn again.
     """
     if n_via < 0:
-        raise ValueError(f"n_via: at least 0, got {n_via}")
+        raise InvalidInput(f"n_via: at least 0, got {n_via}")
     span = robot.upper - robot.lower
     lo, hi = robot.lower + margin * span, robot.upper - margin * span
     for _ in range(1000):
