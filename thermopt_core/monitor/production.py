@@ -63,7 +63,7 @@ class MonitorConfig:
             "lookahead_h": self.lookahead_h >= 0,
             "trend_window_h": self.trend_window_h > 0,
             "sensor_noise_k": self.sensor_noise_k > 0,
-            "reoptimise_cycles": self.reoptimise_cycles >= 2,
+            "reoptimise_cycles": self.reoptimise_cycles >= 6,
         }
         for name, ok in checks.items():
             value = getattr(self, name)
