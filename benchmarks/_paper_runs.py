@@ -132,10 +132,15 @@ def execute_run(spec: RunSpec, out_dir: str | None = None) -> dict[str, Any]:
     }
     record["summary"] = summarise(record)
     if out_dir is not None:
-        path = Path(out_dir) / f"{spec.name}.json"
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(record, indent=1, default=_json_default))
+        write_record(out_dir, spec.name, record)
     return record
+
+
+def write_record(out_dir: str, name: str, record: dict[str, Any]) -> None:
+    """One run's record as ``<out_dir>/<name>.json`` (numpy values as lists)."""
+    path = Path(out_dir) / f"{name}.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(record, indent=1, default=_json_default))
 
 
 def _json_default(x: Any) -> Any:

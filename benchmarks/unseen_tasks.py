@@ -55,7 +55,7 @@ sys.path.insert(0, str(ROOT))
 
 import numpy as np  # noqa: E402
 from _common import machine, replace_section  # noqa: E402
-from _paper_runs import RecordingCell, convergence_index  # noqa: E402
+from _paper_runs import RecordingCell, convergence_index, write_record  # noqa: E402
 
 from thermopt_core.cell import CycleCommand, SimulatedCell  # noqa: E402
 from thermopt_core.cell.generate import GeneratedCase, generate_case  # noqa: E402
@@ -172,16 +172,8 @@ def execute_run(spec: dict[str, Any], out_dir: str | None = None) -> dict[str, A
         "wall_s": time.perf_counter() - wall0,
     }
     if out_dir is not None:
-        path = Path(out_dir) / f"{spec['name']}.json"
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(record, indent=1, default=_json_default))
+        write_record(out_dir, spec["name"], record)
     return record
-
-
-def _json_default(x: Any) -> Any:
-    if isinstance(x, np.ndarray | np.generic):
-        return x.tolist()
-    raise TypeError(type(x).__name__)
 
 
 def plan(args: argparse.Namespace) -> list[dict[str, Any]]:
