@@ -40,7 +40,7 @@ from scipy.interpolate import PchipInterpolator
 from scipy.optimize import minimize
 
 from thermopt_core.cell import CellSettings, SimulatedCell, builtin_task
-from thermopt_core.optimize.problems import TwoLevelResources
+from thermopt_core.optimize.two_level import TwoLevelResources
 from thermopt_core.robot import Payload, default_rx90, simulated_hardware_rx90
 from thermopt_core.thermal import ThermalModel
 from thermopt_core.thermal.defaults import default_plant, default_thermal_model

@@ -19,8 +19,9 @@ from typing import Any
 import numpy as np
 
 from thermopt_core.cell import CycleCommand, CycleMeasurement, SimulatedCell, builtin_task
-from thermopt_core.optimize.problems import BangZeroBangTuning, TwoLevelResources
+from thermopt_core.optimize.problems import BangZeroBangTuning
 from thermopt_core.optimize.run import CellOptimisation, OptimisationConfig
+from thermopt_core.optimize.two_level import TwoLevelResources
 from thermopt_core.robot import default_rx90
 from thermopt_core.thermal.defaults import default_thermal_model
 

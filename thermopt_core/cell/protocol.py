@@ -18,6 +18,10 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 from ..errors import InvalidInput
 from .task import Descriptor, Task
 
+# The largest share of a motion's limits a spline command may keep free (what the planner's
+# model misses there can be most of the torque: an undeclared part on a lightly loaded joint).
+MAX_LIMIT_MARGIN = 0.85
+
 __all__ = [
     "Cell",
     "CycleCommand",
@@ -46,7 +50,7 @@ class MotionCommand(BaseModel):
     zero_end_acceleration: bool = False
     # Fraction of each joint's velocity and peak torque the spline keeps free: a margin for what
     # the planner's model gets wrong (friction, an undeclared part).
-    limit_margin: float = Field(1e-3, ge=0, lt=0.5)
+    limit_margin: float = Field(1e-3, ge=0, le=MAX_LIMIT_MARGIN)
 
     @model_validator(mode="after")
     def _fields_match_generator(self) -> MotionCommand:

@@ -75,7 +75,8 @@ def build_monitor(
 ) -> ProductionMonitor:
     """The simulated cell (following ``ambient``, from cold) running the task's own descriptors or the
     exported setting, watched by a :class:`ProductionMonitor` (default models, the export's T_max)."""
-    from ..optimize.problems import BangZeroBangTuning, TwoLevelResources
+    from ..optimize.problems import BangZeroBangTuning
+    from ..optimize.two_level import TwoLevelResources
 
     ambient = ambient or AmbientProfile()
     thermal = thermal or default_thermal_model()

@@ -132,6 +132,18 @@ class FactorSearch:
             return lo + 0.5 * width
         return min(max(root, lo + 0.1 * width), self.hi - 0.1 * width)
 
+    def sync(self, kept_u: float | None) -> None:
+        """The bracket's lower end is the factor the run keeps now (it falls back when repeats
+        raise the allowance, and the bracket re-opens below what was believed feasible)."""
+        if (
+            self.pending is None
+            and kept_u != self.lo
+            and (kept_u is None or self.lo is None or kept_u < self.lo)
+        ):
+            self.lo = kept_u
+            if self.hi is not None and self.lo is not None and self.hi <= self.lo:
+                self.hi = None
+
     def ask(self) -> np.ndarray:
         if self.pending is None:
             self.pending = self._next()

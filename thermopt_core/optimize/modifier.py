@@ -16,7 +16,7 @@ import numpy as np
 
 from .driver import InnerSolverSettings, penalty_method
 from .penalties import make_strategy
-from .problems import CellProblem
+from .problems import CellProblem, Prediction
 
 __all__ = ["ModifierAdaptation"]
 
@@ -37,6 +37,10 @@ class ModifierAdaptation:
         self.bias_c = np.zeros(n_constraints)
         self.scale = np.ones(n_constraints)
         self.ratio = np.zeros(n_constraints, dtype=bool) if ratio is None else np.asarray(ratio, dtype=bool)
+        # The largest factor any executed cycle over a limit showed (a limit event, or a measured
+        # ratio above the corrected prediction): re-anchoring never goes below it, so a candidate
+        # like the one that passed the limit is screened instead of run again.
+        self.floor = np.ones(n_constraints)
         self.n = 0
 
     def _factor(self, predicted_c: np.ndarray, measured_c: np.ndarray) -> np.ndarray:
@@ -70,12 +74,13 @@ class ModifierAdaptation:
             self.scale = np.where(factor > self.scale, factor, 0.5 * (self.scale + factor))
             self.bias_t = measured_t - predicted_t
             self.n = max(self.n, 1)
-            return
-        self.n += 1
-        w = 1.0 / min(self.n, 10)
-        self.bias_t += w * ((measured_t - predicted_t) - self.bias_t)
-        self.bias_c += w * (offset - self.bias_c)
-        self.scale += w * (factor - self.scale)
+        else:
+            self.n += 1
+            w = 1.0 / min(self.n, 10)
+            self.bias_t += w * ((measured_t - predicted_t) - self.bias_t)
+            self.bias_c += w * (offset - self.bias_c)
+            self.scale += w * (factor - self.scale)
+        self.scale = np.where(self.ratio, np.maximum(self.scale, self.floor), self.scale)
 
     def anchor(
         self, predicted_t: float, predicted_c: np.ndarray, measured_t: float, measured_c: np.ndarray
@@ -86,19 +91,25 @@ class ModifierAdaptation:
         iterate, as in MA-RTO)."""
         self.bias_t = measured_t - predicted_t
         self.bias_c = np.where(self.ratio, 0.0, np.asarray(measured_c, dtype=float) - np.asarray(predicted_c))
-        self.scale = np.where(self.ratio, self._factor(predicted_c, measured_c), 1.0)
+        self.scale = np.where(self.ratio, np.maximum(self._factor(predicted_c, measured_c), self.floor), 1.0)
         self.n = max(self.n, 1)
 
     def raise_to(self, index: int, predicted_c: float, measured_c: float) -> None:
-        """At least what one cycle measured at constraint ``index`` (a limit event there)."""
+        """At least what one cycle measured at constraint ``index`` (over its limit there), from
+        now on for a limit (:attr:`floor`), until the next anchor for the others."""
         if self.ratio[index]:
-            self.scale[index] = max(self.scale[index], float(self._factor(predicted_c, measured_c)))
+            k = float(self._factor(predicted_c, measured_c))
+            self.floor[index] = max(self.floor[index], k)
+            self.scale[index] = max(self.scale[index], k)
         else:
             self.bias_c[index] = max(self.bias_c[index], measured_c - predicted_c)
 
     def corrected(self, problem: CellProblem, x: np.ndarray) -> tuple[float, np.ndarray]:
         """The corrected model's cycle time and constraints at x."""
-        pred = problem.predict(x)
+        return self.correct(problem.predict(x))
+
+    def correct(self, pred: Prediction) -> tuple[float, np.ndarray]:
+        """The corrected cycle time and constraints of a model's prediction."""
         if not pred.plannable:
             return pred.cycle_time_s + self.bias_t, pred.constraints.copy()
         return pred.cycle_time_s + self.bias_t, self.apply(pred.constraints)
@@ -110,7 +121,9 @@ class ModifierAdaptation:
         margin: np.ndarray,
         evaluations: int,
     ) -> np.ndarray:
-        """The corrected model's optimum near x, each constraint ``margin`` inside its limit.
+        """The corrected model's optimum near x, each constraint ``margin`` inside its limit,
+        on the problem's search model, with at most ``evaluations`` predictions (the problem's
+        ``search_evaluations`` when it has a cheap model).
 
         COBYLA sees the constraints itself, so from a point the offset says is infeasible it
         returns to the boundary instead of trading a small violation against time, as a
@@ -119,8 +132,10 @@ class ModifierAdaptation:
         lower, upper = problem.bounds()
         inner = InnerSolverSettings(solver="cobyla", rho_begin=0.05, rho_end=1e-4)
 
+        model = problem.search_model()
+
         def predicted(y: np.ndarray) -> tuple[float, np.ndarray]:
-            f, c = self.corrected(problem, y)
+            f, c = self.correct(model(y))
             return f, c + margin
 
         res = penalty_method(
@@ -130,7 +145,7 @@ class ModifierAdaptation:
             upper,
             make_strategy("augmented-lagrangian", problem.n_constraints),  # unused by COBYLA
             inner,
-            max_evaluations=min(problem.model_start_evaluations, evaluations),
+            max_evaluations=problem.search_evaluations or min(problem.model_start_evaluations, evaluations),
         )
         if res.x_best is not None:
             return res.x_best
@@ -142,9 +157,16 @@ class ModifierAdaptation:
         return np.asarray(best.x, dtype=float)
 
     def state(self) -> dict[str, Any]:
-        return {"t": self.bias_t, "c": self.bias_c.tolist(), "scale": self.scale.tolist(), "n": self.n}
+        return {
+            "t": self.bias_t,
+            "c": self.bias_c.tolist(),
+            "scale": self.scale.tolist(),
+            "floor": self.floor.tolist(),
+            "n": self.n,
+        }
 
     def restore(self, state: dict[str, Any]) -> None:
         self.bias_t, self.n = float(state["t"]), int(state["n"])
         self.bias_c = np.asarray(state["c"], dtype=float)
         self.scale = np.asarray(state["scale"], dtype=float)
+        self.floor = np.asarray(state.get("floor", np.ones_like(self.scale)), dtype=float)

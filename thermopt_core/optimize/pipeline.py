@@ -24,9 +24,10 @@ from ..errors import InvalidInput
 from ..robot import RobotModel
 from ..thermal import ThermalModel
 from .factor_search import UniformFactor
-from .problems import BangZeroBangTuning, CellProblem, TwoLevelResources
+from .problems import BangZeroBangTuning, CellProblem
 from .results import METHODS, CycleReport, OptimisationConfig, OptimisationResult, OptimisationStatus
 from .run import CellOptimisation
+from .two_level import TwoLevelResources
 
 __all__ = ["TaskOptimisation", "make_problem", "make_optimisation", "uniform_budget"]
 

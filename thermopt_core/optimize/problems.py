@@ -23,16 +23,15 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..cell import CycleCommand, CycleMeasurement, MotionPlanner, Task
-from ..cell.protocol import MotionCommand
 from ..cell.task import Descriptor, PlcWait
 from ..errors import InvalidInput
-from ..profiles import HARDWARE_MAX_PERCENT, InfeasibleBudgetError, Profile, SplineOptions, spline_optimum
+from ..profiles import HARDWARE_MAX_PERCENT, InfeasibleBudgetError, Profile
 from ..robot import CONTROLLER_PERIOD_S, RobotModel
 from ..thermal import ThermalModel
 from ..thermal.model import cycle_integrals
@@ -40,8 +39,8 @@ from ..thermal.model import cycle_integrals
 __all__ = [
     "CellProblem",
     "BangZeroBangTuning",
-    "TwoLevelResources",
     "Prediction",
+    "MotionTerms",
     "measured_constraints",
     "measured_mean_squares",
     "motion_peaks",
@@ -51,6 +50,17 @@ __all__ = [
 
 # Lowest descriptor percentages the tuning may try (a crawl; the nominal is far above).
 _MIN_PERCENT = {"accel": 5.0, "vel": 5.0, "decel": 5.0}
+
+
+@dataclass(frozen=True)
+class MotionTerms:
+    """One motion's part of a cycle prediction: its duration (s), ∫Γ² dt and ∫q̇² dt ((n,), the
+    terms of eq. 1's means) and its limits (2,): max |Γ|/Γ_peak − 1, max |q̇|/q̇_max − 1."""
+
+    duration_s: float
+    sq_torque: np.ndarray
+    sq_velocity: np.ndarray
+    limits: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -128,8 +138,8 @@ def _window(t: np.ndarray, start_s: float, end_s: float) -> tuple[int, int]:
 
 
 def motion_peak_torques(m: CycleMeasurement, peak_torque: np.ndarray, n_motions: int) -> np.ndarray:
-    """(n_motions,) max over each motion's window of the 5-sample (20 ms) mean of |Γ_j|/Γ_peak,j."""
-    return motion_peaks(m, m.torque, peak_torque, n_motions)
+    """(n_motions,) max over each motion's window of |Γ_j|/Γ_peak,j, sample by sample."""
+    return motion_peaks(m, m.torque, peak_torque, n_motions, window=1)
 
 
 def motion_peaks(
@@ -179,6 +189,9 @@ class CellProblem(ABC):
 
     name: str = ""
     model_start_evaluations: int = 2000  # model predictions the model-based start may use
+    # When set, every model-based start searches with this many predictions of search_model()
+    # (a cheap model); otherwise a budget that grows with the dimension.
+    search_evaluations: int | None = None
 
     def __init__(
         self, task: Task, planner_robot: RobotModel, thermal: ThermalModel, confidence: float = 0.95
@@ -195,6 +208,7 @@ class CellProblem(ABC):
         # The PLC waits' means (the task's declaration), for the mean cycle's temperature.
         self._wait_means_s = [w.expected_s for w in task.cycle if isinstance(w, PlcWait)]
         self._allowance = np.zeros(self.n_constraints)
+        self._holds: tuple[np.ndarray, float] | None = None
 
     @property
     def n_constraints(self) -> int:
@@ -224,25 +238,33 @@ class CellProblem(ABC):
         return slice(m + n, m + 2 * n)
 
     def extra_constraints(self, profiles: list[Profile]) -> np.ndarray:
-        """Every motion's max |Γ|/Γ_peak − 1, then max |q̇|/q̇_max − 1, by the planner's model on
-        the controller's ticks, as the cell runs them: not the end instant, where q̇ = 0 with
-        the deceleration still on drops the Coulomb term (a one-sample torque step)."""
-        torque, velocity = np.empty(len(profiles)), np.empty(len(profiles))
+        """Every motion's max |Γ|/Γ_peak − 1, then max |q̇|/q̇_max − 1, by the planner's model."""
+        limits = np.array([self.extra_constraints_of(k, p) for k, p in enumerate(profiles)]).reshape(-1, 2)
+        return np.concatenate([limits[:, 0], limits[:, 1]])
+
+    def extra_constraints_of(self, k: int, profile: Profile) -> np.ndarray:
+        """(2,) motion k's max |Γ|/Γ_peak − 1 and max |q̇|/q̇_max − 1 by the planner's model on the
+        controller's ticks, as the cell runs them: not the end instant, where q̇ = 0 with the
+        deceleration still on drops the Coulomb term (a one-sample torque step)."""
         dt = CONTROLLER_PERIOD_S
-        for k, prof in enumerate(profiles):
-            s = prof.sample(np.arange(max(1, math.ceil(prof.duration / dt - 1e-9))) * dt)
-            robot = self.planner.robot_for(self.motions[k])
-            torque[k] = float(np.max(np.abs(s.torque) / robot.peak_torque)) - 1.0
-            velocity[k] = float(np.max(np.abs(s.qd) / robot.velocity_limit)) - 1.0
-        return np.concatenate([torque, velocity])
+        s = profile.sample(np.arange(max(1, math.ceil(profile.duration / dt - 1e-9))) * dt)
+        robot = self.planner.robot_for(self.motions[k])
+        return np.array(
+            [
+                float(np.max(np.abs(s.torque) / robot.peak_torque)) - 1.0,
+                float(np.max(np.abs(s.qd) / robot.velocity_limit)) - 1.0,
+            ]
+        )
 
     def measured_extra(self, m: CycleMeasurement) -> np.ndarray:
         """The same from the measured torques and velocities of each motion's window (they see
-        an undeclared payload, the true friction), each a 5-sample (20 ms) mean so sensor noise
-        does not read as a peak."""
+        an undeclared payload, the true friction), sample by sample like the controller's limit
+        check: a smoothed peak under-reads a peak narrower than its window (by 2.9 % of a wrist
+        joint's peak in 20 ms on a generated task), while the sensor noise makes the raw max
+        read high, the safe side, by a few σ whose scatter is in the noise allowance."""
         robot, n = self.planner.robot, len(self.motions)
-        torque = motion_peaks(m, m.torque, robot.peak_torque, n) - 1.0
-        velocity = motion_peaks(m, m.qd, robot.velocity_limit, n) - 1.0
+        torque = motion_peaks(m, m.torque, robot.peak_torque, n, window=1) - 1.0
+        velocity = motion_peaks(m, m.qd, robot.velocity_limit, n, window=1) - 1.0
         return np.concatenate([torque, velocity])
 
     def noise_allowance(self) -> np.ndarray:
@@ -325,32 +347,55 @@ class CellProblem(ABC):
         try:
             profiles = self.command_profiles(command)
         except InfeasibleBudgetError:
-            nominal = self.predict_command(CycleCommand.nominal(), dt)
-            return Prediction(
-                nominal.cycle_time_s, np.ones(self.n_constraints), nominal.temperature_c, plannable=False
-            )
+            return self.unplannable(dt)
+        return self.assemble([self.motion_terms(k, p, dt) for k, p in enumerate(profiles)])
+
+    def unplannable(self, dt: float = CONTROLLER_PERIOD_S) -> Prediction:
+        """What a command the controller cannot plan predicts: every constraint +1, the nominal's t_c."""
+        nominal = self.predict_command(CycleCommand.nominal(), dt)
+        return Prediction(
+            nominal.cycle_time_s, np.ones(self.n_constraints), nominal.temperature_c, plannable=False
+        )
+
+    def motion_terms(self, k: int, profile: Profile, dt: float = CONTROLLER_PERIOD_S) -> MotionTerms:
+        """Motion k's share of a cycle's prediction, from its controller profile sampled every dt."""
+        s = profile.sample_grid(dt)
+        i2, v2, _ = cycle_integrals(s.t, s.torque, s.qd)
+        limits = self.extra_constraints_of(k, profile)
+        return MotionTerms(float(profile.duration), i2, v2, limits)
+
+    def _hold_terms(self) -> tuple[np.ndarray, float]:
+        """∫Γ² dt (n,) and the duration (s) of the cycle's pauses, gripper actions and PLC waits
+        (each held at its mean, with the planner's gravity torque of the declared payload)."""
+        if self._holds is None:
+            sq = np.zeros(self.thermal.n_joints)
+            total = 0.0
+            for hold in self.task.holds():
+                robot = self.planner.robot_for_payload(hold.declared_payload_kg, hold.payload_com_m)
+                g = robot.gravity(hold.q)[0]
+                sq = sq + g**2 * hold.duration_s
+                total += hold.duration_s
+            self._holds = (sq, total)
+        return self._holds
+
+    def assemble(self, terms: Sequence[MotionTerms]) -> Prediction:
+        """Eq. (7) and the motions' limits of the cycle made of these motions and the task's holds."""
         thermal = self.thermal
-        n = thermal.n_joints
-        sq_torque, sq_velocity = np.zeros(n), np.zeros(n)
-        total = 0.0
-        for prof in profiles:
-            s = prof.sample_grid(dt)
-            i2, v2, _ = cycle_integrals(s.t, s.torque, s.qd)
-            sq_torque += i2
-            sq_velocity += v2
-            total += prof.duration
-        for hold in self.task.holds():
-            robot = self.planner.robot_for_payload(hold.declared_payload_kg, hold.payload_com_m)
-            g = robot.gravity(hold.q)[0]
-            sq_torque += g**2 * hold.duration_s
-            total += hold.duration_s
+        hold_sq, hold_s = self._hold_terms()
+        sq_torque = hold_sq + np.sum([t.sq_torque for t in terms], axis=0)
+        sq_velocity = np.sum([t.sq_velocity for t in terms], axis=0)
+        total = hold_s + float(sum(t.duration_s for t in terms))
         i2, v2 = sq_torque / total, sq_velocity / total
         temperature = thermal.predict(i2, v2)
         upper = thermal_upper(thermal, i2, v2, self.confidence)
-        c = np.concatenate(
-            [(upper - thermal.t_max_c) / thermal.budget_rate, self.extra_constraints(profiles)]
-        )
+        limits = np.array([t.limits for t in terms]).reshape(-1, 2)
+        c = np.concatenate([(upper - thermal.t_max_c) / thermal.budget_rate, limits[:, 0], limits[:, 1]])
         return Prediction(total, c, temperature)
+
+    def search_model(self) -> Callable[[np.ndarray], Prediction]:
+        """The prediction the model-based start searches on (many evaluations): :meth:`predict`
+        itself unless a problem has a cheaper exact-enough form."""
+        return self.predict
 
 
 class BangZeroBangTuning(CellProblem):
@@ -391,114 +436,3 @@ class BangZeroBangTuning(CellProblem):
         lo, _ = self.bounds()
         y = np.asarray(x, dtype=float).reshape(-1, 3) / np.array([k**2, k, k**2])
         return np.maximum(y.ravel(), lo)
-
-
-class TwoLevelResources(CellProblem):
-    """Report Table 1: one thermal resource p_i per motion, the controller solving sub-problem (6).
-
-    p_i is in seconds of budget: motion i may heat point k by T_k(M_i) ≤ b_k·(d(M_i) + p_i), with
-    b_k = T_max,k − γ_k − T_amb,k; i.e. ``resource_ks = p_i · b``. One scalar per motion keeps the
-    dimension at N (the report's resources per motion); each motion binds at one point anyway.
-    """
-
-    name = "two-level"
-    model_start_evaluations = 120
-
-    def __init__(
-        self,
-        task: Task,
-        planner_robot: RobotModel,
-        thermal: ThermalModel,
-        knots: int = 30,
-        zero_end_acceleration: bool = False,
-        limit_margin: float | Sequence[float] = 1e-3,
-        confidence: float = 0.95,
-    ) -> None:
-        super().__init__(task, planner_robot, thermal, confidence)
-        self.knots = knots
-        self.zero_end_acceleration = zero_end_acceleration
-        self._bounds: tuple[np.ndarray, np.ndarray] | None = None
-        self.set_limit_margins(limit_margin)
-
-    @property
-    def limit_margins(self) -> np.ndarray:
-        """(N,) fraction of each joint's peak torque and velocity motion i's spline keeps free."""
-        return self._margins.copy()
-
-    def set_limit_margins(self, margins: float | Sequence[float]) -> None:
-        """Per-motion limit margins of the controller's spline (what the planner's model gets
-        wrong there: friction, an undeclared part), e.g. learnt from the measured offsets of
-        the motions' peak torques; the resource bounds follow."""
-        arr = np.broadcast_to(np.asarray(margins, dtype=float), (len(self.motions),)).copy()
-        if not np.all(np.isfinite(arr)) or np.any(arr < 0) or np.any(arr >= 0.5):
-            raise InvalidInput(f"limit_margin: each must be in [0, 0.5), got {arr.tolist()}")
-        # Rounded so that a command (a cache key of the controller) is the same after a JSON trip.
-        arr = np.round(arr, 6)
-        if getattr(self, "_margins", None) is None or not np.array_equal(arr, self._margins):
-            self._margins = arr
-            self._bounds = None
-
-    @property
-    def labels(self) -> list[str]:
-        return [f"{m.label}.p_s" for m in self.motions]
-
-    def _residual_s(self, profile: Profile) -> float:
-        """max_k (T_k(M) − b_k d(M)) / b_k of a profile, in seconds of budget."""
-        heat = profile.heat(self.thermal, dt=0.002)
-        return float(np.max((heat - self.thermal.budget_rate * profile.duration) / self.thermal.budget_rate))
-
-    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """From the nominal bang-zero-bang motion (always achievable) to the limit-bound fastest."""
-        if self._bounds is None:
-            lo, hi = [], []
-            for k, m in enumerate(self.motions):
-                nominal = self.planner.prepare(
-                    m, MotionCommand(generator="bzb", descriptor=m.motion.descriptor)
-                )
-                fastest = spline_optimum(
-                    self.planner.robot_for(m),
-                    m.path,
-                    None,
-                    options=SplineOptions(limit_margin=float(self._margins[k])),
-                ).profile
-                r_lo, r_hi = self._residual_s(nominal), self._residual_s(fastest)
-                if r_hi <= r_lo:  # pragma: no cover - a faster motion of the same path heats less per second
-                    r_hi = r_lo + 1e-3
-                lo.append(r_lo)
-                hi.append(r_hi)
-            self._bounds = (np.array(lo), np.array(hi))
-        return self._bounds
-
-    def safe_command(self) -> CycleCommand:
-        """The lower bounds: every motion no hotter per point than its nominal bang-zero-bang, and
-        faster (the spline optimum for the nominal's own heat)."""
-        return self.command(self.bounds()[0])
-
-    def safe_point(self) -> np.ndarray:
-        return self.bounds()[0].copy()
-
-    def nominal(self) -> np.ndarray:
-        """Every motion alone at T_max (p = 0), inside the bounds."""
-        lo, hi = self.bounds()
-        return np.clip(np.zeros(len(self.motions)), lo, hi)
-
-    def command(self, x: np.ndarray) -> CycleCommand:
-        lo, hi = self.bounds()
-        x = np.clip(np.asarray(x, dtype=float), lo, hi)
-        resources = np.outer(x, self.thermal.budget_rate)
-        return CycleCommand(
-            motions=tuple(
-                MotionCommand(
-                    generator="spline",
-                    resource_ks=tuple(float(r) for r in row),
-                    knots=self.knots,
-                    zero_end_acceleration=self.zero_end_acceleration,
-                    limit_margin=float(margin),
-                )
-                for row, margin in zip(resources, self._margins, strict=True)
-            )
-        )
-
-    # command_profiles raises InfeasibleBudgetError for resources no spline duration meets (an
-    # over-declared part can make even the lower bound unreachable under the learnt margins):
-    # predict_command then says the command is not plannable, and the run never executes it.

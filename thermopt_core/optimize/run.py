@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from ..cell import Cell, CycleCommand, CycleMeasurement, TrueThermalState
+from ..cell.protocol import MAX_LIMIT_MARGIN
 from ..errors import InvalidInput
 from .bridge import ReplayMismatch, SolverBridge, SolverFinished
 from .checkpoints import RunCheckpoints
@@ -222,17 +223,21 @@ class CellOptimisation(RunCheckpoints):
             self._candidates[other.best_key] = rec | {"x": np.asarray(x_best, dtype=float).tolist()}
             self._rescan()
 
-    def _adapt_limit_margins(self) -> None:
+    def _adapt_limit_margins(self, extra: np.ndarray | None = None) -> None:
         """Before the solver starts: each motion's spline keeps free the share of its limits
-        the planner's model misses there (the learnt factor k: (1 − margin)·k ≤ 1 − allowance),
-        and the bounds, start and safe point follow. Frozen once the solver runs (it needs one
-        problem)."""
+        the planner's model misses there (the learnt factor k: (1 − margin)·k ≤ 1 − 2·allowance:
+        the allowance is re-estimated as repeats accumulate, and a limit-bound spline must stay
+        inside the screen's judgement of it), and the bounds, start and safe point follow.
+        ``extra`` (n_constraints,): more room to keep (the first start's caution). Frozen once
+        the solver runs (it needs one problem)."""
         problem = self.problem
         if hasattr(problem, "set_limit_margins"):
-            a, k = problem.noise_allowance(), self.modifier.scale
+            a, k = 2.0 * problem.noise_allowance(), self.modifier.scale
+            if extra is not None:
+                a = a + extra
             tq, vl = problem.torque_slice, problem.velocity_slice
             need = np.maximum(1.0 - (1.0 - a[tq]) / k[tq], 1.0 - (1.0 - a[vl]) / k[vl])
-            problem.set_limit_margins(np.clip(need, 1e-3, 0.45))
+            problem.set_limit_margins(np.clip(need, 1e-3, MAX_LIMIT_MARGIN))
             self.nominal_x = problem.nominal()
         self.lower, self.upper = problem.bounds()
         self.x0 = np.clip(self.nominal_x if self._x0_raw is None else self._x0_raw, self.lower, self.upper)
@@ -245,14 +250,18 @@ class CellOptimisation(RunCheckpoints):
         allowance = problem.noise_allowance()
         if self._refine_x is None:
             # The first start: the modifier is still the nominal cycle's, measured far from
-            # here; it may change by half as much again, so the start keeps that much more room.
+            # here; it may change by half as much again, so the start keeps that much more
+            # room (for the two-level splines, in their limit margins too).
             mod = self.modifier
-            margin = allowance + np.where(mod.ratio, 0.5 * np.abs(mod.scale - 1.0), np.abs(mod.bias_c))
+            extra = np.where(mod.ratio, 0.5 * np.abs(mod.scale - 1.0), np.abs(mod.bias_c))
+            self._adapt_limit_margins(extra)
+            margin = allowance + extra
             self._refine_x = self.modifier.solve(problem, self.x0, margin, 30 * self.x0.size + 60)
         x = self._refine_x
-        if not problem.predict(x).plannable:
-            # The corrected model's start is a command the controller cannot plan: the solver
-            # starts from the best point kept instead.
+        if self._screened(x):
+            # The corrected model's start is a command the controller cannot plan, or one it
+            # predicts over a limit (no point inside them all): the solver starts from the best
+            # point kept instead, and its own candidates are screened the same way.
             self._refine_left, self._refine_x = 0, None
             self._start_point = (self.best_x if self.best_x is not None else self.x0).copy()
             self._anchor_at_best()
@@ -307,6 +316,9 @@ class CellOptimisation(RunCheckpoints):
                 OptimisationStatus.CONVERGED,
                 f"stagnation: no gain above {cfg.stagnation_tol_s} s in {window} cycles",
             )
+        if isinstance(self._bridge, FactorSearch):
+            # The kept factor can fall back (a repeat raised the allowance): the bracket follows.
+            self._bridge.sync(None if self.best_x is None else float(self.best_x[0]))
         try:
             x = self._bridge.ask()
         except SolverFinished as done:
@@ -316,11 +328,7 @@ class CellOptimisation(RunCheckpoints):
         except BaseException:
             self._finished = True
             raise
-        # A command the controller cannot plan never runs, screen or not.
-        screened = not problem.predict(x).plannable
-        if cfg.safety_screen and self.modifier.n > 0 and not screened:
-            _, c_model = self.modifier.corrected(problem, x)
-            screened = bool(np.max(c_model + problem.noise_allowance()) > cfg.screen_margin)
+        screened = self._screened(x)
         if screened:
             # The cell keeps producing with the best feasible settings known (or the safe ones).
             command = self.best_command if self.best_command is not None else self._fallback
@@ -328,11 +336,15 @@ class CellOptimisation(RunCheckpoints):
             command = problem.command(x)
         run = self._execute(command, learn=False)
         kept = False
+        # The solver is told each constraint with its noise allowance, the way the screen and
+        # the kept test judge it: otherwise it settles on a boundary the screen never lets run.
+        allowance = problem.noise_allowance()
         if screened:
             self.screened += 1
             f_answer, c_answer = self.modifier.corrected(problem, x)
+            c_answer = c_answer + allowance
         else:
-            f_answer, c_answer = run["f"], run["c"].copy()
+            f_answer, c_answer = run["f"], run["c"] + allowance
             kept = self._offer_best(x, command, run)
             if not kept:
                 # Over a limit (or its allowance) where the corrected model said inside: the
@@ -349,7 +361,7 @@ class CellOptimisation(RunCheckpoints):
                 if k is not None:
                     sl = problem.velocity_slice if "velocity" in e else problem.torque_slice
                     i = sl.start + k
-                    c_answer[i] = max(c_answer[i], 0.0) + problem.noise_allowance()[i]
+                    c_answer[i] = max(c_answer[i], allowance[i]) + allowance[i]
         self.log.append(
             {
                 "x": x.tolist(),
@@ -364,6 +376,18 @@ class CellOptimisation(RunCheckpoints):
         )
         self._bridge.tell(float(f_answer), np.asarray(c_answer, dtype=float), feasible=kept)
         return report
+
+    def _screened(self, x: np.ndarray) -> bool:
+        """Whether x must not run: a command the controller cannot plan (screen or not), or
+        one the corrected model predicts over a limit by more than the screen's margin."""
+        cfg, problem = self.config, self.problem
+        pred = problem.predict(x)
+        if not pred.plannable:
+            return True
+        if not (cfg.safety_screen and self.modifier.n > 0):
+            return False
+        _, c_model = self.modifier.correct(pred)
+        return bool(np.max(c_model + problem.noise_allowance()) > cfg.screen_margin)
 
     def _anchor_at_best(self) -> None:
         """The modifier at the best point kept, from the mean of every cycle run there."""
@@ -424,7 +448,7 @@ class CellOptimisation(RunCheckpoints):
             self.event_log.extend(
                 f"cycle {self.cycle}: {e}" for e in events[: max(0, 20 - len(self.event_log))]
             )
-            self._learn_events(events, m, c)
+            self._learn_events(events, m, c, command)
         violation = bool(np.max(c) > 0) or bool(events)
         if violation:
             self.violations += 1
@@ -450,9 +474,13 @@ class CellOptimisation(RunCheckpoints):
             "violation": violation,
         }
 
-    def _learn_events(self, events: list[str], m: CycleMeasurement, c: np.ndarray) -> None:
-        """A limit event the measured constraint under-read: that motion's allowance grows by the gap."""
+    def _learn_events(
+        self, events: list[str], m: CycleMeasurement, c: np.ndarray, command: CycleCommand
+    ) -> None:
+        """A limit event the measured constraint under-read: that motion's allowance grows by the
+        gap, and the modifier's factor there is at least the one of a ratio at its limit."""
         problem = self.problem
+        pred = problem.predict_command(command)
         for e in events:
             k = _event_motion(e, m)
             if k is None:
@@ -466,6 +494,8 @@ class CellOptimisation(RunCheckpoints):
             gap = max(0.0, -float(c[i]))
             base = max(float(problem.noise_allowance()[i] - self.event_extra[i]), 1e-3)
             self.event_extra[i] = max(self.event_extra[i], gap) + base
+            if pred.plannable:
+                self.modifier.raise_to(i, float(pred.constraints[i]), max(float(c[i]), 0.0))
 
     def _refresh_allowance(self) -> None:
         if self.noise.dof >= 1:

@@ -6,9 +6,11 @@ import numpy as np
 import pytest
 
 from thermopt_core.cell import SimulatedCell, builtin_task
+from thermopt_core.cell.protocol import MAX_LIMIT_MARGIN
 from thermopt_core.optimize.export import export_descriptors, export_trajectory_csv
-from thermopt_core.optimize.problems import BangZeroBangTuning, TwoLevelResources, measured_constraints
+from thermopt_core.optimize.problems import BangZeroBangTuning, measured_constraints
 from thermopt_core.optimize.run import CellOptimisation, OptimisationConfig
+from thermopt_core.optimize.two_level import TwoLevelResources
 from thermopt_core.robot import default_rx90
 from thermopt_core.thermal.defaults import default_thermal_model
 
@@ -252,9 +254,14 @@ def test_two_level_splines_keep_free_what_the_nominal_showed_the_model_misses(th
     margins = problem.limit_margins
     k = opt.modifier.scale[problem.torque_slice]
     assert k.max() > 1.2 and np.all(margins >= 1e-3)
-    np.testing.assert_allclose(
-        margins, np.clip(1 - (1 - problem.noise_allowance()[problem.torque_slice]) / k, 1e-3, 0.45), atol=1e-6
+    # (1 − margin)·k ≤ 1 − 2·allowance on both limits: the allowance is re-estimated as repeats
+    # come, and a limit-bound spline must stay inside the screen's judgement of it.
+    a, kk = 2 * problem.noise_allowance(), opt.modifier.scale
+    need = np.maximum(
+        1 - (1 - a[problem.torque_slice]) / k,
+        1 - (1 - a[problem.velocity_slice]) / kk[problem.velocity_slice],
     )
+    np.testing.assert_allclose(margins, np.clip(need, 1e-3, MAX_LIMIT_MARGIN), atol=1e-6)
     # The carrying motions need far more room than the empty ones.
     assert margins.max() > 0.1 and margins.min() < 0.05
 
@@ -279,8 +286,8 @@ def test_peak_torque_constraints_are_per_motion_and_measured_in_each_window(ther
     m = cell.execute(problem.command(x))
     measured = problem.measured(m, problem.command(x))[0][tq]
     predicted = problem.predict(x).constraints[tq]
-    # 20 ms smoothing of the measurement lowers sharp peaks a little; never raises them.
-    assert np.all(measured <= predicted + 1e-9)
+    # Sample by sample, as the controller checks its limits: a noiseless cell reads the prediction.
+    np.testing.assert_allclose(measured, predicted, atol=1e-6)
     raw = [
         np.max(np.abs(m.torque[round(s.start_s / 0.004) : round(s.end_s / 0.004)]) / robot.peak_torque)
         for s in m.segments
@@ -299,15 +306,15 @@ def test_peak_torque_constraints_are_per_motion_and_measured_in_each_window(ther
     before = motion_peak_torques(m, robot.peak_torque, len(problem.motions))
     after = motion_peak_torques(replace(m, torque=spiked), robot.peak_torque, len(problem.motions))
     assert after[k] > 5 and np.array_equal(np.delete(after, k), np.delete(before, k))
-    # The first tick after a motion (the next segment's) is not the motion's, even smoothed;
+    # The ticks after a motion (the next segment's) are not the motion's; its last tick is;
     # and the sample at t_c is the next cycle's first, not a neighbour of t = 0.
     i_end = int(round(seg.end_s / 0.004))
     spiked = m.torque.copy()
-    spiked[i_end + 1, 1] = 10 * robot.peak_torque[1]  # the 2nd tick on: in reach of the last tick's mean
+    spiked[i_end - 1, 1] = 10 * robot.peak_torque[1]
     after = motion_peak_torques(replace(m, torque=spiked), robot.peak_torque, len(problem.motions))
-    assert after[k] > before[k]  # the smoothing reaches back into the motion's last ticks
-    spiked[i_end + 1, 1] = m.torque[i_end + 1, 1]
-    spiked[i_end + 2, 1] = 10 * robot.peak_torque[1]  # the 3rd: out of reach
+    assert after[k] > 5
+    spiked[i_end - 1, 1] = m.torque[i_end - 1, 1]
+    spiked[i_end + 1, 1] = 10 * robot.peak_torque[1]
     after = motion_peak_torques(replace(m, torque=spiked), robot.peak_torque, len(problem.motions))
     assert after[k] == before[k]
     spiked = m.torque.copy()

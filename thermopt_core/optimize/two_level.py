@@ -1,0 +1,221 @@
+"""The two-level scheme's problem (report Table 1): one thermal resource per motion.
+
+:class:`TwoLevelResources` maps the resources to spline commands the controller solves
+(sub-problem 6). Its model is separable: a cycle's prediction is the sum of each motion's
+duration and ∫Γ², ∫q̇² (eq. 1) and each motion's own limits, and each motion depends on its own
+resource only. :class:`ResourceTables` tabulates every motion's response on nodes across its
+resource bounds, so the model-based start (thousands of evaluations) interpolates instead of
+solving N splines per evaluation; the safety screen and every cycle still use the exact
+prediction.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from ..cell import CycleCommand, Task
+from ..cell.protocol import MAX_LIMIT_MARGIN, MotionCommand
+from ..errors import InvalidInput
+from ..profiles import InfeasibleBudgetError, Profile, SplineOptions, spline_optimum
+from ..robot import RobotModel
+from ..thermal import ThermalModel
+from .problems import CellProblem, MotionTerms, Prediction
+
+__all__ = ["TwoLevelResources", "ResourceTables", "MAX_LIMIT_MARGIN"]
+
+
+class TwoLevelResources(CellProblem):
+    """Report Table 1: one thermal resource p_i per motion, the controller solving sub-problem (6).
+
+    p_i is in seconds of budget: motion i may heat point k by T_k(M_i) ≤ b_k·(d(M_i) + p_i), with
+    b_k = T_max,k − γ_k − T_amb,k; i.e. ``resource_ks = p_i · b``. One scalar per motion keeps the
+    dimension at N (the report's resources per motion); each motion binds at one point anyway.
+    """
+
+    name = "two-level"
+    model_start_evaluations = 1500
+    search_evaluations = 1500  # the start searches the tabulated model: evaluations are cheap
+
+    def __init__(
+        self,
+        task: Task,
+        planner_robot: RobotModel,
+        thermal: ThermalModel,
+        knots: int = 30,
+        zero_end_acceleration: bool = False,
+        limit_margin: float | Sequence[float] = 1e-3,
+        confidence: float = 0.95,
+        table_nodes: int = 17,
+    ) -> None:
+        super().__init__(task, planner_robot, thermal, confidence)
+        self.knots = knots
+        self.zero_end_acceleration = zero_end_acceleration
+        self._bounds: tuple[np.ndarray, np.ndarray] | None = None
+        self.set_limit_margins(limit_margin)
+        self.tables = ResourceTables(self, table_nodes)
+
+    @property
+    def limit_margins(self) -> np.ndarray:
+        """(N,) fraction of each joint's peak torque and velocity motion i's spline keeps free."""
+        return self._margins.copy()
+
+    def set_limit_margins(self, margins: float | Sequence[float]) -> None:
+        """Per-motion limit margins of the controller's spline (what the planner's model gets
+        wrong there: friction, an undeclared part), e.g. learnt from the measured offsets of
+        the motions' peak torques; the resource bounds follow."""
+        arr = np.broadcast_to(np.asarray(margins, dtype=float), (len(self.motions),)).copy()
+        if not np.all(np.isfinite(arr)) or np.any(arr < 0) or np.any(arr > MAX_LIMIT_MARGIN):
+            raise InvalidInput(f"limit_margin: each must be in [0, {MAX_LIMIT_MARGIN}], got {arr.tolist()}")
+        # Rounded so that a command (a cache key of the controller) is the same after a JSON trip.
+        arr = np.round(arr, 6)
+        if getattr(self, "_margins", None) is None or not np.array_equal(arr, self._margins):
+            self._margins = arr
+            self._bounds = None
+
+    @property
+    def labels(self) -> list[str]:
+        return [f"{m.label}.p_s" for m in self.motions]
+
+    def _residual_s(self, profile: Profile) -> float:
+        """max_k (T_k(M) − b_k d(M)) / b_k of a profile, in seconds of budget."""
+        heat = profile.heat(self.thermal, dt=0.002)
+        return float(np.max((heat - self.thermal.budget_rate * profile.duration) / self.thermal.budget_rate))
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """From the nominal bang-zero-bang motion (always achievable) to the limit-bound fastest
+        (:meth:`_fastest`, which may lower a margin no spline can keep)."""
+        if self._bounds is None:
+            lo, hi = [], []
+            for k, m in enumerate(self.motions):
+                nominal = self.planner.prepare(
+                    m, MotionCommand(generator="bzb", descriptor=m.motion.descriptor)
+                )
+                fastest = self._fastest(k)
+                r_lo, r_hi = self._residual_s(nominal), self._residual_s(fastest)
+                if r_hi <= r_lo:  # pragma: no cover - a faster motion of the same path heats less per second
+                    r_hi = r_lo + 1e-3
+                lo.append(r_lo)
+                hi.append(r_hi)
+            self._bounds = (np.array(lo), np.array(hi))
+        return self._bounds
+
+    def _fastest(self, k: int) -> Profile:
+        """Motion k's limit-bound spline under its margin. A margin no duration can keep (the
+        gravity torque alone above what it leaves) is lowered in steps of 0.05 until one can:
+        the commands near the limits are then the safety screen's to refuse."""
+        m = self.motions[k]
+        while True:
+            try:
+                return spline_optimum(
+                    self.planner.robot_for(m),
+                    m.path,
+                    None,
+                    options=SplineOptions(limit_margin=float(self._margins[k])),
+                ).profile
+            except InfeasibleBudgetError:
+                if self._margins[k] <= 1e-3:
+                    raise
+                self._margins[k] = max(1e-3, round(float(self._margins[k]) - 0.05, 6))
+
+    def safe_command(self) -> CycleCommand:
+        """The lower bounds: every motion no hotter per point than its nominal bang-zero-bang, and
+        faster (the spline optimum for the nominal's own heat)."""
+        return self.command(self.bounds()[0])
+
+    def safe_point(self) -> np.ndarray:
+        return self.bounds()[0].copy()
+
+    def nominal(self) -> np.ndarray:
+        """Every motion alone at T_max (p = 0), inside the bounds."""
+        lo, hi = self.bounds()
+        return np.clip(np.zeros(len(self.motions)), lo, hi)
+
+    def motion_command(self, k: int, p: float) -> MotionCommand:
+        """Motion k's spline command for resource p (s of budget) under its limit margin."""
+        return MotionCommand(
+            generator="spline",
+            resource_ks=tuple(float(r) for r in p * self.thermal.budget_rate),
+            knots=self.knots,
+            zero_end_acceleration=self.zero_end_acceleration,
+            limit_margin=float(self._margins[k]),
+        )
+
+    def command(self, x: np.ndarray) -> CycleCommand:
+        lo, hi = self.bounds()
+        x = np.clip(np.asarray(x, dtype=float), lo, hi)
+        return CycleCommand(motions=tuple(self.motion_command(k, float(p)) for k, p in enumerate(x)))
+
+    # command_profiles raises InfeasibleBudgetError for resources no spline duration meets (an
+    # over-declared part can make even the lower bound unreachable under the learnt margins):
+    # predict_command then says the command is not plannable, and the run never executes it.
+
+    def search_model(self) -> Callable[[np.ndarray], Prediction]:
+        """The tabulated model (:class:`ResourceTables`): exact at its nodes, linear between."""
+        return self.tables.predict
+
+
+class ResourceTables:
+    """Every motion's :class:`MotionTerms` at ``nodes`` resources across its bounds.
+
+    Nodes are Chebyshev–Lobatto points of [lo_i, hi_i] (denser at the ends, where the time law
+    turns from thermally bound to limit bound). A motion's table is rebuilt when its limit
+    margin or bounds change. A node whose spline cannot be planned makes the intervals beside
+    it unplannable.
+    """
+
+    def __init__(self, problem: TwoLevelResources, nodes: int = 17) -> None:
+        if nodes < 2:
+            raise InvalidInput(f"table_nodes: need at least 2, got {nodes}")
+        self.problem = problem
+        self.nodes = nodes
+        self._tables: dict[int, tuple[tuple[float, float, float], np.ndarray, list[MotionTerms | None]]] = {}
+
+    def _table(self, k: int) -> tuple[np.ndarray, list[MotionTerms | None]]:
+        problem = self.problem
+        lo, hi = problem.bounds()
+        key = (float(problem.limit_margins[k]), float(lo[k]), float(hi[k]))
+        cached = self._tables.get(k)
+        if cached is not None and cached[0] == key:
+            return cached[1], cached[2]
+        u = 0.5 * (1.0 - np.cos(np.pi * np.arange(self.nodes) / (self.nodes - 1)))
+        ps = lo[k] + (hi[k] - lo[k]) * u
+        terms: list[MotionTerms | None] = []
+        motion = problem.motions[k]
+        for p in ps:
+            try:
+                profile = problem.planner.prepare(motion, problem.motion_command(k, float(p)))
+            except InfeasibleBudgetError:
+                terms.append(None)
+                continue
+            terms.append(problem.motion_terms(k, profile))
+        self._tables[k] = (key, ps, terms)
+        return ps, terms
+
+    def terms(self, k: int, p: float) -> MotionTerms | None:
+        """Motion k's terms at resource p (clipped to its bounds), linear between nodes; None if
+        a node beside p cannot be planned."""
+        ps, terms = self._table(k)
+        p = float(np.clip(p, ps[0], ps[-1]))
+        j = int(np.clip(np.searchsorted(ps, p, side="right") - 1, 0, len(ps) - 2))
+        a, b = terms[j], terms[j + 1]
+        if a is None or b is None:
+            return None
+        w = (p - ps[j]) / (ps[j + 1] - ps[j]) if ps[j + 1] > ps[j] else 0.0
+        if not math.isfinite(w):  # pragma: no cover - nodes are distinct by construction
+            w = 0.0
+        return MotionTerms(
+            (1 - w) * a.duration_s + w * b.duration_s,
+            (1 - w) * a.sq_torque + w * b.sq_torque,
+            (1 - w) * a.sq_velocity + w * b.sq_velocity,
+            (1 - w) * a.limits + w * b.limits,
+        )
+
+    def predict(self, x: np.ndarray) -> Prediction:
+        """The cycle's prediction for resources x ((N,), s) from the tables."""
+        terms = [self.terms(k, float(p)) for k, p in enumerate(np.asarray(x, dtype=float))]
+        if any(t is None for t in terms):
+            return self.problem.unplannable()
+        return self.problem.assemble(terms)  # type: ignore[arg-type]
