@@ -1,0 +1,149 @@
+"""The two-level problem's tabulated model, the modifier's floors, and what the solver is told."""
+
+import numpy as np
+import pytest
+
+from thermopt_core.cell import SimulatedCell, builtin_task
+from thermopt_core.cell.generate import generate_case
+from thermopt_core.errors import InvalidInput
+from thermopt_core.optimize.factor_search import FactorSearch
+from thermopt_core.optimize.modifier import ModifierAdaptation
+from thermopt_core.optimize.results import OptimisationConfig
+from thermopt_core.optimize.run import CellOptimisation
+from thermopt_core.optimize.two_level import TwoLevelResources
+from thermopt_core.robot import default_rx90
+from thermopt_core.thermal.defaults import default_thermal_model
+
+
+@pytest.fixture(scope="module")
+def generated_problem():
+    case = generate_case(5, max_motions=4)
+    thermal = default_thermal_model().with_limits(t_max_c=case.t_max_c)
+    return TwoLevelResources(case.task, default_rx90(), thermal, table_nodes=5)
+
+
+def test_the_tables_are_the_exact_prediction_at_their_nodes(generated_problem):
+    problem = generated_problem
+    tables = problem.tables
+    nodes = [tables._table(k)[0] for k in range(len(problem.motions))]
+    for j in (0, 2, 4):
+        x = np.array([ps[j] for ps in nodes])
+        exact, tab = problem.predict(x), tables.predict(x)
+        assert exact.plannable and tab.plannable
+        assert tab.cycle_time_s == pytest.approx(exact.cycle_time_s, rel=1e-12)
+        np.testing.assert_allclose(tab.constraints, exact.constraints, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(tab.temperature_c, exact.temperature_c, rtol=1e-10)
+
+
+def test_between_nodes_the_tables_interpolate_each_motion_alone(generated_problem):
+    """Motion k's terms depend on p_k only: moving one resource between two nodes moves the
+    cycle time linearly, and the result stays near the exact prediction."""
+    problem = generated_problem
+    tables = problem.tables
+    ps = tables._table(0)[0]
+    base = np.array([tables._table(k)[0][2] for k in range(len(problem.motions))])
+    times = []
+    for w in (0.0, 0.25, 0.5, 1.0):
+        x = base.copy()
+        x[0] = (1 - w) * ps[1] + w * ps[2]
+        times.append(tables.predict(x).cycle_time_s)
+    assert times[1] - times[0] == pytest.approx(0.25 * (times[3] - times[0]), rel=1e-9, abs=1e-12)
+
+
+def test_the_default_tables_are_near_the_exact_model_between_nodes():
+    """With the default 17 nodes, midway between any two nodes of a motion the cycle time and
+    the limits are within a small fraction of the exact prediction (the start's search model;
+    the screen and the cycles use the exact one)."""
+    case = generate_case(5, max_motions=4)
+    thermal = default_thermal_model().with_limits(t_max_c=case.t_max_c)
+    problem = TwoLevelResources(case.task, default_rx90(), thermal)
+    tables = problem.tables
+    base = np.array([tables._table(k)[0][8] for k in range(len(problem.motions))])
+    ps = tables._table(1)[0]
+    for j in range(0, len(ps) - 1, 3):
+        x = base.copy()
+        x[1] = 0.5 * (ps[j] + ps[j + 1])
+        tab, exact = tables.predict(x), problem.predict(x)
+        assert tab.cycle_time_s == pytest.approx(exact.cycle_time_s, rel=5e-3)
+        th = problem.thermal_slice
+        np.testing.assert_allclose(tab.constraints[th], exact.constraints[th], atol=2e-3)
+        # A peak can move to another joint between nodes: within a few % of the limit.
+        np.testing.assert_allclose(tab.constraints[th.stop :], exact.constraints[th.stop :], atol=0.05)
+
+
+def test_a_new_margin_rebuilds_only_that_motions_table(generated_problem):
+    problem = generated_problem
+    tables = problem.tables
+    before = [tables._table(k) for k in range(len(problem.motions))]
+    old = problem.limit_margins
+    try:
+        margins = old.copy()
+        margins[1] = 0.2
+        problem.set_limit_margins(margins)
+        after = [tables._table(k) for k in range(len(problem.motions))]
+        assert after[1][1] is not before[1][1]
+        assert all(after[k][1] is before[k][1] for k in range(len(after)) if k != 1)
+        # A tighter margin never lets the fastest spline peak higher.
+        assert after[1][1][-1].limits[0] <= before[1][1][-1].limits[0] + 1e-9
+    finally:
+        problem.set_limit_margins(old)
+
+
+def test_margins_are_checked(generated_problem):
+    with pytest.raises(InvalidInput, match="limit_margin"):
+        generated_problem.set_limit_margins(0.9)
+    with pytest.raises(InvalidInput, match="table_nodes"):
+        TwoLevelResources(generated_problem.task, default_rx90(), generated_problem.thermal, table_nodes=1)
+
+
+def test_a_passed_limit_is_a_floor_the_anchor_keeps():
+    """After a cycle over a limit the factor there never falls back below what it showed, even
+    when the modifier is re-anchored at a point whose own factor is lower."""
+    ratio = np.array([False, True])
+    mod = ModifierAdaptation(2, ratio)
+    mod.anchor(1.0, np.array([-0.2, -0.5]), 1.0, np.array([-0.1, -0.45]))  # k = 0.55 / 0.5 = 1.1
+    assert mod.scale[1] == pytest.approx(1.1)
+    mod.raise_to(1, -0.4, 0.2)  # measured 1.2 where 0.6 was predicted: k = 2
+    assert mod.floor[1] == pytest.approx(2.0) and mod.scale[1] == pytest.approx(2.0)
+    mod.anchor(1.0, np.array([-0.2, -0.5]), 1.0, np.array([-0.1, -0.45]))
+    assert mod.scale[1] == pytest.approx(2.0)  # the floor stands
+    assert mod.bias_c[0] == pytest.approx(0.1)  # thermal: the anchor's offset
+    mod.update(1.0, np.array([-0.2, -0.5]), 1.0, np.array([-0.1, -0.45]))
+    assert mod.scale[1] >= 2.0 - 1e-12
+    fresh = ModifierAdaptation(2, ratio)
+    fresh.restore(mod.state())
+    np.testing.assert_array_equal(fresh.floor, mod.floor)
+    legacy = {k: v for k, v in mod.state().items() if k != "floor"}  # an older checkpoint
+    fresh.restore(legacy)
+    np.testing.assert_array_equal(fresh.floor, np.ones(2))
+
+
+def test_the_factor_bracket_follows_the_kept_factor_down():
+    search = FactorSearch(-1.0, 1.0, 0.3, lambda u: u - 0.5)
+    search.hi = 0.35
+    search.sync(0.1)  # repeats demoted the point at 0.3: the bracket re-opens below it
+    assert search.lo == 0.1 and search.hi == 0.35
+    search.sync(0.2)  # a higher kept factor is the solver's own business (told feasible)
+    assert search.lo == 0.1
+    search.sync(None)
+    assert search.lo is None and search.hi == 0.35
+
+
+def test_the_solver_is_told_each_constraint_with_its_allowance():
+    """What the solver hears for a cycle it ran is the measurement plus the noise allowance
+    (how the screen and the kept test judge it); for a screened one, the corrected model plus it."""
+    task = builtin_task("simple")
+    robot = default_rx90()
+    thermal = default_thermal_model()
+    from thermopt_core.optimize.problems import BangZeroBangTuning
+
+    problem = BangZeroBangTuning(task, robot, thermal)
+    cell = SimulatedCell(task, thermal_model=thermal, seed=4)
+    opt = CellOptimisation(cell, problem, OptimisationConfig(max_cycles=24))
+    opt.run()
+    solver = [r for r in opt.reports if r.phase == "solver" and not r.screened and not r.events]
+    assert solver
+    for r in solver:
+        np.testing.assert_allclose(
+            r.answer_constraints, np.add(r.constraints, r.noise_allowance), rtol=0, atol=1e-12
+        )
