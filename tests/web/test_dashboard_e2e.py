@@ -220,7 +220,15 @@ def test_result_band_uniform_gain_and_profile_status(page, server):
     pg = page
     pg.goto(server.url + "/#/jobs")
     pg.wait_for_selector("#f-task_id option", state="attached")
+    pg.wait_for_selector("#f-solver option", state="attached")
     assert pg.locator("#f-method option[value=uniform]").count() == 1
+    # The form's names are the core's, through the OpenAPI schema (no copy in the page).
+    from thermopt_core.optimize.results import METHODS, PENALTIES, SOLVERS
+
+    for name, names in (("method", METHODS), ("penalty", PENALTIES), ("solver", SOLVERS)):
+        shown = pg.eval_on_selector_all(f"#f-{name} option", "els => els.map(e => e.value)")
+        assert shown == list(names), (name, shown)
+    assert pg.input_value("#f-penalty") == "augmented-lagrangian" and pg.input_value("#f-solver") == "newuoa"
     pg.select_option("#f-task_id", label="simple (2 motions)")
     pg.select_option("#f-method", "two-level")
     pg.fill("#f-confidence", "0.9")

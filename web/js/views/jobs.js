@@ -6,13 +6,24 @@ import { h, percent, say, statusBadge } from "../format.js";
 import { LiveJob } from "../live.js";
 
 const POLL_MS = 2000;
-const PENALTIES = ["augmented-lagrangian", "quadratic", "exponential", "exact-l1"];
-const SOLVERS = ["newuoa", "newuoa-bound", "bobyqa", "cobyla", "cobyqa"];
-const METHODS = [
-  ["bzb", "bzb"],
-  ["two-level", "two-level"],
-  ["uniform", "uniform (one factor, the baseline)"],
-];
+// The method / penalty / solver names are the server's (its OpenAPI schema, from the core's
+// one list); only a friendlier label for a name lives here.
+const LABELS = { uniform: "uniform (one factor, the baseline)" };
+const CHOICES = ["method", "penalty", "solver"];
+
+/** Fill the method, penalty and solver selects from the OpenAPI schema of OptimisationCreate. */
+async function loadApiNames(c) {
+  const res = await fetch("/openapi.json", { headers: { Accept: "application/json" } });
+  if (!res.ok) throw new Error(`the API schema answered HTTP ${res.status}`);
+  const props = (await res.json())?.components?.schemas?.OptimisationCreate?.properties;
+  for (const name of CHOICES) {
+    const values = props?.[name]?.enum;
+    if (!Array.isArray(values) || !values.length) throw new Error(`the API schema has no ${name} names`);
+    const keep = values.includes(c[name].value) ? c[name].value : props[name].default ?? values[0];
+    c[name].replaceChildren(...options(values.map((v) => [v, LABELS[v] || v]), keep));
+    c[name].disabled = false;
+  }
+}
 
 function field(name, label, control, hint) {
   const id = `f-${name}`;
@@ -63,23 +74,9 @@ export function mount(root, routeInfo) {
   const formMsg = h("div#form-errors.msgs", { role: "alert" });
   const c = {
     task_id: h("select", { required: true }),
-    method: h("select", {}, options(METHODS, "bzb")),
-    penalty: h(
-      "select",
-      {},
-      options(
-        PENALTIES.map((p) => [p, p]),
-        "augmented-lagrangian",
-      ),
-    ),
-    solver: h(
-      "select",
-      {},
-      options(
-        SOLVERS.map((s) => [s, s]),
-        "newuoa",
-      ),
-    ),
+    method: h("select", { disabled: true }),
+    penalty: h("select", { disabled: true }),
+    solver: h("select", { disabled: true }),
     thermal_model_id: h("select", {}, h("option", { value: "" }, "newest")),
     t_max_c: h("input", { type: "number", step: "0.5", inputmode: "decimal", placeholder: "model's T_max" }),
     max_cycles: h("input", { type: "number", step: "1", value: "60", inputmode: "numeric" }),
@@ -261,6 +258,11 @@ export function mount(root, routeInfo) {
       if (Array.isArray(tm)) c.t_max_c.placeholder = `model's: ${Math.min(...tm)} °C`;
     } catch (err) {
       say(msg, `Could not load tasks and models: ${err.message}`, "error");
+    }
+    try {
+      await loadApiNames(c);
+    } catch (err) {
+      say(msg, `Could not read the method, penalty and solver names: ${err.message}`, "error");
     }
   }
 
