@@ -261,12 +261,14 @@ def summarise(records: list[dict[str, Any]]) -> dict[str, Any]:
                     r["rerun"]["event_cycles"] > 0 or r["rerun"]["velocity_fraction"] > 1 + 1e-9 for r in rs
                 ),
                 "repeat_events": sum(r["repeat_event_cycles"] for r in rs),
+                # runs whose answer is the method's own point (not the uniform fallback)
+                "own": sum(r["result"].get("answer_source") == r["spec"]["method"] for r in rs),
                 "violations": sum(r["violations"] for r in rs),
                 "conv_median": _median([r["conv_cycles"] for r in rs]),
                 "cycles_median": _median([r["cycles"] for r in rs]),
             }
         rows.append(row)
-    return {"rows": rows, "targets": _targets(records, rows)}
+    return {"rows": rows, "targets": _targets(records, rows), "confidence_costs": confidence_costs(records)}
 
 
 def _targets(records: list[dict[str, Any]], rows: list[dict[str, Any]]) -> list[tuple[str, str, bool | None]]:
@@ -318,30 +320,49 @@ def _targets(records: list[dict[str, Any]], rows: list[dict[str, Any]]) -> list[
         out.append(
             (f"{TARGETS['median_convergence']} ({m})", _fmt(conv, ".0f"), conv is not None and conv <= 50)
         )
-    point = [r for r in records if r["spec"].get("variant", "").endswith("@0")]
-    if not point:
-        out.append((TARGETS["confidence_cost"], "not measured: no `confidence` option in this build", None))
+    costs = confidence_costs(records)
+    if not costs:
+        out.append((TARGETS["confidence_cost"], "not measured (run with --point-estimate)", None))
     else:
-        costs = []
-        for row in rows:
-            for m in ("bzb", "two-level"):
-                if m in row and f"{m}@0" in row:
-                    a, b = row[m]["mean_s"], row[f"{m}@0"]["mean_s"]
-                    costs.append((row["task"], m, a / b - 1))
-        worst_cost = max((c for *_, c in costs), default=math.nan)
+        values = [c for *_, c in costs]
+        worst = max(costs, key=lambda c: c[-1])
+        over = sum(c > 0.02 for c in values)
         out.append(
             (
                 TARGETS["confidence_cost"],
-                f"worst {100 * worst_cost:+.1f} % (per task in the table)",
-                bool(costs) and worst_cost <= 0.02,
+                f"median {100 * statistics.median(values):+.1f} %, worst {100 * worst[-1]:+.1f} % "
+                f"({worst[0]} {worst[1]}), {over} of {len(values)} task×method above 2 % "
+                "(same cell seeds; per task below)",
+                over == 0,
             )
         )
     return out
 
 
+def confidence_costs(records: list[dict[str, Any]]) -> list[tuple[str, str, float]]:
+    """(task, method, cost) of the 95 % confidence against the point estimate: the re-run mean
+    cycle at the default confidence over the one at confidence 0, on the same cell seeds, minus 1."""
+    runs = {
+        (r["task"], r["spec"].get("variant", r["spec"]["method"]), r["spec"]["seed"]): r
+        for r in records
+        if r["answered"]
+    }
+    out = []
+    for task in sorted({k[0] for k in runs}):
+        for m in ("bzb", "two-level"):
+            pairs = [
+                (runs[(task, m, s)]["rerun"]["mean_s"], runs[(task, f"{m}@0", s)]["rerun"]["mean_s"])
+                for (t, v, s) in runs
+                if t == task and v == m and (task, f"{m}@0", s) in runs
+            ]
+            if pairs:
+                out.append((task, m, float(np.mean([a / b - 1 for a, b in pairs]))))
+    return out
+
+
 def render(summary: dict[str, Any], meta: dict[str, Any]) -> str:
     rows, targets = summary["rows"], summary["targets"]
-    variants = [v for v in (*METHODS, "bzb@0", "two-level@0") if any(v in r for r in rows)]
+    variants = [v for v in METHODS if any(v in r for r in rows)]
     lines = [
         SECTION,
         "",
@@ -367,7 +388,8 @@ def render(summary: dict[str, Any], meta: dict[str, Any]) -> str:
         "### Per task (means over the cell seeds; cycle times are the re-run's mean, s)",
         "",
         "Columns per method: re-run mean t_c ± sd (min–max) · gain over the uniform answer · worst "
-        "true stabilised T − T_max (K) · runs whose re-run had an event · median cycles to convergence.",
+        "true stabilised T − T_max (K) · runs whose re-run had an event · median cycles to convergence "
+        "· (bzb, two-level) runs whose answer is the method's own point, not the uniform fallback.",
         "",
         "| task | N | bound | T_max | nominal | " + " | ".join(variants) + " |",
         "|---|---|---|---|---|" + "---|" * len(variants),
@@ -388,12 +410,33 @@ def render(summary: dict[str, Any], meta: dict[str, Any]) -> str:
                 f"{_fmt(f['mean_s'], '.2f')} ± {_fmt(f['sd_s'], '.2f')} ({_fmt(f['min_s'], '.2f')}–"
                 f"{_fmt(f['max_s'], '.2f')}){gain} · {f['worst_excess_k']:+.2f} K · "
                 f"{f['rerun_event_runs']} ev · {_fmt(f['conv_median'], '.0f')} cyc"
+                + ("" if v == "uniform" else f" · {f['own']}/{f['runs']} own")
                 + ("" if f["answered"] == f["runs"] else f" · {f['runs'] - f['answered']} no answer")
             )
         lines.append(
             f"| {row['task']} | {row['motions']} | {row['bound']} | {row['t_max_c']:g} | "
             f"{row['nominal_s']:.2f} | " + " | ".join(cells) + " |"
         )
+    costs = summary.get("confidence_costs") or []
+    if costs:
+        lines += [
+            "",
+            "### Cost of the 95 % confidence against the point estimate (confidence 0), same cell seeds",
+            "",
+            "Re-run mean cycle at confidence 0.95 / at 0, − 1 (positive: the confidence costs time).",
+            "",
+            "| task | bound | bzb | two-level |",
+            "|---|---|---|---|",
+        ]
+        bound = {row["task"]: row["bound"] for row in rows}
+        for task in sorted(
+            {c[0] for c in costs}, key=lambda t: int(t.rsplit("_", 1)[-1]) if t[-1].isdigit() else 0
+        ):
+            got = {m: c for t, m, c in costs if t == task}
+            cells = [
+                _fmt(None if m not in got else 100 * got[m], "+.1f") + " %" for m in ("bzb", "two-level")
+            ]
+            lines.append(f"| {task} | {bound.get(task, '?')} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -442,7 +485,12 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     specs = plan(args)
     if args.render_only:
-        records = [json.loads((out_dir / f"{s['name']}.json").read_text()) for s in specs]
+        missing = [s["name"] for s in specs if not (out_dir / f"{s['name']}.json").is_file()]
+        if missing:
+            print(f"render-only: {len(missing)} planned runs have no record (left out): {missing[:6]}")
+        records = [
+            json.loads((out_dir / f"{s['name']}.json").read_text()) for s in specs if s["name"] not in missing
+        ]
     else:
         records = []
         if args.resume:
