@@ -218,6 +218,16 @@ def _median(xs: list[float]) -> float | None:
     return statistics.median(xs) if xs else None
 
 
+def _answered(record: dict[str, Any]) -> bool:
+    """The run gave settings to load: its own point, or the uniform answer it fell back to (the
+    pipeline's answer then, and what the re-run ran)."""
+    res = record["result"]
+    fallback = res.get("answer_source") == "uniform" and math.isfinite(
+        res.get("optimized_cycle_time_s", math.nan)
+    )
+    return bool(record["answered"]) or fallback
+
+
 def summarise(records: list[dict[str, Any]]) -> dict[str, Any]:
     """Per task × method figures over the seeds, and the targets."""
     by: dict[tuple[int, str], list[dict[str, Any]]] = {}
@@ -238,15 +248,15 @@ def summarise(records: list[dict[str, Any]]) -> dict[str, Any]:
         uni = {r["spec"]["seed"]: r for r in by.get((t, "uniform"), [])}
         for variant in sorted({k[1] for k in by if k[0] == t}):
             rs = sorted(by[(t, variant)], key=lambda r: r["spec"]["seed"])
-            means = [r["rerun"]["mean_s"] if r["answered"] else math.nan for r in rs]
+            means = [r["rerun"]["mean_s"] if _answered(r) else math.nan for r in rs]
             gains = [
                 1 - r["rerun"]["mean_s"] / uni[r["spec"]["seed"]]["rerun"]["mean_s"]
                 for r in rs
-                if r["answered"] and r["spec"]["seed"] in uni and uni[r["spec"]["seed"]]["answered"]
+                if _answered(r) and r["spec"]["seed"] in uni and _answered(uni[r["spec"]["seed"]])
             ]
             row[variant] = {
                 "runs": len(rs),
-                "answered": sum(r["answered"] for r in rs),
+                "answered": sum(_answered(r) for r in rs),
                 "mean_s": float(np.nanmean(means)) if any(not math.isnan(m) for m in means) else math.nan,
                 "sd_s": float(np.mean([r["rerun"]["sd_s"] for r in rs])),
                 "min_s": min(r["rerun"]["min_s"] for r in rs),
@@ -275,7 +285,7 @@ def _targets(records: list[dict[str, Any]], rows: list[dict[str, Any]]) -> list[
     """(target, measured, met) for every check of the issue the runs can answer."""
     main = [r for r in records if r["spec"].get("variant", r["spec"]["method"]) in METHODS]
     out: list[tuple[str, str, bool | None]] = []
-    answered = [r for r in main if r["answered"]]
+    answered = [r for r in main if _answered(r)]
     bad = [r for r in answered if r["rerun"]["event_cycles"] or r["rerun"]["velocity_fraction"] > 1 + 1e-9]
     out.append((TARGETS["answers_with_event"], f"{len(bad)} of {len(answered)} answers", not bad))
     rep = sum(r["repeat_event_cycles"] for r in main)
@@ -345,7 +355,7 @@ def confidence_costs(records: list[dict[str, Any]]) -> list[tuple[str, str, floa
     runs = {
         (r["task"], r["spec"].get("variant", r["spec"]["method"]), r["spec"]["seed"]): r
         for r in records
-        if r["answered"]
+        if _answered(r)
     }
     out = []
     for task in sorted({k[0] for k in runs}):
