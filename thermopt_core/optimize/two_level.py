@@ -85,8 +85,9 @@ class TwoLevelResources(CellProblem):
         return float(np.max((heat - self.thermal.budget_rate * profile.duration) / self.thermal.budget_rate))
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """From the nominal bang-zero-bang motion (always achievable) to the limit-bound fastest
-        (:meth:`_fastest`, which may lower a margin no spline can keep)."""
+        """From the nominal bang-zero-bang motion's residual (or the lowest one the spline can meet
+        under its margin, :meth:`_lowest_plannable`) to the limit-bound fastest (:meth:`_fastest`,
+        which may lower a margin no spline can keep)."""
         if self._bounds is None:
             lo, hi = [], []
             for k, m in enumerate(self.motions):
@@ -97,10 +98,30 @@ class TwoLevelResources(CellProblem):
                 r_lo, r_hi = self._residual_s(nominal), self._residual_s(fastest)
                 if r_hi <= r_lo:  # pragma: no cover - a faster motion of the same path heats less per second
                     r_hi = r_lo + 1e-3
-                lo.append(r_lo)
+                lo.append(self._lowest_plannable(k, r_lo, r_hi))
                 hi.append(r_hi)
             self._bounds = (np.array(lo), np.array(hi))
         return self._bounds
+
+    def _plannable(self, k: int, p: float) -> bool:
+        try:
+            self.planner.prepare(self.motions[k], self.motion_command(k, p))
+        except InfeasibleBudgetError:
+            return False
+        return True
+
+    def _lowest_plannable(self, k: int, lo: float, hi: float, iterations: int = 12) -> float:
+        """The smallest resource in [lo, hi] motion k's spline can meet under its margin: lo
+        unless a large margin (slow, low-torque splines) makes the nominal's heat unreachable;
+        then bisection to 1/4096 of the range towards hi (the fastest spline: plannable)."""
+        if self._plannable(k, lo) or not self._plannable(k, hi):
+            # (Nothing plannable at all: the bounds stand, and every command is screened.)
+            return lo
+        a, b = lo, hi
+        for _ in range(iterations):
+            mid = 0.5 * (a + b)
+            a, b = (a, mid) if self._plannable(k, mid) else (mid, b)
+        return b
 
     def _fastest(self, k: int) -> Profile:
         """Motion k's limit-bound spline under its margin. A margin no duration can keep (the

@@ -147,3 +147,17 @@ def test_the_solver_is_told_each_constraint_with_its_allowance():
         np.testing.assert_allclose(
             r.answer_constraints, np.add(r.constraints, r.noise_allowance), rtol=0, atol=1e-12
         )
+
+
+def test_large_margins_move_the_lower_bound_to_a_plannable_resource():
+    """A margin that leaves the splines little torque can make the nominal's heat unreachable:
+    the lower bound is then the lowest resource the spline can meet, never an unplannable one."""
+    case = generate_case(3, max_motions=12)  # its 7th motion cannot meet its nominal's heat at 0.05
+    thermal = default_thermal_model().with_limits(t_max_c=case.t_max_c)
+    loose = TwoLevelResources(case.task, default_rx90(), thermal)
+    tight = TwoLevelResources(case.task, default_rx90(), thermal, limit_margin=0.05)
+    lo_loose, _ = loose.bounds()
+    lo, hi = tight.bounds()
+    assert tight.predict(lo).plannable and tight.predict(tight.nominal()).plannable
+    assert np.all(lo >= lo_loose - 1e-12) and np.all(lo < hi)
+    assert np.any(lo > lo_loose + 1e-9)
