@@ -382,7 +382,10 @@ def run_identification(job: _Job) -> None:
             "progress",
             {"phase": f"running the simulated campaign ({job.executor} executor)", "progress": 0.0},
         )
-        settings = ExperimentSettings(n_runs=int(spec["runs"]), seed=int(spec["seed"]))
+        # The targeted design drives its batches near the model's T_max: the one the model is for.
+        settings = ExperimentSettings(
+            n_runs=int(spec["runs"]), seed=int(spec["seed"]), t_max_c=float(spec.get("t_max_c", 80.0))
+        )
         # The runs are split across the cluster when there is one; the result is the same bit for bit.
         with make_executor(job.executor, job.executor_address) as executor:  # type: ignore[arg-type]
             dataset = run_experiments(settings, executor=executor).dataset

@@ -46,7 +46,7 @@ class RunCheckpoints:
             "nominal_left": self._nominal_left,
             "start": arr(self._start_point),
             "backoff": arr(self._backoff),
-            "refine": {"x": arr(self._refine_x), "left": self._refine_left},
+            "refine": {"x": arr(self._refine_x), "left": self._refine_left, "ran": arr(self._refine_ran)},
             "log": [dict(e) for e in self.log],
             "cell": self.cell.checkpoint() if hasattr(self.cell, "checkpoint") else None,
             "modifier": self.modifier.state(),
@@ -109,6 +109,8 @@ class RunCheckpoints:
         refine = checkpoint["refine"]
         run._refine_x = None if refine["x"] is None else np.asarray(refine["x"], dtype=float)
         run._refine_left = int(refine["left"])
+        ran = refine.get("ran")  # (absent in checkpoints before it existed)
+        run._refine_ran = None if ran is None else np.asarray(ran, dtype=float)
         run._backoff = (
             None if checkpoint["backoff"] is None else np.asarray(checkpoint["backoff"], dtype=float)
         )

@@ -10,6 +10,7 @@ point just run, with that point's own offset (the local modifier of modifier-ada
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -129,10 +130,28 @@ class ModifierAdaptation:
         returns to the boundary instead of trading a small violation against time, as a
         penalty merit would.
         """
-        lower, upper = problem.bounds()
-        inner = InnerSolverSettings(solver="cobyla", rho_begin=0.05, rho_end=1e-4)
-
         model = problem.search_model()
+        budget = problem.search_evaluations or min(problem.model_start_evaluations, evaluations)
+        y = self._search(problem, model, x, margin, budget, rho_begin=0.05)
+        if problem.search_evaluations is not None:
+            # Searched on a cheap model (interpolated tables): the exact model has the last
+            # word, and a short search on it from there removes what the interpolation missed.
+            _, c = self.corrected(problem, y)
+            if np.max(c + margin) > 0:
+                y = self._search(problem, problem.predict, y, margin, 4 * y.size + 20, rho_begin=0.01)
+        return y
+
+    def _search(
+        self,
+        problem: CellProblem,
+        model: Callable[[np.ndarray], Prediction],
+        x: np.ndarray,
+        margin: np.ndarray,
+        evaluations: int,
+        rho_begin: float,
+    ) -> np.ndarray:
+        lower, upper = problem.bounds()
+        inner = InnerSolverSettings(solver="cobyla", rho_begin=rho_begin, rho_end=1e-4)
 
         def predicted(y: np.ndarray) -> tuple[float, np.ndarray]:
             f, c = self.correct(model(y))
@@ -145,7 +164,7 @@ class ModifierAdaptation:
             upper,
             make_strategy("augmented-lagrangian", problem.n_constraints),  # unused by COBYLA
             inner,
-            max_evaluations=problem.search_evaluations or min(problem.model_start_evaluations, evaluations),
+            max_evaluations=evaluations,
         )
         if res.x_best is not None:
             return res.x_best

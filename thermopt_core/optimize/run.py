@@ -135,6 +135,7 @@ class CellOptimisation(RunCheckpoints):
         self._backoff: np.ndarray | None = None
         self._start_point: np.ndarray | None = None
         self._refine_x: np.ndarray | None = None
+        self._refine_ran: np.ndarray | None = None  # the last start point run
         self._refine_left = 0
         self._bridge: SolverBridge | FactorSearch | None = None
         self._replay: list[dict[str, Any]] = []
@@ -261,14 +262,17 @@ class CellOptimisation(RunCheckpoints):
         if self._screened(x):
             # The corrected model's start is a command the controller cannot plan, or one it
             # predicts over a limit (no point inside them all): the solver starts from the best
-            # point kept instead, and its own candidates are screened the same way.
+            # point kept instead (or the last start that ran, the nearest to the optimum
+            # measured), and its own candidates are screened the same way.
             self._refine_left, self._refine_x = 0, None
-            self._start_point = (self.best_x if self.best_x is not None else self.x0).copy()
+            fallback = self._refine_ran if self._refine_ran is not None else self.x0
+            self._start_point = (self.best_x if self.best_x is not None else fallback).copy()
             self._anchor_at_best()
             return self.step()
         command = problem.command(x)
         run = self._execute(command, local=True)
-        self._offer_best(x, command, run)
+        kept = self._offer_best(x, command, run)
+        self._refine_ran = x.copy()
         self._refine_left -= 1
         self._adapt_limit_margins()
         nxt = (
@@ -277,7 +281,7 @@ class CellOptimisation(RunCheckpoints):
             else x
         )
         span = self.upper - self.lower
-        if self._refine_left <= 0 or np.max(np.abs(nxt - x) / span) < 1e-3:
+        if self._refine_left <= 0 or (kept and np.max(np.abs(nxt - x) / span) < 1e-3):
             # Settled (or out of cycles): the solver starts from the best feasible point run.
             self._refine_left = 0
             self._start_point = (self.best_x if self.best_x is not None else nxt).copy()
