@@ -363,6 +363,16 @@ def run_optimisation(job: JobSink) -> None:
     job.finish(status, reason, result=jsonable(out), artifacts=exports)
 
 
+def campaign_settings(spec: dict[str, Any]) -> Any:
+    """The simulated campaign of an identification job: its runs and seed, and the targeted
+    design driven near the T_max the model is for (``ExperimentSettings``)."""
+    from thermopt_core.thermal.experiments import ExperimentSettings
+
+    return ExperimentSettings(
+        n_runs=int(spec["runs"]), seed=int(spec["seed"]), t_max_c=float(spec.get("t_max_c", 80.0))
+    )
+
+
 def run_identification(job: _Job) -> None:
     from thermopt_core.thermal.defaults import T_AMB_C
     from thermopt_core.thermal.identification import ThermalDataset, identify
@@ -376,16 +386,13 @@ def run_identification(job: _Job) -> None:
         job.event("progress", {"phase": "dataset loaded", "progress": 0.2, "runs": dataset.n_runs})
     else:
         from thermopt_core.executor import make_executor
-        from thermopt_core.thermal.experiments import ExperimentSettings, run_experiments
+        from thermopt_core.thermal.experiments import run_experiments
 
         job.event(
             "progress",
             {"phase": f"running the simulated campaign ({job.executor} executor)", "progress": 0.0},
         )
-        # The targeted design drives its batches near the model's T_max: the one the model is for.
-        settings = ExperimentSettings(
-            n_runs=int(spec["runs"]), seed=int(spec["seed"]), t_max_c=float(spec.get("t_max_c", 80.0))
-        )
+        settings = campaign_settings(spec)
         # The runs are split across the cluster when there is one; the result is the same bit for bit.
         with make_executor(job.executor, job.executor_address) as executor:  # type: ignore[arg-type]
             dataset = run_experiments(settings, executor=executor).dataset

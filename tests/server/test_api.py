@@ -278,6 +278,11 @@ def test_simulated_identification_job_adds_a_model_version(client: TestClient):
     model = client.get(f"/api/v1/thermal-models/{done['result']['thermal_model_id']}").json()
     assert (model["name"], model["version"]) == ("rx90", 2)
     assert model["model"]["t_max"]["value"] == [75.0] * len(model["model"]["point_names"])
+    # The campaign is designed for that T_max (its targeted batches run near it).
+    from server.jobs.worker import campaign_settings
+
+    settings = campaign_settings({"runs": 20, "seed": 11, "t_max_c": 75.0})
+    assert (settings.n_runs, settings.seed, settings.t_max_c) == (20, 11, 75.0)
     assert model["report"]["runs"] == 20 and all(r2 > 0.5 for r2 in model["report"]["r2"])
     # the seeded version 1 is still there, unchanged
     assert client.get("/api/v1/thermal-models").json()[0]["version"] == 1
