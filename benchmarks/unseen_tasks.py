@@ -186,8 +186,8 @@ def plan(args: argparse.Namespace) -> list[dict[str, Any]]:
             continue
         for t in range(args.first_task, args.first_task + args.tasks):
             for s in range(args.seeds):
-                variants = [("", extra)]
-                if method != "uniform" and confidence and args.point_estimate:
+                variants = [] if args.point_estimate_only else [("", extra)]
+                if method != "uniform" and confidence and (args.point_estimate or args.point_estimate_only):
                     variants.append(("@0", {"confidence": 0.0}))
                 for tag, cfg in variants:
                     specs.append(
@@ -479,6 +479,11 @@ def main(argv: list[str] | None = None) -> int:
         "--point-estimate",
         action="store_true",
         help="also run bzb / two-level at confidence 0 (the cost of the confidence), when the build has it",
+    )
+    p.add_argument(
+        "--point-estimate-only",
+        action="store_true",
+        help="only the confidence-0 runs of bzb / two-level (then --render-only --point-estimate)",
     )
     p.add_argument("-j", "--jobs", type=int, default=1, help="worker processes (default 1)")
     p.add_argument("--write", action="store_true", help="write BENCHMARKS.md even for a partial run")
