@@ -26,6 +26,7 @@ import sqlite_utils
 
 from thermopt_core._blas import single_threaded_blas
 from thermopt_core.cell import CycleCommand, CycleMeasurement, SimulatedCell, load_task
+from thermopt_core.jsonable import jsonable
 from thermopt_core.optimize.export import export_descriptors, export_result_json, export_trajectory_csv
 from thermopt_core.optimize.pipeline import TaskOptimisation, make_optimisation, make_problem
 from thermopt_core.optimize.run import (
@@ -52,21 +53,6 @@ EXIT_DISK_FULL, EXIT_STORE_FAULT, EXIT_ORPHANED = 74, 75, 76
 PARENT_POLL_S = 0.2  # the parent watch: a server's death is noticed within this
 _PR_SET_PDEATHSIG = 1
 TRACE_PERIOD_S = 0.02  # the stored traces of the nominal and best cycles (plots, 3D replay)
-
-
-def jsonable(x: Any) -> Any:
-    """Plain JSON values: numpy to Python, NaN and ±inf to None (JSON has neither)."""
-    if isinstance(x, dict):
-        return {str(k): jsonable(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return jsonable(x.tolist())
-    if isinstance(x, np.generic):
-        x = x.item()
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    return x
 
 
 def trace(m: CycleMeasurement, cycle: int, period_s: float = TRACE_PERIOD_S) -> dict[str, Any]:

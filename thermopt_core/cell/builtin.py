@@ -25,7 +25,7 @@ def builtin_task(name: str) -> Task:
             [("task", f"unknown built-in task {name!r}; choose one of {', '.join(BUILTIN_TASKS)}")]
         )
     path = _DIR / f"{name}.json"
-    return load_task(path.read_text(), source=str(path))
+    return load_task(path.read_text(encoding="utf-8"), source=str(path))
 
 
 def task_from_name_or_file(ref: str) -> Task:
@@ -37,4 +37,10 @@ def task_from_name_or_file(ref: str) -> Task:
         raise TaskError(
             [("task", f"{ref!r} is neither a built-in task ({', '.join(BUILTIN_TASKS)}) nor a readable file")]
         )
-    return load_task(path.read_text(), source=str(path))
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise TaskError(
+            [("task", f"{ref!r} is not UTF-8 text (byte {exc.start}): save the task as UTF-8 JSON")]
+        ) from None
+    return load_task(text, source=str(path))

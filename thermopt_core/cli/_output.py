@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from ..jsonable import jsonable
 from ..thermal import ThermalModel
 
 
@@ -20,8 +21,8 @@ def _default(o: Any) -> Any:
 
 
 def print_json(obj: Any) -> None:
-    """Print ``obj`` as one JSON document (numpy arrays become lists)."""
-    print(json.dumps(obj, default=_default, indent=2))
+    """Print ``obj`` as one JSON document (numpy arrays become lists, NaN and ±inf null)."""
+    print(json.dumps(jsonable(obj), default=_default, indent=2, allow_nan=False))
 
 
 def thermal_with_t_max(model: ThermalModel, t_max_c: float | None) -> ThermalModel:
@@ -43,3 +44,16 @@ def thermal_with_t_max(model: ThermalModel, t_max_c: float | None) -> ThermalMod
             "no cycle can respect it"
         )
     return model.with_limits(t_max_c=t_max_c)
+
+
+def seed_arg(text: str) -> int:
+    """An argparse type: a random seed, an integer in [0, 2³² − 1] (numpy's range)."""
+    import argparse
+
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
+    if not 0 <= value < 2**32:
+        raise argparse.ArgumentTypeError(f"must be in [0, 2^32 - 1], got {value}")
+    return value

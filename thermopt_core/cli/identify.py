@@ -10,7 +10,7 @@ import numpy as np
 from ..thermal.defaults import DEFAULT_SEED, T_AMB_C, T_MAX_C
 from ..thermal.identification import IdentificationReport, ThermalDataset, identify
 from . import UsageError
-from ._output import print_json
+from ._output import print_json, seed_arg
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -23,7 +23,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--runs", type=int, default=None, help="number of simulated runs (default 100)")
     p.add_argument(
-        "--seed", type=int, default=DEFAULT_SEED, help=f"seed of the campaign (default {DEFAULT_SEED})"
+        "--seed", type=seed_arg, default=DEFAULT_SEED, help=f"seed of the campaign (default {DEFAULT_SEED})"
     )
     p.add_argument("--data", metavar="FILE", help="identify measured runs from a .csv or .json file instead")
     p.add_argument(

@@ -11,7 +11,7 @@ from ..cell import task_from_name_or_file
 from ..cell.ambient import AmbientProfile, AmbientRamp
 from ..monitor import MonitorConfig, build_monitor, load_settings_export, summarize
 from . import UsageError
-from ._output import print_json
+from ._output import print_json, seed_arg
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -27,7 +27,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--ramp-hours", type=float, default=1.0, help="how long the ramp lasts (h)")
     p.add_argument("--margin-k", type=float, default=0.5, help="alarm when stabilised > T_max − margin (K)")
     p.add_argument("--reoptimise", action="store_true", help="re-optimise with the corrected model on alarm")
-    p.add_argument("--seed", type=int, default=0, help="seed of the simulated cell")
+    p.add_argument("--seed", type=seed_arg, default=0, help="seed of the simulated cell")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
 

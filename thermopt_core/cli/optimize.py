@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 import time
@@ -17,7 +18,7 @@ from ..optimize.results import METHODS, PENALTIES, SOLVERS, OptimisationConfig
 from ..robot import default_rx90
 from ..thermal.defaults import default_thermal_model
 from . import UsageError
-from ._output import print_json, thermal_with_t_max
+from ._output import print_json, seed_arg, thermal_with_t_max
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -47,7 +48,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--no-baseline", action="store_true", help="bzb / two-level without the uniform derating first"
     )
     p.add_argument("--max-cycles", type=int, default=200, help="cycle budget (default 200)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the simulated cell")
+    p.add_argument("--seed", type=seed_arg, default=0, help="seed of the simulated cell")
     p.add_argument("--t-max", type=float, default=None, help="override T_max of every point (°C)")
     p.add_argument("--no-screen", action="store_true", help="run every candidate, even predicted too hot")
     p.add_argument("--pure", action="store_true", help="the report's method: no model-based start, no screen")
@@ -74,8 +75,11 @@ def export_paths(stem: Path) -> tuple[Path, Path]:
     trailing ``.json`` / ``.csv`` the user typed is dropped."""
     if stem.suffix.lower() in (".json", ".csv"):
         stem = stem.with_suffix("")
-    if not stem.name or stem.name in (".", ".."):
-        raise UsageError(f"--export: {str(stem)!r} names a directory, not a file stem")
+    if not stem.name or stem.name in (".", "..") or stem.is_dir():
+        # (``--export /tmp`` would write /tmp.json beside the directory, not in it)
+        raise UsageError(
+            f"--export: {str(stem)!r} names a directory, not a file stem (e.g. {str(stem / 'run')!r})"
+        )
     parent = stem.parent
     if not parent.is_dir():
         raise UsageError(f"--export: directory {str(parent)!r} does not exist")
@@ -146,9 +150,13 @@ def run(args: argparse.Namespace) -> int:
         return 0
     how = "one factor on every descriptor" if args.method == "uniform" else f"{args.penalty} + {args.solver}"
     print(f"{task.name} / {args.method} / {how}: {result.status.value} — {result.stop_reason}")
+    if math.isfinite(result.optimized_cycle_time_s):
+        to = f"{result.optimized_cycle_time_s:.3f} s (gain {100 * result.gain:.1f} %)"
+    else:
+        to = "no answer"
     print(
-        f"  expected cycle time {result.nominal_cycle_time_s:.3f} s → {result.optimized_cycle_time_s:.3f} s "
-        f"(gain {100 * result.gain:.1f} %) in {result.cycles} cycles, {wall:.1f} s wall time"
+        f"  expected cycle time {result.nominal_cycle_time_s:.3f} s → {to} in {result.cycles} cycles, "
+        f"{wall:.1f} s wall time"
     )
     m = result.measured_at_best
     if m:

@@ -9,7 +9,7 @@ import numpy as np
 from ..cell import SimulatedCell, task_from_name_or_file
 from ..thermal.defaults import default_thermal_model
 from . import UsageError
-from ._output import print_json, thermal_with_t_max
+from ._output import print_json, seed_arg, thermal_with_t_max
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -19,7 +19,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--task", required=True, help="built-in task name or a task JSON file")
     p.add_argument("--cycles", type=int, default=3, help="number of cycles (default 3)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the cell's noise and PLC waits")
+    p.add_argument("--seed", type=seed_arg, default=0, help="seed of the cell's noise and PLC waits")
     p.add_argument(
         "--t-max", type=float, default=None, help="T_max of every thermal point (°C; default the model's)"
     )

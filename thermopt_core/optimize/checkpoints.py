@@ -58,6 +58,9 @@ class RunCheckpoints:
             "event_extra": self.event_extra.tolist(),
             "candidates": self._candidates,
             "event_log": self.event_log,
+            "nominal_unsafe": self._nominal_unsafe,
+            "fallback": self._fallback.model_dump(mode="json"),
+            "ratcheted": sorted([k, i] for k, i in self._ratcheted),
             "limit_margins": arr(getattr(self.problem, "limit_margins", None)),
             "search": self._bridge.state() if isinstance(self._bridge, FactorSearch) else None,
             "best": {
@@ -126,6 +129,11 @@ class RunCheckpoints:
         run.event_extra = np.asarray(checkpoint["event_extra"], dtype=float)
         run._candidates = {k: dict(v) for k, v in checkpoint["candidates"].items()}
         run.event_log = list(checkpoint["event_log"])
+        # (absent in checkpoints before they existed: a safe nominal, nothing ratcheted)
+        run._nominal_unsafe = bool(checkpoint.get("nominal_unsafe", False))
+        if checkpoint.get("fallback") is not None:
+            run._fallback = CycleCommand.model_validate(checkpoint["fallback"])
+        run._ratcheted = {(str(k), int(i)) for k, i in checkpoint.get("ratcheted", [])}
 
         def truth(d):
             return None if d is None else TrueThermalState(**{k: np.asarray(v) for k, v in d.items()})

@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from ..jsonable import jsonable
 from ..robot import CONTROLLER_PERIOD_S
 from .problems import CellProblem
 from .run import OptimisationResult
@@ -75,4 +76,5 @@ def export_trajectory_csv(
 
 def export_result_json(problem: CellProblem, result: OptimisationResult) -> str:
     """The result with per-motion descriptors, as one JSON document."""
-    return json.dumps({"result": result.to_dict(), "motions": export_descriptors(problem, result)}, indent=2)
+    doc = {"result": result.to_dict(), "motions": export_descriptors(problem, result)}
+    return json.dumps(jsonable(doc), indent=2, allow_nan=False)  # an infeasible run's times: null

@@ -125,6 +125,8 @@ class FactorSearch:
             return min(max(root, lo + self.tol), self.upper)
         width = self.hi - lo
         if width < self.tol:
+            if self.lo is None:
+                raise SolverFinished("no factor down to the lowest one was kept inside every limit")
             raise SolverFinished(f"bracket below {math.expm1(self.tol):.2%} of the factor")
         halved = len(self.widths) < 2 or width <= 0.5 * self.widths[-2]
         root = self._root(lo, self.hi) if halved else None

@@ -155,8 +155,10 @@ class TaskOptimisation:
             r.x_best = []
             r.answer_source = "uniform"
             if r.status is OptimisationStatus.INFEASIBLE:
-                # The method kept nothing of its own, but the baseline's answer is feasible.
-                r.status = u.status
+                # The method kept nothing of its own, but the baseline's answer is feasible: the
+                # status is how the method's own stage ended (its budget, its solver, a cancel).
+                own = self.main.stop_status if self.main is not None else None
+                r.status = own if own is not None else u.status
             r.stop_reason = f"{r.stop_reason}; the uniform derating's answer is not slower and stands"
         r.cycles = self.cycle
         return r

@@ -326,6 +326,12 @@ class CellProblem(ABC):
         """The parameters of :meth:`safe_command` (a warm start backs off towards it)."""
         return self.nominal()
 
+    def slowest_command(self) -> CycleCommand:
+        """The gentlest settings of the parameterisation (its lower bounds: the least torque
+        and speed), run in place of a refused candidate when the task's own settings passed a
+        limit and nothing is kept yet."""
+        return self.command(self.bounds()[0])
+
     def profiles(self, x: np.ndarray) -> list[Profile]:
         """The controller's profile of every motion for x (the planner's models)."""
         return self.command_profiles(self.command(x))

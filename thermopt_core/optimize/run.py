@@ -132,6 +132,9 @@ class CellOptimisation(RunCheckpoints):
         # nominal phase ran (a model's "safe" point is not safe until measured).
         self._fallback = CycleCommand.nominal()
         self._nominal_left = cfg.noise_repeats
+        self._nominal_unsafe = False  # the task's own settings had a limit event
+        self._ratcheted: set[tuple[str, int]] = set()  # (command, constraint) pairs an event taught
+        self.stop_status: OptimisationStatus | None = None  # why it stopped, before "infeasible"
         self._backoff: np.ndarray | None = None
         self._start_point: np.ndarray | None = None
         self._refine_x: np.ndarray | None = None
@@ -162,6 +165,12 @@ class CellOptimisation(RunCheckpoints):
         nominal = CycleCommand.nominal()
         run = self._execute(nominal)
         self._nominal_left -= 1
+        if run["events"]:
+            # The task's own settings pass a limit: never again (no more repeats, and a screened
+            # cycle runs the slowest settings instead, until a point is kept).
+            self._nominal_left = 0
+            self._nominal_unsafe = True
+            self._fallback = self.problem.slowest_command()
         self.log.append({"nominal": True, "f": run["f"], "c": run["c"].tolist()})
         report = self._report(self.nominal_x, "candidate", run, run["f"], run["c"], False, "nominal")
         if self._nominal_left == 0:
@@ -215,6 +224,12 @@ class CellOptimisation(RunCheckpoints):
         self._nominal_band = other._nominal_band
         self.modifier.restore(other.modifier.state())
         self.last_truth = other.last_truth
+        self._ratcheted = set(other._ratcheted)
+        if other._nominal_unsafe:
+            # A refused candidate runs the other run's kept answer (inside every limit), not the
+            # task's own settings, which passed one.
+            self._nominal_unsafe = True
+            self._fallback = other.best_command if other.best_command is not None else other._fallback
         if x_best is not None:
             self._x0_raw = np.asarray(x_best, dtype=float).copy()
         self._nominal_left = 0
@@ -339,6 +354,18 @@ class CellOptimisation(RunCheckpoints):
         else:
             command = problem.command(x)
         run = self._execute(command, learn=False)
+        over = bool(run["events"]) or bool(np.max(run["c"]) > 0)
+        if screened and over and self.best_command is None and self._nominal_unsafe:
+            # Even the settings run in place of a refused candidate pass (or measure over) a
+            # limit: nothing here is safe to run; stop rather than repeat it.
+            self.log.append({"x": x.tolist(), "f": run["f"], "c": run["c"].tolist(), "screened": True})
+            report = self._report(x, "incumbent", run, run["f"], run["c"], True, "solver")
+            self._finish(
+                OptimisationStatus.INFEASIBLE,
+                "the task's own settings and the slowest ones both passed a limit: nothing was run "
+                "inside every limit",
+            )
+            return report
         kept = False
         # The solver is told each constraint with its noise allowance, the way the screen and
         # the kept test judge it: otherwise it settles on a boundary the screen never lets run.
@@ -485,6 +512,7 @@ class CellOptimisation(RunCheckpoints):
         gap, and the modifier's factor there is at least the one of a ratio at its limit."""
         problem = self.problem
         pred = problem.predict_command(command)
+        key = command_key(command)
         for e in events:
             k = _event_motion(e, m)
             if k is None:
@@ -497,7 +525,9 @@ class CellOptimisation(RunCheckpoints):
             # pushed off it by the screen instead of repeating).
             gap = max(0.0, -float(c[i]))
             base = max(float(problem.noise_allowance()[i] - self.event_extra[i]), 1e-3)
-            self.event_extra[i] = max(self.event_extra[i], gap) + base
+            if (key, i) not in self._ratcheted:  # a repeat of the same command teaches nothing new
+                self._ratcheted.add((key, i))
+                self.event_extra[i] = max(self.event_extra[i], gap) + base
             if pred.plannable:
                 self.modifier.raise_to(i, float(pred.constraints[i]), max(float(c[i]), 0.0))
 
@@ -603,8 +633,11 @@ class CellOptimisation(RunCheckpoints):
         return None if self.best_x is None else self.best_det_s + self.waits.total_s
 
     def _finish(self, status: OptimisationStatus, reason: str) -> None:
+        self.stop_status = status
         if self.best_x is None and status is not OptimisationStatus.CANCELLED:
             status, reason = OptimisationStatus.INFEASIBLE, f"no feasible cycle found ({reason})"
+        if status is OptimisationStatus.INFEASIBLE and self._nominal_unsafe:
+            reason += "; the task's own settings passed a limit (see events): do not run them as they are"
         self.status, self.stop_reason = status, reason
         self._finished = True
         if self._bridge is not None:
