@@ -31,7 +31,7 @@ from typing import Protocol
 
 import numpy as np
 
-__all__ = ["NLP", "SQPStatus", "SQPResult", "solve_qp", "solve_elastic_qp", "damped_bfgs", "sqp"]
+__all__ = ["NLP", "SQPStatus", "SQPResult", "WarmStart", "solve_qp", "solve_elastic_qp", "damped_bfgs", "sqp"]
 
 _INF = 1e30  # DAQP's "no bound"
 _PRIMAL_TOL = 1e-12  # DAQP: violation accepted in a sub-problem (its default, 1e-6, stalls the SQP)
@@ -83,6 +83,29 @@ class SQPResult:
     message: str = ""
     qp_iterations: int = 0
     history: list = field(default_factory=list)  # (f, max violation, step length) per accepted step
+    curvature_part: np.ndarray | None = None  # the last C(x, λ) (None without ``curvature``)
+    penalties: np.ndarray | None = None  # the merit's ρ of c ≥ 0, on the final working set
+    max_step: float | None = None  # the step bound reached (see :func:`sqp`)
+
+    def warm_start(self, rows: np.ndarray | None = None, size: int | None = None) -> WarmStart:
+        """What :func:`sqp` needs to go on from here, the multipliers and penalties of the final
+        rows moved to positions ``rows`` of a problem with ``size`` rows (default: the same)."""
+        lam, rho = self.multipliers, self.penalties
+        if rows is not None:
+            lam, rho = _expand(lam, rows, size), _expand(rho, rows, size)
+        return WarmStart(self.hessian, self.curvature_part, lam, rho, self.max_step)
+
+
+@dataclass(frozen=True)
+class WarmStart:
+    """The state :func:`sqp` continues from (a re-solve of a nearby problem, same variables): B,
+    its known part C, the multipliers and penalties of c ≥ 0, the step bound."""
+
+    hessian: np.ndarray
+    curvature_part: np.ndarray | None
+    multipliers: np.ndarray
+    penalties: np.ndarray
+    max_step: float | None
 
 
 def solve_qp(
@@ -221,6 +244,7 @@ def sqp(
     multiplier_passes: int = 2,
     multipliers0: np.ndarray | None = None,
     max_step: float | None = None,
+    warm: WarmStart | None = None,
 ) -> SQPResult:
     """Minimise ``nlp`` from x0 (see the module docstring).
 
@@ -230,7 +254,9 @@ def sqp(
     found by ``multiplier_passes`` QPs at x0, the first one with C(x0, ``multipliers0``) + δI
     (or the identity without an estimate). ``max_step`` bounds each step's components in the
     QP (doubled after each full step that reaches it): a safeguard against long first steps
-    that the line search would cut to a tenth.
+    that the line search would cut to a tenth. ``warm`` (from :meth:`SQPResult.warm_start` of a
+    run on a nearby problem ending at x0) replaces the first B, the multipliers, the penalties
+    and the step bound: no multiplier passes.
     """
     x = np.array(x0, dtype=float)
     n = x.size
@@ -241,7 +267,11 @@ def sqp(
     low = None if lower is None else lower - x
     b = np.eye(n)
     cur = np.zeros((n, n))
-    if curvature is not None:
+    if warm is not None:
+        b = warm.hessian.copy()
+        if curvature is not None:
+            cur = warm.curvature_part if warm.curvature_part is not None else curvature(x, warm.multipliers)
+    elif curvature is not None:
         if multipliers0 is not None:
             cur = curvature(x, multipliers0)
             b = _regularised(cur)
@@ -257,6 +287,10 @@ def sqp(
     lam = np.zeros(c.size)
     lam_e = np.zeros(rho_e.size)
     active = None
+    if warm is not None:
+        rho, lam = warm.penalties.copy(), warm.multipliers.copy()
+        active = lam > 0
+        max_step = warm.max_step if warm.max_step is not None else max_step
     history: list = []
     status, message = SQPStatus.ITERATION_LIMIT, "iteration limit"
     it = 0
@@ -336,4 +370,18 @@ def sqp(
             if not _is_positive_definite(base):
                 base = _regularised(cur)
             b = damped_bfgs(base, s, y)
-    return SQPResult(x, status, it, n_eval, n_jac, lam, b, message, qp_iters, history)
+    return SQPResult(
+        x,
+        status,
+        it,
+        n_eval,
+        n_jac,
+        lam,
+        b,
+        message,
+        qp_iters,
+        history,
+        cur if curvature is not None else None,
+        rho,
+        None if box is None else float(box[0]),
+    )

@@ -130,11 +130,11 @@ def test_a_stopped_sqp_hands_over_to_slsqp(rx90, six_dof_path, casing_model, mon
     real = solve_mod._solve_own
     calls = {"n": 0}
 
-    def stops_once(problem, rows, h, h_min, opt):
+    def stops_once(problem, rows, h, h_min, opt, *rest):
         calls["n"] += 1
         if calls["n"] > 1:
-            return real(problem, rows, h, h_min, opt)
-        out = real(problem, rows, h, h_min, dataclasses.replace(opt, max_iter=2))
+            return real(problem, rows, h, h_min, opt, *rest)
+        out = real(problem, rows, h, h_min, dataclasses.replace(opt, max_iter=2), *rest)
         return (*out[:3], SolveStatus.SOLVER_STOPPED, "stopped (test)", out[5])
 
     monkeypatch.setattr(solve_mod, "_solve_own", stops_once)

@@ -15,7 +15,7 @@ import numpy as np
 
 from .problem import SplineProblem, _State
 
-__all__ = ["SCAN_POINTS", "LimitScan", "scan_limits", "adapted_points"]
+__all__ = ["SCAN_POINTS", "LimitScan", "scan_limits", "adapted_points", "map_rows", "row_map"]
 
 SCAN_POINTS = 24  # evenly spaced probe points per piece
 
@@ -55,16 +55,20 @@ def scan_limits(probe_problem: SplineProblem, h: np.ndarray) -> LimitScan:
     return LimitScan(probe_problem, probe_problem._state(h))
 
 
-def _refine(tau: np.ndarray, val: np.ndarray, k: int) -> float:
-    """τ of the parabola's vertex through the scan points k − 1, k, k + 1 (k itself at an end)."""
-    if k == 0 or k == tau.size - 1:
-        return float(tau[k])
-    y0, y1, y2 = val[k - 1], val[k], val[k + 1]
+def _refined(tau: np.ndarray, val: np.ndarray, k: np.ndarray) -> np.ndarray:
+    """τ of the parabola's vertex through the scan points k − 1, k, k + 1 of each piece (k itself
+    at an end or where the parabola is not convex); ``tau``, ``val`` (n − 1, S), k (n − 1, a)."""
+    s = tau.shape[1]
+    rows = np.arange(tau.shape[0])[:, None]
+    km, kp = np.maximum(k - 1, 0), np.minimum(k + 1, s - 1)
+    y0, y1, y2 = val[rows, km], val[rows, k], val[rows, kp]
     den = y0 - 2 * y1 + y2
-    if den <= 0:
-        return float(tau[k])
-    step = tau[1] - tau[0]
-    return float(np.clip(tau[k] + 0.5 * step * (y0 - y2) / den, tau[k - 1], tau[k + 1]))
+    step = (tau[:, 1] - tau[:, 0])[:, None] if s > 1 else np.zeros((tau.shape[0], 1))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        vertex = tau[rows, k] + 0.5 * step * (y0 - y2) / den
+    vertex = np.clip(vertex, tau[rows, km], tau[rows, kp])
+    inner = (k > 0) & (k < s - 1) & (den > 0)
+    return np.where(inner, vertex, tau[rows, k])
 
 
 def adapted_points(scan: LimitScan, current: np.ndarray, adaptive: int, accept: float) -> np.ndarray:
@@ -74,44 +78,58 @@ def adapted_points(scan: LimitScan, current: np.ndarray, adaptive: int, accept: 
     added, never moved, so a limit that bound at an earlier point stays checked there."""
     n_p = scan.slack.shape[0]
     val = scan.slack
+    k_cur = current.shape[1]
+    out = np.empty((n_p, k_cur + adaptive))
+    out[:, :k_cur] = current
+    if adaptive == 0:
+        return np.sort(out, axis=1)
     left = np.concatenate([np.full((n_p, 1), np.inf), val[:, :-1]], axis=1)
     right = np.concatenate([val[:, 1:], np.full((n_p, 1), np.inf)], axis=1)
     is_min = (val <= left) & (val <= right) & (val < -accept)
-    out = np.empty((n_p, current.shape[1] + adaptive))
-    for i in range(n_p):
-        cand = np.flatnonzero(is_min[i])
-        cand = cand[np.argsort(val[i, cand])][:adaptive]
-        taus = list(current[i]) + [_refine(scan.tau[i], val[i], int(k)) for k in cand]
-        while len(taus) < out.shape[1]:
-            pts = np.concatenate([[0.0], np.sort(taus), [1.0]])
-            g = int(np.argmax(np.diff(pts)))
-            taus.append(0.5 * (pts[g] + pts[g + 1]))
-        out[i] = np.sort(taus)
+    score = np.where(is_min, val, np.inf)
+    # The deepest minima first (a stable sort keeps the scan order among equal slacks).
+    order = np.argsort(score, axis=1, kind="stable")[:, :adaptive]
+    if order.shape[1] < adaptive:  # fewer scan points than adaptive ones: the rest are fillers
+        order = np.pad(order, ((0, 0), (0, adaptive - order.shape[1])), mode="edge")
+    n_cand = np.minimum(is_min.sum(axis=1), adaptive)
+    out[:, k_cur:] = _refined(scan.tau, val, order)
+    rows = np.arange(n_p)
+    for slot in range(adaptive):  # fillers, one slot at a time: the middle of the widest gap
+        fill = n_cand <= slot
+        if not fill.any():
+            continue
+        taus = np.where(np.arange(k_cur + adaptive) < k_cur + slot, out, 1.0)[fill]
+        r = np.arange(taus.shape[0])
+        pts = np.concatenate([np.zeros((r.size, 1)), np.sort(taus, axis=1), np.ones((r.size, 1))], axis=1)
+        g = np.argmax(np.diff(pts, axis=1), axis=1)
+        out[rows[fill], k_cur + slot] = 0.5 * (pts[r, g] + pts[r, g + 1])
+    return np.sort(out, axis=1)
+
+
+def row_map(old: SplineProblem, new: SplineProblem) -> np.ndarray:
+    """The index in ``new``'s c of every row of ``old``'s, (old rows,): ``new``'s inner points
+    include ``old``'s (:func:`adapted_points` adds points, never moves them)."""
+    n, n_j = old.knots.size, old.robot.n_joints
+    k_new = new.inner_tau.shape[1]
+    pos = np.stack([np.searchsorted(new.inner_tau[i], old.inner_tau[i]) for i in range(n - 1)])
+    # old limit point → new limit point; the knots stay in place
+    point = np.concatenate([np.arange(n), (n + np.arange(n - 1)[:, None] * k_new + pos).ravel()])
+    ob, nb = old._blocks, new._blocks
+    out = np.empty(old._n_con, dtype=np.intp)
+    out[ob["thermal"]] = np.arange(nb["thermal"].start, nb["thermal"].stop)
+    if ob["velocity"].stop > ob["velocity"].start:
+        out[ob["velocity"]] = nb["velocity"].start + point
+    for name in ("torque_upper", "torque_lower"):
+        if ob[name].stop > ob[name].start:
+            out[ob[name]] = nb[name].start + (point[:, None] * n_j + np.arange(n_j)).ravel()
+    # monotone rows: one per limit point but the two ends, in point order
+    new_inner_pos = np.cumsum(new._inner) - 1
+    out[ob["monotone"]] = nb["monotone"].start + new_inner_pos[point[old._inner_idx]]
     return out
 
 
 def map_rows(old: SplineProblem, new: SplineProblem, rows: np.ndarray) -> np.ndarray:
-    """A row mask of ``old`` as a mask of ``new``, whose inner points include ``old``'s
-    (:func:`adapted_points` adds points, never moves them)."""
-    n, n_j = old.knots.size, old.robot.n_joints
-    point = np.arange(n)  # old limit point → new limit point; the knots stay in place
-    k_new = new.inner_tau.shape[1]
-    inner = []
-    for i in range(n - 1):
-        pos = np.searchsorted(new.inner_tau[i], old.inner_tau[i])
-        inner.append(n + i * k_new + pos)
-    point = np.concatenate([point, *inner])
-    ob, nb = old._blocks, new._blocks
+    """A row mask of ``old`` as a mask of ``new`` (see :func:`row_map`)."""
     out = np.zeros(new._n_con, dtype=bool)
-    out[nb["thermal"]] = rows[ob["thermal"]]
-    if ob["velocity"].stop > ob["velocity"].start:
-        out[nb["velocity"].start + point[rows[ob["velocity"]]]] = True
-    for name in ("torque_upper", "torque_lower"):
-        if ob[name].stop > ob[name].start:
-            p, j = np.divmod(np.flatnonzero(rows[ob[name]]), n_j)
-            out[nb[name].start + point[p] * n_j + j] = True
-    # monotone rows: one per limit point but the two ends, in point order
-    mono_old = np.flatnonzero(old._inner)[rows[ob["monotone"]]]
-    new_inner_pos = np.cumsum(new._inner) - 1
-    out[nb["monotone"].start + new_inner_pos[point[mono_old]]] = True
+    out[row_map(old, new)[rows]] = True
     return out

@@ -14,12 +14,12 @@ from ...robot import RobotModel
 from ...thermal import ThermalModel
 from ..base import Profile
 from ..spline import SplineTimeLaw
-from .checkpoints import adapted_points, map_rows, probe, scan_limits
+from .checkpoints import adapted_points, probe, row_map, scan_limits
 from .options import SolveStatus, SplineOptions, SplineResult
 from .problem import SplineProblem
 from .solvers import _Evaluator, _grown_working_set, _initial_working_set, _solve_own, _sqp
 from .start import _FEASIBILITY_TOL, _initial_shape, _restore_feasibility, _stretch_until_feasible
-from .verify import _verify_and_stretch
+from .verify import _verify_and_stretch, split_lambdas
 
 
 def spline_optimum(
@@ -67,6 +67,7 @@ def _setup(robot, path, thermal, resource, opt: SplineOptions) -> tuple[SplinePr
         knots, h0 = _initial_shape(robot, path, opt.knots)
         template = SplineProblem(robot, path, None, knots, None, opt)
         template.probe_problem = probe(template)  # shared by every problem rebound from it
+        template.split_lam = split_lambdas(path)  # the dense check's split points besides the knots
         with _setup_lock:
             _setup_cache[key] = (robot, path, template, h0)
             while len(_setup_cache) > _SETUP_CACHE_SIZE:
@@ -76,15 +77,20 @@ def _setup(robot, path, thermal, resource, opt: SplineOptions) -> tuple[SplinePr
     return problem, h0.copy()
 
 
-def _solve_on_points(problem: SplineProblem, working: np.ndarray, h: np.ndarray, h_min: float, opt):
+def _solve_on_points(
+    problem: SplineProblem, working: np.ndarray, h: np.ndarray, h_min: float, opt, scale=None, warm=None
+):
     """SQP rounds on fixed check points, growing the working set until no row outside it is
     violated. Returns (h, working, status, message, log) with ``h`` feasible on ``problem`` to
-    _FEASIBILITY_TOL unless the status says otherwise; ``log`` counts iterations and the like."""
-    log = {"iterations": 0, "evaluations": 0, "rounds": [], "fallbacks": 0, "restored": None}
+    _FEASIBILITY_TOL unless the status says otherwise; ``log`` counts iterations and the like,
+    and holds the last own SQP run (``log["run"]``, to warm-start a re-solve; None after SLSQP).
+    ``scale`` and ``warm``: see :func:`._solve_own`."""
+    log = {"iterations": 0, "evaluations": 0, "rounds": [], "fallbacks": 0, "restored": None, "run": None}
     status, message, best = SolveStatus.SOLVER_STOPPED, "", None
     for _ in range(8):
         if opt.solver == "sqp":
-            h, nit, nfev, status, message, ev = _solve_own(problem, working, h, h_min, opt)
+            h, nit, nfev, status, message, run = _solve_own(problem, working, h, h_min, opt, scale, warm)
+            ev, log["run"] = run.ev, run
             working = ev.rows
             if status is SolveStatus.SOLVER_STOPPED:
                 # A sub-problem DAQP could not solve or a failed line search: SciPy's SLSQP
@@ -95,6 +101,7 @@ def _solve_on_points(problem: SplineProblem, working: np.ndarray, h: np.ndarray,
                 )
                 nit, nfev, message = nit + nit2, nfev + nfev2, f"{message}; then SLSQP: {message2}"
                 log["fallbacks"] += 1
+                log["run"] = None
         else:
             ev = _Evaluator(problem, opt.gradient, working)
             h, nit, nfev, status, message = _sqp(ev, h, h_min, opt)
@@ -116,7 +123,10 @@ def _solve_on_points(problem: SplineProblem, working: np.ndarray, h: np.ndarray,
                 log["restored"] = float(restored.sum() / h.sum())
                 best = restored
             break
-        working = working | _grown_working_set(problem, state)
+        grown = working | _grown_working_set(problem, state)
+        run = log["run"]
+        warm = None if run is None else run.warm_start(np.arange(problem._n_con), grown)
+        working = grown
     return best, working, status, message, log
 
 
@@ -144,8 +154,11 @@ def _spline_optimum(robot, path, thermal, resource, options) -> SplineResult:
     totals = {"iterations": 0, "evaluations": n_evals, "rounds": [], "fallbacks": 0, "adapted": 0}
     restored = None
     status, message = SolveStatus.SOLVER_STOPPED, ""
+    warm = None  # a re-solve after check points were added goes on from the last SQP state
     for adapt in range(opt.adapt_rounds + 1):
-        result, working, status, message, log = _solve_on_points(problem, working, h, h_min, opt)
+        result, working, status, message, log = _solve_on_points(
+            problem, working, h, h_min, opt, h_init, warm
+        )
         for key in ("iterations", "evaluations", "fallbacks"):
             totals[key] += log[key]
         totals["rounds"] += log["rounds"]
@@ -159,7 +172,11 @@ def _spline_optimum(robot, path, thermal, resource, options) -> SplineResult:
         # A limit is exceeded between check points: add check points where it binds.
         inner = adapted_points(scan, problem.inner_tau, opt.adaptive_points, _accept_slack(opt))
         adapted = problem.with_inner_points(inner)
-        working = map_rows(problem, adapted, working) | (adapted._state(h).con < _ADAPT_SLACK)
+        to_new = row_map(problem, adapted)
+        new_working = np.zeros(adapted._n_con, dtype=bool)
+        new_working[to_new[working]] = True
+        working = new_working | (adapted._state(h).con < _ADAPT_SLACK)
+        warm = None if log["run"] is None else log["run"].warm_start(to_new, working)
         problem = adapted
         totals["adapted"] += 1
     if best is None:
@@ -171,7 +188,7 @@ def _spline_optimum(robot, path, thermal, resource, options) -> SplineResult:
     stretch_verify, first_check = 1.0, None
     if opt.verify_dt > 0:
         best, stretch_verify, first_check = _verify_and_stretch(
-            robot, path, thermal, problem.resource, knots, best, opt
+            robot, path, thermal, problem.resource, knots, best, opt, getattr(problem, "split_lam", None)
         )
         if stretch_verify != 1.0:
             best_state = problem._state(best)

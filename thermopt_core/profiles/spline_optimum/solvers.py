@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from scipy.optimize import minimize
 
@@ -181,28 +183,60 @@ class _SplineNLP:
 _SQP_MAX_STEP = 0.3
 
 
-def _solve_own(problem: SplineProblem, rows: np.ndarray, h_start, h_min, opt):
-    """The SQP of :mod:`._sqp` with the thermal Gauss–Newton curvature; the working set grows inside."""
-    nlp = _SplineNLP(problem, opt.gradient, rows, h_start)
-    x0 = np.ones_like(h_start)
+@dataclass(frozen=True)
+class OwnRun:
+    """One run of the own SQP: its result (in x = h / scale), the variables' scale, and the
+    evaluator it ended with (its rows: the final working set)."""
+
+    result: own_sqp.SQPResult
+    scale: np.ndarray
+    ev: _Evaluator
+
+    def warm_start(self, rows_to_new: np.ndarray, new_rows: np.ndarray) -> own_sqp.WarmStart:
+        """:meth:`own_sqp.SQPResult.warm_start` for a re-solve on the working set ``new_rows`` (a
+        mask holding every row of this run's), ``rows_to_new`` the index in the new problem's c
+        of each row of this one's (see :func:`.checkpoints.row_map`)."""
+        new_idx = np.flatnonzero(new_rows)
+        pos = np.searchsorted(new_idx, rows_to_new[self.ev.plan.rows])
+        return self.result.warm_start(pos, new_idx.size)
+
+
+def _solve_own(
+    problem: SplineProblem,
+    rows: np.ndarray,
+    h_start,
+    h_min,
+    opt,
+    scale: np.ndarray | None = None,
+    warm: own_sqp.WarmStart | None = None,
+):
+    """The SQP of :mod:`._sqp` with the thermal Gauss–Newton curvature; the working set grows inside.
+
+    The variables are x = h / ``scale`` (default ``h_start``); ``warm`` continues a run on a
+    nearby problem (the same problem with more check points) that ended at ``h_start``.
+    """
+    scale = h_start if scale is None else scale
+    nlp = _SplineNLP(problem, opt.gradient, rows, scale)
+    x0 = h_start / scale
     thermal = nlp.ev.plan.thermal.size > 0
     res = own_sqp.sqp(
         nlp,
         x0,
-        lower=np.full(h_start.size, h_min) / h_start,
+        lower=np.full(h_start.size, h_min) / scale,
         curvature=nlp.curvature if thermal else None,
-        multipliers0=nlp.thermal_multipliers(x0) if thermal else None,
+        multipliers0=nlp.thermal_multipliers(x0) if thermal and warm is None else None,
         tol=opt.tol,
         feas_tol=_FEASIBILITY_TOL,  # what a result is accepted with
         max_iter=opt.max_iter,
         multiplier_passes=1,
         max_step=_SQP_MAX_STEP,
+        warm=warm,
     )
     status = {
         own_sqp.SQPStatus.OPTIMAL: SolveStatus.OPTIMAL,
         own_sqp.SQPStatus.ITERATION_LIMIT: SolveStatus.ITERATION_LIMIT,
     }.get(res.status, SolveStatus.SOLVER_STOPPED)
-    return res.x * h_start, res.iterations, res.evaluations, status, res.message, nlp.ev
+    return res.x * scale, res.iterations, res.evaluations, status, res.message, OwnRun(res, scale, nlp.ev)
 
 
 def _sqp(ev: _Evaluator, h_start, h_min, opt):

@@ -20,7 +20,14 @@ from ...thermal import ThermalModel
 from ..spline import SplineTimeLaw
 from .knots import joint_reversals, path_breaks
 
-__all__ = ["DENSE_LIMIT_TOL", "DENSE_THERMAL_TOL", "dense_violation", "split_times", "exact_heat"]
+__all__ = [
+    "DENSE_LIMIT_TOL",
+    "DENSE_THERMAL_TOL",
+    "dense_violation",
+    "split_lambdas",
+    "split_times",
+    "exact_heat",
+]
 
 # Tolerances of the dense re-check: relative to the limit; for the heat, in seconds of budget
 # ((T(M) − budget·t_f − p) / budget, the normalisation of the solver's thermal rows, whose
@@ -56,9 +63,15 @@ def _times_of(law: SplineTimeLaw, lam: np.ndarray) -> np.ndarray:
     return out
 
 
-def split_times(path: JointPath, law: SplineTimeLaw) -> np.ndarray:
-    """0, the knot times, the times of the path's breakpoints and joint reversals, t_f (sorted)."""
-    lam = np.concatenate([path_breaks(path), joint_reversals(path)])
+def split_lambdas(path: JointPath) -> np.ndarray:
+    """λ of the path's breakpoints and joint reversals (the split points besides the knots)."""
+    return np.concatenate([path_breaks(path), joint_reversals(path)])
+
+
+def split_times(path: JointPath, law: SplineTimeLaw, split_lam: np.ndarray | None = None) -> np.ndarray:
+    """0, the knot times, the times of the path's breakpoints and joint reversals, t_f (sorted);
+    ``split_lam``: :func:`split_lambdas` of ``path`` if known."""
+    lam = split_lambdas(path) if split_lam is None else split_lam
     return np.unique(np.concatenate([law.times, _times_of(law, lam)]))
 
 
@@ -73,6 +86,21 @@ def _dynamics(robot: RobotModel, path: JointPath, law: SplineTimeLaw, t: np.ndar
     return qd, tau
 
 
+def _heat_nodes(cuts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Times (N,) and weights (N,) of the Gauss–Legendre rule of :func:`exact_heat` between
+    the sorted split times ``cuts``: :data:`HEAT_NODES` nodes on each of the equal sub-intervals
+    (at most :data:`HEAT_SPAN` long) of every span between two cuts."""
+    xg, wg = _gauss(HEAT_NODES)
+    a, span = cuts[:-1], np.diff(cuts)
+    k = np.maximum(1, np.ceil(span / HEAT_SPAN).astype(int))
+    # np.linspace(a, b, k + 1)[:-1] of every span at once (the same arithmetic: i·((b − a)/k) + a)
+    span_of = np.repeat(np.arange(k.size), k)
+    i = np.arange(span_of.size) - np.repeat(np.cumsum(k) - k, k)
+    edges = np.append(i * (span / k)[span_of] + a[span_of], cuts[-1])
+    half, mid = np.diff(edges) / 2, (edges[:-1] + edges[1:]) / 2
+    return (mid[:, None] + half[:, None] * xg).ravel(), (half[:, None] * wg).ravel()
+
+
 def exact_heat(
     robot: RobotModel,
     path: JointPath,
@@ -82,16 +110,13 @@ def exact_heat(
 ) -> np.ndarray:
     """T(M) (K·s) per thermal point, (m,), exact up to rounding (see the module)."""
     cuts = split_times(path, law) if cuts is None else cuts
-    xg, wg = _gauss(HEAT_NODES)
-    k = np.maximum(1, np.ceil(np.diff(cuts) / HEAT_SPAN).astype(int))
-    edges = np.concatenate(
-        [np.linspace(a, b, n + 1)[:-1] for a, b, n in zip(cuts[:-1], cuts[1:], k, strict=True)]
-    )
-    edges = np.append(edges, cuts[-1])
-    half, mid = np.diff(edges) / 2, (edges[:-1] + edges[1:]) / 2
-    t = (mid[:, None] + half[:, None] * xg).ravel()
-    w = (half[:, None] * wg).ravel()
+    t, w = _heat_nodes(cuts)
     qd, tau = _dynamics(robot, path, law, t)
+    return _heat_sum(thermal, w, qd, tau)
+
+
+def _heat_sum(thermal: ThermalModel, w: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
+    """Σ_p w_p (AΓ_p² + Bq̇_p²) (m,) for samples q̇, Γ (N, n) with weights w (N,)."""
     return thermal.A @ (w @ (tau * tau)) + thermal.B @ (w @ (qd * qd))
 
 
@@ -104,21 +129,25 @@ def dense_violation(
     dt: float,
     velocity_limits: bool = True,
     torque_limits: bool = True,
+    split_lam: np.ndarray | None = None,
 ) -> dict[str, float]:
     """Largest relative violation per constraint family (≤ 0: none), by direct RNEA: limits every
-    ``dt`` and on both sides of every split point, the heat by :func:`exact_heat`."""
-    cuts = split_times(path, law)
+    ``dt``, at every Gauss node and on both sides of every split point, the heat by the rule of
+    :func:`exact_heat` (one RNEA pass for both). ``split_lam``: :func:`split_lambdas` if known."""
+    cuts = split_times(path, law, split_lam)
     t_f = law.duration
     sides = np.concatenate([cuts[1:] - _SIDE, cuts[:-1] + _SIDE])
-    t = np.unique(np.clip(np.concatenate([law.grid(dt), sides]), 0.0, t_f))
-    qd, tau = _dynamics(robot, path, law, t)
+    t_lim = np.unique(np.clip(np.concatenate([law.grid(dt), sides]), 0.0, t_f))
+    t_heat, w = _heat_nodes(cuts) if thermal is not None else (np.zeros(0), np.zeros(0))
+    qd, tau = _dynamics(robot, path, law, np.concatenate([t_lim, t_heat]))
     out = {}
     if velocity_limits:
         out["velocity"] = float(np.max(np.abs(qd) / robot.velocity_limit - 1))
     if torque_limits:
         out["torque"] = float(np.max(np.abs(tau) / robot.peak_torque - 1))
     if thermal is not None:
-        heat = exact_heat(robot, path, thermal, law, cuts)
+        nl = t_lim.size
+        heat = _heat_sum(thermal, w, qd[nl:], tau[nl:])
         scale = thermal.budget_rate * t_f
         out["thermal"] = float(np.max((heat - thermal.budget_rate * t_f - resource) / scale))
     return out
@@ -132,18 +161,33 @@ def _dense_ok(violation: dict[str, float], t_f: float) -> bool:
     )
 
 
-def _verify_and_stretch(robot, path, thermal, resource, knots, h, opt) -> tuple[np.ndarray, float, dict]:
+def _verify_and_stretch(
+    robot, path, thermal, resource, knots, h, opt, split_lam=None
+) -> tuple[np.ndarray, float, dict]:
     """Re-check the result densely; if it fails, the smallest uniform stretch k ≥ 1 (to 1e-6
     relative, by bisection after doubling steps from 1e-6) that passes. Returns k·h, k and the
-    violation of the unstretched result."""
+    violation of the unstretched result. ``split_lam``: :func:`split_lambdas` of ``path``."""
+    split_lam = split_lambdas(path) if split_lam is None else split_lam
+
+    def check(law: SplineTimeLaw) -> dict[str, float]:
+        return dense_violation(
+            robot,
+            path,
+            thermal,
+            resource,
+            law,
+            opt.verify_dt,
+            opt.velocity_limits,
+            opt.torque_limits,
+            split_lam,
+        )
+
     first = None
     stretch, step = 1.0, 1e-6
     lo = 1.0
     for _ in range(60):
         law = SplineTimeLaw(knots, h * stretch)
-        violation = dense_violation(
-            robot, path, thermal, resource, law, opt.verify_dt, opt.velocity_limits, opt.torque_limits
-        )
+        violation = check(law)
         first = violation if first is None else first
         if _dense_ok(violation, law.duration):
             break
@@ -159,9 +203,7 @@ def _verify_and_stretch(robot, path, thermal, resource, knots, h, opt) -> tuple[
     while hi > 1.0 and hi / lo - 1 > 1e-6 and lo > 1.0 - 1e-15:
         mid = (lo + hi) / 2
         law = SplineTimeLaw(knots, h * mid)
-        violation = dense_violation(
-            robot, path, thermal, resource, law, opt.verify_dt, opt.velocity_limits, opt.torque_limits
-        )
+        violation = check(law)
         if _dense_ok(violation, law.duration):
             hi = mid
         else:
