@@ -130,12 +130,17 @@ def test_first_iterate_is_feasible_and_slower(rx90, six_dof_path, casing_model):
     knots = res.profile.time_law.knots
     problem = SplineProblem(rx90, six_dof_path, casing_model, knots)
     assert res.initial_duration > res.duration
-    from thermopt_core.profiles.spline_optimum.start import _stretch_until_feasible
+    from thermopt_core.profiles.spline_optimum.start import _first_iterate, _stretch_until_feasible
 
-    h_start, _ = _stretch_until_feasible(problem, _initial_shape(rx90, six_dof_path, 30)[1])
+    h0 = _initial_shape(rx90, six_dof_path, 30)[1]
+    h_start, _ = _first_iterate(problem, h0)
     assert h_start.sum() == pytest.approx(res.initial_duration, rel=1e-12)  # the start the solver had
     assert problem.feasible(h_start)
     assert not problem.feasible(h_start / 1.01)  # the dichotomy stops at the boundary
+    # limit-bound here: the equalised shape starts well below the uniformly stretched nominal one
+    h_uniform, _ = _stretch_until_feasible(problem, h0)
+    assert problem.feasible(h_uniform) and not problem.feasible(h_uniform / 1.01)
+    assert h_start.sum() < 0.9 * h_uniform.sum()
 
 
 @pytest.mark.parametrize("knots", [10, 30, 100])
@@ -245,3 +250,25 @@ def test_spline_optimum_is_within_0_1_percent_of_the_analytic_solution(rx90, axi
     v_spline = res.profile.sample(t * res.duration).qd[:, 0]
     v_exact = exact.velocity(t * exact.t_f)
     assert np.max(np.abs(v_spline - v_exact)) < 0.02 * np.max(v_exact)
+
+
+def test_limit_speedups_put_each_pieces_own_limit_rows_on_their_bound(rx90, six_dof_path):
+    """_limit_speedups: scaling the whole motion by piece i's speed-up u_i brings the tightest
+    velocity / torque row at piece i's points (its knots included) exactly onto its bound."""
+    from thermopt_core.profiles.spline_optimum.start import _limit_speedups
+
+    knots, h0 = _initial_shape(rx90, six_dof_path, 12)
+    problem = SplineProblem(rx90, six_dof_path, None, knots)
+    h = h0 * np.exp(0.2 * np.random.default_rng(4).normal(size=h0.size))
+    u = _limit_speedups(problem, problem._state(h))
+    nl, n, n_j = problem._n_limit, knots.size, rx90.n_joints
+    blocks = problem._blocks
+    for i in range(n - 1):
+        con = problem._state(h / u[i]).con
+        rows = [con[blocks["velocity"]]]
+        rows.append(con[blocks["torque_upper"]].reshape(nl, n_j).min(axis=1))
+        rows.append(con[blocks["torque_lower"]].reshape(nl, n_j).min(axis=1))
+        per_point = np.min(rows, axis=0)
+        mine = (problem.points.piece[:nl] == i) & (np.arange(nl) >= n)
+        mine[[i, i + 1]] = True
+        assert abs(per_point[mine].min()) < 1e-9

@@ -435,10 +435,22 @@ class SplineProblem:
             vq_x = vq_x + s.ddq[:, None, q] * (s.ld[q] * lam_x[:, q])[None]
         z = np.concatenate([tq_x[:, :, q], vq_x])  # (2n_j, 3, P_q)
         coef = np.concatenate([a, b])[:, None] * (2 * s.weights)[None, :]  # (2n_j, P_q)
-        # The 3 × 3 blocks per point, entries (r, c) in the order of _BLOCK_ROWS/_BLOCK_COLS.
-        blocks = np.einsum("jkp,jkp->kp", (z * coef[:, None, :])[:, _BLOCK_ROWS], z[:, _BLOCK_COLS])
-        per_piece = blocks @ self._by_piece_t  # (9, n − 1)
-        big = np.bincount(self._lifted_flat, weights=per_piece.T.ravel(), minlength=(2 * n - 1) ** 2)
+        zc = z * coef[:, None, :]
+        if self.options.quadrature == "gauss":
+            # Gauss points piece-major, g per piece: each piece's 3 × 3 block is one small
+            # product over its (joint, node) pairs, (n − 1, 3, 2n_j·g) @ (n − 1, 2n_j·g, 3).
+            n_z, n_p = z.shape[0], n - 1
+
+            def by_piece(x: np.ndarray) -> np.ndarray:
+                return x.reshape(n_z, 3, n_p, -1).transpose(2, 1, 0, 3).reshape(n_p, 3, -1)
+
+            zp = by_piece(z)
+            per_piece_t = np.matmul(by_piece(zc), zp.transpose(0, 2, 1)).reshape(n_p, 9)
+        else:
+            # The 3 × 3 blocks per point, entries (r, c) in the order of _BLOCK_ROWS/_BLOCK_COLS.
+            blocks = np.einsum("jkp,jkp->kp", zc[:, _BLOCK_ROWS], z[:, _BLOCK_COLS])
+            per_piece_t = (blocks @ self._by_piece_t).T  # (n − 1, 9)
+        big = np.bincount(self._lifted_flat, weights=per_piece_t.ravel(), minlength=(2 * n - 1) ** 2)
         big = big.reshape(2 * n - 1, 2 * n - 1)
         lift = np.vstack([dacc, self._eye])
         if col_scale is not None:

@@ -18,7 +18,7 @@ from .checkpoints import adapted_points, probe, row_map, scan_limits
 from .options import SolveStatus, SplineOptions, SplineResult
 from .problem import SplineProblem
 from .solvers import _Evaluator, _grown_working_set, _initial_working_set, _solve_own, _sqp
-from .start import _FEASIBILITY_TOL, _initial_shape, _restore_feasibility, _stretch_until_feasible
+from .start import _FEASIBILITY_TOL, _first_iterate, _initial_shape, _restore_feasibility
 from .verify import _verify_and_stretch, split_lambdas
 
 
@@ -145,7 +145,7 @@ def _spline_optimum(robot, path, thermal, resource, options) -> SplineResult:
     opt = options or SplineOptions()
     problem, h0 = _setup(robot, path, thermal, resource, opt)
     knots = problem.knots
-    h_init, n_evals = _stretch_until_feasible(problem, h0)
+    h_init, n_evals = _first_iterate(problem, h0)
     h_min = 1e-4 * h_init.min()
 
     h, best = h_init, None
