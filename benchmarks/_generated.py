@@ -12,11 +12,11 @@ from __future__ import annotations
 
 import statistics
 import sys
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
 from _peers import STATIONS, copp_weighted, toppra_derated
+from _timing import Timing, measure, reference_workload, summary
 
 from thermopt_core.path.generate import random_motions, thermal_resource
 from thermopt_core.profiles import SplineOptions, spline_optimum
@@ -25,6 +25,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the tests' indep
 from tests.core.profiles.independent import verify, worst  # noqa: E402
 
 WARM_REPEAT = 5
+RATIO_MIN = 0.999  # the issue's check: peer / ours at least this on every motion
+WORST_MAX = 1e-6  # a profile passes the independent verifier with its worst violation at most this
 
 
 @dataclass
@@ -37,8 +39,7 @@ class GenRow:
     stretch: float
     ours_worst: float
     fallbacks: int
-    cold_ms: float
-    warm_ms: float
+    timing: Timing
     toppra: float | None
     toppra_worst: float | None
     toppra_s: float
@@ -47,18 +48,15 @@ class GenRow:
     copp_s: float
 
 
-def measure_generated(m, base, thermal, viscous_constraint) -> GenRow:
+def measure_generated(m, base, thermal, viscous_constraint, work) -> GenRow:
     robot, path = m.robot(base), m.path
     p = thermal_resource(robot, m, thermal)
     opt = SplineOptions(knots=30)
-    t0 = time.perf_counter()
-    res = spline_optimum(robot, path, thermal, p, opt)
-    cold = time.perf_counter() - t0
-    warm = []
-    for _ in range(WARM_REPEAT):
-        t0 = time.perf_counter()
-        spline_optimum(robot, path, thermal, p, opt)
-        warm.append(time.perf_counter() - t0)
+
+    def solve():
+        return spline_optimum(robot, path, thermal, p, opt)
+
+    timing, res = measure(solve, solve, work, WARM_REPEAT)
     ours_v = worst(verify(robot, path, thermal, res.profile.time_law, p))
     top = toppra_derated(robot, path, thermal, p, viscous_constraint)
     cop = copp_weighted(robot, path, thermal, p)
@@ -79,8 +77,7 @@ def measure_generated(m, base, thermal, viscous_constraint) -> GenRow:
         res.stretch,
         ours_v,
         res.info["slsqp_fallbacks"],
-        cold * 1e3,
-        statistics.median(warm) * 1e3,
+        timing,
         t_top,
         w_top,
         top.seconds,
@@ -97,7 +94,8 @@ def _f(x, fmt: str) -> str:
 def print_generated(rows: list[GenRow]) -> None:
     print("\n### Generated motions: ours vs toppra-derated and COPP (issue 15)\n")
     print(
-        "| motion | via | thermal | ours t_f (s) | status | stretch − 1 | ours worst | cold / warm (ms) "
+        "| motion | via | thermal | ours t_f (s) | status | stretch − 1 | ours worst "
+        "| cold / warm (ms; ×reference) "
         "| toppra-derated t_f (s) | worst | **toppra / ours** | COPP t_f (s) | worst | **COPP / ours** |"
     )
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
@@ -106,7 +104,8 @@ def print_generated(rows: list[GenRow]) -> None:
         rc = r.copp / r.ours if r.copp else None
         print(
             f"| {r.label} | {r.via} | {r.thermal} | {r.ours:.4f} | {r.status} | {r.stretch - 1:.1e} "
-            f"| {r.ours_worst:+.1e} | {r.cold_ms:.1f} / {r.warm_ms:.1f} | {_f(r.toppra, '.4f')} "
+            f"| {r.ours_worst:+.1e} | {r.timing.cold * 1e3:.1f} / {r.timing.warm * 1e3:.1f} "
+            f"(×{r.timing.cold_ratio:.2f} / ×{r.timing.warm_ratio:.2f}) | {_f(r.toppra, '.4f')} "
             f"| {_f(r.toppra_worst, '+.1e')} | **{_f(rt, '.4f')}** | {_f(r.copp, '.4f')} "
             f"| {_f(r.copp_worst, '+.1e')} | **{_f(rc, '.4f')}** |"
         )
@@ -121,13 +120,39 @@ def print_generated(rows: list[GenRow]) -> None:
             f"\n{name} ({len(sel)} motions): toppra-derated / ours median {_med(rt)}, min {_min(rt)} "
             f"({len(rt)} solved); COPP / ours median {_med(rc)}, min {_min(rc)} ({len(rc)} solved)"
         )
+    worst_ours = max(r.ours_worst for r in rows)
+    n_fb = sum(r.fallbacks for r in rows)
     print(
-        f"\nours: worst independent violation {max(r.ours_worst for r in rows):+.2e}; "
-        f"statuses {sorted({r.status for r in rows})}; repaired {sum(r.status == 'repaired' for r in rows)}; "
-        f"SLSQP fallbacks {sum(r.fallbacks for r in rows)}; median solve cold {_ms(rows, 'cold_ms')} ms, "
-        f"warm {_ms(rows, 'warm_ms')} ms (30 knots). Peers' wall time per motion (all bisection steps, "
-        f"{STATIONS} stations): toppra median {_ms(rows, 'toppra_s', '.2f')} s, "
-        f"COPP median {_ms(rows, 'copp_s', '.2f')} s."
+        f"\nours: worst independent violation {worst_ours:+.2e} (target ≤ 1e-6: "
+        f"{'met' if worst_ours <= 1e-6 else 'NOT met'}); statuses {sorted({r.status for r in rows})}; "
+        f"repaired {sum(r.status == 'repaired' for r in rows)}; SLSQP fallbacks at 30 knots "
+        f"{n_fb} (target 0: {'met' if not n_fb else 'NOT met'})."
+        f" Peers' wall time per motion (all bisection steps, {STATIONS} stations): toppra median "
+        f"{_ms(rows, 'toppra_s', '.2f')} s, COPP median {_ms(rows, 'copp_s', '.2f')} s."
+    )
+    print(summary("solve times, 30 knots", [r.timing for r in rows]))
+    for peer in ("toppra", "copp"):
+        print(ratio_check(rows, peer))
+
+
+def ratio_check(rows: list[GenRow], peer: str) -> str:
+    """The issue's check ``peer / ours ≥ 0.999`` on every motion, over all motions and over those
+    whose peer profile passes the independent verifier (worst ≤ 1e-6)."""
+    name = {"toppra": "toppra-derated", "copp": "COPP"}[peer]
+    solved = [r for r in rows if getattr(r, peer) is not None]
+    below = [r for r in solved if getattr(r, peer) / r.ours < RATIO_MIN]
+    verified = [r for r in solved if getattr(r, f"{peer}_worst") <= WORST_MAX]
+    below_v = [r for r in verified if getattr(r, peer) / r.ours < RATIO_MIN]
+    ok_all = not below and len(solved) == len(rows)
+    detail = ", ".join(
+        f"{r.label} {getattr(r, peer) / r.ours:.4f} (its worst {getattr(r, f'{peer}_worst'):+.1e})"
+        for r in below
+    )
+    return (
+        f"check {name} / ours ≥ {RATIO_MIN} on every motion: {'met' if ok_all else 'NOT met'}"
+        f" on all {len(rows)} ({len(solved)} solved, {len(below)} below{': ' + detail if detail else ''}); "
+        f"{'met' if not below_v else 'NOT met'} on the {len(verified)} whose {name} profile passes the "
+        f"verifier (worst ≤ {WORST_MAX:g}, {len(below_v)} below)"
     )
 
 
@@ -145,11 +170,13 @@ def _min(x):
 
 def run_generated(base, thermal, viscous_constraint, count: int, seed: int) -> list[GenRow]:
     rows = []
+    work = reference_workload(base)
     for m in random_motions(base, count, seed=seed):
-        rows.append(measure_generated(m, base, thermal, viscous_constraint))
+        rows.append(measure_generated(m, base, thermal, viscous_constraint, work))
         r = rows[-1]
         print(
-            f"{r.label}: ours {r.ours:.4f} {r.status} ({r.warm_ms:.1f} ms), toppra {_f(r.toppra, '.4f')}, "
+            f"{r.label}: ours {r.ours:.4f} {r.status} ({r.timing.warm * 1e3:.1f} ms), "
+            f"toppra {_f(r.toppra, '.4f')}, "
             f"COPP {_f(r.copp, '.4f')}",
             flush=True,
         )
@@ -157,27 +184,29 @@ def run_generated(base, thermal, viscous_constraint, count: int, seed: int) -> l
     return rows
 
 
-def time_ours(base, thermal, count: int, seed: int, repeat: int = 7) -> None:
-    """Solve times only (no peers, no verifier): cold (set-up not cached) and warm (median of
-    ``repeat``) at 30 knots, wall and CPU time, on the same generated motions."""
-    rows = []
+def time_ours(base, thermal, count: int, seed: int, repeat: int = 7) -> list[Timing]:
+    """Solve times only (no peers, no verifier) at 30 knots on the generated motions: cold (the
+    first call for fresh robot and path objects: knots, path coefficients, index arrays not yet
+    cached) and warm (median of ``repeat`` further calls), each also as a ratio to the reference
+    computation of :mod:`_timing` timed around it."""
+    work = reference_workload(base)
+    rows: list[tuple[int, Timing]] = []
+    fallbacks = 0
     for m in random_motions(base, count, seed=seed):
         robot, path = m.robot(base), m.path
         p = thermal_resource(robot, m, thermal)
-        t0, c0 = time.perf_counter(), time.process_time()
-        res = spline_optimum(robot, path, thermal, p)
-        cold, cold_cpu = time.perf_counter() - t0, time.process_time() - c0
-        warm, warm_cpu = [], []
-        for _ in range(repeat):
-            t0, c0 = time.perf_counter(), time.process_time()
-            spline_optimum(robot, path, thermal, p)
-            warm.append(time.perf_counter() - t0)
-            warm_cpu.append(time.process_time() - c0)
-        w, wc = statistics.median(warm), statistics.median(warm_cpu)
-        rows.append((m.n_via, cold, cold_cpu, w, wc, res))
+
+        def solve(robot=robot, path=path, p=p):
+            return spline_optimum(robot, path, thermal, p)
+
+        timing, res = measure(solve, solve, work, repeat)
+        fallbacks += res.info["slsqp_fallbacks"]
+        rows.append((m.n_via, timing))
         print(
-            f"{m.label}: cold {cold * 1e3:.1f} ms (CPU {cold_cpu * 1e3:.1f}), warm {w * 1e3:.1f} ms "
-            f"(CPU {wc * 1e3:.1f}), {res.status.value}, fallbacks {res.info['slsqp_fallbacks']}",
+            f"{m.label}: cold {timing.cold * 1e3:.1f} ms (×{timing.cold_ratio:.3f}), "
+            f"warm {timing.warm * 1e3:.1f} ms "
+            f"(×{timing.warm_ratio:.3f}), reference {timing.reference * 1e3:.2f} ms, {res.status.value}, "
+            f"{res.iterations} iterations, fallbacks {res.info['slsqp_fallbacks']}",
             flush=True,
         )
     for name, sel in (
@@ -185,8 +214,6 @@ def time_ours(base, thermal, count: int, seed: int, repeat: int = 7) -> None:
         ("straight", [r for r in rows if not r[0]]),
         ("via", [r for r in rows if r[0]]),
     ):
-        med = [statistics.median(r[i] for r in sel) * 1e3 for i in (1, 2, 3, 4)]
-        print(
-            f"{name} ({len(sel)}): median cold {med[0]:.1f} ms (CPU {med[1]:.1f}), warm {med[2]:.1f} ms "
-            f"(CPU {med[3]:.1f})"
-        )
+        print(summary(name, [t for _, t in sel]))
+    print(f"SLSQP fallbacks at 30 knots: {fallbacks}")
+    return [t for _, t in rows]

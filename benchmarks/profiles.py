@@ -18,8 +18,10 @@ these motions). :class:`ViscousTorqueConstraint` adds it with a conservative lin
 x = ṡ² and a few fixed-point passes; see its docstring.
 
     .venv/bin/python benchmarks/profiles.py    # with OPENBLAS_NUM_THREADS=1 unless it is set
-    .venv/bin/python benchmarks/profiles.py --generated [COUNT [SEED]]   # issue 15, see _generated.py
-    .venv/bin/python benchmarks/profiles.py --generated-timing [COUNT [SEED]]   # our solve times alone
+    .venv/bin/python benchmarks/profiles.py --generated [N [SEED]]   # issue 15, see _generated.py
+    .venv/bin/python benchmarks/profiles.py --generated-timing [N [SEED]]   # our solve times alone
+    .venv/bin/python benchmarks/profiles.py --reference   # the reference computation alone
+    .venv/bin/python benchmarks/profiles.py --help
 """
 
 from __future__ import annotations
@@ -28,7 +30,6 @@ import datetime
 import hashlib
 import os
 import statistics
-import subprocess
 import sys
 import time
 from dataclasses import dataclass
@@ -40,6 +41,7 @@ import toppra
 import toppra.algorithm as ta
 import toppra.constraint as tc
 from _common import machine, median_time
+from _profiles_cli import blas_threads_probe, parse_args
 from toppra.constraint import DiscretizationType
 from toppra.constraint.linear_constraint import canlinear_colloc_to_interpolate
 
@@ -421,53 +423,43 @@ def _probe() -> None:
     print(median_time(lambda: spline_optimum(robot, path, thermal), repeat=10, warmup=1) * 1e3)
 
 
-def blas_threads_probe() -> str:
-    """The first motion's solve time with OpenBLAS's default threads (one per core) and with one."""
-    times: dict[str, list[float]] = {"default": [], "1": []}
-    for _ in range(2):  # alternated, so both see the same load
-        for key in times:
-            env = {k: v for k, v in os.environ.items() if k != BLAS_VAR}
-            if key != "default":
-                env[BLAS_VAR] = key
-            out = subprocess.run(
-                [sys.executable, __file__, "--blas-probe"],
-                env=env,
-                capture_output=True,
-                text=True,
-                check=True,
-            )
-            times[key].append(float(out.stdout.split()[-1]))
-    return (
-        f"BLAS threads probe (first motion, median of 10, twice, load average {os.getloadavg()[0]:.1f}): "
-        f"OpenBLAS default threads {' / '.join(f'{t:.1f}' for t in times['default'])} ms, "
-        f"{BLAS_VAR}=1 {' / '.join(f'{t:.1f}' for t in times['1'])} ms"
-    )
-
-
 def main() -> None:
+    args = parse_args(sys.argv[1:])
     if BLAS_VAR not in os.environ:  # see BLAS_VAR; must be set before numpy loads OpenBLAS
         os.execve(sys.executable, [sys.executable, *sys.argv], {**os.environ, BLAS_VAR: "1"})
-    if sys.argv[1:] == ["--blas-probe"]:
+    if args.blas_probe:
         _probe()
         return
-    if sys.argv[1:2] == ["--generated-timing"]:  # issue 15: our solve times alone
-        from _generated import time_ours
+    if args.reference:
+        from _timing import load, reference_time, reference_workload
 
-        count = int(sys.argv[2]) if len(sys.argv) > 2 else 32
-        seed = int(sys.argv[3]) if len(sys.argv) > 3 else 2026
-        print(f"machine: {machine()} ({datetime.date.today().isoformat()}), load {os.getloadavg()[0]:.1f}")
-        time_ours(default_rx90(), default_thermal_model(), count, seed)
-        print(f"load at the end {os.getloadavg()[0]:.1f}")
+        work = reference_workload(default_rx90())
+        print(f"{load()}\nreference: {reference_time(work, 20) * 1e3:.2f} ms (median of 20)")
         return
-    if sys.argv[1:2] == ["--generated"]:  # issue 15: generated motions, toppra-derated and COPP
-        from _generated import run_generated
+    if args.generated_timing is not None:  # issue 15: our solve times alone
+        from _generated import time_ours
+        from _timing import load
 
-        count = int(sys.argv[2]) if len(sys.argv) > 2 else 32
-        seed = int(sys.argv[3]) if len(sys.argv) > 3 else 2026
-        print(f"machine: {machine()} ({datetime.date.today().isoformat()}), load {os.getloadavg()[0]:.1f}")
+        count, seed = args.generated_timing
+        print(f"machine: {machine()} ({datetime.date.today().isoformat()}); {load()}")
+        time_ours(default_rx90(), default_thermal_model(), count, seed)
+        print(f"at the end: {load()}")
+        return
+    if args.generated is not None:  # issue 15: generated motions, toppra-derated and COPP
+        from _generated import run_generated
+        from _timing import load
+
+        count, seed = args.generated
+        print(f"machine: {machine()} ({datetime.date.today().isoformat()}); {load()}")
         print(f"{count} motions, seed {seed}; toppra {version('toppra')}, copp-py {version('copp-py')}")
         run_generated(default_rx90(), default_thermal_model(), ViscousTorqueConstraint, count, seed)
+        print(f"at the end: {load()}")
         return
+    run_builtin()
+
+
+def run_builtin() -> None:
+    """Issue 4: the built-in motions (see the module docstring)."""
     robot = default_rx90()
     thermal = default_thermal_model()
     motions = [(m.label, m.path) for m in builtin_task("pick_and_place_9").resolve(robot)]
@@ -489,7 +481,7 @@ def main() -> None:
             flush=True,
         )
     print_tables(rows)
-    print(blas_threads_probe())
+    print(blas_threads_probe(__file__, BLAS_VAR))
     print(f"\ntotal benchmark time {time.perf_counter() - t0:.0f} s")
 
 

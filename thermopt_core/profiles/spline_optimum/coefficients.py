@@ -169,8 +169,10 @@ class _PieceChebyshev:
             vander[1:] = x
             return np.cumprod(vander, axis=0, out=vander)
         vander[1] = x
-        for j in range(2, k):
-            vander[j] = 2 * x * vander[j - 1] - vander[j - 2]
+        x2, tmp = 2 * x, np.empty_like(x)
+        for j in range(2, k):  # T_j = 2x T_{j−1} − T_{j−2}, in place
+            np.multiply(x2, vander[j - 1], out=tmp)
+            np.subtract(tmp, vander[j - 2], out=vander[j])
         return vander
 
     def _assemble(self, knot_part: np.ndarray, vander: np.ndarray, c: np.ndarray) -> np.ndarray:

@@ -128,39 +128,39 @@ def _limit_speedups(problem: SplineProblem, state: _State) -> np.ndarray:
     """Per piece, the largest uniform speed-up u = 1/k of the whole motion that the velocity and
     torque rows at its own limit points allow, (n − 1,) (the knots count for both pieces).
 
-    Under h → k h a point's torque ratio is a u² + b u + c (a: m λ̈ + c λ̇², b: F_v Q' λ̇, c: the
+    Under h → k h a point's torque ratio is α u² + β u + c (α: m λ̈ + c λ̇², β: F_v Q' λ̇, c: the
     Coulomb and gravity part; :meth:`SplineProblem._scaled`) and its velocity ratio grows as u:
-    each row's bound is the first positive root of a quadratic.
+    each row's bound is the first positive root of α u² + β u + γ with γ = c + margin − 1 < 0
+    (0 where even the static torque is over the limit), −2γ / (β + √(β² − 4αγ)) when that
+    denominator is positive (for any sign of α), no bound otherwise. u(k h) = u(h) / k.
     """
     nl, n = problem._n_limit, problem.knots.size
-    ld, tl = state.ld, problem.tlim[:, None]
-    a = ((state.m * state.ldd + state.c * ld * ld) / tl)[:, :nl]
-    b = (state.visc_dq * ld / tl)[:, :nl]
-    c = (state.tau_c / tl)[:, :nl]
+    ld, tl = state.ld[:nl], problem.tlim[:, None]
+    alpha = (state.m[:, :nl] * state.ldd[:nl] + state.c[:, :nl] * (ld * ld)) / tl
+    beta = state.visc_dq[:, :nl] * ld / tl
+    c = state.tau_c[:, :nl] / tl
     margin = problem._rev_margin.reshape(nl, -1).T
     u = np.full(nl, np.inf)
     if problem.options.torque_limits:
-        for sign in (1.0, -1.0):  # Γ ≤ T and −Γ ≤ T: α u² + β u + γ ≤ 0, γ < 0 when static holds
-            al, be, ga = sign * a, sign * b, sign * c + margin - 1
-            with np.errstate(divide="ignore", invalid="ignore"):
-                sq = np.sqrt(np.maximum(be * be - 4 * al * ga, 0.0))
-                roots = np.stack([(-be + sq) / (2 * al), (-be - sq) / (2 * al)])
-                first = np.where(roots > 0, roots, np.inf).min(axis=0)
-                first = np.where(be * be - 4 * al * ga >= 0, first, np.inf)
-                linear = np.where(be > 0, -ga / be, np.inf)
-            row = np.where(np.abs(al) > 0, first, linear)
+        for sign in (1.0, -1.0):  # Γ ≤ T and −Γ ≤ T
+            be, ga = sign * beta, sign * c + margin - 1
+            disc = be * be - 4 * (sign * alpha) * ga
+            den = be + np.sqrt(np.maximum(disc, 0.0))
+            ok = (disc >= 0) & (den > 0)
+            row = np.where(ok, -2 * ga / np.where(ok, den, 1.0), np.inf)
             u = np.minimum(u, np.where(ga >= 0, 0.0, row).min(axis=0))
     if problem.options.velocity_limits:
-        vk = ld[:nl] * state.kappa
-        u = np.minimum(u, np.where(vk > 0, 1.0 / np.maximum(vk, 1e-300), np.inf))
-    out = np.full(n - 1, np.inf)
-    np.minimum.at(out, problem.points.piece[:nl], u)
-    out = np.minimum(out, np.minimum(u[: n - 1], u[1:n]))  # each piece's two knots
+        vk = ld * state.kappa
+        u = np.minimum(u, np.where(vk > 0, 1.0 / np.where(vk > 0, vk, 1.0), np.inf))
+    # the limit points: the n knots, then k per piece, piece-major
+    out = np.minimum(u[: n - 1], u[1:n])  # each piece's two knots
+    if nl > n:
+        out = np.minimum(out, u[n:].reshape(n - 1, -1).min(axis=1))
     return out
 
 
-# Passes of :func:`_equalised_start`, the exponent of each piece's own speed-up applied per pass,
-# and the bound on one pass's change of an interval (factor).
+# Passes of :func:`_equalised_start`, the exponent of each piece's own relative speed-up applied
+# per pass, and the bound on one pass's change of an interval (factor).
 _EQUALISE_PASSES = 6
 _EQUALISE_DAMPING = 0.5
 _EQUALISE_MAX_CHANGE = 2.0
@@ -169,15 +169,15 @@ _EQUALISE_MAX_CHANGE = 2.0
 def _equalised_start(problem: SplineProblem, h: np.ndarray) -> np.ndarray:
     """A limit-bound start closer to the time-optimal shape: from the uniformly stretched h, each
     piece sped up towards its own limits (a fraction :data:`_EQUALISE_DAMPING` of its log
-    speed-up :func:`_limit_speedups` per pass), then the whole motion scaled so that its limit
-    rows bind again; the shortest such h of :data:`_EQUALISE_PASSES` passes (h itself if none is
-    shorter). Time-optimal path tracking rides a limit almost everywhere (see
+    relative speed-up :func:`_limit_speedups` per pass), then the whole motion scaled so that
+    its limit rows bind again; the shortest such h of :data:`_EQUALISE_PASSES` passes (h itself
+    if none is shorter). Time-optimal path tracking rides a limit almost everywhere (see
     :func:`.solvers._initial_working_set`); the uniform stretch rides one at a single point.
-    The result satisfies the velocity and torque rows and keeps λ̇ > 0 inside; the caller
-    stretches it until every constraint holds."""
+    The result satisfies the velocity and torque rows (to rounding) and keeps λ̇ > 0 inside;
+    the caller stretches it until every constraint holds. One evaluation per pass."""
     best, h_cur = h, h
+    u = _limit_speedups(problem, problem._state(h))
     for _ in range(_EQUALISE_PASSES):
-        u = _limit_speedups(problem, problem._state(h_cur))
         if not np.all(np.isfinite(u)) or u.min() <= 0:
             break
         step = np.clip(u / u.min(), 1.0 / _EQUALISE_MAX_CHANGE, _EQUALISE_MAX_CHANGE)
@@ -188,7 +188,8 @@ def _equalised_start(problem: SplineProblem, h: np.ndarray) -> np.ndarray:
         u = _limit_speedups(problem, s)
         if not np.all(np.isfinite(u)) or u.min() <= 0:
             break
-        h_cur = trial / u.min()  # the limit rows bind again
+        h_cur = trial / u.min()  # the limit rows bind again ...
+        u = u / u.min()  # ... and their speed-ups scale with it
         if h_cur.sum() < best.sum():
             best = h_cur
     return best
@@ -211,7 +212,7 @@ def _first_iterate(problem: SplineProblem, h0: np.ndarray) -> tuple[np.ndarray, 
         h_eq, more = _stretch_until_feasible(problem, _equalised_start(problem, h))
     except InfeasibleBudgetError:  # pragma: no cover - the equalised shape is limit-feasible
         return h, evals + 1
-    evals += more + 1 + 2 * _EQUALISE_PASSES
+    evals += more + 2 + _EQUALISE_PASSES
     return (h_eq, evals) if h_eq.sum() < h.sum() else (h, evals)
 
 
