@@ -166,7 +166,7 @@ _EQUALISE_DAMPING = 0.5
 _EQUALISE_MAX_CHANGE = 2.0
 
 
-def _equalised_start(problem: SplineProblem, h: np.ndarray) -> np.ndarray:
+def _equalised_start(problem: SplineProblem, h: np.ndarray, state: _State | None = None) -> np.ndarray:
     """A limit-bound start closer to the time-optimal shape: from the uniformly stretched h, each
     piece sped up towards its own limits (a fraction :data:`_EQUALISE_DAMPING` of its log
     relative speed-up :func:`_limit_speedups` per pass), then the whole motion scaled so that
@@ -174,9 +174,10 @@ def _equalised_start(problem: SplineProblem, h: np.ndarray) -> np.ndarray:
     if none is shorter). Time-optimal path tracking rides a limit almost everywhere (see
     :func:`.solvers._initial_working_set`); the uniform stretch rides one at a single point.
     The result satisfies the velocity and torque rows (to rounding) and keeps λ̇ > 0 inside;
-    the caller stretches it until every constraint holds. One evaluation per pass."""
+    the caller stretches it until every constraint holds. One evaluation per pass (``state``:
+    the one at h, if known)."""
     best, h_cur = h, h
-    u = _limit_speedups(problem, problem._state(h))
+    u = _limit_speedups(problem, problem._state(h) if state is None else state)
     for _ in range(_EQUALISE_PASSES):
         if not np.all(np.isfinite(u)) or u.min() <= 0:
             break
@@ -209,10 +210,10 @@ def _first_iterate(problem: SplineProblem, h0: np.ndarray) -> tuple[np.ndarray, 
     if limits.size == 0 or (th.stop > th.start and con[th].min() <= limits.min()):
         return h, evals + 1
     try:
-        h_eq, more = _stretch_until_feasible(problem, _equalised_start(problem, h))
+        h_eq, more = _stretch_until_feasible(problem, _equalised_start(problem, h, state))
     except InfeasibleBudgetError:  # pragma: no cover - the equalised shape is limit-feasible
         return h, evals + 1
-    evals += more + 2 + _EQUALISE_PASSES
+    evals += more + 1 + _EQUALISE_PASSES
     return (h_eq, evals) if h_eq.sum() < h.sum() else (h, evals)
 
 
