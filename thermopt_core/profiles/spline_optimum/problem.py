@@ -457,8 +457,9 @@ class SplineProblem:
             lift = lift * col_scale
         return lift.T @ big @ lift
 
-    def _scaled(self, s: _State):
-        """min c(k) over every c of :meth:`evaluate` for the time-scaled intervals k·h, in closed form.
+    def _scaled(self, s: _State, limits: bool = True):
+        """min c(k) over every c of :meth:`evaluate` for the time-scaled intervals k·h, in closed form
+        (with ``limits=False`` over the thermal and λ̇ ≥ 0 rows only).
 
         With h → k h, λ at each point is unchanged, λ̇ → λ̇/k and λ̈ → λ̈/k², so
         Γ = Γ_dyn/k² + Γ_v/k + Γ_c, the quadrature weights scale by k and the heat is a
@@ -468,8 +469,10 @@ class SplineProblem:
         ld = s.ld
         tau_dyn = s.m * s.ldd + s.c * ld * ld
         tau_v = s.visc_dq * ld
-        kv = float(np.max(ld[:nl] * s.kappa)) if self.options.velocity_limits else None
-        a, b, c0 = (x[:, :nl] / self.tlim[:, None] for x in (tau_dyn, tau_v, s.tau_c))
+        kv = float(np.max(ld[:nl] * s.kappa)) if self.options.velocity_limits and limits else None
+        torque_limits = self.options.torque_limits and limits
+        if torque_limits:
+            a, b, c0 = (x[:, :nl] / self.tlim[:, None] for x in (tau_dyn, tau_v, s.tau_c))
         ld_in = float(np.min(ld[self._inner_idx])) if self._inner_idx.size else np.inf
         coef_heat = None
         if self.thermal is not None:
@@ -479,7 +482,6 @@ class SplineProblem:
             sq = terms @ s.weights  # (6, n)
             a_m, b_m = self.thermal.A, self.thermal.B
             coef_heat = (a_m @ sq[0], a_m @ sq[1], a_m @ sq[2] + b_m @ sq[5], a_m @ sq[3], a_m @ sq[4])
-        torque_limits = self.options.torque_limits
 
         def min_con(k):
             """min c at the scale k (float), or at each scale of an array k (K,) at once."""

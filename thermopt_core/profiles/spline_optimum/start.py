@@ -55,19 +55,19 @@ def _dichotomy(ok, rel_tol: float) -> tuple[float | None, float | None]:
     return lo, hi
 
 
-def _scale_search(min_con, rel_tol: float) -> tuple[float | None, float | None]:
+def _scale_search(ok, rel_tol: float) -> tuple[float | None, float | None]:
     """(lo, hi) around the smallest feasible time scale, like :func:`_dichotomy`, on batches.
 
-    ``min_con`` takes an array of scales: the powers of two that :func:`_dichotomy` would try
+    ``ok`` takes an array of scales (a bool per scale): the powers of two that :func:`_dichotomy` would try
     in turn are evaluated at once (eight at a time), and its bisection is replaced by geometric
     grids of 32 points in the bracket until it is narrower than ``rel_tol``.
     """
     lo = hi = None
-    if min_con(1.0) >= 0:
+    if ok(1.0):
         hi = 1.0
         for start in range(1, 61, 8):
             ks = 2.0 ** -np.arange(start, min(start + 8, 61))
-            bad = np.flatnonzero(min_con(ks) < 0)
+            bad = np.flatnonzero(~ok(ks))
             if bad.size:
                 lo = float(ks[bad[0]])
                 hi = 2 * lo
@@ -77,7 +77,7 @@ def _scale_search(min_con, rel_tol: float) -> tuple[float | None, float | None]:
         lo = 1.0
         for start in range(1, 46, 8):
             ks = 2.0 ** np.arange(start, min(start + 8, 46))
-            good = np.flatnonzero(min_con(ks) >= 0)
+            good = np.flatnonzero(ok(ks))
             if good.size:
                 hi = float(ks[good[0]])
                 lo = hi / 2
@@ -87,7 +87,7 @@ def _scale_search(min_con, rel_tol: float) -> tuple[float | None, float | None]:
         return lo, hi
     while hi / lo > 1 + rel_tol:
         ks = lo * (hi / lo) ** (np.arange(1, 32) / 32)
-        good = np.flatnonzero(min_con(ks) >= 0)
+        good = np.flatnonzero(ok(ks))
         if good.size:
             hi = float(ks[good[0]])
             if good[0] > 0:
@@ -99,8 +99,7 @@ def _scale_search(min_con, rel_tol: float) -> tuple[float | None, float | None]:
 
 def _stretch_until_feasible(problem: SplineProblem, h0: np.ndarray) -> tuple[np.ndarray, int]:
     """Dichotomy of §4.2.2 on the time scale k: the shortest k·h0 that satisfies every constraint."""
-    min_con = problem._scaled(problem._state(h0))
-    _, hi = _scale_search(min_con, _STRETCH_REL_TOL)
+    _, hi = _scale_search(_feasible_scales(problem, problem._state(h0)), _STRETCH_REL_TOL)
     evals = 1
     if hi is not None:
         # The closed form is exact up to rounding: confirm on the problem itself.
@@ -124,17 +123,18 @@ def _stretch_until_feasible(problem: SplineProblem, h0: np.ndarray) -> tuple[np.
     raise AssertionError("unreachable")  # pragma: no cover - _raise_infeasible raises
 
 
-def _limit_speedups(problem: SplineProblem, state: _State) -> np.ndarray:
-    """Per piece, the largest uniform speed-up u = 1/k of the whole motion that the velocity and
-    torque rows at its own limit points allow, (n − 1,) (the knots count for both pieces).
+def _point_speedups(problem: SplineProblem, state: _State) -> np.ndarray:
+    """Per limit point, the largest uniform speed-up u = 1/k of the whole motion that its velocity
+    and torque rows allow, (P_limit,).
 
     Under h → k h a point's torque ratio is α u² + β u + c (α: m λ̈ + c λ̇², β: F_v Q' λ̇, c: the
     Coulomb and gravity part; :meth:`SplineProblem._scaled`) and its velocity ratio grows as u:
     each row's bound is the first positive root of α u² + β u + γ with γ = c + margin − 1 < 0
     (0 where even the static torque is over the limit), −2γ / (β + √(β² − 4αγ)) when that
-    denominator is positive (for any sign of α), no bound otherwise. u(k h) = u(h) / k.
+    denominator is positive (for any sign of α), no bound otherwise; every smaller u (larger k)
+    satisfies the row. u(k h) = u(h) / k.
     """
-    nl, n = problem._n_limit, problem.knots.size
+    nl = problem._n_limit
     ld, tl = state.ld[:nl], problem.tlim[:, None]
     alpha = (state.m[:, :nl] * state.ldd[:nl] + state.c[:, :nl] * (ld * ld)) / tl
     beta = state.visc_dq[:, :nl] * ld / tl
@@ -152,11 +152,36 @@ def _limit_speedups(problem: SplineProblem, state: _State) -> np.ndarray:
     if problem.options.velocity_limits:
         vk = ld * state.kappa
         u = np.minimum(u, np.where(vk > 0, 1.0 / np.where(vk > 0, vk, 1.0), np.inf))
+    return u
+
+
+def _limit_speedups(problem: SplineProblem, state: _State) -> np.ndarray:
+    """Per piece, the largest uniform speed-up of the whole motion that the velocity and torque
+    rows at its own limit points allow (:func:`_point_speedups`), (n − 1,); the knots count for
+    both of their pieces."""
+    u, n = _point_speedups(problem, state), problem.knots.size
     # the limit points: the n knots, then k per piece, piece-major
-    out = np.minimum(u[: n - 1], u[1:n])  # each piece's two knots
-    if nl > n:
+    out = np.minimum(u[: n - 1], u[1:n])
+    if u.size > n:
         out = np.minimum(out, u[n:].reshape(n - 1, -1).min(axis=1))
     return out
+
+
+def _feasible_scales(problem: SplineProblem, state: _State):
+    """ok(k): whether every constraint holds at the time-scaled intervals k·h of ``state`` (a bool
+    per scale of an array k): the velocity and torque rows exactly by their bound
+    k ≥ 1 / min :func:`_point_speedups`, the thermal and λ̇ ≥ 0 rows by the closed form of
+    :meth:`SplineProblem._scaled` — the signs of its ``min_con`` without evaluating every limit
+    row at every scale."""
+    u = float(_point_speedups(problem, state).min(initial=np.inf))
+    k_lim = np.inf if u <= 0 else (0.0 if u == np.inf else 1.0 / u)
+    rest = problem._scaled(state, limits=False)
+
+    def ok(k):
+        kk = np.asarray(k, dtype=float)
+        return (kk >= k_lim) & (np.asarray(rest(kk)) >= 0)
+
+    return ok
 
 
 # Passes of :func:`_equalised_start`, the exponent of each piece's own relative speed-up applied
@@ -263,10 +288,7 @@ def _restore_feasibility(problem: SplineProblem, state: _State) -> np.ndarray | 
     violation = -float(state.con.min())
     if not 0 < violation <= _RESTORE_MAX_VIOLATION:
         return None
-    min_con = problem._scaled(state)
-
-    def ok(k: float) -> bool:
-        return min_con(k) >= 0
+    ok = _feasible_scales(problem, state)
 
     lo, hi = 0.0, violation
     while not ok(1 + hi):
@@ -275,7 +297,7 @@ def _restore_feasibility(problem: SplineProblem, state: _State) -> np.ndarray | 
             return None
     while hi - lo > 1e-3 * hi:  # grids of 32 stretches in the bracket (one batched call each)
         mids = lo + (hi - lo) * np.arange(1, 32) / 32
-        good = np.flatnonzero(min_con(1 + mids) >= 0)
+        good = np.flatnonzero(ok(1 + mids))
         if good.size:
             hi = float(mids[good[0]])
             if good[0] > 0:
