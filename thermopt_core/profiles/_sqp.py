@@ -37,6 +37,10 @@ _INF = 1e30  # DAQP's "no bound"
 _PRIMAL_TOL = 1e-12  # DAQP: violation accepted in a sub-problem (its default, 1e-6, stalls the SQP)
 _MAX_VIOLATION = 1.0  # a trial point may violate a constraint by this (or 10× the current), no more
 _ARMIJO = 0.1  # sufficient decrease of the merit function, fraction of its directional derivative
+# DAQP's constraint flags (its constants.h): bit 1 ACTIVE, bit 2 LOWER (else the upper bound is the
+# active one). The rows J d ≥ −c are active at their lower bound; ACTIVE alone would seed DAQP
+# with the upper bound (1e30) active and cost it an iteration per row to undo.
+_ACTIVE_LOWER = 1 | 2
 
 
 class SQPStatus(enum.Enum):
@@ -143,7 +147,7 @@ def solve_qp(
         up[nb + m :] = -eq
         sense[nb + m :] = 5  # equality
     if active is not None:
-        sense[nb : nb + m][active] = 1  # active at the start
+        sense[nb : nb + m][active] = _ACTIVE_LOWER  # active at the start (at its lower bound −c)
     a = np.vstack([jac, jac_eq]) if p else jac
     d, _, flag, info = daqp.solve(hessian, g, np.ascontiguousarray(a), up, low, sense, primal_tol=_PRIMAL_TOL)
     lam = -np.asarray(info["lam"], dtype=float)[nb:]  # DAQP: H d + g + Aᵀλ = 0
