@@ -133,7 +133,8 @@ def test_first_iterate_is_feasible_and_slower(rx90, six_dof_path, casing_model):
     from thermopt_core.profiles.spline_optimum.start import _first_iterate, _stretch_until_feasible
 
     h0 = _initial_shape(rx90, six_dof_path, 30)[1]
-    h_start, _ = _first_iterate(problem, h0)
+    h_start, _, state = _first_iterate(problem, h0)
+    assert np.array_equal(state.h, h_start)  # the state it returns is the one at h_start
     assert h_start.sum() == pytest.approx(res.initial_duration, rel=1e-12)  # the start the solver had
     assert problem.feasible(h_start)
     assert not problem.feasible(h_start / 1.01)  # the dichotomy stops at the boundary

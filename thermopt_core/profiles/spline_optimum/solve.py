@@ -78,18 +78,28 @@ def _setup(robot, path, thermal, resource, opt: SplineOptions) -> tuple[SplinePr
 
 
 def _solve_on_points(
-    problem: SplineProblem, working: np.ndarray, h: np.ndarray, h_min: float, opt, scale=None, warm=None
+    problem: SplineProblem,
+    working: np.ndarray,
+    h: np.ndarray,
+    h_min: float,
+    opt,
+    scale=None,
+    warm=None,
+    state=None,
 ):
     """SQP rounds on fixed check points, growing the working set until no row outside it is
     violated. Returns (h, working, status, message, log) with ``h`` feasible on ``problem`` to
     _FEASIBILITY_TOL unless the status says otherwise; ``log`` counts iterations and the like,
     and holds the last own SQP run (``log["run"]``, to warm-start a re-solve; None after SLSQP).
-    ``scale`` and ``warm``: see :func:`._solve_own`."""
+    ``scale``, ``warm`` and ``state`` (the problem's state at h, if known): see :func:`._solve_own`."""
     log = {"iterations": 0, "evaluations": 0, "rounds": [], "fallbacks": 0, "restored": None, "run": None}
     status, message, best = SolveStatus.SOLVER_STOPPED, "", None
     for _ in range(8):
         if opt.solver == "sqp":
-            h, nit, nfev, status, message, run = _solve_own(problem, working, h, h_min, opt, scale, warm)
+            h, nit, nfev, status, message, run = _solve_own(
+                problem, working, h, h_min, opt, scale, warm, state
+            )
+            state = None
             ev, log["run"] = run.ev, run
             working = ev.rows
             if status is SolveStatus.SOLVER_STOPPED:
@@ -145,11 +155,11 @@ def _spline_optimum(robot, path, thermal, resource, options) -> SplineResult:
     opt = options or SplineOptions()
     problem, h0 = _setup(robot, path, thermal, resource, opt)
     knots = problem.knots
-    h_init, n_evals = _first_iterate(problem, h0)
+    h_init, n_evals, state0 = _first_iterate(problem, h0)
     h_min = 1e-4 * h_init.min()
 
     h, best = h_init, None
-    working = _initial_working_set(problem, problem._state(h_init))
+    working = _initial_working_set(problem, state0)
     probe_problem = getattr(problem, "probe_problem", None) or probe(problem.rebound(None))
     totals = {"iterations": 0, "evaluations": n_evals, "rounds": [], "fallbacks": 0, "adapted": 0}
     restored = None
@@ -157,7 +167,7 @@ def _spline_optimum(robot, path, thermal, resource, options) -> SplineResult:
     warm = None  # a re-solve after check points were added goes on from the last SQP state
     for adapt in range(opt.adapt_rounds + 1):
         result, working, status, message, log = _solve_on_points(
-            problem, working, h, h_min, opt, h_init, warm
+            problem, working, h, h_min, opt, h_init, warm, state0 if adapt == 0 else None
         )
         for key in ("iterations", "evaluations", "fallbacks"):
             totals[key] += log[key]

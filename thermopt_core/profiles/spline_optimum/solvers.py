@@ -209,15 +209,21 @@ def _solve_own(
     opt,
     scale: np.ndarray | None = None,
     warm: own_sqp.WarmStart | None = None,
+    state: _State | None = None,
 ):
     """The SQP of :mod:`._sqp` with the thermal Gauss–Newton curvature; the working set grows inside.
 
     The variables are x = h / ``scale`` (default ``h_start``); ``warm`` continues a run on a
-    nearby problem (the same problem with more check points) that ended at ``h_start``.
+    nearby problem (the same problem with more check points) that ended at ``h_start``;
+    ``state``: the problem's state at ``h_start`` if known (not evaluated again).
     """
     scale = h_start if scale is None else scale
     nlp = _SplineNLP(problem, opt.gradient, rows, scale)
     x0 = h_start / scale
+    if state is not None:
+        h0 = x0 * scale
+        if np.array_equal(h0, state.h):  # the point the SQP evaluates first, to the bit
+            nlp.ev._key, nlp.ev._state = h0.tobytes(), state
     thermal = nlp.ev.plan.thermal.size > 0
     res = own_sqp.sqp(
         nlp,

@@ -99,14 +99,23 @@ def _scale_search(ok, rel_tol: float) -> tuple[float | None, float | None]:
 
 def _stretch_until_feasible(problem: SplineProblem, h0: np.ndarray) -> tuple[np.ndarray, int]:
     """Dichotomy of §4.2.2 on the time scale k: the shortest k·h0 that satisfies every constraint."""
-    _, hi = _scale_search(_feasible_scales(problem, problem._state(h0)), _STRETCH_REL_TOL)
-    evals = 1
+    h, _, evals = _stretched(problem, problem._state(h0))
+    return h, evals + 1
+
+
+def _stretched(problem: SplineProblem, state: _State) -> tuple[np.ndarray, _State, int]:
+    """:func:`_stretch_until_feasible` of the intervals of ``state`` (evaluated there): the
+    shortest feasible k·h, the problem's state there and the evaluations it took."""
+    h0 = state.h
+    _, hi = _scale_search(_feasible_scales(problem, state), _STRETCH_REL_TOL)
+    evals = 0
     if hi is not None:
         # The closed form is exact up to rounding: confirm on the problem itself.
         for _ in range(4):
             evals += 1
-            if problem.feasible(hi * h0):
-                return hi * h0, evals
+            s = problem._state(hi * h0)
+            if np.all(s.con >= 0):
+                return s.h, s, evals
             hi *= 1 + 1e-9
 
         def direct(k: float) -> bool:  # pragma: no cover - rounding never disagrees this much
@@ -116,7 +125,7 @@ def _stretch_until_feasible(problem: SplineProblem, h0: np.ndarray) -> tuple[np.
 
         _, hi = _dichotomy(direct, 1e-3)  # pragma: no cover
         if hi is not None:  # pragma: no cover
-            return hi * h0, evals
+            return hi * h0, problem._state(hi * h0), evals + 1
     if problem.thermal is None:
         raise InfeasibleBudgetError("no duration satisfies the velocity and torque limits along this path")
     _raise_infeasible(problem, h0)
@@ -191,18 +200,19 @@ _EQUALISE_DAMPING = 0.5
 _EQUALISE_MAX_CHANGE = 2.0
 
 
-def _equalised_start(problem: SplineProblem, h: np.ndarray, state: _State | None = None) -> np.ndarray:
+def _equalised_start(problem: SplineProblem, state: _State) -> _State | None:
     """A limit-bound start closer to the time-optimal shape: from the uniformly stretched h, each
     piece sped up towards its own limits (a fraction :data:`_EQUALISE_DAMPING` of its log
     relative speed-up :func:`_limit_speedups` per pass), then the whole motion scaled so that
     its limit rows bind again; the shortest such h of :data:`_EQUALISE_PASSES` passes (h itself
-    if none is shorter). Time-optimal path tracking rides a limit almost everywhere (see
+    if none is shorter; None then). Time-optimal path tracking rides a limit almost everywhere (see
     :func:`.solvers._initial_working_set`); the uniform stretch rides one at a single point.
     The result satisfies the velocity and torque rows (to rounding) and keeps λ̇ > 0 inside;
-    the caller stretches it until every constraint holds. One evaluation per pass (``state``:
-    the one at h, if known)."""
-    best, h_cur = h, h
-    u = _limit_speedups(problem, problem._state(h) if state is None else state)
+    the caller stretches it until every constraint holds. One evaluation per pass, from the
+    state at h; returns the state of the best pass (at intervals that its uniform scale k
+    turns into the result, so that the caller's stretch needs no evaluation of its own)."""
+    h_cur, best, best_sum = state.h, None, float(state.h.sum())
+    u = _limit_speedups(problem, state)
     for _ in range(_EQUALISE_PASSES):
         if not np.all(np.isfinite(u)) or u.min() <= 0:
             break
@@ -216,30 +226,35 @@ def _equalised_start(problem: SplineProblem, h: np.ndarray, state: _State | None
             break
         h_cur = trial / u.min()  # the limit rows bind again ...
         u = u / u.min()  # ... and their speed-ups scale with it
-        if h_cur.sum() < best.sum():
-            best = h_cur
+        if h_cur.sum() < best_sum:
+            best, best_sum = s, float(h_cur.sum())
     return best
 
 
-def _first_iterate(problem: SplineProblem, h0: np.ndarray) -> tuple[np.ndarray, int]:
+def _first_iterate(problem: SplineProblem, h0: np.ndarray) -> tuple[np.ndarray, int, _State]:
     """The SQP's start: ``h0`` stretched until feasible (§4.2.2); when a velocity or torque limit
     binds there rather than the thermal budget, :func:`_equalised_start` of it stretched until
     feasible, if shorter (not with zero end accelerations: the equalised shape has none of its
-    own, the stretched bang-zero-bang none at all). Returns (h, evaluations of the problem)."""
-    h, evals = _stretch_until_feasible(problem, h0)
+    own, the stretched bang-zero-bang none at all). Returns (h, evaluations of the problem, the
+    problem's state at h)."""
+    h, state, evals = _stretched(problem, problem._state(h0))
+    evals += 1
     if problem.options.zero_end_acceleration:
-        return h, evals
-    state = problem._state(h)
+        return h, evals, state
     con, th = state.con, problem._blocks["thermal"]
     limits = con[th.stop : problem._blocks["monotone"].start]
     if limits.size == 0 or (th.stop > th.start and con[th].min() <= limits.min()):
-        return h, evals + 1
+        return h, evals, state
+    shape = _equalised_start(problem, state)
+    evals += _EQUALISE_PASSES
+    if shape is None:
+        return h, evals, state
     try:
-        h_eq, more = _stretch_until_feasible(problem, _equalised_start(problem, h, state))
+        h_eq, state_eq, more = _stretched(problem, shape)
     except InfeasibleBudgetError:  # pragma: no cover - the equalised shape is limit-feasible
-        return h, evals + 1
-    evals += more + 1 + _EQUALISE_PASSES
-    return (h_eq, evals) if h_eq.sum() < h.sum() else (h, evals)
+        return h, evals, state
+    evals += more
+    return (h_eq, evals, state_eq) if h_eq.sum() < h.sum() else (h, evals, state)
 
 
 def _raise_infeasible(problem: SplineProblem, h0: np.ndarray) -> None:
