@@ -111,7 +111,10 @@ class _PieceChebyshev:
         n_pieces = knots.size - 1
         width = np.diff(knots)
         self._bind_points(problem)
-        for n_nodes in (8, 12, 16, 24, 32, 48):
+        # Node counts tried in turn (each a batched RNEA pass): 12 first, and if its series' terms
+        # from degree 6 on are all negligible, its first 8 terms (what an 8-node interpolant, the
+        # cheapest to evaluate, would give to ~1e-12) in the monomial basis.
+        for n_nodes in (12, 16, 24, 32, 48):
             xk, from_values, to_mono = _chebyshev_tables(n_nodes)
             nodes = knots[:-1, None] + (xk[None, :] + 1) / 2 * width[:, None]
             coef = path_coefficients(robot, path, np.concatenate([nodes.ravel(), knots]))
@@ -122,6 +125,9 @@ class _PieceChebyshev:
             scale = np.repeat(np.abs(values).reshape(-1, 3, fam).max(axis=(0, 2)), fam)
             if np.all(np.abs(cheb[:, -2:]) <= 1e-12 * scale + 1e-300):
                 break
+        if n_nodes == 12 and np.all(np.abs(cheb[:, 6:]) <= 1e-12 * scale + 1e-300):
+            n_nodes, cheb = 8, cheb[:, :8]
+            to_mono = _chebyshev_tables(8)[2]
         if n_nodes > 8:  # long pieces (few knots): stay with the better-conditioned Chebyshev basis
             self._basis, c = "chebyshev", cheb
             dc = np.polynomial.chebyshev.chebder(cheb, axis=1) * (2.0 / width)[:, None, None]
