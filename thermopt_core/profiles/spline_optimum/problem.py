@@ -14,6 +14,7 @@ from ...thermal import ThermalModel
 from .coefficients import _PieceChebyshev
 from .options import SplineOptions
 from .rows import _BLOCK_COLS, _BLOCK_ROWS, _gauss_nodes, _Points, _RowPlan, _State, _uniform_inner
+from .scaling import scaled_min_con
 
 
 class SplineProblem:
@@ -459,51 +460,8 @@ class SplineProblem:
 
     def _scaled(self, s: _State, limits: bool = True):
         """min c(k) over every c of :meth:`evaluate` for the time-scaled intervals k·h, in closed form
-        (with ``limits=False`` over the thermal and λ̇ ≥ 0 rows only).
-
-        With h → k h, λ at each point is unchanged, λ̇ → λ̇/k and λ̈ → λ̈/k², so
-        Γ = Γ_dyn/k² + Γ_v/k + Γ_c, the quadrature weights scale by k and the heat is a
-        polynomial in k and 1/k.
-        """
-        nl = self._n_limit
-        ld = s.ld
-        tau_dyn = s.m * s.ldd + s.c * ld * ld
-        tau_v = s.visc_dq * ld
-        kv = float(np.max(ld[:nl] * s.kappa)) if self.options.velocity_limits and limits else None
-        torque_limits = self.options.torque_limits and limits
-        if torque_limits:
-            a, b, c0 = (x[:, :nl] / self.tlim[:, None] for x in (tau_dyn, tau_v, s.tau_c))
-        ld_in = float(np.min(ld[self._inner_idx])) if self._inner_idx.size else np.inf
-        coef_heat = None
-        if self.thermal is not None:
-            q = self._quad
-            ta, tb, tc, vq = tau_dyn[:, q], tau_v[:, q], s.tau_c[:, q], s.qd[:, q]
-            terms = np.stack([ta * ta, 2 * ta * tb, tb * tb + 2 * ta * tc, 2 * tb * tc, tc * tc, vq * vq])
-            sq = terms @ s.weights  # (6, n)
-            a_m, b_m = self.thermal.A, self.thermal.B
-            coef_heat = (a_m @ sq[0], a_m @ sq[1], a_m @ sq[2] + b_m @ sq[5], a_m @ sq[3], a_m @ sq[4])
-
-        def min_con(k):
-            """min c at the scale k (float), or at each scale of an array k (K,) at once."""
-            kk = np.asarray(k, dtype=float)
-            kc = kk.reshape(-1, 1)  # (K, 1)
-            out = ld_in * np.maximum(kc[:, 0] * s.t_f, 1e-3) / kc[:, 0]  # λ̇ ≥ 0 does not depend on k
-            if coef_heat is not None:
-                e3, e2, e1, e0, em = coef_heat
-                heat = ((e3 / kc + e2) / kc + e1) / kc + e0 + em * kc  # (K, m)
-                budget = self._budget
-                out = np.minimum(out, np.min((budget * kc * s.t_f + self.resource - heat) / budget, axis=1))
-            if kv is not None:
-                out = np.minimum(out, 1.0 - kv / kc[:, 0])
-            if torque_limits:
-                kt = kc[:, :, None]
-                ratio = (a / kt + b) / kt
-                ratio += c0
-                excess = np.abs(ratio).transpose(0, 2, 1).reshape(kk.size, -1) + self._rev_margin
-                out = np.minimum(out, 1.0 - excess.max(axis=1))
-            return float(out[0]) if kk.ndim == 0 else out
-
-        return min_con
+        (with ``limits=False`` over the thermal and λ̇ ≥ 0 rows only): :func:`.scaling.scaled_min_con`."""
+        return scaled_min_con(self, s, limits)
 
     def evaluate(self, h: np.ndarray, with_jacobian: bool = True, rows: np.ndarray | None = None):
         """Objective t_f, constraints c(h) ≥ 0 (normalised), equalities, and Jacobians in h.

@@ -12,6 +12,7 @@ from ...robot import RobotModel
 from .knots import knot_placement
 from .options import InfeasibleBudgetError
 from .problem import SplineProblem, _State
+from .scaling import _feasible_scales, _limit_speedups
 
 
 def _initial_shape(robot: RobotModel, path: JointPath, n_knots: int) -> tuple[np.ndarray, np.ndarray]:
@@ -19,7 +20,7 @@ def _initial_shape(robot: RobotModel, path: JointPath, n_knots: int) -> tuple[np
     return knot_placement(robot, path, n_knots)
 
 
-# The dichotomy on the time scale runs on the closed form c(k) of SplineProblem._scaled (one
+# The dichotomy on the time scale runs on the closed form c(k) of .scaling (one
 # evaluation of the problem for the whole search), down to this relative width.
 _STRETCH_REL_TOL = 1e-3
 
@@ -130,67 +131,6 @@ def _stretched(problem: SplineProblem, state: _State) -> tuple[np.ndarray, _Stat
         raise InfeasibleBudgetError("no duration satisfies the velocity and torque limits along this path")
     _raise_infeasible(problem, h0)
     raise AssertionError("unreachable")  # pragma: no cover - _raise_infeasible raises
-
-
-def _point_speedups(problem: SplineProblem, state: _State) -> np.ndarray:
-    """Per limit point, the largest uniform speed-up u = 1/k of the whole motion that its velocity
-    and torque rows allow, (P_limit,).
-
-    Under h → k h a point's torque ratio is α u² + β u + c (α: m λ̈ + c λ̇², β: F_v Q' λ̇, c: the
-    Coulomb and gravity part; :meth:`SplineProblem._scaled`) and its velocity ratio grows as u:
-    each row's bound is the first positive root of α u² + β u + γ with γ = c + margin − 1 < 0
-    (0 where even the static torque is over the limit), −2γ / (β + √(β² − 4αγ)) when that
-    denominator is positive (for any sign of α), no bound otherwise; every smaller u (larger k)
-    satisfies the row. u(k h) = u(h) / k.
-    """
-    nl = problem._n_limit
-    ld, tl = state.ld[:nl], problem.tlim[:, None]
-    alpha = (state.m[:, :nl] * state.ldd[:nl] + state.c[:, :nl] * (ld * ld)) / tl
-    beta = state.visc_dq[:, :nl] * ld / tl
-    c = state.tau_c[:, :nl] / tl
-    margin = problem._rev_margin.reshape(nl, -1).T
-    u = np.full(nl, np.inf)
-    if problem.options.torque_limits:
-        for sign in (1.0, -1.0):  # Γ ≤ T and −Γ ≤ T
-            be, ga = sign * beta, sign * c + margin - 1
-            disc = be * be - 4 * (sign * alpha) * ga
-            den = be + np.sqrt(np.maximum(disc, 0.0))
-            ok = (disc >= 0) & (den > 0)
-            row = np.where(ok, -2 * ga / np.where(ok, den, 1.0), np.inf)
-            u = np.minimum(u, np.where(ga >= 0, 0.0, row).min(axis=0))
-    if problem.options.velocity_limits:
-        vk = ld * state.kappa
-        u = np.minimum(u, np.where(vk > 0, 1.0 / np.where(vk > 0, vk, 1.0), np.inf))
-    return u
-
-
-def _limit_speedups(problem: SplineProblem, state: _State) -> np.ndarray:
-    """Per piece, the largest uniform speed-up of the whole motion that the velocity and torque
-    rows at its own limit points allow (:func:`_point_speedups`), (n − 1,); the knots count for
-    both of their pieces."""
-    u, n = _point_speedups(problem, state), problem.knots.size
-    # the limit points: the n knots, then k per piece, piece-major
-    out = np.minimum(u[: n - 1], u[1:n])
-    if u.size > n:
-        out = np.minimum(out, u[n:].reshape(n - 1, -1).min(axis=1))
-    return out
-
-
-def _feasible_scales(problem: SplineProblem, state: _State):
-    """ok(k): whether every constraint holds at the time-scaled intervals k·h of ``state`` (a bool
-    per scale of an array k): the velocity and torque rows exactly by their bound
-    k ≥ 1 / min :func:`_point_speedups`, the thermal and λ̇ ≥ 0 rows by the closed form of
-    :meth:`SplineProblem._scaled` — the signs of its ``min_con`` without evaluating every limit
-    row at every scale."""
-    u = float(_point_speedups(problem, state).min(initial=np.inf))
-    k_lim = np.inf if u <= 0 else (0.0 if u == np.inf else 1.0 / u)
-    rest = problem._scaled(state, limits=False)
-
-    def ok(k):
-        kk = np.asarray(k, dtype=float)
-        return (kk >= k_lim) & (np.asarray(rest(kk)) >= 0)
-
-    return ok
 
 
 # Passes of :func:`_equalised_start`, the exponent of each piece's own relative speed-up applied
