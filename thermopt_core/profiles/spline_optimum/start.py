@@ -12,6 +12,7 @@ from ...robot import RobotModel
 from .knots import knot_placement
 from .options import InfeasibleBudgetError
 from .problem import SplineProblem, _State
+from .scaling import _feasible_scales, _limit_speedups
 
 
 def _initial_shape(robot: RobotModel, path: JointPath, n_knots: int) -> tuple[np.ndarray, np.ndarray]:
@@ -19,7 +20,7 @@ def _initial_shape(robot: RobotModel, path: JointPath, n_knots: int) -> tuple[np
     return knot_placement(robot, path, n_knots)
 
 
-# The dichotomy on the time scale runs on the closed form c(k) of SplineProblem._scaled (one
+# The dichotomy on the time scale runs on the closed form c(k) of .scaling (one
 # evaluation of the problem for the whole search), down to this relative width.
 _STRETCH_REL_TOL = 1e-3
 
@@ -55,19 +56,19 @@ def _dichotomy(ok, rel_tol: float) -> tuple[float | None, float | None]:
     return lo, hi
 
 
-def _scale_search(min_con, rel_tol: float) -> tuple[float | None, float | None]:
+def _scale_search(ok, rel_tol: float) -> tuple[float | None, float | None]:
     """(lo, hi) around the smallest feasible time scale, like :func:`_dichotomy`, on batches.
 
-    ``min_con`` takes an array of scales: the powers of two that :func:`_dichotomy` would try
+    ``ok`` takes an array of scales (a bool per scale): the powers of two that :func:`_dichotomy` would try
     in turn are evaluated at once (eight at a time), and its bisection is replaced by geometric
     grids of 32 points in the bracket until it is narrower than ``rel_tol``.
     """
     lo = hi = None
-    if min_con(1.0) >= 0:
+    if ok(1.0):
         hi = 1.0
         for start in range(1, 61, 8):
             ks = 2.0 ** -np.arange(start, min(start + 8, 61))
-            bad = np.flatnonzero(min_con(ks) < 0)
+            bad = np.flatnonzero(~ok(ks))
             if bad.size:
                 lo = float(ks[bad[0]])
                 hi = 2 * lo
@@ -77,7 +78,7 @@ def _scale_search(min_con, rel_tol: float) -> tuple[float | None, float | None]:
         lo = 1.0
         for start in range(1, 46, 8):
             ks = 2.0 ** np.arange(start, min(start + 8, 46))
-            good = np.flatnonzero(min_con(ks) >= 0)
+            good = np.flatnonzero(ok(ks))
             if good.size:
                 hi = float(ks[good[0]])
                 lo = hi / 2
@@ -87,7 +88,7 @@ def _scale_search(min_con, rel_tol: float) -> tuple[float | None, float | None]:
         return lo, hi
     while hi / lo > 1 + rel_tol:
         ks = lo * (hi / lo) ** (np.arange(1, 32) / 32)
-        good = np.flatnonzero(min_con(ks) >= 0)
+        good = np.flatnonzero(ok(ks))
         if good.size:
             hi = float(ks[good[0]])
             if good[0] > 0:
@@ -99,15 +100,23 @@ def _scale_search(min_con, rel_tol: float) -> tuple[float | None, float | None]:
 
 def _stretch_until_feasible(problem: SplineProblem, h0: np.ndarray) -> tuple[np.ndarray, int]:
     """Dichotomy of §4.2.2 on the time scale k: the shortest k·h0 that satisfies every constraint."""
-    min_con = problem._scaled(problem._state(h0))
-    _, hi = _scale_search(min_con, _STRETCH_REL_TOL)
-    evals = 1
+    h, _, evals = _stretched(problem, problem._state(h0))
+    return h, evals + 1
+
+
+def _stretched(problem: SplineProblem, state: _State) -> tuple[np.ndarray, _State, int]:
+    """:func:`_stretch_until_feasible` of the intervals of ``state`` (evaluated there): the
+    shortest feasible k·h, the problem's state there and the evaluations it took."""
+    h0 = state.h
+    _, hi = _scale_search(_feasible_scales(problem, state), _STRETCH_REL_TOL)
+    evals = 0
     if hi is not None:
         # The closed form is exact up to rounding: confirm on the problem itself.
         for _ in range(4):
             evals += 1
-            if problem.feasible(hi * h0):
-                return hi * h0, evals
+            s = problem._state(hi * h0)
+            if np.all(s.con >= 0):
+                return s.h, s, evals
             hi *= 1 + 1e-9
 
         def direct(k: float) -> bool:  # pragma: no cover - rounding never disagrees this much
@@ -117,11 +126,75 @@ def _stretch_until_feasible(problem: SplineProblem, h0: np.ndarray) -> tuple[np.
 
         _, hi = _dichotomy(direct, 1e-3)  # pragma: no cover
         if hi is not None:  # pragma: no cover
-            return hi * h0, evals
+            return hi * h0, problem._state(hi * h0), evals + 1
     if problem.thermal is None:
         raise InfeasibleBudgetError("no duration satisfies the velocity and torque limits along this path")
     _raise_infeasible(problem, h0)
     raise AssertionError("unreachable")  # pragma: no cover - _raise_infeasible raises
+
+
+# Passes of :func:`_equalised_start`, the exponent of each piece's own relative speed-up applied
+# per pass, and the bound on one pass's change of an interval (factor).
+_EQUALISE_PASSES = 6
+_EQUALISE_DAMPING = 0.5
+_EQUALISE_MAX_CHANGE = 2.0
+
+
+def _equalised_start(problem: SplineProblem, state: _State) -> _State | None:
+    """A limit-bound start closer to the time-optimal shape: from the uniformly stretched h, each
+    piece sped up towards its own limits (a fraction :data:`_EQUALISE_DAMPING` of its log
+    relative speed-up :func:`_limit_speedups` per pass), then the whole motion scaled so that
+    its limit rows bind again; the shortest such h of :data:`_EQUALISE_PASSES` passes (h itself
+    if none is shorter; None then). Time-optimal path tracking rides a limit almost everywhere (see
+    :func:`.solvers._initial_working_set`); the uniform stretch rides one at a single point.
+    The result satisfies the velocity and torque rows (to rounding) and keeps λ̇ > 0 inside;
+    the caller stretches it until every constraint holds. One evaluation per pass, from the
+    state at h; returns the state of the best pass (at intervals that its uniform scale k
+    turns into the result, so that the caller's stretch needs no evaluation of its own)."""
+    h_cur, best, best_sum = state.h, None, float(state.h.sum())
+    u = _limit_speedups(problem, state)
+    for _ in range(_EQUALISE_PASSES):
+        if not np.all(np.isfinite(u)) or u.min() <= 0:
+            break
+        step = np.clip(u / u.min(), 1.0 / _EQUALISE_MAX_CHANGE, _EQUALISE_MAX_CHANGE)
+        trial = h_cur / step**_EQUALISE_DAMPING
+        s = problem._state(trial)
+        if np.any(s.ld[problem._inner_idx] <= 0):
+            break
+        u = _limit_speedups(problem, s)
+        if not np.all(np.isfinite(u)) or u.min() <= 0:
+            break
+        h_cur = trial / u.min()  # the limit rows bind again ...
+        u = u / u.min()  # ... and their speed-ups scale with it
+        if h_cur.sum() < best_sum:
+            best, best_sum = s, float(h_cur.sum())
+    return best
+
+
+def _first_iterate(problem: SplineProblem, h0: np.ndarray) -> tuple[np.ndarray, int, _State]:
+    """The SQP's start: ``h0`` stretched until feasible (§4.2.2); when a velocity or torque limit
+    binds there rather than the thermal budget, :func:`_equalised_start` of it stretched until
+    feasible, if shorter (not with zero end accelerations: the equalised shape has none of its
+    own, the stretched bang-zero-bang none at all). Returns (h, evaluations of the problem, the
+    problem's state at h)."""
+    h, state, evals = _stretched(problem, problem._state(h0))
+    evals += 1
+    if problem.options.zero_end_acceleration:
+        return h, evals, state
+    con, th = state.con, problem._blocks["thermal"]
+    limits = con[th.stop : problem._blocks["monotone"].start]
+    if limits.size == 0 or (th.stop > th.start and con[th].min() <= limits.min()):
+        return h, evals, state
+    shape = _equalised_start(problem, state)
+    evals += _EQUALISE_PASSES
+    if shape is None:
+        return h, evals, state
+    try:
+        h_eq, state_eq, more = _stretched(problem, shape)
+    except InfeasibleBudgetError:  # pragma: no cover - the equalised shape is limit-feasible
+        return h, evals, state
+    evals += more
+    return (h_eq, evals, state_eq) if h_eq.sum() < h.sum() else (h, evals, state)
 
 
 def _raise_infeasible(problem: SplineProblem, h0: np.ndarray) -> None:
@@ -170,10 +243,7 @@ def _restore_feasibility(problem: SplineProblem, state: _State) -> np.ndarray | 
     violation = -float(state.con.min())
     if not 0 < violation <= _RESTORE_MAX_VIOLATION:
         return None
-    min_con = problem._scaled(state)
-
-    def ok(k: float) -> bool:
-        return min_con(k) >= 0
+    ok = _feasible_scales(problem, state)
 
     lo, hi = 0.0, violation
     while not ok(1 + hi):
@@ -182,7 +252,7 @@ def _restore_feasibility(problem: SplineProblem, state: _State) -> np.ndarray | 
             return None
     while hi - lo > 1e-3 * hi:  # grids of 32 stretches in the bracket (one batched call each)
         mids = lo + (hi - lo) * np.arange(1, 32) / 32
-        good = np.flatnonzero(min_con(1 + mids) >= 0)
+        good = np.flatnonzero(ok(1 + mids))
         if good.size:
             hi = float(mids[good[0]])
             if good[0] > 0:
