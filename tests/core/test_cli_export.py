@@ -39,3 +39,18 @@ def test_a_directory_in_place_of_the_output_is_refused(tmp_path):
 def test_relative_stem_in_the_working_directory(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     assert export_paths(Path("line3.cell2"))[0] == Path("line3.cell2.json")
+
+
+def test_an_existing_directory_as_the_stem_is_refused(tmp_path):
+    """``--export /tmp`` would write /tmp.json beside the directory: refused, with an example."""
+    with pytest.raises(UsageError, match="names a directory, not a file stem"):
+        export_paths(tmp_path)
+
+
+@pytest.mark.parametrize("bad", ["-1", "4294967296", "x"])
+def test_a_seed_outside_numpys_range_exits_2(bad):
+    from thermopt_core.cli import main
+
+    with pytest.raises(SystemExit) as exit_:
+        main(["simulate", "--task", "simple", "--cycles", "1", "--seed", bad])
+    assert exit_.value.code == 2

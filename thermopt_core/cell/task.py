@@ -78,6 +78,15 @@ class Descriptor(_Strict):
     vel: float = Field(100.0, ge=MIN_DESCRIPTOR_PCT, le=100)
     decel: float = Field(100.0, ge=MIN_DESCRIPTOR_PCT, le=300)
 
+    @model_validator(mode="after")
+    def _all_or_none(self) -> Descriptor:
+        # A partial descriptor ({"accel": 35}) is almost always a typo, and the missing fields
+        # would silently be VAL3's 100 %: give all three, or none for VAL3's default.
+        missing = [f for f in ("accel", "vel", "decel") if f not in self.model_fields_set]
+        if self.model_fields_set and missing:
+            raise ValueError(f"give accel, vel and decel (missing {', '.join(missing)}), or no descriptor")
+        return self
+
     def to_motion_descriptor(self) -> MotionDescriptor:
         return MotionDescriptor(self.accel, self.vel, self.decel)
 

@@ -109,6 +109,24 @@ def test_bad_descriptor_and_json_are_named():
         load_task("{not json")
 
 
+def test_a_partial_descriptor_is_refused_and_none_is_val3s_default():
+    d = _simple()
+    d["cycle"][0]["descriptor"] = {"accel": 35}
+    assert any("missing vel, decel" in msg for msg in _problems(d).values()), _problems(d)
+    d = _simple()
+    del d["cycle"][0]["descriptor"]
+    task = load_task(json.dumps(d))
+    first = task.cycle[0].descriptor
+    assert (first.accel, first.vel, first.decel) == (100.0, 100.0, 100.0)
+
+
+def test_a_task_file_that_is_not_utf8_is_named(tmp_path):
+    f = tmp_path / "latin1.json"
+    f.write_bytes(b'{"name": "caf\xe9"}')
+    with pytest.raises(TaskError, match="not UTF-8"):
+        task_from_name_or_file(str(f))
+
+
 def test_task_file_round_trip(tmp_path):
     task = builtin_task("pick_and_place")
     f = tmp_path / "t.json"

@@ -109,3 +109,34 @@ def test_a_command_the_controller_cannot_plan_never_runs_and_the_answer_stands()
     assert res.status.value in ("converged", "budget")
     assert res.optimized_cycle_time_s <= res.uniform_cycle_time_s
     assert res.command is not None and not cell.execute(res.command).events
+
+
+def test_task_settings_over_a_limit_run_once_and_never_again():
+    """The task's own descriptors overload the arm (every motion at the hardware maxima with an
+    undeclared 6 kg part): one nominal cycle shows it, it is not repeated, refused candidates
+    run the slowest settings instead of it, and no motion's event repeats."""
+    import json
+
+    from thermopt_core.cell.task import load_task
+    from thermopt_core.optimize.problems import BangZeroBangTuning
+
+    d = builtin_task("pick_and_place_6kg").model_dump(mode="json")
+    for seg in d["cycle"]:
+        if seg["kind"] == "motion":
+            seg["descriptor"] = {"accel": 300, "vel": 100, "decel": 300}
+    task = load_task(json.dumps(d))
+    thermal = default_thermal_model()
+    problem = BangZeroBangTuning(task, default_rx90(), thermal)
+    opt = CellOptimisation(
+        SimulatedCell(task, thermal_model=thermal, seed=1), problem, OptimisationConfig(max_cycles=14)
+    )
+    result = opt.run()
+    nominal = [r for r in opt.reports if r.phase == "nominal"]
+    assert len(nominal) == 1 and nominal[0].events
+    seen: set[str] = set()
+    for r in opt.reports:
+        labels = {e.split(":", 1)[0] for e in r.events}
+        assert not labels & seen, (r.cycle, r.events)
+        seen |= labels
+    assert opt._fallback != opt.problem.command(opt.nominal_x)
+    assert result.x_best and result.limit_events == 1  # (cycles measured over a limit may be more)
