@@ -211,7 +211,8 @@ def test_cancel_running_and_queued_jobs(tmp_path):
         client.post(f"/api/v1/jobs/{running}/cancel")
         job = wait_for_job(client, running, timeout_s=30)
         assert job["status"] == "cancelled" and job["cycles"] < 200
-        assert job["result"]["stop_reason"] == "cancelled"
+        # (the uniform answer may stand beside it, which the reason then says)
+        assert job["result"]["stop_reason"].startswith("cancelled")
         events = history(client, running)
         assert events[-1]["data"]["status"] == "cancelled"
         assert [e["data"]["cycle"] for e in events if e["kind"] == "cycle"] == list(range(job["cycles"]))

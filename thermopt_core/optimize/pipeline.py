@@ -159,7 +159,12 @@ class TaskOptimisation:
                 # status is how the method's own stage ended (its budget, its solver, a cancel).
                 own = self.main.stop_status if self.main is not None else None
                 r.status = own if own is not None else u.status
-            r.stop_reason = f"{r.stop_reason}; the uniform derating's answer is not slower and stands"
+            if self.main is None:
+                r.stop_reason = (
+                    f"{r.stop_reason}; {self.problem.name} had not started: the uniform answer stands"
+                )
+            else:
+                r.stop_reason = f"{r.stop_reason}; the uniform derating's answer is not slower and stands"
         r.cycles = self.cycle
         return r
 
