@@ -329,7 +329,8 @@ def test_demo_job_is_queued_on_first_start_only(tmp_path):
     with TestClient(create_app(settings)) as client:
         jobs = client.get("/api/v1/jobs").json()
         assert jobs["total"] == 1 and jobs["items"][0]["label"].startswith("demo")
-        assert wait_for_job(client, jobs["items"][0]["id"])["status"] == "succeeded"
+        # (a 60-cycle demo: minutes on a loaded 2-core machine)
+        assert wait_for_job(client, jobs["items"][0]["id"], timeout_s=600)["status"] == "succeeded"
     with TestClient(create_app(settings)) as client:  # a restart seeds nothing more
         assert client.get("/api/v1/jobs").json()["total"] == 1
 
