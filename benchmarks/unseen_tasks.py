@@ -312,10 +312,20 @@ def _targets(records: list[dict[str, Any]], rows: list[dict[str, Any]]) -> list[
         )
     )
     thermal = [row for row in rows if row["bound"] == "thermal" and "two-level" in row and "uniform" in row]
+
+    def gain(row: dict[str, Any]) -> float:
+        g = row["two-level"]["gain_uniform"]  # (0.0 when the uniform answer stood: not "missing")
+        return math.nan if g is None else float(g)
+
     short = [
-        f"{row['task']} {100 * (row['two-level']['gain_uniform'] or math.nan):.1f} %"
+        f"{row['task']} {100 * gain(row):+.1f} %"
+        + (
+            f" ({row['two-level']['own']}/{row['two-level']['runs']} own)"
+            if row["two-level"]["own"] < row["two-level"]["runs"]
+            else ""
+        )
         for row in thermal
-        if (row["two-level"]["gain_uniform"] or -1) < 0.05
+        if not gain(row) >= 0.05
     ]
     out.append(
         (
