@@ -273,6 +273,11 @@ class CellOptimisation(RunCheckpoints):
             self._adapt_limit_margins(extra)
             margin = allowance + extra
             self._refine_x = self.modifier.solve(problem, self.x0, margin, 30 * self.x0.size + 60)
+            if self._screened(self._refine_x):
+                # No model point that far inside (a warm start far from this task's optimum):
+                # the allowance alone, from the best point kept (the task's own settings for bzb).
+                x_from = self.best_x if self.best_x is not None else self.x0
+                self._refine_x = self.modifier.solve(problem, x_from, allowance, 30 * self.x0.size + 60)
         x = self._refine_x
         if self._screened(x):
             # The corrected model's start is a command the controller cannot plan, or one it
