@@ -397,7 +397,7 @@ class CellOptimisation(RunCheckpoints):
                 if k is not None:
                     sl = problem.velocity_slice if "velocity" in e else problem.torque_slice
                     i = sl.start + k
-                    c_answer[i] = max(c_answer[i], allowance[i]) + allowance[i]
+                    c_answer[i] = max(c_answer[i], allowance[i])  # (c_answer holds the allowance)
         self.log.append(
             {
                 "x": x.tolist(),

@@ -11,7 +11,6 @@ prediction.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Sequence
 
 import numpy as np
@@ -36,7 +35,6 @@ class TwoLevelResources(CellProblem):
     """
 
     name = "two-level"
-    model_start_evaluations = 1500
     search_evaluations = 1500  # the start searches the tabulated model: evaluations are cheap
 
     def __init__(
@@ -225,8 +223,6 @@ class ResourceTables:
         if a is None or b is None:
             return None
         w = (p - ps[j]) / (ps[j + 1] - ps[j]) if ps[j + 1] > ps[j] else 0.0
-        if not math.isfinite(w):  # pragma: no cover - nodes are distinct by construction
-            w = 0.0
         return MotionTerms(
             (1 - w) * a.duration_s + w * b.duration_s,
             (1 - w) * a.sq_torque + w * b.sq_torque,
