@@ -55,6 +55,7 @@ class RunCheckpoints:
             "times": self.times,
             "det_times": self._det_times,
             "events_at": self._events_at,
+            "joint_groups": self._joint_groups,
             "event_extra": self.event_extra.tolist(),
             "candidates": self._candidates,
             "event_log": self.event_log,
@@ -126,6 +127,7 @@ class RunCheckpoints:
         run.times = {k: list(v) for k, v in checkpoint["times"].items()}
         run._det_times = {k: list(v) for k, v in checkpoint["det_times"].items()}
         run._events_at = {k: list(v) for k, v in checkpoint["events_at"].items()}
+        run._joint_groups = {k: list(v) for k, v in checkpoint.get("joint_groups", {}).items()}
         run.event_extra = np.asarray(checkpoint["event_extra"], dtype=float)
         run._candidates = {k: dict(v) for k, v in checkpoint["candidates"].items()}
         run.event_log = list(checkpoint["event_log"])

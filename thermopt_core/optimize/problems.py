@@ -43,6 +43,7 @@ __all__ = [
     "MotionTerms",
     "measured_constraints",
     "measured_mean_squares",
+    "motion_joint_peaks",
     "motion_peaks",
     "motion_peak_torques",
     "thermal_upper",
@@ -55,12 +56,15 @@ _MIN_PERCENT = {"accel": 5.0, "vel": 5.0, "decel": 5.0}
 @dataclass(frozen=True)
 class MotionTerms:
     """One motion's part of a cycle prediction: its duration (s), ∫Γ² dt and ∫q̇² dt ((n,), the
-    terms of eq. 1's means) and its limits (2,): max |Γ|/Γ_peak − 1, max |q̇|/q̇_max − 1."""
+    terms of eq. 1's means), its limits (2,): max |Γ|/Γ_peak − 1, max |q̇|/q̇_max − 1, and the
+    same per joint before the max, as ratios (2, n): max_t |Γ_j|/Γ_peak,j and max_t |q̇_j|/q̇_max,j
+    (the modifier corrects each joint by its own measured factor)."""
 
     duration_s: float
     sq_torque: np.ndarray
     sq_velocity: np.ndarray
     limits: np.ndarray
+    joint_ratios: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -73,6 +77,9 @@ class Prediction:
     # False: the controller cannot even plan the command (a spline budget no duration meets); the
     # constraints then read +1 and the cycle time is the nominal's, and it must never run.
     plannable: bool = True
+    # (2N, n) per joint, the ratios behind the limit constraints (torque rows of the N motions,
+    # then velocity rows): limit row r is max_j joint_ratios[r, j] − 1. None when not known.
+    joint_ratios: np.ndarray | None = None
 
 
 def thermal_upper(
@@ -151,6 +158,14 @@ def motion_peaks(
     ``m.t``. The short mean keeps one noisy sample from reading as a limit breach; a real
     breach lasts many controller ticks (the profiles are smooth between their switches).
     """
+    return np.max(motion_joint_peaks(m, signal, limit, n_motions, window), axis=1)
+
+
+def motion_joint_peaks(
+    m: CycleMeasurement, signal: np.ndarray, limit: np.ndarray, n_motions: int, window: int = 5
+) -> np.ndarray:
+    """(n_motions, n) per joint, the max over each motion's window of the ``window``-sample mean
+    of |signal_j|/limit_j (:func:`motion_peaks` before the max over joints)."""
     kernel = np.ones(window) / window
     ratio = np.abs(signal) / np.asarray(limit)
     half = window // 2
@@ -163,18 +178,17 @@ def motion_peaks(
         smooth = np.vstack([smooth, smooth[:1]])
     if not any(seg.kind == "motion" for seg in m.segments):
         # A measurement without its segments' timing: every motion answers for the cycle's peak.
-        return np.full(n_motions, float(np.max(smooth)))
-    out = np.full(n_motions, -np.inf)
+        return np.tile(np.max(smooth, axis=0), (n_motions, 1))
+    out = np.full((n_motions, ratio.shape[1]), -np.inf)
     for seg in m.segments:
         if seg.kind != "motion" or seg.motion_index is None:
             continue
         i0, i1 = _window(m.t, seg.start_s, seg.end_s)
         i1 = min(max(i1, i0 + 1), smooth.shape[0])  # a motion shorter than a tick: its first sample
-        out[seg.motion_index] = max(out[seg.motion_index], float(np.max(smooth[i0:i1])))
-    if np.any(np.isinf(out)):
-        raise InvalidInput(
-            f"segments: the measurement has {int(np.sum(~np.isinf(out)))} of {n_motions} motions"
-        )
+        out[seg.motion_index] = np.maximum(out[seg.motion_index], np.max(smooth[i0:i1], axis=0))
+    missing = np.isinf(out[:, 0])
+    if np.any(missing):
+        raise InvalidInput(f"segments: the measurement has {int(np.sum(~missing))} of {n_motions} motions")
     return out
 
 
@@ -246,13 +260,18 @@ class CellProblem(ABC):
         """(2,) motion k's max |Γ|/Γ_peak − 1 and max |q̇|/q̇_max − 1 by the planner's model on the
         controller's ticks, as the cell runs them: not the end instant, where q̇ = 0 with the
         deceleration still on drops the Coulomb term (a one-sample torque step)."""
+        return np.max(self.joint_ratios_of(k, profile), axis=1) - 1.0
+
+    def joint_ratios_of(self, k: int, profile: Profile) -> np.ndarray:
+        """(2, n) motion k's per-joint max |Γ_j|/Γ_peak,j and max |q̇_j|/q̇_max,j by the planner's
+        model on the controller's ticks (:meth:`extra_constraints_of` before the max)."""
         dt = CONTROLLER_PERIOD_S
         s = profile.sample(np.arange(max(1, math.ceil(profile.duration / dt - 1e-9))) * dt)
         robot = self.planner.robot_for(self.motions[k])
-        return np.array(
+        return np.stack(
             [
-                float(np.max(np.abs(s.torque) / robot.peak_torque)) - 1.0,
-                float(np.max(np.abs(s.qd) / robot.velocity_limit)) - 1.0,
+                np.max(np.abs(s.torque) / robot.peak_torque, axis=0),
+                np.max(np.abs(s.qd) / robot.velocity_limit, axis=0),
             ]
         )
 
@@ -262,9 +281,14 @@ class CellProblem(ABC):
         check: a smoothed peak under-reads a peak narrower than its window (by 2.9 % of a wrist
         joint's peak in 20 ms on a generated task), while the sensor noise makes the raw max
         read high, the safe side, by a few σ whose scatter is in the noise allowance."""
+        return np.max(self.measured_joint_ratios(m), axis=1) - 1.0
+
+    def measured_joint_ratios(self, m: CycleMeasurement) -> np.ndarray:
+        """(2N, n) per joint, the measured ratios behind :meth:`measured_extra` (torque rows of
+        the N motions, then velocity rows), as :attr:`Prediction.joint_ratios`."""
         robot, n = self.planner.robot, len(self.motions)
-        torque = motion_peaks(m, m.torque, robot.peak_torque, n, window=1) - 1.0
-        velocity = motion_peaks(m, m.qd, robot.velocity_limit, n, window=1) - 1.0
+        torque = motion_joint_peaks(m, m.torque, robot.peak_torque, n, window=1)
+        velocity = motion_joint_peaks(m, m.qd, robot.velocity_limit, n, window=1)
         return np.concatenate([torque, velocity])
 
     def noise_allowance(self) -> np.ndarray:
@@ -367,8 +391,8 @@ class CellProblem(ABC):
         """Motion k's share of a cycle's prediction, from its controller profile sampled every dt."""
         s = profile.sample_grid(dt)
         i2, v2, _ = cycle_integrals(s.t, s.torque, s.qd)
-        limits = self.extra_constraints_of(k, profile)
-        return MotionTerms(float(profile.duration), i2, v2, limits)
+        ratios = self.joint_ratios_of(k, profile)
+        return MotionTerms(float(profile.duration), i2, v2, np.max(ratios, axis=1) - 1.0, ratios)
 
     def _hold_terms(self) -> tuple[np.ndarray, float]:
         """∫Γ² dt (n,) and the duration (s) of the cycle's pauses, gripper actions and PLC waits
@@ -396,7 +420,11 @@ class CellProblem(ABC):
         upper = thermal_upper(thermal, i2, v2, self.confidence)
         limits = np.array([t.limits for t in terms]).reshape(-1, 2)
         c = np.concatenate([(upper - thermal.t_max_c) / thermal.budget_rate, limits[:, 0], limits[:, 1]])
-        return Prediction(total, c, temperature)
+        joint = None
+        if all(t.joint_ratios is not None for t in terms):
+            r = np.array([t.joint_ratios for t in terms])  # (N, 2, n)
+            joint = np.concatenate([r[:, 0, :], r[:, 1, :]])
+        return Prediction(total, c, temperature, joint_ratios=joint)
 
     def search_model(self) -> Callable[[np.ndarray], Prediction]:
         """The prediction the model-based start searches on (many evaluations): :meth:`predict`

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+import re
 from typing import Any
 
 import numpy as np
@@ -70,6 +71,12 @@ def _event_motion(event: str, m: CycleMeasurement) -> int | None:
         if seg.kind == "motion" and seg.label == label:
             return seg.motion_index
     return None
+
+
+def _event_joint(event: str) -> int | None:
+    """The 0-based joint index a controller event names (``"...: joint_<k> ..."``), if any."""
+    match = re.search(r"joint_(\d+)", event)
+    return None if match is None else int(match.group(1)) - 1
 
 
 class CellOptimisation(RunCheckpoints):
@@ -126,6 +133,7 @@ class CellOptimisation(RunCheckpoints):
         self.times: dict[str, list[float]] = {}  # measured t_c of each command run
         self._det_times: dict[str, list[float]] = {}  # and the deterministic part (no waits)
         self._events_at: dict[str, list[bool]] = {}  # and whether it had a limit event
+        self._joint_groups: dict[str, list[list[list[float]]]] = {}  # and its per-joint limit ratios
         self._nominal_band: list[list[float]] | None = None
         self.event_extra = np.zeros(problem.n_constraints)  # allowance learnt from limit events
         # What a screened cycle runs before any feasible one: the task's own settings, which the
@@ -216,6 +224,7 @@ class CellOptimisation(RunCheckpoints):
         self.times = {k: list(v) for k, v in other.times.items()}
         self._det_times = {k: list(v) for k, v in other._det_times.items()}
         self._events_at = {k: list(v) for k, v in other._events_at.items()}
+        self._joint_groups = {k: list(v) for k, v in other._joint_groups.items()}
         self.event_extra = other.event_extra.copy()
         self.event_log = list(other.event_log)
         self.violations, self.limit_events = other.violations, other.limit_events
@@ -248,7 +257,7 @@ class CellOptimisation(RunCheckpoints):
         the solver runs (it needs one problem)."""
         problem = self.problem
         if hasattr(problem, "set_limit_margins"):
-            a, k = 2.0 * problem.noise_allowance(), self.modifier.scale
+            a, k = 2.0 * problem.noise_allowance(), self.modifier.effective_scale()
             if extra is not None:
                 a = a + extra
             tq, vl = problem.torque_slice, problem.velocity_slice
@@ -269,7 +278,7 @@ class CellOptimisation(RunCheckpoints):
             # here; it may change by half as much again, so the start keeps that much more
             # room (for the two-level splines, in their limit margins too).
             mod = self.modifier
-            extra = np.where(mod.ratio, 0.5 * np.abs(mod.scale - 1.0), np.abs(mod.bias_c))
+            extra = np.where(mod.ratio, 0.5 * np.abs(mod.effective_scale() - 1.0), np.abs(mod.bias_c))
             self._adapt_limit_margins(extra)
             margin = allowance + extra
             self._refine_x = self.modifier.solve(problem, self.x0, margin, 30 * self.x0.size + 60)
@@ -385,10 +394,17 @@ class CellOptimisation(RunCheckpoints):
             if not kept:
                 # Over a limit (or its allowance) where the corrected model said inside: the
                 # offset there is at least what this cycle measured, until the next best point.
-                pred = problem.predict_command(command).constraints
+                pred = problem.predict_command(command)
+                _, corrected = self.modifier.correct(pred)
                 over = run["c"] + problem.noise_allowance() > 0
-                for i in np.flatnonzero(over & (self.modifier.apply(pred) < run["c"])):
-                    self.modifier.raise_to(int(i), float(pred[i]), float(run["c"][i]))
+                for i in np.flatnonzero(over & (corrected < run["c"])):
+                    self.modifier.raise_to(
+                        int(i),
+                        float(pred.constraints[i]),
+                        float(run["c"][i]),
+                        pred.joint_ratios,
+                        run["joint"],
+                    )
         if screened or kept:
             self._anchor_at_best()
             for e in run["events"]:
@@ -431,7 +447,11 @@ class CellOptimisation(RunCheckpoints):
             return
         pred = self.problem.predict_command(self.best_command)
         c = np.mean(np.asarray(self.noise.groups[self.best_key]), axis=0)
-        self.modifier.anchor(pred.cycle_time_s, pred.constraints, self.best_f, c)
+        joint = self._joint_groups.get(self.best_key)
+        measured_joint = None if not joint else np.mean(np.asarray(joint, dtype=float), axis=0)
+        self.modifier.anchor(
+            pred.cycle_time_s, pred.constraints, self.best_f, c, pred.joint_ratios, measured_joint
+        )
 
     def _start_bridge(self, search_state: dict[str, Any] | None = None) -> None:
         cfg = self.config
@@ -467,6 +487,7 @@ class CellOptimisation(RunCheckpoints):
         problem = self.problem
         m = self.cell.execute(command)
         c, temperature = problem.measured(m, command)
+        joint = problem.measured_joint_ratios(m)
         key = command_key(command)
         profiles = problem.command_profiles(command)
         det_quantised = deterministic_time_s(m)
@@ -479,18 +500,19 @@ class CellOptimisation(RunCheckpoints):
         self._det_times.setdefault(key, []).append(det_quantised)
         events = list(m.events)
         self._events_at.setdefault(key, []).append(bool(events))
+        self._joint_groups.setdefault(key, []).append(joint.tolist())
         if events:
             self.limit_events += 1
             self.event_log.extend(
                 f"cycle {self.cycle}: {e}" for e in events[: max(0, 20 - len(self.event_log))]
             )
-            self._learn_events(events, m, c, command)
+            self._learn_events(events, m, c, command, joint)
         violation = bool(np.max(c) > 0) or bool(events)
         if violation:
             self.violations += 1
         if learn:
             pred = problem.predict_command(command)
-            self.modifier.update(pred.cycle_time_s, pred.constraints, f, c, local=local)
+            self.modifier.update(pred.cycle_time_s, pred.constraints, f, c, local, pred.joint_ratios, joint)
         self._refresh_allowance()
         self._rescan()
         if key == self.nominal_key:
@@ -508,13 +530,20 @@ class CellOptimisation(RunCheckpoints):
             "det_s": det_quantised,
             "events": events,
             "violation": violation,
+            "joint": joint,
         }
 
     def _learn_events(
-        self, events: list[str], m: CycleMeasurement, c: np.ndarray, command: CycleCommand
+        self,
+        events: list[str],
+        m: CycleMeasurement,
+        c: np.ndarray,
+        command: CycleCommand,
+        joint: np.ndarray,
     ) -> None:
         """A limit event the measured constraint under-read: that motion's allowance grows by the
-        gap, and the modifier's factor there is at least the one of a ratio at its limit."""
+        gap, and the modifier's factor there (the motion's, and the joint's the event names) is
+        at least the one of a ratio at its limit."""
         problem = self.problem
         pred = problem.predict_command(command)
         key = command_key(command)
@@ -534,7 +563,14 @@ class CellOptimisation(RunCheckpoints):
                 self._ratcheted.add((key, i))
                 self.event_extra[i] = max(self.event_extra[i], gap) + base
             if pred.plannable:
-                self.modifier.raise_to(i, float(pred.constraints[i]), max(float(c[i]), 0.0))
+                measured = np.array(joint, dtype=float)
+                j = _event_joint(e)
+                if j is not None and j < measured.shape[1]:
+                    row = i - problem.torque_slice.start
+                    measured[row, j] = max(measured[row, j], 1.0)
+                self.modifier.raise_to(
+                    i, float(pred.constraints[i]), max(float(c[i]), 0.0), pred.joint_ratios, measured
+                )
 
     def _refresh_allowance(self) -> None:
         if self.noise.dof >= 1:

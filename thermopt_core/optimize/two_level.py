@@ -228,6 +228,9 @@ class ResourceTables:
             (1 - w) * a.sq_torque + w * b.sq_torque,
             (1 - w) * a.sq_velocity + w * b.sq_velocity,
             (1 - w) * a.limits + w * b.limits,
+            None
+            if a.joint_ratios is None or b.joint_ratios is None
+            else (1 - w) * a.joint_ratios + w * b.joint_ratios,
         )
 
     def predict(self, x: np.ndarray) -> Prediction:

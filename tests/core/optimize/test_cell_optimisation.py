@@ -256,9 +256,12 @@ def test_two_level_splines_keep_free_what_the_nominal_showed_the_model_misses(th
     assert k.max() > 1.2 and np.all(margins >= 1e-3)
     # (1 − margin)·k ≤ 1 − 2·allowance on both limits: the allowance is re-estimated as repeats
     # come, and a limit-bound spline must stay inside the screen's judgement of it.
-    a, kk = 2 * problem.noise_allowance(), opt.modifier.scale
+    # k: the larger of the motion's factor and its joints' (a joint the model under-predicts
+    # more than the binding one may bind at the faster splines).
+    a, kk = 2 * problem.noise_allowance(), opt.modifier.effective_scale()
+    assert np.all(kk >= opt.modifier.scale - 1e-12)
     need = np.maximum(
-        1 - (1 - a[problem.torque_slice]) / k,
+        1 - (1 - a[problem.torque_slice]) / kk[problem.torque_slice],
         1 - (1 - a[problem.velocity_slice]) / kk[problem.velocity_slice],
     )
     np.testing.assert_allclose(margins, np.clip(need, 1e-3, MAX_LIMIT_MARGIN), atol=1e-6)
