@@ -12,6 +12,8 @@ the pace and can cancel between cycles. The phases:
    the planner's model to miss.
 2. **start** — the corrected model's optimum, re-solved at each point run with that point's
    offset (:mod:`.modifier`); or, for a warm start without the model, a back-off towards safety.
+   (Phases 1 and 2 live in :mod:`.start_phases`, the reports and the result in :mod:`.reporting`,
+   the checkpoints in :mod:`.checkpoints`: mixins of this one class.)
 3. **solver** — NEWUOA (or another) on the merit; a **safety screen** refuses candidates the
    corrected model predicts over a limit (the cell runs the best feasible settings instead).
 
@@ -29,24 +31,25 @@ from __future__ import annotations
 
 import hashlib
 import math
-import re
 from typing import Any
 
 import numpy as np
 
 from ..cell import Cell, CycleCommand, CycleMeasurement, TrueThermalState
-from ..cell.protocol import MAX_LIMIT_MARGIN
 from ..errors import InvalidInput
 from .bridge import ReplayMismatch, SolverBridge, SolverFinished
 from .checkpoints import RunCheckpoints
 from .driver import InnerSolverSettings
 from .expected import ExpectedWaits, deterministic_time_s
 from .factor_search import FactorSearch
+from .limit_events import event_joint, event_motion
 from .modifier import ModifierAdaptation
 from .noise import NoiseEstimate
 from .penalties import ConstraintStrategy, make_strategy
 from .problems import CellProblem
+from .reporting import RunReporting
 from .results import CycleReport, OptimisationConfig, OptimisationResult, OptimisationStatus
+from .start_phases import StartPhases
 
 __all__ = ["OptimisationConfig", "CycleReport", "OptimisationResult", "CellOptimisation", "ReplayMismatch"]
 
@@ -64,22 +67,7 @@ def command_key(command: CycleCommand) -> str:
     return hashlib.sha1(command.model_dump_json().encode()).hexdigest()[:16]
 
 
-def _event_motion(event: str, m: CycleMeasurement) -> int | None:
-    """The motion index a controller event names (``"<label>: ..."``), by the segments' labels."""
-    label = event.split(":", 1)[0]
-    for seg in m.segments:
-        if seg.kind == "motion" and seg.label == label:
-            return seg.motion_index
-    return None
-
-
-def _event_joint(event: str) -> int | None:
-    """The 0-based joint index a controller event names (``"...: joint_<k> ..."``), if any."""
-    match = re.search(r"joint_(\d+)", event)
-    return None if match is None else int(match.group(1)) - 1
-
-
-class CellOptimisation(RunCheckpoints):
+class CellOptimisation(StartPhases, RunReporting, RunCheckpoints):
     """An optimisation of ``problem`` on ``cell``, one cycle per :meth:`step`."""
 
     def __init__(
@@ -168,48 +156,6 @@ class CellOptimisation(RunCheckpoints):
             return self._refinement_cycle()
         return self._solver_cycle()
 
-    def _nominal_cycle(self) -> CycleReport:
-        """The task as its file says (the maker's descriptors): nominal t_c and the noise."""
-        nominal = CycleCommand.nominal()
-        run = self._execute(nominal)
-        self._nominal_left -= 1
-        if run["events"]:
-            # The task's own settings pass a limit: never again (no more repeats, and a screened
-            # cycle runs the slowest settings instead, until a point is kept).
-            self._nominal_left = 0
-            self._nominal_unsafe = True
-            self._fallback = self.problem.slowest_command()
-        self.log.append({"nominal": True, "f": run["f"], "c": run["c"].tolist()})
-        report = self._report(self.nominal_x, "candidate", run, run["f"], run["c"], False, "nominal")
-        if self._nominal_left == 0:
-            self._end_of_nominal()
-        return report
-
-    def _end_of_nominal(self) -> None:
-        """Allowances from the repeats; the two-level splines' margins; the start."""
-        problem, cfg = self.problem, self.config
-        self._refresh_allowance()
-        self.nominal_det_s = float(np.mean(self._det_times[self.nominal_key]))
-        self._adapt_limit_margins()
-        if getattr(problem, "nominal_is_task_settings", False) and self.nominal_key not in self._candidates:
-            point, lower, upper = self._nominal_band
-            self._candidates[self.nominal_key] = {
-                "x": self.nominal_x.tolist(),
-                "command": CycleCommand.nominal().model_dump(mode="json"),
-                "det": float(np.min(self._det_times[self.nominal_key])),
-                "f": self._nominal_f,
-                "cycle": 0,
-                "band": [point, lower, upper],
-            }
-            self._rescan()
-        if self._x0_raw is not None and not cfg.model_start:
-            self._backoff = self._x0_raw.copy()
-        elif cfg.model_start:
-            self._refine_left = cfg.start_refinements + 1
-        else:
-            self._start_point = self.x0.copy()
-            self._anchor_at_best()
-
     def continue_from(self, other: CellOptimisation, x_best: np.ndarray | None = None) -> None:
         """Start where ``other`` (an earlier run on the same cell, task and constraints) ended:
         its cycles count, its noise repeats, waits, modifier, limit events and nominal figures
@@ -247,92 +193,6 @@ class CellOptimisation(RunCheckpoints):
             rec = dict(other._candidates[other.best_key])
             self._candidates[other.best_key] = rec | {"x": np.asarray(x_best, dtype=float).tolist()}
             self._rescan()
-
-    def _adapt_limit_margins(self, extra: np.ndarray | None = None) -> None:
-        """Before the solver starts: each motion's spline keeps free the share of its limits
-        the planner's model misses there (the learnt factor k: (1 − margin)·k ≤ 1 − 2·allowance:
-        the allowance is re-estimated as repeats accumulate, and a limit-bound spline must stay
-        inside the screen's judgement of it), and the bounds, start and safe point follow.
-        ``extra`` (n_constraints,): more room to keep (the first start's caution). Frozen once
-        the solver runs (it needs one problem)."""
-        problem = self.problem
-        if hasattr(problem, "set_limit_margins"):
-            a, k = 2.0 * problem.noise_allowance(), self.modifier.effective_scale()
-            if extra is not None:
-                a = a + extra
-            tq, vl = problem.torque_slice, problem.velocity_slice
-            need = np.maximum(1.0 - (1.0 - a[tq]) / k[tq], 1.0 - (1.0 - a[vl]) / k[vl])
-            problem.set_limit_margins(np.clip(need, 1e-3, MAX_LIMIT_MARGIN))
-            self.nominal_x = problem.nominal()
-        self.lower, self.upper = problem.bounds()
-        self.x0 = np.clip(self.nominal_x if self._x0_raw is None else self._x0_raw, self.lower, self.upper)
-        if self._refine_x is not None:
-            self._refine_x = np.clip(self._refine_x, self.lower, self.upper)
-
-    def _refinement_cycle(self) -> CycleReport:
-        """Run the current start candidate, learn the offset there, re-solve the corrected model."""
-        problem = self.problem
-        allowance = problem.noise_allowance()
-        if self._refine_x is None:
-            # The first start: the modifier is still the nominal cycle's, measured far from
-            # here; it may change by half as much again, so the start keeps that much more
-            # room (for the two-level splines, in their limit margins too).
-            mod = self.modifier
-            extra = np.where(mod.ratio, 0.5 * np.abs(mod.effective_scale() - 1.0), np.abs(mod.bias_c))
-            self._adapt_limit_margins(extra)
-            margin = allowance + extra
-            self._refine_x = self.modifier.solve(problem, self.x0, margin, 30 * self.x0.size + 60)
-            if self._screened(self._refine_x):
-                # No model point that far inside (a warm start far from this task's optimum):
-                # the allowance alone, from the best point kept (the task's own settings for bzb).
-                x_from = self.best_x if self.best_x is not None else self.x0
-                self._refine_x = self.modifier.solve(problem, x_from, allowance, 30 * self.x0.size + 60)
-        x = self._refine_x
-        if self._screened(x):
-            # The corrected model's start is a command the controller cannot plan, or one it
-            # predicts over a limit (no point inside them all): the solver starts from the best
-            # point kept instead (or the last start that ran, the nearest to the optimum
-            # measured), and its own candidates are screened the same way.
-            self._refine_left, self._refine_x = 0, None
-            fallback = self._refine_ran if self._refine_ran is not None else self.x0
-            self._start_point = (self.best_x if self.best_x is not None else fallback).copy()
-            self._anchor_at_best()
-            return self.step()
-        command = problem.command(x)
-        run = self._execute(command, local=True)
-        kept = self._offer_best(x, command, run)
-        self._refine_ran = x.copy()
-        self._refine_left -= 1
-        self._adapt_limit_margins()
-        nxt = (
-            self.modifier.solve(problem, x, problem.noise_allowance(), 10 * self.x0.size + 20)
-            if self._refine_left > 0
-            else x
-        )
-        span = self.upper - self.lower
-        if self._refine_left <= 0 or (kept and np.max(np.abs(nxt - x) / span) < 1e-3):
-            # Settled (or out of cycles): the solver starts from the best feasible point run.
-            self._refine_left = 0
-            self._start_point = (self.best_x if self.best_x is not None else nxt).copy()
-            self._anchor_at_best()
-        self._refine_x = nxt
-        self.log.append({"refine": True, "x": x.tolist(), "f": run["f"], "c": run["c"].tolist()})
-        return self._report(x, "candidate", run, run["f"], run["c"], False, "start")
-
-    def _backoff_cycle(self) -> CycleReport:
-        """Run the warm-start candidate; if it measures infeasible, move it 30 % towards safety."""
-        x = np.clip(self._backoff, self.lower, self.upper)
-        command = self.problem.command(x)
-        run = self._execute(command)
-        if self._offer_best(x, command, run):
-            self._start_point = x.copy()
-            self._backoff = None
-            self._anchor_at_best()
-        else:
-            safe = self.problem.safe_point()
-            self._backoff = safe + 0.7 * (x - safe)
-        self.log.append({"backoff": True, "x": x.tolist(), "f": run["f"], "c": run["c"].tolist()})
-        return self._report(x, "candidate", run, run["f"], run["c"], False, "backoff")
 
     def _solver_cycle(self) -> CycleReport | None:
         cfg, problem = self.config, self.problem
@@ -409,7 +269,7 @@ class CellOptimisation(RunCheckpoints):
             self._anchor_at_best()
             for e in run["events"]:
                 # A limit the measurement under-read: the solver is told it was passed.
-                k = _event_motion(e, run["m"])
+                k = event_motion(e, run["m"])
                 if k is not None:
                     sl = problem.velocity_slice if "velocity" in e else problem.torque_slice
                     i = sl.start + k
@@ -548,7 +408,7 @@ class CellOptimisation(RunCheckpoints):
         pred = problem.predict_command(command)
         key = command_key(command)
         for e in events:
-            k = _event_motion(e, m)
+            k = event_motion(e, m)
             if k is None:
                 continue
             sl = problem.velocity_slice if "velocity" in e else problem.torque_slice
@@ -564,7 +424,7 @@ class CellOptimisation(RunCheckpoints):
                 self.event_extra[i] = max(self.event_extra[i], gap) + base
             if pred.plannable:
                 measured = np.array(joint, dtype=float)
-                j = _event_joint(e)
+                j = event_joint(e)
                 if j is not None and j < measured.shape[1]:
                     row = i - problem.torque_slice.start
                     measured[row, j] = max(measured[row, j], 1.0)
@@ -634,45 +494,6 @@ class CellOptimisation(RunCheckpoints):
         self.best_truth = self._expected_truth(command, None)
         self.best_band = rec["band"]
 
-    def _report(self, x, executed, run, f_answer, c_answer, screened, phase) -> CycleReport:
-        m, c = run["m"], run["c"]
-        truth = m.truth
-        self.last_truth = truth
-        th = self.problem.thermal
-        upper = th.t_max_c + c[self.problem.thermal_slice] * th.budget_rate
-        report = CycleReport(
-            cycle=self.cycle,
-            x=np.asarray(x, dtype=float).tolist(),
-            executed=executed,
-            cycle_time_s=m.cycle_time_s,
-            constraints=c.tolist(),
-            predicted_temperature_c=run["temperature"].tolist(),
-            answer_cycle_time_s=float(f_answer),
-            answer_constraints=np.asarray(c_answer).tolist(),
-            screened=screened,
-            merit=self.strategy.merit(float(f_answer), np.asarray(c_answer)),
-            penalty_state=self.strategy.state(),
-            best_cycle_time_s=self.expected_best_s,
-            true_temperature_c=None if truth is None else truth.current_c.tolist(),
-            true_stabilized_temperature_c=None if truth is None else truth.stabilised_c.tolist(),
-            t_max_c=th.t_max_c.tolist(),
-            expected_cycle_time_s=run["det_s"] + self.waits.total_s,
-            predicted_upper_c=upper.tolist(),
-            events=run["events"],
-            violation=run["violation"],
-            phase=phase,
-            noise_allowance=self.problem.noise_allowance().tolist(),
-            problem=self.problem.name,
-        )
-        self.reports.append(report)
-        self.cycle += 1
-        return report
-
-    @property
-    def expected_best_s(self) -> float | None:
-        """Expected cycle time of the best feasible settings so far."""
-        return None if self.best_x is None else self.best_det_s + self.waits.total_s
-
     def _finish(self, status: OptimisationStatus, reason: str) -> None:
         self.stop_status = status
         if self.best_x is None and status is not OptimisationStatus.CANCELLED:
@@ -699,60 +520,3 @@ class CellOptimisation(RunCheckpoints):
             if callback is not None:
                 callback(report)
         return self.result()
-
-    @staticmethod
-    def _summary(times: list[float]) -> dict[str, float]:
-        if not times:
-            return {}
-        a = np.asarray(times)
-        return {"mean": float(a.mean()), "min": float(a.min()), "max": float(a.max()), "n": int(a.size)}
-
-    def result(self) -> OptimisationResult:
-        problem = self.problem
-        truth = self.last_truth
-        waits = self.waits.total_s
-        nominal = math.nan if self.nominal_det_s is None else self.nominal_det_s + waits
-        band = self.best_band
-        best_truth = self.best_truth
-        return OptimisationResult(
-            problem=problem.name,
-            task=problem.task.name,
-            x_best=[] if self.best_x is None else np.asarray(self.best_x).tolist(),
-            command=self.best_command if self.best_command is not None else CycleCommand.nominal(),
-            nominal_cycle_time_s=float(nominal),
-            optimized_cycle_time_s=float(self.expected_best_s if self.best_x is not None else math.nan),
-            cycles=self.cycle,
-            violations=self.violations,
-            screened=self.screened,
-            max_true_transient_c=None if truth is None else truth.max_transient_c.tolist(),
-            true_stabilized_temperature_c=None if best_truth is None else best_truth.stabilised_c.tolist(),
-            t_max_c=problem.thermal.t_max_c.tolist(),
-            stop_reason=self.stop_reason,
-            labels=problem.labels,
-            status=self.status,
-            confidence=problem.confidence,
-            limit_events=self.limit_events,
-            events=list(self.event_log),
-            measured_at_best=self._summary(self.times.get(self.best_key, [])) if self.best_key else {},
-            measured_at_nominal=self._summary(self.times.get(self.nominal_key, [])),
-            predicted_temperature_c=None if band is None else band[0],
-            predicted_lower_c=None if band is None else band[1],
-            predicted_upper_c=None if band is None else band[2],
-            true_stabilized_nominal_c=None
-            if self.nominal_truth is None
-            else self.nominal_truth.stabilised_c.tolist(),
-            noise_allowance=problem.noise_allowance().tolist(),
-            constraint_names=problem.constraint_names,
-            answer_source=problem.name,
-            best_cycle=self.best_at_cycle,
-            cycles_to_converge=self._cycles_to_converge(),
-        )
-
-    def _cycles_to_converge(self) -> int | None:
-        final = self.expected_best_s
-        if final is None:
-            return None
-        for r in self.reports:
-            if r.best_cycle_time_s is not None and r.best_cycle_time_s <= 1.005 * final:
-                return r.cycle + 1
-        return self.cycle

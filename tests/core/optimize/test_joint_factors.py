@@ -6,9 +6,9 @@ import pytest
 
 from thermopt_core.cell import CycleCommand, SimulatedCell
 from thermopt_core.cell.generate import generate_case
+from thermopt_core.optimize.limit_events import event_joint
 from thermopt_core.optimize.modifier import ModifierAdaptation
 from thermopt_core.optimize.problems import BangZeroBangTuning, Prediction
-from thermopt_core.optimize.run import _event_joint
 from thermopt_core.optimize.two_level import TwoLevelResources
 from thermopt_core.robot import default_rx90
 from thermopt_core.thermal.defaults import default_thermal_model
@@ -80,8 +80,8 @@ def test_the_per_joint_state_round_trips():
 
 
 def test_event_joint_parses_the_controllers_event():
-    assert _event_joint("m7_p6_home: joint_5 torque above its peak (35.9 N·m)") == 4
-    assert _event_joint("m1: velocity above") is None
+    assert event_joint("m7_p6_home: joint_5 torque above its peak (35.9 N·m)") == 4
+    assert event_joint("m1: velocity above") is None
 
 
 @pytest.fixture(scope="module")
