@@ -63,6 +63,8 @@ class RunCheckpoints:
             "fallback": self._fallback.model_dump(mode="json"),
             "ratcheted": sorted([k, i] for k, i in self._ratcheted),
             "limit_margins": arr(getattr(self.problem, "limit_margins", None)),
+            # The two-level resources' meaning (seconds over each motion's nominal residual).
+            "resources": "nominal-relative" if hasattr(self.problem, "nominal_residuals") else None,
             "search": self._bridge.state() if isinstance(self._bridge, FactorSearch) else None,
             "best": {
                 "x": arr(self.best_x),
@@ -96,6 +98,11 @@ class RunCheckpoints:
         """A run continuing from ``checkpoint`` on ``cell`` (restored to the checkpoint's state)."""
         if checkpoint.get("version") != 2:
             raise ReplayMismatch("checkpoint: written by an older thermopt (version 1); start the job again")
+        if hasattr(problem, "nominal_residuals") and checkpoint.get("resources") != "nominal-relative":
+            raise ReplayMismatch(
+                "checkpoint: its two-level resources are absolute seconds of budget (an older "
+                "thermopt); this one counts them over each motion's nominal: start the job again"
+            )
         cfg = OptimisationConfig.from_dict(checkpoint["config"])
         run = cls(cell, problem, cfg)
         run.warm = bool(checkpoint["warm"])

@@ -29,9 +29,17 @@ __all__ = ["TwoLevelResources", "ResourceTables", "MAX_LIMIT_MARGIN"]
 class TwoLevelResources(CellProblem):
     """Report Table 1: one thermal resource p_i per motion, the controller solving sub-problem (6).
 
-    p_i is in seconds of budget: motion i may heat point k by T_k(M_i) ≤ b_k·(d(M_i) + p_i), with
-    b_k = T_max,k − γ_k − T_amb,k; i.e. ``resource_ks = p_i · b``. One scalar per motion keeps the
-    dimension at N (the report's resources per motion); each motion binds at one point anyway.
+    p_i is in seconds of budget **over the motion's own nominal residual at every point**: motion i
+    may heat point k by T_k(M_i) ≤ b_k·(d(M_i) + r_ik + p_i), with b_k = T_max,k − γ_k − T_amb,k
+    and r_ik = (T_k(M_i⁰) − b_k·d(M_i⁰)) / b_k the residual of the task's own bang-zero-bang motion
+    M_i⁰ at point k; i.e. ``resource_ks = (r_i + p_i)·b``. One scalar per motion keeps the
+    dimension at N (the report's resources per motion, eq. 5), and the per-point shape of each
+    motion's heat is the nominal's: p = 0 is every motion no hotter than its nominal at any
+    point (and faster), and the cycle's residual at point k moves by Σ p_i, the report's
+    Σ p_i ≤ 0 made relative to the nominal cycle. (The same seconds at every point, absolute,
+    would hand a motion that heats J1 the budget of J5 as well, and a cycle bound at J5 would
+    then exceed it by what every J1 motion was given: on a generated task every resource
+    allocation was screened.)
     """
 
     name = "two-level"
@@ -52,6 +60,7 @@ class TwoLevelResources(CellProblem):
         self.knots = knots
         self.zero_end_acceleration = zero_end_acceleration
         self._bounds: tuple[np.ndarray, np.ndarray] | None = None
+        self._nominal_residuals: np.ndarray | None = None
         self.set_limit_margins(limit_margin)
         self.tables = ResourceTables(self, table_nodes)
 
@@ -77,27 +86,41 @@ class TwoLevelResources(CellProblem):
     def labels(self) -> list[str]:
         return [f"{m.label}.p_s" for m in self.motions]
 
-    def _residual_s(self, profile: Profile) -> float:
-        """max_k (T_k(M) − b_k d(M)) / b_k of a profile, in seconds of budget."""
+    def _residuals_s(self, profile: Profile) -> np.ndarray:
+        """(m,) per point (T_k(M) − b_k d(M)) / b_k of a profile, in seconds of budget."""
         heat = profile.heat(self.thermal, dt=0.002)
-        return float(np.max((heat - self.thermal.budget_rate * profile.duration) / self.thermal.budget_rate))
+        return (heat - self.thermal.budget_rate * profile.duration) / self.thermal.budget_rate
+
+    @property
+    def nominal_residuals(self) -> np.ndarray:
+        """(N, m) r_ik: each motion's own bang-zero-bang residual at every point (s of budget)."""
+        if self._nominal_residuals is None:
+            self._nominal_residuals = np.array(
+                [
+                    self._residuals_s(
+                        self.planner.prepare(
+                            m, MotionCommand(generator="bzb", descriptor=m.motion.descriptor)
+                        ),
+                    )
+                    for m in self.motions
+                ]
+            )
+        return self._nominal_residuals
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """From the nominal bang-zero-bang motion's residual (or the lowest one the spline can meet
-        under its margin, :meth:`_lowest_plannable`) to the limit-bound fastest (:meth:`_fastest`,
-        which may lower a margin no spline can keep)."""
+        """From 0, the nominal motion's residual at every point (or the lowest shift the spline can
+        meet under its margin, :meth:`_lowest_plannable`), to the shift at which the limit-bound
+        fastest spline (:meth:`_fastest`, which may lower a margin no spline can keep) is inside
+        at every point."""
         if self._bounds is None:
             lo, hi = [], []
-            for k, m in enumerate(self.motions):
-                nominal = self.planner.prepare(
-                    m, MotionCommand(generator="bzb", descriptor=m.motion.descriptor)
-                )
+            for k in range(len(self.motions)):
                 fastest = self._fastest(k)
-                r_lo, r_hi = self._residual_s(nominal), self._residual_s(fastest)
-                if r_hi <= r_lo:  # pragma: no cover - a faster motion of the same path heats less per second
-                    r_hi = r_lo + 1e-3
-                lo.append(self._lowest_plannable(k, r_lo, r_hi))
-                hi.append(r_hi)
+                p_hi = float(np.max(self._residuals_s(fastest) - self.nominal_residuals[k]))
+                # (a faster motion that heats no point more than the nominal: a sliver of range)
+                p_hi = max(p_hi, 1e-3)
+                lo.append(self._lowest_plannable(k, 0.0, p_hi))
+                hi.append(p_hi)
             self._bounds = (np.array(lo), np.array(hi))
         return self._bounds
 
@@ -148,15 +171,19 @@ class TwoLevelResources(CellProblem):
         return self.bounds()[0].copy()
 
     def nominal(self) -> np.ndarray:
-        """Every motion alone at T_max (p = 0), inside the bounds."""
+        """Every motion alone at T_max at its binding point (p_i = −max_k r_ik) where its nominal
+        is cooler than that, else as hot as its nominal (p_i = 0); inside the bounds."""
         lo, hi = self.bounds()
-        return np.clip(np.zeros(len(self.motions)), lo, hi)
+        alone = np.maximum(0.0, -np.max(self.nominal_residuals, axis=1))
+        return np.clip(alone, lo, hi)
 
     def motion_command(self, k: int, p: float) -> MotionCommand:
-        """Motion k's spline command for resource p (s of budget) under its limit margin."""
+        """Motion k's spline command for resource p (s of budget over its nominal residual at every
+        point) under its limit margin."""
+        resource = (self.nominal_residuals[k] + p) * self.thermal.budget_rate
         return MotionCommand(
             generator="spline",
-            resource_ks=tuple(float(r) for r in p * self.thermal.budget_rate),
+            resource_ks=tuple(float(r) for r in resource),
             knots=self.knots,
             zero_end_acceleration=self.zero_end_acceleration,
             limit_margin=float(self._margins[k]),
@@ -179,11 +206,13 @@ class TwoLevelResources(CellProblem):
 class ResourceTables:
     """Every motion's :class:`MotionTerms` at ``nodes`` resources across its bounds.
 
-    Nodes are Chebyshev–Lobatto points of [lo_i, hi_i] (denser at the ends, where the time law
-    turns from thermally bound to limit bound). A motion's table is rebuilt when its limit
-    margin or bounds change. A node whose spline cannot be planned makes the intervals beside
-    it unplannable.
+    Nodes are Chebyshev–Lobatto points of [lo_i, hi_i] (denser at the ends), plus midpoints
+    where a limit turns binding between two nodes (:attr:`limit_tol`). A motion's table is
+    rebuilt when its limit margin or bounds change. A node whose spline cannot be planned makes
+    the intervals beside it unplannable.
     """
+
+    limit_tol = 0.02  # largest error of an interpolated limit ratio an interval may keep
 
     def __init__(self, problem: TwoLevelResources, nodes: int = 17) -> None:
         if nodes < 2:
@@ -200,18 +229,38 @@ class ResourceTables:
         if cached is not None and cached[0] == key:
             return cached[1], cached[2]
         u = 0.5 * (1.0 - np.cos(np.pi * np.arange(self.nodes) / (self.nodes - 1)))
-        ps = lo[k] + (hi[k] - lo[k]) * u
-        terms: list[MotionTerms | None] = []
-        motion = problem.motions[k]
-        for p in ps:
-            try:
-                profile = problem.planner.prepare(motion, problem.motion_command(k, float(p)))
-            except InfeasibleBudgetError:
-                terms.append(None)
+        ps = list(lo[k] + (hi[k] - lo[k]) * u)
+        terms = [self._node(k, float(p)) for p in ps]
+        # A limit reached between two nodes is a kink the linear interpolant cuts (10 % of a
+        # limit on a generated motion): halve such intervals, checking the midpoint's exact
+        # terms against the interpolant, up to as many extra nodes again.
+        width = 1e-3 * (hi[k] - lo[k])
+        extra = 0
+        j = 0
+        while j < len(ps) - 1 and extra < self.nodes:
+            a, b = terms[j], terms[j + 1]
+            if a is None or b is None or ps[j + 1] - ps[j] <= width:
+                j += 1
                 continue
-            terms.append(problem.motion_terms(k, profile))
-        self._tables[k] = (key, ps, terms)
-        return ps, terms
+            mid = 0.5 * (ps[j] + ps[j + 1])
+            t = self._node(k, mid)
+            if t is not None and np.max(np.abs(0.5 * (a.limits + b.limits) - t.limits)) <= self.limit_tol:
+                j += 1
+                continue
+            ps.insert(j + 1, mid)
+            terms.insert(j + 1, t)
+            extra += 1
+        grid = np.array(ps)
+        self._tables[k] = (key, grid, terms)
+        return grid, terms
+
+    def _node(self, k: int, p: float) -> MotionTerms | None:
+        problem = self.problem
+        try:
+            profile = problem.planner.prepare(problem.motions[k], problem.motion_command(k, p))
+        except InfeasibleBudgetError:
+            return None
+        return problem.motion_terms(k, profile)
 
     def terms(self, k: int, p: float) -> MotionTerms | None:
         """Motion k's terms at resource p (clipped to its bounds), linear between nodes; None if
