@@ -6,14 +6,10 @@
 cycle and returns its :class:`CycleReport`, so the caller (a CLI loop, a service worker) owns
 the pace and can cancel between cycles. The phases:
 
-1. **nominal** — the task's own settings, ``noise_repeats`` times: the nominal cycle time and
-   the scatter of every measured constraint, hence the noise allowances (:mod:`.noise`); for
-   the two-level scheme, each motion's spline keeps free the torque its nominal cycle showed
-   the planner's model to miss.
-2. **start** — the corrected model's optimum, re-solved at each point run with that point's
-   offset (:mod:`.modifier`); or, for a warm start without the model, a back-off towards safety.
-   (Phases 1 and 2 live in :mod:`.start_phases`, the reports and the result in :mod:`.reporting`,
-   the checkpoints in :mod:`.checkpoints`: mixins of this one class.)
+1. **nominal** — the task's own settings, repeated: the nominal cycle time and the noise;
+2. **start** — the corrected model's optimum, re-solved at each point run, or a warm start's
+   back-off (phases 1 and 2 are :mod:`.start_phases`; the reports and the result are
+   :mod:`.reporting`, the checkpoints :mod:`.checkpoints`: mixins of this one class);
 3. **solver** — NEWUOA (or another) on the merit; a **safety screen** refuses candidates the
    corrected model predicts over a limit (the cell runs the best feasible settings instead).
 
