@@ -87,8 +87,10 @@ class TwoLevelResources(CellProblem):
         return [f"{m.label}.p_s" for m in self.motions]
 
     def _residuals_s(self, profile: Profile) -> np.ndarray:
-        """(m,) per point (T_k(M) − b_k d(M)) / b_k of a profile, in seconds of budget."""
-        heat = profile.heat(self.thermal, dt=0.002)
+        """(m,) per point (T_k(M) − b_k d(M)) / b_k of a profile, in seconds of budget (a 0.1 ms
+        grid: a bang-zero-bang motion's heat is then within ~1e-5 relative, 2.5e-4 at 2 ms, and p
+        = 0 must give the spline no more than the nominal's own heat)."""
+        heat = profile.heat(self.thermal, dt=1e-4)
         return (heat - self.thermal.budget_rate * profile.duration) / self.thermal.budget_rate
 
     @property

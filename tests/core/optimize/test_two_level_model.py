@@ -163,3 +163,31 @@ def test_large_margins_move_the_lower_bound_to_a_plannable_resource():
     assert tight.predict(lo).plannable and tight.predict(tight.nominal()).plannable
     assert np.all(lo >= lo_loose - 1e-12) and np.all(lo < hi)
     assert np.any(lo > lo_loose + 1e-9)
+
+
+def test_resources_are_counted_over_each_motions_nominal_at_every_point():
+    """p = 0 gives each motion its own bang-zero-bang residual at every point: its spline is no
+    hotter than the nominal motion at any point (independently: the profile's own heat), and the
+    cycle at the lower bounds is no hotter than the task's nominal cycle at any point. (Absolute
+    seconds at every point gave each motion every point's budget: generated_13 bound at J5.)"""
+    from thermopt_core.cell import CycleCommand
+
+    case = generate_case(13, max_motions=12)
+    thermal = default_thermal_model().with_limits(t_max_c=case.t_max_c)
+    problem = TwoLevelResources(case.task, default_rx90(), thermal, table_nodes=3)
+    lo, hi = problem.bounds()
+    b = thermal.budget_rate
+    for k, motion in enumerate(problem.motions):
+        profile = problem.planner.prepare(motion, problem.motion_command(k, float(lo[k])))
+        residual = (profile.heat(thermal, dt=2e-5) - b * profile.duration) / b
+        allowed = problem.nominal_residuals[k] + lo[k]
+        assert np.all(residual <= allowed + 1e-4)
+        assert lo[k] >= 0.0 and hi[k] > lo[k]
+    nominal = problem.predict_command(CycleCommand.nominal())
+    low = problem.predict(lo)
+    assert low.plannable
+    th = problem.thermal_slice
+    # (in K above ambient: the cycles differ in length, the budgets are per second)
+    assert np.all(low.temperature_c <= nominal.temperature_c + 0.05)
+    assert low.cycle_time_s < nominal.cycle_time_s
+    assert np.max(low.constraints[th]) <= np.max(nominal.constraints[th]) + 0.01
