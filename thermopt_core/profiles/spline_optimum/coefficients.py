@@ -78,6 +78,12 @@ class _CoefficientSplines:
         return np.ascontiguousarray(dv.T)
 
 
+# Largest Σ_k |a_k| / max |f| of a piece's monomial coefficients for which the monomial form is used,
+# and the relative size (an ulp) below which trailing monomial terms are dropped.
+_MONOMIAL_GROWTH = 8.0
+_ULP = 2.0**-52
+
+
 @functools.cache
 def _chebyshev_tables(n_nodes: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Chebyshev nodes x_k on [−1, 1], the map from values there to the series' coefficients,
@@ -99,7 +105,8 @@ class _PieceChebyshev:
     of nodes grows until the series' last coefficients say so). The knots themselves sit at
     fixed λ (constant values); every other point stays in its piece while the time law is
     monotone, so two small products per piece evaluate them all, in the local variable
-    x ∈ [−1, 1] (monomials of degree ≤ 7 there lose at most two digits to the Chebyshev form).
+    x ∈ [−1, 1] and the monomial basis (as accurate there as the Chebyshev one for these entire
+    functions, and its Vandermonde rows are one cumulative product).
     A point outside its piece (a trial time law running backwards) sends the whole call to the
     global interpolant.
     """
@@ -128,12 +135,23 @@ class _PieceChebyshev:
         if n_nodes == 12 and np.all(np.abs(cheb[:, 6:]) <= 1e-12 * scale + 1e-300):
             n_nodes, cheb = 8, cheb[:, :8]
             to_mono = _chebyshev_tables(8)[2]
-        if n_nodes > 8:  # long pieces (few knots): stay with the better-conditioned Chebyshev basis
+        mono = to_mono @ cheb  # (pieces, nodes, 3n)
+        # m, c, g are entire in λ (trigonometric in q, linear in λ on a straight path), so their
+        # monomial coefficients in x ∈ [−1, 1] stay bounded (Cauchy): Σ_k |a_k| ≈ max |f|, and the
+        # monomial form evaluates as accurately as the Chebyshev one (cheaper: no recurrence).
+        # Kept only when that holds (else Chebyshev), with the trailing terms dropped whose sum is
+        # below an ulp of each column's scale.
+        col_scale = scale + 1e-300
+        if np.max(np.abs(mono).sum(axis=1) / col_scale) <= _MONOMIAL_GROWTH:
+            tail = np.cumsum(np.abs(mono)[:, ::-1], axis=1)[:, ::-1]  # Σ_{k' ≥ k} |a_k'|
+            negligible = np.all(tail <= _ULP * col_scale, axis=(0, 2))
+            keep = int(np.argmax(negligible)) if negligible.any() else n_nodes
+            keep = max(keep, 2)
+            self._basis, c = "monomial", mono[:, :keep]
+            dc = c[:, 1:] * np.arange(1, keep)[None, :, None] * (2.0 / width)[:, None, None]
+        else:  # pragma: no cover - not met on the robots' paths (Σ|a_k| / max|f| ≤ 1.6 measured)
             self._basis, c = "chebyshev", cheb
             dc = np.polynomial.chebyshev.chebder(cheb, axis=1) * (2.0 / width)[:, None, None]
-        else:
-            self._basis, c = "monomial", to_mono @ cheb  # (pieces, nodes, 3n)
-            dc = c[:, 1:] * np.arange(1, n_nodes)[None, :, None] * (2.0 / width)[:, None, None]
         # λ-derivatives at the knots (each piece's left end, and the last knot at λ = 1).
         knot_dv = np.vstack([self._local(dc, -1.0), self._local(dc[-1:], 1.0)])
         # Stored transposed, coefficients last: (pieces, 3n, nodes); knot values (3n, knots).
@@ -171,10 +189,14 @@ class _PieceChebyshev:
         """φ_j(x) for j < k, (k, len(x))."""
         vander = np.empty((k, x.size))
         vander[0] = 1.0
-        if self._basis == "monomial":
-            vander[1:] = x
-            return np.cumprod(vander, axis=0, out=vander)
         vander[1] = x
+        if self._basis == "monomial":  # x^(f+i) = x^(i+1)·x^(f−1): the rows by doubling blocks
+            done = 2
+            while done < k:
+                more = min(done - 1, k - done)
+                np.multiply(vander[1 : 1 + more], vander[done - 1], out=vander[done : done + more])
+                done += more
+            return vander
         x2, tmp = 2 * x, np.empty_like(x)
         for j in range(2, k):  # T_j = 2x T_{j−1} − T_{j−2}, in place
             np.multiply(x2, vander[j - 1], out=tmp)

@@ -93,6 +93,8 @@ class _Evaluator:
         multipliers of the plan's thermal rows, columns times ``col_scale``; by differences when
         the Jacobian was."""
         s = self.state(h)
+        if not np.any(lam_thermal):  # no thermal row carries a multiplier: the term vanishes
+            return np.zeros((h.size, h.size))
         plan = self.plan
         a = -(lam_thermal @ plan.heat_a)  # Σ_k λ_k A_kj / budget_k
         b = -(lam_thermal @ plan.heat_b)
