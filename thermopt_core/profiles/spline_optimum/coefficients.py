@@ -67,9 +67,12 @@ class _CoefficientSplines:
         v += r[:, 3 * nc :]
         return np.ascontiguousarray(v.T), (r, t)
 
-    def derivative(self, aux: tuple) -> np.ndarray:
-        """λ-derivatives (3n, P) at the points of the call that returned ``aux``."""
+    def derivative(self, aux: tuple, n_points: int | None = None) -> np.ndarray:
+        """λ-derivatives (3n, P) at the points of the call that returned ``aux`` (its first
+        ``n_points`` if given)."""
         r, t = aux
+        if n_points is not None:
+            r, t = r[:n_points], t[:n_points]
         nc = self.n_cols
         dv = r[:, :nc] * (3 * t)
         dv += 2 * r[:, nc : 2 * nc]
@@ -203,14 +206,19 @@ class _PieceChebyshev:
             np.subtract(tmp, vander[j - 2], out=vander[j])
         return vander
 
-    def _assemble(self, knot_part: np.ndarray, vander: np.ndarray, c: np.ndarray) -> np.ndarray:
-        """(3n, P): the knots' values, then each group's (pieces, 3n, k) @ (pieces, k, points)."""
+    def _assemble(
+        self, knot_part: np.ndarray, vander: np.ndarray, c: np.ndarray, limit_only: bool = False
+    ) -> np.ndarray:
+        """(3n, P): the knots' values, then each group's (pieces, 3n, k) @ (pieces, k, points);
+        with ``limit_only`` the knots and the limit points only, (3n, P_limit)."""
         n_k, n_in = self._n_k, self._n_in
         (g_in, g_q), n_p, k = self._groups, c.shape[0], c.shape[2]
-        out = np.empty((self.n_cols, n_k + vander.shape[1]))
+        out = np.empty((self.n_cols, n_k + (n_in if limit_only else vander.shape[1])))
         out[:, :n_k] = knot_part
         v = vander[:k, :n_in].reshape(k, n_p, g_in).transpose(1, 0, 2)
         np.matmul(c, v, out=out[:, n_k : n_k + n_in].reshape(self.n_cols, n_p, g_in).transpose(1, 0, 2))
+        if limit_only:
+            return out
         v = vander[:k, n_in:].reshape(k, n_p, g_q).transpose(1, 0, 2)
         np.matmul(c, v, out=out[:, n_k + n_in :].reshape(self.n_cols, n_p, g_q).transpose(1, 0, 2))
         return out
@@ -226,9 +234,13 @@ class _PieceChebyshev:
         vander = self._vander(x, self._c.shape[2])  # (k, P − knots)
         return self._assemble(self._knot_values, vander, self._c), (vander, None)
 
-    def derivative(self, aux: tuple) -> np.ndarray:
-        """λ-derivatives (3n, P) at the points of the call that returned ``aux``."""
+    def derivative(self, aux: tuple, n_points: int | None = None) -> np.ndarray:
+        """λ-derivatives (3n, P) at the points of the call that returned ``aux``; with
+        ``n_points`` = P_limit at the knots and the limit points only (they come first)."""
         vander, fallback = aux
         if vander is None:
-            return self._global.derivative(fallback)
-        return self._assemble(self._knot_derivatives, vander, self._dc)
+            return self._global.derivative(fallback, n_points)
+        limit_only = n_points is not None and n_points == self._n_k + self._n_in
+        if n_points is not None and not limit_only and n_points != self._n_k + vander.shape[1]:
+            raise ValueError(f"n_points: P_limit or every point, got {n_points}")
+        return self._assemble(self._knot_derivatives, vander, self._dc, limit_only)

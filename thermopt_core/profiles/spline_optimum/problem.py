@@ -323,30 +323,33 @@ class SplineProblem:
         column times ``col_scale`` if given."""
         dacc = self._acc_sensitivity(s)  # (n, n−1)
         # Every point depends on h through (h_i, a0, a1) of its piece: ∂x/∂h = x_h e_i +
-        # x_a0 ∂a0/∂h + x_a1 ∂a1/∂h. The partials of λ and λ̇ (λ̈ = a0 u + a1 τ), each (3, P):
-        hi = s.hi
+        # x_a0 ∂a0/∂h + x_a1 ∂a1/∂h. The partials of λ and λ̇ (λ̈ = a0 u + a1 τ), each (3, P),
+        # at every point, or (no thermal row in the plan) at the P_limit limit points only:
+        p_all = plan.n_points
+        pts = slice(0, p_all)
+        hi = s.hi[pts]
         hi2 = hi * hi
-        lam_x = np.empty((3, hi.size))
-        np.multiply(hi2, self._al01, out=lam_x[1:])
-        np.multiply(2 * hi, s.s_lam, out=lam_x[0])
-        ld_x = np.empty((3, hi.size))
-        np.multiply(hi, self._be01, out=ld_x[1:])
-        np.subtract(s.s_ld, self._dl / hi2, out=ld_x[0])
-        ld = s.ld
+        lam_x = np.empty((3, p_all))
+        np.multiply(hi2, self._al01[:, pts], out=lam_x[1:])
+        np.multiply(2 * hi, s.s_lam[pts], out=lam_x[0])
+        ld_x = np.empty((3, p_all))
+        np.multiply(hi, self._be01[:, pts], out=ld_x[1:])
+        np.subtract(s.s_ld[pts], self._dl[pts] / hi2, out=ld_x[0])
+        ld = s.ld[pts]
         # ∂Γ = g_lam ∂λ + g_ld ∂λ̇ + m ∂λ̈ (eq. 38), per (direction, point, joint).
         n = self.robot.n_joints
-        dv = self._coef.derivative(s.coef_aux)  # (3n, P)
-        g_lam = dv[:n] * s.ldd
+        dv = self._coef.derivative(s.coef_aux, p_all)  # (3n, P)
+        g_lam = dv[:n] * s.ldd[pts]
         g_lam += dv[n : 2 * n] * (ld * ld)
         g_lam += dv[2 * n :]
         if s.ddq is not None:
-            g_lam += self.viscous[:, None] * s.ddq * ld
-        g_ld = 2 * s.c * ld
-        g_ld += s.visc_dq
+            g_lam += self.viscous[:, None] * s.ddq[:, pts] * ld
+        g_ld = 2 * s.c[:, pts] * ld
+        g_ld += s.visc_dq[:, pts]
         tq_x = g_lam[:, None, :] * lam_x  # (n, 3, P)
         tq_x += g_ld[:, None, :] * ld_x
-        tq_x[:, 1:] += s.m[:, None, :] * self._ldd_x[1:]
-        s.partials = (dacc, lam_x, ld_x, tq_x)
+        tq_x[:, 1:] += s.m[:, None, pts] * self._ldd_x[1:, pts]
+        s.partials = (dacc, lam_x, ld_x, tq_x) if p_all == s.hi.size else None
 
         n = self.knots.size
         w = np.zeros((plan.n_rows, 2 * n))

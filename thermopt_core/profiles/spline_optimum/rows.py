@@ -63,8 +63,10 @@ class _RowPlan:
         lo = np.flatnonzero(rows[blocks["torque_lower"]])
         tq = np.concatenate([up, lo])  # point-major: p·n + j
         tq_p, tq_j = np.divmod(tq, n_j)
-        p_all = problem.points.piece.size
-        # into the (n, 3, P) array of ∂Γ/∂(h_i, a0, a1), raveled: one row per direction
+        # into the (n, 3, P) array of ∂Γ/∂(h_i, a0, a1), raveled: one row per direction; without
+        # thermal rows the partials are taken at the limit points only, P = P_limit
+        p_all = problem.points.piece.size if rows[blocks["thermal"]].any() else problem._n_limit
+        self.n_points = p_all
         self.tq_flat = tq_j * 3 * p_all + tq_p + p_all * np.arange(3)[:, None]
         tlim = problem.tlim[tq_j]
         self.tq_fac = np.concatenate([-1 / tlim[: up.size], 1 / tlim[up.size :]])

@@ -116,6 +116,7 @@ class _Evaluator:
 _WORKING_SET_SLACK = 0.3
 _THERMAL_START_SLACK = 0.4
 _LIMIT_START_SLACK = 0.1
+_THERMAL_FAR_SLACK = 1.0
 _GROW_SLACK = 0.3
 # What the SQP sees of every constraint at a trial point outside the box h ≥ h_min.
 _OUTSIDE_BOX = 1e3
@@ -338,6 +339,10 @@ def _initial_working_set(problem: SplineProblem, state: _State) -> np.ndarray:
     limits = con[th.stop :]
     if th.stop > th.start and (limits.size == 0 or con[th].min() <= limits.min()):
         return rows | (con < _THERMAL_START_SLACK)
+    # A thermal row whose allowance exceeds the heat by the whole budget·t_f (relative slack ≥
+    # _THERMAL_FAR_SLACK) stays out like any far row (it joins if an iterate violates it): without
+    # thermal rows the SQP needs no heat Jacobian and no Gauss–Newton term.
+    rows[th] &= con[th] < _THERMAL_FAR_SLACK * state.t_f
     rows |= con < _LIMIT_START_SLACK
     rows[blocks["velocity"]] |= con[blocks["velocity"]] < _WORKING_SET_SLACK
     if problem.options.torque_limits:
