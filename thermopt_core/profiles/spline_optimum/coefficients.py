@@ -234,6 +234,16 @@ class _PieceChebyshev:
         vander = self._vander(x, self._c.shape[2])  # (k, P − knots)
         return self._assemble(self._knot_values, vander, self._c), (vander, None)
 
+    def limit_values(self, lam: np.ndarray) -> np.ndarray:
+        """Values (3n, P_limit) at the knots and the limit points only, ``lam`` (P_limit,)."""
+        x = lam[self._n_k :] * self._scale[: self._n_in]
+        x -= self._shift[: self._n_in]
+        if x.max() > 1.1 or x.min() < -1.1:
+            if self._global is None:
+                self._global = _CoefficientSplines(self._robot, self._path, self._grid)
+            return self._global(lam)[0]
+        return self._assemble(self._knot_values, self._vander(x, self._c.shape[2]), self._c, True)
+
     def derivative(self, aux: tuple, n_points: int | None = None) -> np.ndarray:
         """λ-derivatives (3n, P) at the points of the call that returned ``aux``; with
         ``n_points`` = P_limit at the knots and the limit points only (they come first)."""

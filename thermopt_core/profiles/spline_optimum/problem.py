@@ -133,6 +133,7 @@ class SplineProblem:
             combine[row, np.arange(p_all), piece] = c0
             combine[row, np.arange(p_all), piece + 1] += c1
         self._combine = combine.reshape(3 * p_all, n)
+        self._combine_limit = np.ascontiguousarray(combine[:, :nl].reshape(3 * nl, n))
         l0, l1 = self.knots[piece], self.knots[piece + 1]
         self._base = l0 * u + l1 * tau
         self._dl = l1 - l0
@@ -275,6 +276,42 @@ class SplineProblem:
         con[blocks["monotone"]] = ld[self._inner_idx] * t_scale
         s.con = con
         s.eq = np.array([acc[0], acc[-1]]) * t_scale**2 if self.options.zero_end_acceleration else None
+        return s
+
+    def _limit_state(self, h: np.ndarray) -> _State:
+        """The part of :meth:`_state` at the P_limit limit points (the knots, then the inner
+        points): h, acc, hi, s_lam, s_ld, ldd, lam, ld, m, c, tau_c, dq, ddq, visc_dq, kappa,
+        dkappa, each over those points only; for the start's passes that look at the velocity
+        and torque rows alone (:func:`.start._equalised_start`)."""
+        s = _State()
+        s.h = h = np.asarray(h, dtype=float)
+        s.diag = self._diag_of_h @ h
+        *_, acc, info = lapack.dgtsv(h, s.diag, h, self._d_of_s @ (self._dk / h))
+        if info != 0:  # pragma: no cover - see _state
+            raise np.linalg.LinAlgError(f"tridiagonal solve failed (info={info})")
+        s.acc = acc
+        nl = self._n_limit
+        s.hi = hi = h[self.points.piece[:nl]]
+        s.s_lam, s.s_ld, s.ldd = (self._combine_limit @ acc).reshape(3, nl)
+        s.lam = self._base[:nl] + hi * hi * s.s_lam
+        s.ld = self._dl[:nl] / hi + hi * s.s_ld
+        lam = np.minimum(np.maximum(s.lam, 0.0), 1.0)
+        if hasattr(self._coef, "limit_values"):
+            v = self._coef.limit_values(lam)
+        else:  # pragma: no cover - every problem has the piecewise interpolant
+            v = self._coef(np.concatenate([lam, self.points.tau[nl:]]))[0][:, :nl]
+        n = self.robot.n_joints
+        s.m, s.c = v[:n], v[n : 2 * n]
+        if self._const_path is not None:
+            dq, ddq, visc_dq, coul, kappa, dkappa = self._const_path
+            dq, visc_dq = dq[:, :nl], visc_dq[:, :nl]
+        else:
+            ps = self.path.sample(lam)
+            dq, ddq, visc_dq, coul, kappa, dkappa = self._path_terms(
+                np.ascontiguousarray(ps.dq.T), np.ascontiguousarray(ps.ddq.T)
+            )
+        s.dq, s.ddq, s.visc_dq, s.kappa, s.dkappa = dq, ddq, visc_dq, kappa, dkappa
+        s.tau_c = v[2 * n :] + coul[:, :nl]
         return s
 
     def _plan(self, rows: np.ndarray) -> _RowPlan:

@@ -90,9 +90,11 @@ def _solve_on_points(
     """SQP rounds on fixed check points, growing the working set until no row outside it is
     violated. Returns (h, working, status, message, log) with ``h`` feasible on ``problem`` to
     _FEASIBILITY_TOL unless the status says otherwise; ``log`` counts iterations and the like,
-    and holds the last own SQP run (``log["run"]``, to warm-start a re-solve; None after SLSQP).
+    and holds the last own SQP run (``log["run"]``, to warm-start a re-solve; None after SLSQP) and
+    the problem's state at ``h`` (``log["state"]``, None if not at hand).
     ``scale``, ``warm`` and ``state`` (the problem's state at h, if known): see :func:`._solve_own`."""
     log = {"iterations": 0, "evaluations": 0, "rounds": [], "fallbacks": 0, "restored": None, "run": None}
+    log["state"] = None  # the problem's state at the result, when at hand
     status, message, best = SolveStatus.SOLVER_STOPPED, "", None
     for _ in range(8):
         if opt.solver == "sqp":
@@ -124,6 +126,7 @@ def _solve_on_points(
         # constraint as well is a local optimum of the whole problem (the others inactive).
         if np.all(c >= -_FEASIBILITY_TOL):
             best = h
+            log["state"] = state
             break
         if np.all(working | (c >= 0)):
             # The solver ended infeasible on its own constraints; if only by about its
@@ -165,9 +168,10 @@ def _spline_optimum(robot, path, thermal, resource, options) -> SplineResult:
     restored = None
     status, message = SolveStatus.SOLVER_STOPPED, ""
     warm = None  # a re-solve after check points were added goes on from the last SQP state
+    state, best_state = state0, None  # the problem's state at the SQP's start; at the result
     for adapt in range(opt.adapt_rounds + 1):
         result, working, status, message, log = _solve_on_points(
-            problem, working, h, h_min, opt, h_init, warm, state0 if adapt == 0 else None
+            problem, working, h, h_min, opt, h_init, warm, state
         )
         for key in ("iterations", "evaluations", "fallbacks"):
             totals[key] += log[key]
@@ -176,6 +180,7 @@ def _spline_optimum(robot, path, thermal, resource, options) -> SplineResult:
         if result is None:
             break
         h = best = result
+        best_state = log["state"]
         scan = scan_limits(probe_problem, h)
         if scan.min_slack >= -_accept_slack(opt) or opt.adaptive_points == 0 or adapt == opt.adapt_rounds:
             break
@@ -185,13 +190,17 @@ def _spline_optimum(robot, path, thermal, resource, options) -> SplineResult:
         to_new = row_map(problem, adapted)
         new_working = np.zeros(adapted._n_con, dtype=bool)
         new_working[to_new[working]] = True
-        working = new_working | (adapted._state(h).con < _ADAPT_SLACK)
+        # evaluated where the re-solve starts (x = h / h_init, to the bit), so it need not again
+        state = adapted._state((h / h_init) * h_init)
+        working = new_working | (state.con < _ADAPT_SLACK)
         warm = None if log["run"] is None else log["run"].warm_start(to_new, working)
         problem = adapted
+        best_state = None
         totals["adapted"] += 1
     if best is None:
         best = h_init
-    best_state = problem._state(best)
+    if best_state is None or best_state.h is not best and not np.array_equal(best_state.h, best):
+        best_state = problem._state(best)
     ends_ok = not opt.zero_end_acceleration or np.max(np.abs(best_state.eq)) <= 1e-6
     if best is h_init or not ends_ok:
         status = SolveStatus.SOLVER_STOPPED if status is SolveStatus.OPTIMAL else status

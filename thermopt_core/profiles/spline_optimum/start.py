@@ -148,9 +148,10 @@ def _equalised_start(problem: SplineProblem, state: _State) -> _State | None:
     if none is shorter; None then). Time-optimal path tracking rides a limit almost everywhere (see
     :func:`.solvers._initial_working_set`); the uniform stretch rides one at a single point.
     The result satisfies the velocity and torque rows (to rounding) and keeps λ̇ > 0 inside;
-    the caller stretches it until every constraint holds. One evaluation per pass, from the
-    state at h; returns the state of the best pass (at intervals that its uniform scale k
-    turns into the result, so that the caller's stretch needs no evaluation of its own)."""
+    the caller stretches it until every constraint holds. One evaluation per pass (at the limit
+    points only), from the state at h, and a full one of the best pass: its state is returned
+    (at intervals that its uniform scale k turns into the result, so that the caller's stretch
+    needs no evaluation of its own)."""
     h_cur, best, best_sum = state.h, None, float(state.h.sum())
     u = _limit_speedups(problem, state)
     for _ in range(_EQUALISE_PASSES):
@@ -158,7 +159,7 @@ def _equalised_start(problem: SplineProblem, state: _State) -> _State | None:
             break
         step = np.clip(u / u.min(), 1.0 / _EQUALISE_MAX_CHANGE, _EQUALISE_MAX_CHANGE)
         trial = h_cur / step**_EQUALISE_DAMPING
-        s = problem._state(trial)
+        s = problem._limit_state(trial)  # the limit points suffice here
         if np.any(s.ld[problem._inner_idx] <= 0):
             break
         u = _limit_speedups(problem, s)
@@ -167,8 +168,8 @@ def _equalised_start(problem: SplineProblem, state: _State) -> _State | None:
         h_cur = trial / u.min()  # the limit rows bind again ...
         u = u / u.min()  # ... and their speed-ups scale with it
         if h_cur.sum() < best_sum:
-            best, best_sum = s, float(h_cur.sum())
-    return best
+            best, best_sum = trial, float(h_cur.sum())
+    return None if best is None else problem._state(best)
 
 
 def _first_iterate(problem: SplineProblem, h0: np.ndarray) -> tuple[np.ndarray, int, _State]:
@@ -186,9 +187,10 @@ def _first_iterate(problem: SplineProblem, h0: np.ndarray) -> tuple[np.ndarray, 
     if limits.size == 0 or (th.stop > th.start and con[th].min() <= limits.min()):
         return h, evals, state
     shape = _equalised_start(problem, state)
-    evals += _EQUALISE_PASSES
+    evals += _EQUALISE_PASSES  # at the limit points
     if shape is None:
         return h, evals, state
+    evals += 1  # the best pass's state
     try:
         h_eq, state_eq, more = _stretched(problem, shape)
     except InfeasibleBudgetError:  # pragma: no cover - the equalised shape is limit-feasible
