@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .problem import SplineProblem, _State
+from .problem import SplineProblem
 
 __all__ = ["SCAN_POINTS", "LimitScan", "scan_limits", "adapted_points", "map_rows", "row_map"]
 
@@ -23,16 +23,9 @@ SCAN_POINTS = 24  # evenly spaced probe points per piece
 class LimitScan:
     """The slack of the tightest limit row at each probe point of each piece, (n − 1, S)."""
 
-    def __init__(self, problem: SplineProblem, state: _State) -> None:
-        blocks, n_j = problem._blocks, problem.robot.n_joints
-        n, nl = problem.knots.size, problem._n_limit
-        con = state.con
-        worst = np.full(nl, np.inf)
-        if blocks["velocity"].stop > blocks["velocity"].start:
-            worst = np.minimum(worst, con[blocks["velocity"]])
-        for name in ("torque_upper", "torque_lower"):
-            if blocks[name].stop > blocks[name].start:
-                worst = np.minimum(worst, con[blocks[name]].reshape(nl, n_j).min(axis=1))
+    def __init__(self, problem: SplineProblem, worst: np.ndarray) -> None:
+        """``worst``: :meth:`SplineProblem._limit_slack` of ``problem`` at the intervals scanned."""
+        n = problem.knots.size
         self.knots_slack = worst[:n]
         self.slack = worst[n:].reshape(n - 1, -1)
         self.tau = problem.inner_tau
@@ -52,7 +45,7 @@ def probe(problem: SplineProblem) -> SplineProblem:
 
 def scan_limits(probe_problem: SplineProblem, h: np.ndarray) -> LimitScan:
     """:class:`LimitScan` of the intervals h on a probe problem (see :func:`probe`)."""
-    return LimitScan(probe_problem, probe_problem._state(h))
+    return LimitScan(probe_problem, probe_problem._limit_slack(h))
 
 
 def _refined(tau: np.ndarray, val: np.ndarray, k: np.ndarray) -> np.ndarray:

@@ -314,6 +314,26 @@ class SplineProblem:
         s.tau_c = v[2 * n :] + coul[:, :nl]
         return s
 
+    def _limit_slack(self, h: np.ndarray) -> np.ndarray:
+        """min over its velocity and torque rows of c at each limit point, (P_limit,): what
+        :meth:`_state` gives those rows, from :meth:`_limit_state` (no heat, no Gauss nodes)."""
+        s = self._limit_state(h)
+        nl = self._n_limit
+        out = np.full(nl, np.inf)
+        if self.options.velocity_limits:
+            out = 1.0 - s.ld * s.kappa
+        if self.options.torque_limits:
+            ld = s.ld
+            torque = s.m * s.ldd
+            torque += s.c * (ld * ld)
+            torque += s.tau_c
+            torque += s.visc_dq * ld
+            ratio = (torque / self.tlim[:, None]).T.ravel()  # point-major, as in _state
+            # min(1 − r − margin, 1 + r − margin) = 1 − |r| − margin, to the bit
+            worst = (1.0 - np.abs(ratio) - self._rev_margin).reshape(nl, -1).min(axis=1)
+            out = np.minimum(out, worst)
+        return out
+
     def _plan(self, rows: np.ndarray) -> _RowPlan:
         key = rows.tobytes()
         plan = self._plans.get(key)

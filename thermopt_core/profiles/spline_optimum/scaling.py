@@ -84,13 +84,13 @@ def _point_speedups(problem: SplineProblem, state: _State) -> np.ndarray:
     margin = problem._rev_margin.reshape(nl, -1).T
     u = np.full(nl, np.inf)
     if problem.options.torque_limits:
-        for sign in (1.0, -1.0):  # Γ ≤ T and −Γ ≤ T
-            be, ga = sign * beta, sign * c + margin - 1
-            disc = be * be - 4 * (sign * alpha) * ga
-            den = be + np.sqrt(np.maximum(disc, 0.0))
-            ok = (disc >= 0) & (den > 0)
-            row = np.where(ok, -2 * ga / np.where(ok, den, 1.0), np.inf)
-            u = np.minimum(u, np.where(ga >= 0, 0.0, row).min(axis=0))
+        sign = np.array([1.0, -1.0])[:, None, None]  # Γ ≤ T and −Γ ≤ T, both at once (2, n, P)
+        be, ga = sign * beta, sign * c + (margin - 1)
+        disc = be * be - 4 * (sign * alpha) * ga
+        den = be + np.sqrt(np.maximum(disc, 0.0))
+        ok = (disc >= 0) & (den > 0)
+        row = np.where(ok, -2 * ga / np.where(ok, den, 1.0), np.inf)
+        u = np.where(ga >= 0, 0.0, row).min(axis=(0, 1))
     if problem.options.velocity_limits:
         vk = ld * state.kappa
         u = np.minimum(u, np.where(vk > 0, 1.0 / np.where(vk > 0, vk, 1.0), np.inf))
