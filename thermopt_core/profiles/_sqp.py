@@ -316,7 +316,8 @@ def sqp(
         active = lam > 0
         scale = max(1.0, abs(f))
         gd = float(g @ d)
-        if _violation(c, e) <= feas_tol and abs(gd) <= tol * scale and float(lam @ np.abs(c)) <= tol * scale:
+        viol0 = _violation(c, e)
+        if viol0 <= feas_tol and abs(gd) <= tol * scale and float(lam @ np.abs(c)) <= tol * scale:
             status, message = SQPStatus.OPTIMAL, "first-order optimality within tolerance"
             break
         # Powell's penalties (SLSQP's rule): at least the multipliers, decreasing slowly.
@@ -324,7 +325,6 @@ def sqp(
         if rho_e.size:
             rho_e = np.maximum(np.abs(lam_e), 0.5 * (rho_e + np.abs(lam_e)))
         pen0 = _penalty(c, e, rho, rho_e)
-        viol0 = _violation(c, e)
         merit0 = f + pen0
         slope = min(gd - pen0, -1e-300)  # the merit's directional derivative along d (< 0)
         alpha, accepted = 1.0, False
@@ -336,7 +336,8 @@ def sqp(
             merit = f_t + _penalty(c_t, e_t, rho, rho_e)
             # Rows without a multiplier cost nothing in the merit: a cap on the violation keeps
             # the line search from trading them for the objective wholesale.
-            capped = _violation(c_t, e_t) <= max(_MAX_VIOLATION, 10 * viol0)
+            viol_t = _violation(c_t, e_t)
+            capped = viol_t <= max(_MAX_VIOLATION, 10 * viol0)
             if capped and merit <= merit0 + _ARMIJO * alpha * slope:
                 accepted = True
                 break
@@ -357,7 +358,7 @@ def sqp(
             y -= (jac_e_t - jac_e).T @ lam_e
         s = x_t - x
         x, f, g, c, e, jac, jac_e = x_t, f_t, g_t, c_t, e_t, jac_t, jac_e_t
-        history.append((f, _violation(c, e), alpha))
+        history.append((f, viol_t, alpha))
         kept = nlp.grow(x)
         if kept is not None:  # new rows: zero multipliers and penalties, their Jacobian rows
             c, e = nlp.constraints(x)

@@ -128,12 +128,9 @@ class SplineProblem:
         self._al0, self._al1 = (u**3 - u) / 6, (tau**3 - tau) / 6
         self._be0, self._be1 = 1 / 6 - u**2 / 2, tau**2 / 2 - 1 / 6
         self._al01, self._be01 = np.stack([self._al0, self._al1]), np.stack([self._be0, self._be1])
-        combine = np.zeros((3, p_all, n))
-        for row, (c0, c1) in enumerate(((self._al0, self._al1), (self._be0, self._be1), (u, tau))):
-            combine[row, np.arange(p_all), piece] = c0
-            combine[row, np.arange(p_all), piece + 1] += c1
-        self._combine = combine.reshape(3 * p_all, n)
-        self._combine_limit = np.ascontiguousarray(combine[:, :nl].reshape(3 * nl, n))
+        pairs = ((self._al0, self._al1), (self._be0, self._be1), (u, tau))
+        self._combine = self._combine_rows(pairs, piece, n)
+        self._combine_limit = self._combine_rows([(c0[:nl], c1[:nl]) for c0, c1 in pairs], piece[:nl], n)
         l0, l1 = self.knots[piece], self.knots[piece + 1]
         self._base = l0 * u + l1 * tau
         self._dl = l1 - l0
@@ -159,6 +156,19 @@ class SplineProblem:
         # i + 1 of u = [Λ̈; h]; the flat indices of their 3 × 3 blocks in a (2n−1)² matrix.
         lifted = np.stack([n + pieces, pieces, pieces + 1], axis=1)
         self._lifted_flat = (lifted[:, :, None] * (2 * n - 1) + lifted[:, None, :]).ravel()
+
+    @staticmethod
+    def _combine_rows(pairs, piece: np.ndarray, n: int) -> np.ndarray:
+        """(3P, n): row r·P + p holds c0_r[p], c1_r[p] in columns piece[p], piece[p] + 1, for
+        the three pairs (c0_r, c1_r) of (P,) arrays (flat-index writes, no 2-D fancy indexing)."""
+        p_all = piece.size
+        out = np.zeros(3 * p_all * n)
+        base = np.arange(p_all) * n + piece
+        for row, (c0, c1) in enumerate(pairs):
+            flat = base + row * p_all * n
+            out[flat] = c0
+            out[flat + 1] += c1
+        return out.reshape(3 * p_all, n)
 
     @staticmethod
     def _check_resource(thermal: ThermalModel | None, resource: np.ndarray | None) -> np.ndarray:
