@@ -36,6 +36,7 @@ __all__ = ["NLP", "SQPStatus", "SQPResult", "WarmStart", "solve_qp", "solve_elas
 _INF = 1e30  # DAQP's "no bound"
 _PRIMAL_TOL = 1e-12  # DAQP: violation accepted in a sub-problem (its default, 1e-6, stalls the SQP)
 _MAX_VIOLATION = 1.0  # a trial point may violate a constraint by this (or 10× the current), no more
+_MIN_BOX = 1e-6  # the step bound never shrinks below this
 _ARMIJO = 0.1  # sufficient decrease of the merit function, fraction of its directional derivative
 # DAQP's constraint flags (its constants.h): bit 1 ACTIVE, bit 2 LOWER (else the upper bound is the
 # active one). The rows J d ≥ −c are active at their lower bound; ACTIVE alone would seed DAQP
@@ -257,10 +258,11 @@ def sqp(
     ``tol``·max(1, |f|). With ``curvature``, the first B is C(x0, λ) + δI for multipliers λ
     found by ``multiplier_passes`` QPs at x0, the first one with C(x0, ``multipliers0``) + δI
     (or the identity without an estimate). ``max_step`` bounds each step's components in the
-    QP (doubled after each full step that reaches it): a safeguard against long first steps
-    that the line search would cut to a tenth. ``warm`` (from :meth:`SQPResult.warm_start` of a
-    run on a nearby problem ending at x0) replaces the first B, the multipliers, the penalties
-    and the step bound: no multiplier passes.
+    QP (doubled after each full step that reaches it, shrunk to the step taken when the line
+    search cuts a step that reaches it, like a trust region): a safeguard against long steps
+    that the line search would cut to a tenth, iteration after iteration. ``warm`` (from
+    :meth:`SQPResult.warm_start` of a run on a nearby problem ending at x0) replaces the first
+    B, the multipliers, the penalties and the step bound: no multiplier passes.
     """
     x = np.array(x0, dtype=float)
     n = x.size
@@ -348,8 +350,11 @@ def sqp(
         if not accepted:
             status, message = SQPStatus.LINE_SEARCH_FAILED, "line search: no decrease of the merit function"
             break
-        if box is not None and alpha == 1.0 and float(np.max(np.abs(d))) >= 0.99 * box[0]:
-            box *= 2.0  # a full step on the box: the model is good that far
+        if box is not None and float(np.max(np.abs(d))) >= 0.99 * box[0]:
+            if alpha == 1.0:
+                box *= 2.0  # a full step on the box: the model is good that far
+            else:  # a step on the box that the line search cut: the model is good about that far
+                box = np.full(n, max(alpha * box[0], _MIN_BOX))
         jac_t, jac_e_t = nlp.jacobians(x_t)
         n_jac += 1
         # Secant pair on ∇L = ∇f − Jᵀλ − J_eᵀλ_e, the new multipliers at both ends.

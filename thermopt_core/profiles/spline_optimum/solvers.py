@@ -181,8 +181,9 @@ class _SplineNLP:
 
 
 # The SQP's first steps change each interval by at most this fraction of its start value (the
-# bound doubles after every full step that reaches it): the first QP step from the stretched
-# bang-zero-bang shape overshoots otherwise, and the line search cuts it to a tenth.
+# bound doubles after every full step that reaches it and shrinks to the step taken when the
+# line search cuts one that reaches it): the first QP step from the stretched bang-zero-bang
+# shape overshoots otherwise, and the line search cuts it to a tenth.
 _SQP_MAX_STEP = 0.3
 
 
