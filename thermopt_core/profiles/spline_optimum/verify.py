@@ -35,7 +35,11 @@ __all__ = [
 DENSE_LIMIT_TOL = 1e-9
 DENSE_THERMAL_TOL = 1e-9
 HEAT_NODES = 8
-HEAT_SPAN = 0.02  # s
+# s; on the 32 generated motions of issue 15 (0.5–10.7 s, straight and via) the heat of the
+# optimum agrees with the same rule on 1 ms sub-intervals to ≤ 2.5e-14 relative at 20, 40 and
+# 60 ms alike (8.7e-14 at 100 ms): a spline piece's integrand is smooth, 8 nodes are exact to
+# rounding over 40 ms.
+HEAT_SPAN = 0.04
 _SIDE = 1e-9  # s, the offset of the two sides of a split point
 
 
