@@ -419,15 +419,22 @@ class SplineProblem:
         s.partials = (dacc, lam_x, ld_x, tq_x) if p_all == s.hi.size else None
 
         n = self.knots.size
-        w = np.zeros((plan.n_rows, 2 * n))
+        q = self._q_buffer(col_scale)
+        if col_scale is None:
+            q[:n] = dacc
+        else:
+            np.multiply(dacc, col_scale, out=q[:n])
+        jac = np.empty((plan.n_rows, n - 1))
         n_th = plan.thermal.size
         if n_th:
             y = self._heat_jacobian(s, plan, lam_x, ld_x, tq_x)  # (rows, 3, n−1)
             y_h, y_0, y_1 = y[:, 0], y[:, 1], y[:, 2]
-            w[:n_th, : n - 1] = y_0
-            w[:n_th, 1:n] += y_1
-            w[:n_th, n : 2 * n - 1] = y_h
-            w[:n_th, -1] = 1.0
+            w = np.zeros((n_th, 2 * n))
+            w[:, : n - 1] = y_0
+            w[:, 1:n] += y_1
+            w[:, n : 2 * n - 1] = y_h
+            w[:, -1] = 1.0
+            np.matmul(w, q, out=jac[:n_th])
         if plan.n_limit_rows:
             parts = []
             if plan.vel.size:
@@ -441,14 +448,15 @@ class SplineProblem:
             if plan.mono.size:
                 parts.append(s.t_scale * ld_x[:, plan.mono])
             x_h, x_0, x_1 = np.concatenate(parts, axis=1) if len(parts) > 1 else parts[0]
-            mono = ld[plan.mono] if s.t_f > 1e-3 else np.zeros(plan.mono.size)
-            w.reshape(-1)[plan.w_index] = np.concatenate([x_0, x_1, x_h, mono])
-        q = self._q_buffer(col_scale)
-        if col_scale is None:
-            q[:n] = dacc
-        else:
-            np.multiply(dacc, col_scale, out=q[:n])
-        jac = w @ q
+            # row r at a point of piece i: x_a0 ∂Λ̈_i/∂h + x_a1 ∂Λ̈_{i+1}/∂h + x_h e_i (+ λ̇ 1ᵀ for
+            # λ̇ ≥ 0), each column times col_scale: the rows of Q = q picked and combined
+            pc = plan.limit_piece
+            lim = jac[n_th:]
+            np.multiply(x_0[:, None], q[pc], out=lim)
+            lim += x_1[:, None] * q[pc + 1]
+            lim.reshape(-1)[plan.limit_h_flat] += x_h * q[n + pc, pc]
+            if plan.mono.size and s.t_f > 1e-3:
+                lim[lim.shape[0] - plan.mono.size :] += ld[plan.mono][:, None] * q[-1]
         jac_eq = None
         if s.eq is not None:
             jac_eq = np.vstack([dacc[0], dacc[-1]]) * s.t_scale**2 + 2 * s.eq[:, None] / s.t_scale

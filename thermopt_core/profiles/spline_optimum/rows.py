@@ -51,7 +51,9 @@ class _RowPlan:
 
     The Jacobian is W @ Q with Q = [∂Λ̈/∂h; I; 1ᵀ] (2n × (n−1)): a limit row at a point of piece
     i has x_a0, x_a1 in columns i, i + 1 (through the knot accelerations), x_h in column n + i
-    (h_i directly) and, for λ̇ ≥ 0, λ̇ in the last column (through t_f).
+    (h_i directly) and, for λ̇ ≥ 0, λ̇ in the last column (through t_f); the limit rows are
+    assembled from those entries directly (:meth:`SplineProblem._jacobian`), the thermal rows
+    (dense in W) by the product.
     """
 
     def __init__(self, problem: SplineProblem, rows: np.ndarray) -> None:
@@ -75,10 +77,9 @@ class _RowPlan:
         n_th, n_lim = self.thermal.size, points.size
         self.n_limit_rows = n_lim
         self.n_rows = n_th + n_lim
-        pc = problem.points.piece[points]
-        start = (n_th + np.arange(n_lim)) * (2 * n)
-        mono_rows = start[n_lim - self.mono.size :]
-        self.w_index = np.concatenate([start + pc, start + pc + 1, start + n + pc, mono_rows + 2 * n - 1])
+        # the piece of each limit row's point: its (h_i, a0, a1) are h_i, Λ̈_i, Λ̈_{i+1}
+        self.limit_piece = pc = problem.points.piece[points]
+        self.limit_h_flat = np.arange(n_lim) * (n - 1) + pc  # entry (row, h_i) of the limit block
         if n_th:
             th = problem.thermal
             scale = -1.0 / problem._budget[self.thermal]
