@@ -16,6 +16,8 @@ from .options import SplineOptions
 from .rows import _BLOCK_COLS, _BLOCK_ROWS, _gauss_nodes, _Points, _RowPlan, _State, _uniform_inner
 from .scaling import scaled_min_con
 
+_PLAN_CACHE_SIZE = 64  # row plans kept per point layout (see SplineProblem._plan)
+
 
 class SplineProblem:
     """The NLP of one motion on fixed knots; :meth:`evaluate` gives values and Jacobians in h."""
@@ -94,6 +96,7 @@ class SplineProblem:
         # Points: the knots (τ = 0 of each piece, τ = 1 of the last) and evenly spaced points
         # inside each piece carry the limit checks; the Gauss nodes carry the heat integral.
         gx, gw = _gauss_nodes(self.gauss_points)
+        self._plan_cache: dict = {}  # see _plan; a new point layout starts an empty one
         pieces = np.arange(n - 1)
         inside = np.asarray(inner_tau, dtype=float)  # (n − 1, per piece)
         self.inner_tau = inside
@@ -348,9 +351,19 @@ class SplineProblem:
         key = rows.tobytes()
         plan = self._plans.get(key)
         if plan is None:
+            # The plans of this point layout, shared by every problem rebound from it: a plan
+            # depends on the rows, the layout and the thermal model (kept, compared by identity).
+            shared = self._plan_cache.get((key, id(self.thermal)))
+            if shared is not None and shared[0] is self.thermal:
+                plan = shared[1]
+            else:
+                plan = _RowPlan(self, rows)
+                if len(self._plan_cache) > _PLAN_CACHE_SIZE:
+                    self._plan_cache.clear()
+                self._plan_cache[(key, id(self.thermal))] = (self.thermal, plan)
             if len(self._plans) > 16:
                 self._plans.clear()
-            plan = self._plans[key] = _RowPlan(self, rows)
+            self._plans[key] = plan
         return plan
 
     def _q_buffer(self, col_scale: np.ndarray | None) -> np.ndarray:
