@@ -14,6 +14,8 @@ itself) and more knots never make the best duration longer.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from scipy.optimize import brentq
 
@@ -94,9 +96,11 @@ def _mandatory(path: JointPath) -> np.ndarray:
     return lam[(lam > _MERGE) & (lam < 1 - _MERGE)]
 
 
+@functools.cache
 def _dyadic_order(count: int) -> np.ndarray:
     """The first ``count`` dyadic fractions of (0, 1) by level, bit-reversed within a level, with
-    their levels: 1/2; 1/4, 3/4; 1/8, 5/8, 3/8, 7/8; … as (count, 2) of (fraction, level)."""
+    their levels: 1/2; 1/4, 3/4; 1/8, 5/8, 3/8, 7/8; … as (count, 2) of (fraction, level);
+    cached, read-only."""
     out: list[tuple[float, int]] = []
     level = 1
     while len(out) < count:
@@ -108,7 +112,9 @@ def _dyadic_order(count: int) -> np.ndarray:
             if len(out) == count:
                 break
         level += 1
-    return np.array(out, dtype=float).reshape(-1, 2)
+    table = np.array(out, dtype=float).reshape(-1, 2)
+    table.setflags(write=False)
+    return table
 
 
 def _times_of(law, lam: np.ndarray) -> np.ndarray:
