@@ -65,6 +65,9 @@ def scaled_min_con(problem: SplineProblem, s: _State, limits: bool = True):
     return min_con
 
 
+_SIDES = np.array([1.0, -1.0])[:, None, None]  # the upper and lower torque rows, as signs
+
+
 def _point_speedups(problem: SplineProblem, state: _State) -> np.ndarray:
     """Per limit point, the largest uniform speed-up u = 1/k of the whole motion that its velocity
     and torque rows allow, (P_limit,).
@@ -84,12 +87,12 @@ def _point_speedups(problem: SplineProblem, state: _State) -> np.ndarray:
     margin = problem._rev_margin.reshape(nl, -1).T
     u = np.full(nl, np.inf)
     if problem.options.torque_limits:
-        sign = np.array([1.0, -1.0])[:, None, None]  # Γ ≤ T and −Γ ≤ T, both at once (2, n, P)
+        sign = _SIDES  # Γ ≤ T and −Γ ≤ T, both at once (2, n, P)
         be, ga = sign * beta, sign * c + (margin - 1)
         disc = be * be - 4 * (sign * alpha) * ga
-        den = be + np.sqrt(np.maximum(disc, 0.0))
-        ok = (disc >= 0) & (den > 0)
-        row = np.where(ok, -2 * ga / np.where(ok, den, 1.0), np.inf)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            den = be + np.sqrt(disc)  # NaN where disc < 0: no root, as den ≤ 0
+            row = np.where(den > 0, -2 * ga / den, np.inf)
         u = np.where(ga >= 0, 0.0, row).min(axis=(0, 1))
     if problem.options.velocity_limits:
         vk = ld * state.kappa
