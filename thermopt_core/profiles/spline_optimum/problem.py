@@ -522,11 +522,16 @@ class SplineProblem:
         dacc, lam_x, ld_x, tq_x = s.partials
         q = self._quad
         n = self.knots.size
-        vq_x = s.dq[:, None, q] * ld_x[None, :, q]
-        if s.ddq is not None:
+        if s.ddq is None:
+            # Straight path: ∇q̇_j = Q'_j ∇λ̇ with Q' constant, so the velocity part is one term,
+            # Σ_j b_j Q'_j² times Σ_p 2 w_p ∇λ̇ ∇λ̇ᵀ.
+            vq_x = ld_x[None, :, q]
+            b = np.array([b @ (s.dq[:, 0] * s.dq[:, 0])])
+        else:
+            vq_x = s.dq[:, None, q] * ld_x[None, :, q]
             vq_x = vq_x + s.ddq[:, None, q] * (s.ld[q] * lam_x[:, q])[None]
-        z = np.concatenate([tq_x[:, :, q], vq_x])  # (2n_j, 3, P_q)
-        coef = np.concatenate([a, b])[:, None] * (2 * s.weights)[None, :]  # (2n_j, P_q)
+        z = np.concatenate([tq_x[:, :, q], vq_x])  # (n_j + n_j or 1, 3, P_q)
+        coef = np.concatenate([a, b])[:, None] * (2 * s.weights)[None, :]  # (n_z, P_q)
         zc = z * coef[:, None, :]
         if self.options.quadrature == "gauss":
             # Gauss points piece-major, g per piece: each piece's 3 × 3 block is one small

@@ -141,7 +141,8 @@ def dense_violation(
     cuts = split_times(path, law, split_lam)
     t_f = law.duration
     sides = np.concatenate([cuts[1:] - _SIDE, cuts[:-1] + _SIDE])
-    t_lim = np.unique(np.clip(np.concatenate([law.grid(dt), sides]), 0.0, t_f))
+    # (neither sorted nor deduplicated: only the largest violation over these times is taken)
+    t_lim = np.clip(np.concatenate([law.grid(dt), sides]), 0.0, t_f)
     t_heat, w = _heat_nodes(cuts) if thermal is not None else (np.zeros(0), np.zeros(0))
     qd, tau = _dynamics(robot, path, law, np.concatenate([t_lim, t_heat]))
     out = {}
