@@ -163,3 +163,69 @@ def test_finite_difference_gradients_reach_the_same_optimum(rx90, six_dof_path, 
     # the same optimum (before the dense re-check's stretch, ~1e-9 here)
     before = [r.duration / r.stretch_after_verify for r in res.values()]
     assert before[0] == pytest.approx(before[1], rel=1e-6)
+
+
+@pytest.mark.parametrize("which", ["straight", "via"])
+def test_limit_state_and_slack_match_the_full_state(rx90, six_dof_path, casing_model, which):
+    path = ViaPointPath(VIA) if which == "via" else six_dof_path
+    problem, h0 = _problem(rx90, path, casing_model)
+    h = h0 * np.random.default_rng(4).uniform(0.8, 1.3, h0.size)
+    full, lim = problem._state(h), problem._limit_state(h)
+    nl = problem._n_limit
+    for name in ("lam", "ld", "ldd"):
+        np.testing.assert_allclose(getattr(lim, name), getattr(full, name)[:nl], rtol=1e-14, atol=1e-14)
+    for name in ("m", "c", "tau_c", "visc_dq"):
+        np.testing.assert_allclose(getattr(lim, name), getattr(full, name)[:, :nl], rtol=1e-13, atol=1e-12)
+    np.testing.assert_allclose(lim.kappa, full.kappa, rtol=1e-14)
+    # the slack per limit point: the smallest of its velocity and torque rows in the full c
+    b, n_j = problem._blocks, rx90.n_joints
+    worst = np.minimum(
+        full.con[b["velocity"]],
+        np.minimum(full.con[b["torque_upper"]], full.con[b["torque_lower"]]).reshape(nl, n_j).min(axis=1),
+    )
+    np.testing.assert_allclose(problem._limit_slack(h), worst, rtol=0, atol=1e-13)
+
+
+@pytest.mark.parametrize("which", ["straight", "via"])
+def test_jacobian_without_thermal_rows_matches_central_differences(rx90, six_dof_path, casing_model, which):
+    path = ViaPointPath(VIA) if which == "via" else six_dof_path
+    problem, h0 = _problem(rx90, path, casing_model, 12)
+    rng = np.random.default_rng(5)
+    h = h0 * rng.uniform(0.8, 1.4, h0.size)
+    rows = rng.uniform(size=problem._n_con) < 0.5
+    rows[problem._blocks["thermal"]] = False
+    plan = problem._plan(rows)
+    assert plan.n_points == problem._n_limit  # the partials at the limit points only
+    scale = rng.uniform(0.5, 2.0, h.size)
+    jac, _ = problem._jacobian(problem._state(h), plan, scale)
+    fd = np.empty_like(jac)
+    for k in range(h.size):
+        e = np.zeros_like(h)
+        e[k] = 1e-6 * h[k]
+        fd[:, k] = (problem._state(h + e).con[rows] - problem._state(h - e).con[rows]) / (2 * e[k]) * scale[k]
+    np.testing.assert_allclose(jac, fd, rtol=1e-5, atol=1e-6 * np.abs(fd).max())
+
+
+def test_gauss_newton_term_is_zero_without_thermal_multipliers(rx90, six_dof_path, casing_model):
+    problem, h0 = _problem(rx90, six_dof_path, casing_model)
+    rows = np.ones(problem._n_con, dtype=bool)
+    ev = _Evaluator(problem, "analytic", rows)
+    ev.jacobian(h0)
+    n_th = ev.plan.thermal.size
+    assert not np.any(ev.gauss_newton(h0, np.zeros(n_th)))
+    assert np.any(ev.gauss_newton(h0, np.full(n_th, 0.5)))
+
+
+def test_far_thermal_rows_start_outside_the_working_set(rx90, six_dof_path, casing_model):
+    problem, h0 = _problem(rx90, six_dof_path, casing_model)
+    thermal_rows = problem._blocks["thermal"]
+    far = problem.rebound(casing_model, np.full(casing_model.n_points, 1e6))  # a huge allowance
+    h, _ = _stretch_until_feasible(far, h0)
+    assert not _initial_working_set(far, far._state(h))[thermal_rows].any()
+    # without the allowance the budget binds, and the thermal rows are in
+    h, _ = _stretch_until_feasible(problem, h0)
+    assert _initial_working_set(problem, problem._state(h))[thermal_rows].any()
+    # the optimum with the far rows left out still satisfies them (they are re-checked)
+    res = spline_optimum(rx90, six_dof_path, casing_model, np.full(casing_model.n_points, 1e6))
+    assert res.status is SolveStatus.OPTIMAL
+    assert np.all(res.heat - casing_model.budget_rate * res.duration <= 1e6)
