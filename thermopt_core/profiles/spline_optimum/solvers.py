@@ -316,8 +316,10 @@ def _thermal_rows(problem: SplineProblem) -> np.ndarray:
     if th.stop > th.start:
         t = problem.thermal
         key = np.hstack([t.A, t.B, problem.resource[:, None], t.budget_rate[:, None]])
-        _, first = np.unique(key, axis=0, return_index=True)
-        rows[th.start + first] = True
+        first: dict[tuple, int] = {}  # each distinct row's first index (float equality, as np.unique)
+        for i, row in enumerate(key.tolist()):
+            first.setdefault(tuple(row), i)
+        rows[th.start + np.fromiter(first.values(), dtype=np.intp)] = True
     return rows
 
 
