@@ -10,6 +10,7 @@ with Γ from the path dynamics (eq. 37). Modules, one concept each:
 - :mod:`.knots` — knots at every joint reversal and path breakpoint, the others nested;
 - :mod:`.coefficients` — m, c, g of eq. (37) per spline piece as polynomials in λ;
 - :mod:`.problem` — the NLP on fixed knots: objective, constraints, analytic Jacobians;
+- :mod:`.heat_terms` — the thermal rows' Jacobian and Gauss–Newton term;
 - :mod:`.rows` — its points, the state at one h, the Jacobian row plans;
 - :mod:`.checkpoints` — limit check points added where the limits bind;
 - :mod:`.start` — the stretched bang-zero-bang start (§4.2.2), the stretch repair;
