@@ -67,15 +67,24 @@ class _CoefficientSplines:
         v += r[:, 3 * nc :]
         return np.ascontiguousarray(v.T), (r, t)
 
-    def derivative(self, aux: tuple) -> np.ndarray:
-        """λ-derivatives (3n, P) at the points of the call that returned ``aux``."""
+    def derivative(self, aux: tuple, n_points: int | None = None) -> np.ndarray:
+        """λ-derivatives (3n, P) at the points of the call that returned ``aux`` (its first
+        ``n_points`` if given)."""
         r, t = aux
+        if n_points is not None:
+            r, t = r[:n_points], t[:n_points]
         nc = self.n_cols
         dv = r[:, :nc] * (3 * t)
         dv += 2 * r[:, nc : 2 * nc]
         dv *= t
         dv += r[:, 2 * nc : 3 * nc]
         return np.ascontiguousarray(dv.T)
+
+
+# Largest Σ_k |a_k| / max |f| of a piece's monomial coefficients for which the monomial form is used,
+# and the relative size (an ulp) below which trailing monomial terms are dropped.
+_MONOMIAL_GROWTH = 8.0
+_ULP = 2.0**-52
 
 
 @functools.cache
@@ -99,7 +108,8 @@ class _PieceChebyshev:
     of nodes grows until the series' last coefficients say so). The knots themselves sit at
     fixed λ (constant values); every other point stays in its piece while the time law is
     monotone, so two small products per piece evaluate them all, in the local variable
-    x ∈ [−1, 1] (monomials of degree ≤ 7 there lose at most two digits to the Chebyshev form).
+    x ∈ [−1, 1] and the monomial basis (as accurate there as the Chebyshev one for these entire
+    functions, and its Vandermonde rows are one cumulative product).
     A point outside its piece (a trial time law running backwards) sends the whole call to the
     global interpolant.
     """
@@ -128,12 +138,23 @@ class _PieceChebyshev:
         if n_nodes == 12 and np.all(np.abs(cheb[:, 6:]) <= 1e-12 * scale + 1e-300):
             n_nodes, cheb = 8, cheb[:, :8]
             to_mono = _chebyshev_tables(8)[2]
-        if n_nodes > 8:  # long pieces (few knots): stay with the better-conditioned Chebyshev basis
+        mono = to_mono @ cheb  # (pieces, nodes, 3n)
+        # m, c, g are entire in λ (trigonometric in q, linear in λ on a straight path), so their
+        # monomial coefficients in x ∈ [−1, 1] stay bounded (Cauchy): Σ_k |a_k| ≈ max |f|, and the
+        # monomial form evaluates as accurately as the Chebyshev one (cheaper: no recurrence).
+        # Kept only when that holds (else Chebyshev), with the trailing terms dropped whose sum is
+        # below an ulp of each column's scale.
+        col_scale = scale + 1e-300
+        if np.max(np.abs(mono).sum(axis=1) / col_scale) <= _MONOMIAL_GROWTH:
+            tail = np.cumsum(np.abs(mono)[:, ::-1], axis=1)[:, ::-1]  # Σ_{k' ≥ k} |a_k'|
+            negligible = np.all(tail <= _ULP * col_scale, axis=(0, 2))
+            keep = int(np.argmax(negligible)) if negligible.any() else n_nodes
+            keep = max(keep, 2)
+            self._basis, c = "monomial", mono[:, :keep]
+            dc = c[:, 1:] * np.arange(1, keep)[None, :, None] * (2.0 / width)[:, None, None]
+        else:  # pragma: no cover - not met on the robots' paths (Σ|a_k| / max|f| ≤ 1.6 measured)
             self._basis, c = "chebyshev", cheb
             dc = np.polynomial.chebyshev.chebder(cheb, axis=1) * (2.0 / width)[:, None, None]
-        else:
-            self._basis, c = "monomial", to_mono @ cheb  # (pieces, nodes, 3n)
-            dc = c[:, 1:] * np.arange(1, n_nodes)[None, :, None] * (2.0 / width)[:, None, None]
         # λ-derivatives at the knots (each piece's left end, and the last knot at λ = 1).
         knot_dv = np.vstack([self._local(dc, -1.0), self._local(dc[-1:], 1.0)])
         # Stored transposed, coefficients last: (pieces, 3n, nodes); knot values (3n, knots).
@@ -171,24 +192,33 @@ class _PieceChebyshev:
         """φ_j(x) for j < k, (k, len(x))."""
         vander = np.empty((k, x.size))
         vander[0] = 1.0
-        if self._basis == "monomial":
-            vander[1:] = x
-            return np.cumprod(vander, axis=0, out=vander)
         vander[1] = x
+        if self._basis == "monomial":  # x^(f+i) = x^(i+1)·x^(f−1): the rows by doubling blocks
+            done = 2
+            while done < k:
+                more = min(done - 1, k - done)
+                np.multiply(vander[1 : 1 + more], vander[done - 1], out=vander[done : done + more])
+                done += more
+            return vander
         x2, tmp = 2 * x, np.empty_like(x)
         for j in range(2, k):  # T_j = 2x T_{j−1} − T_{j−2}, in place
             np.multiply(x2, vander[j - 1], out=tmp)
             np.subtract(tmp, vander[j - 2], out=vander[j])
         return vander
 
-    def _assemble(self, knot_part: np.ndarray, vander: np.ndarray, c: np.ndarray) -> np.ndarray:
-        """(3n, P): the knots' values, then each group's (pieces, 3n, k) @ (pieces, k, points)."""
+    def _assemble(
+        self, knot_part: np.ndarray, vander: np.ndarray, c: np.ndarray, limit_only: bool = False
+    ) -> np.ndarray:
+        """(3n, P): the knots' values, then each group's (pieces, 3n, k) @ (pieces, k, points);
+        with ``limit_only`` the knots and the limit points only, (3n, P_limit)."""
         n_k, n_in = self._n_k, self._n_in
         (g_in, g_q), n_p, k = self._groups, c.shape[0], c.shape[2]
-        out = np.empty((self.n_cols, n_k + vander.shape[1]))
+        out = np.empty((self.n_cols, n_k + (n_in if limit_only else vander.shape[1])))
         out[:, :n_k] = knot_part
         v = vander[:k, :n_in].reshape(k, n_p, g_in).transpose(1, 0, 2)
         np.matmul(c, v, out=out[:, n_k : n_k + n_in].reshape(self.n_cols, n_p, g_in).transpose(1, 0, 2))
+        if limit_only:
+            return out
         v = vander[:k, n_in:].reshape(k, n_p, g_q).transpose(1, 0, 2)
         np.matmul(c, v, out=out[:, n_k + n_in :].reshape(self.n_cols, n_p, g_q).transpose(1, 0, 2))
         return out
@@ -204,9 +234,23 @@ class _PieceChebyshev:
         vander = self._vander(x, self._c.shape[2])  # (k, P − knots)
         return self._assemble(self._knot_values, vander, self._c), (vander, None)
 
-    def derivative(self, aux: tuple) -> np.ndarray:
-        """λ-derivatives (3n, P) at the points of the call that returned ``aux``."""
+    def limit_values(self, lam: np.ndarray) -> np.ndarray:
+        """Values (3n, P_limit) at the knots and the limit points only, ``lam`` (P_limit,)."""
+        x = lam[self._n_k :] * self._scale[: self._n_in]
+        x -= self._shift[: self._n_in]
+        if x.max() > 1.1 or x.min() < -1.1:
+            if self._global is None:
+                self._global = _CoefficientSplines(self._robot, self._path, self._grid)
+            return self._global(lam)[0]
+        return self._assemble(self._knot_values, self._vander(x, self._c.shape[2]), self._c, True)
+
+    def derivative(self, aux: tuple, n_points: int | None = None) -> np.ndarray:
+        """λ-derivatives (3n, P) at the points of the call that returned ``aux``; with
+        ``n_points`` = P_limit at the knots and the limit points only (they come first)."""
         vander, fallback = aux
         if vander is None:
-            return self._global.derivative(fallback)
-        return self._assemble(self._knot_derivatives, vander, self._dc)
+            return self._global.derivative(fallback, n_points)
+        limit_only = n_points is not None and n_points == self._n_k + self._n_in
+        if n_points is not None and not limit_only and n_points != self._n_k + vander.shape[1]:
+            raise ValueError(f"n_points: P_limit or every point, got {n_points}")
+        return self._assemble(self._knot_derivatives, vander, self._dc, limit_only)

@@ -12,9 +12,12 @@ from ...path import JointPath, LinearPath
 from ...robot import RobotModel
 from ...thermal import ThermalModel
 from .coefficients import _PieceChebyshev
+from .heat_terms import gauss_newton, heat_jacobian
 from .options import SplineOptions
-from .rows import _BLOCK_COLS, _BLOCK_ROWS, _gauss_nodes, _Points, _RowPlan, _State, _uniform_inner
+from .rows import _gauss_nodes, _Points, _RowPlan, _State, _uniform_inner
 from .scaling import scaled_min_con
+
+_PLAN_CACHE_SIZE = 64  # row plans kept per point layout (see SplineProblem._plan)
 
 
 class SplineProblem:
@@ -94,6 +97,7 @@ class SplineProblem:
         # Points: the knots (τ = 0 of each piece, τ = 1 of the last) and evenly spaced points
         # inside each piece carry the limit checks; the Gauss nodes carry the heat integral.
         gx, gw = _gauss_nodes(self.gauss_points)
+        self._plan_cache: dict = {}  # see _plan; a new point layout starts an empty one
         pieces = np.arange(n - 1)
         inside = np.asarray(inner_tau, dtype=float)  # (n − 1, per piece)
         self.inner_tau = inside
@@ -128,11 +132,9 @@ class SplineProblem:
         self._al0, self._al1 = (u**3 - u) / 6, (tau**3 - tau) / 6
         self._be0, self._be1 = 1 / 6 - u**2 / 2, tau**2 / 2 - 1 / 6
         self._al01, self._be01 = np.stack([self._al0, self._al1]), np.stack([self._be0, self._be1])
-        combine = np.zeros((3, p_all, n))
-        for row, (c0, c1) in enumerate(((self._al0, self._al1), (self._be0, self._be1), (u, tau))):
-            combine[row, np.arange(p_all), piece] = c0
-            combine[row, np.arange(p_all), piece + 1] += c1
-        self._combine = combine.reshape(3 * p_all, n)
+        pairs = ((self._al0, self._al1), (self._be0, self._be1), (u, tau))
+        self._combine = self._combine_rows(pairs, piece, n)
+        self._combine_limit = self._combine_rows([(c0[:nl], c1[:nl]) for c0, c1 in pairs], piece[:nl], n)
         l0, l1 = self.knots[piece], self.knots[piece + 1]
         self._base = l0 * u + l1 * tau
         self._dl = l1 - l0
@@ -158,6 +160,19 @@ class SplineProblem:
         # i + 1 of u = [Λ̈; h]; the flat indices of their 3 × 3 blocks in a (2n−1)² matrix.
         lifted = np.stack([n + pieces, pieces, pieces + 1], axis=1)
         self._lifted_flat = (lifted[:, :, None] * (2 * n - 1) + lifted[:, None, :]).ravel()
+
+    @staticmethod
+    def _combine_rows(pairs, piece: np.ndarray, n: int) -> np.ndarray:
+        """(3P, n): row r·P + p holds c0_r[p], c1_r[p] in columns piece[p], piece[p] + 1, for
+        the three pairs (c0_r, c1_r) of (P,) arrays (flat-index writes, no 2-D fancy indexing)."""
+        p_all = piece.size
+        out = np.zeros(3 * p_all * n)
+        base = np.arange(p_all) * n + piece
+        for row, (c0, c1) in enumerate(pairs):
+            flat = base + row * p_all * n
+            out[flat] = c0
+            out[flat + 1] += c1
+        return out.reshape(3 * p_all, n)
 
     @staticmethod
     def _check_resource(thermal: ThermalModel | None, resource: np.ndarray | None) -> np.ndarray:
@@ -277,13 +292,79 @@ class SplineProblem:
         s.eq = np.array([acc[0], acc[-1]]) * t_scale**2 if self.options.zero_end_acceleration else None
         return s
 
+    def _limit_state(self, h: np.ndarray) -> _State:
+        """The part of :meth:`_state` at the P_limit limit points (the knots, then the inner
+        points): h, acc, hi, s_lam, s_ld, ldd, lam, ld, m, c, tau_c, dq, ddq, visc_dq, kappa,
+        dkappa, each over those points only; for the start's passes that look at the velocity
+        and torque rows alone (:func:`.start._equalised_start`)."""
+        s = _State()
+        s.h = h = np.asarray(h, dtype=float)
+        s.diag = self._diag_of_h @ h
+        *_, acc, info = lapack.dgtsv(h, s.diag, h, self._d_of_s @ (self._dk / h))
+        if info != 0:  # pragma: no cover - see _state
+            raise np.linalg.LinAlgError(f"tridiagonal solve failed (info={info})")
+        s.acc = acc
+        nl = self._n_limit
+        s.hi = hi = h[self.points.piece[:nl]]
+        s.s_lam, s.s_ld, s.ldd = (self._combine_limit @ acc).reshape(3, nl)
+        s.lam = self._base[:nl] + hi * hi * s.s_lam
+        s.ld = self._dl[:nl] / hi + hi * s.s_ld
+        lam = np.minimum(np.maximum(s.lam, 0.0), 1.0)
+        if hasattr(self._coef, "limit_values"):
+            v = self._coef.limit_values(lam)
+        else:  # pragma: no cover - every problem has the piecewise interpolant
+            v = self._coef(np.concatenate([lam, self.points.tau[nl:]]))[0][:, :nl]
+        n = self.robot.n_joints
+        s.m, s.c = v[:n], v[n : 2 * n]
+        if self._const_path is not None:
+            dq, ddq, visc_dq, coul, kappa, dkappa = self._const_path
+            dq, visc_dq = dq[:, :nl], visc_dq[:, :nl]
+        else:
+            ps = self.path.sample(lam)
+            dq, ddq, visc_dq, coul, kappa, dkappa = self._path_terms(
+                np.ascontiguousarray(ps.dq.T), np.ascontiguousarray(ps.ddq.T)
+            )
+        s.dq, s.ddq, s.visc_dq, s.kappa, s.dkappa = dq, ddq, visc_dq, kappa, dkappa
+        s.tau_c = v[2 * n :] + coul[:, :nl]
+        return s
+
+    def _limit_slack(self, h: np.ndarray) -> np.ndarray:
+        """min over its velocity and torque rows of c at each limit point, (P_limit,): what
+        :meth:`_state` gives those rows, from :meth:`_limit_state` (no heat, no Gauss nodes)."""
+        s = self._limit_state(h)
+        nl = self._n_limit
+        out = np.full(nl, np.inf)
+        if self.options.velocity_limits:
+            out = 1.0 - s.ld * s.kappa
+        if self.options.torque_limits:
+            ld = s.ld
+            torque = s.m * s.ldd
+            torque += s.c * (ld * ld)
+            torque += s.tau_c
+            torque += s.visc_dq * ld
+            ratio = (torque / self.tlim[:, None]).T.ravel()  # point-major, as in _state
+            # min(1 − r − margin, 1 + r − margin) = 1 − |r| − margin, to the bit
+            worst = (1.0 - np.abs(ratio) - self._rev_margin).reshape(nl, -1).min(axis=1)
+            out = np.minimum(out, worst)
+        return out
+
     def _plan(self, rows: np.ndarray) -> _RowPlan:
         key = rows.tobytes()
         plan = self._plans.get(key)
         if plan is None:
+            # The plans of this point layout, shared by every problem rebound from it: a plan
+            # depends on the rows, the layout and the thermal model (kept, compared by identity).
+            shared = self._plan_cache.get((key, id(self.thermal)))
+            if shared is not None and shared[0] is self.thermal:
+                plan = shared[1]
+            else:
+                plan = _RowPlan(self, rows)
+                if len(self._plan_cache) > _PLAN_CACHE_SIZE:
+                    self._plan_cache.clear()
+                self._plan_cache[(key, id(self.thermal))] = (self.thermal, plan)
             if len(self._plans) > 16:
                 self._plans.clear()
-            plan = self._plans[key] = _RowPlan(self, rows)
+            self._plans[key] = plan
         return plan
 
     def _q_buffer(self, col_scale: np.ndarray | None) -> np.ndarray:
@@ -323,41 +404,51 @@ class SplineProblem:
         column times ``col_scale`` if given."""
         dacc = self._acc_sensitivity(s)  # (n, n−1)
         # Every point depends on h through (h_i, a0, a1) of its piece: ∂x/∂h = x_h e_i +
-        # x_a0 ∂a0/∂h + x_a1 ∂a1/∂h. The partials of λ and λ̇ (λ̈ = a0 u + a1 τ), each (3, P):
-        hi = s.hi
+        # x_a0 ∂a0/∂h + x_a1 ∂a1/∂h. The partials of λ and λ̇ (λ̈ = a0 u + a1 τ), each (3, P),
+        # at every point, or (no thermal row in the plan) at the P_limit limit points only:
+        p_all = plan.n_points
+        pts = slice(0, p_all)
+        hi = s.hi[pts]
         hi2 = hi * hi
-        lam_x = np.empty((3, hi.size))
-        np.multiply(hi2, self._al01, out=lam_x[1:])
-        np.multiply(2 * hi, s.s_lam, out=lam_x[0])
-        ld_x = np.empty((3, hi.size))
-        np.multiply(hi, self._be01, out=ld_x[1:])
-        np.subtract(s.s_ld, self._dl / hi2, out=ld_x[0])
-        ld = s.ld
+        lam_x = np.empty((3, p_all))
+        np.multiply(hi2, self._al01[:, pts], out=lam_x[1:])
+        np.multiply(2 * hi, s.s_lam[pts], out=lam_x[0])
+        ld_x = np.empty((3, p_all))
+        np.multiply(hi, self._be01[:, pts], out=ld_x[1:])
+        np.subtract(s.s_ld[pts], self._dl[pts] / hi2, out=ld_x[0])
+        ld = s.ld[pts]
         # ∂Γ = g_lam ∂λ + g_ld ∂λ̇ + m ∂λ̈ (eq. 38), per (direction, point, joint).
         n = self.robot.n_joints
-        dv = self._coef.derivative(s.coef_aux)  # (3n, P)
-        g_lam = dv[:n] * s.ldd
+        dv = self._coef.derivative(s.coef_aux, p_all)  # (3n, P)
+        g_lam = dv[:n] * s.ldd[pts]
         g_lam += dv[n : 2 * n] * (ld * ld)
         g_lam += dv[2 * n :]
         if s.ddq is not None:
-            g_lam += self.viscous[:, None] * s.ddq * ld
-        g_ld = 2 * s.c * ld
-        g_ld += s.visc_dq
+            g_lam += self.viscous[:, None] * s.ddq[:, pts] * ld
+        g_ld = 2 * s.c[:, pts] * ld
+        g_ld += s.visc_dq[:, pts]
         tq_x = g_lam[:, None, :] * lam_x  # (n, 3, P)
         tq_x += g_ld[:, None, :] * ld_x
-        tq_x[:, 1:] += s.m[:, None, :] * self._ldd_x[1:]
-        s.partials = (dacc, lam_x, ld_x, tq_x)
+        tq_x[:, 1:] += s.m[:, None, pts] * self._ldd_x[1:, pts]
+        s.partials = (dacc, lam_x, ld_x, tq_x) if p_all == s.hi.size else None
 
         n = self.knots.size
-        w = np.zeros((plan.n_rows, 2 * n))
+        q = self._q_buffer(col_scale)
+        if col_scale is None:
+            q[:n] = dacc
+        else:
+            np.multiply(dacc, col_scale, out=q[:n])
+        jac = np.empty((plan.n_rows, n - 1))
         n_th = plan.thermal.size
         if n_th:
-            y = self._heat_jacobian(s, plan, lam_x, ld_x, tq_x)  # (rows, 3, n−1)
+            y = heat_jacobian(self, s, plan, lam_x, ld_x, tq_x)  # (rows, 3, n−1)
             y_h, y_0, y_1 = y[:, 0], y[:, 1], y[:, 2]
-            w[:n_th, : n - 1] = y_0
-            w[:n_th, 1:n] += y_1
-            w[:n_th, n : 2 * n - 1] = y_h
-            w[:n_th, -1] = 1.0
+            w = np.zeros((n_th, 2 * n))
+            w[:, : n - 1] = y_0
+            w[:, 1:n] += y_1
+            w[:, n : 2 * n - 1] = y_h
+            w[:, -1] = 1.0
+            np.matmul(w, q, out=jac[:n_th])
         if plan.n_limit_rows:
             parts = []
             if plan.vel.size:
@@ -371,14 +462,15 @@ class SplineProblem:
             if plan.mono.size:
                 parts.append(s.t_scale * ld_x[:, plan.mono])
             x_h, x_0, x_1 = np.concatenate(parts, axis=1) if len(parts) > 1 else parts[0]
-            mono = ld[plan.mono] if s.t_f > 1e-3 else np.zeros(plan.mono.size)
-            w.reshape(-1)[plan.w_index] = np.concatenate([x_0, x_1, x_h, mono])
-        q = self._q_buffer(col_scale)
-        if col_scale is None:
-            q[:n] = dacc
-        else:
-            np.multiply(dacc, col_scale, out=q[:n])
-        jac = w @ q
+            # row r at a point of piece i: x_a0 ∂Λ̈_i/∂h + x_a1 ∂Λ̈_{i+1}/∂h + x_h e_i (+ λ̇ 1ᵀ for
+            # λ̇ ≥ 0), each column times col_scale: the rows of Q = q picked and combined
+            pc = plan.limit_piece
+            lim = jac[n_th:]
+            np.multiply(x_0[:, None], q[pc], out=lim)
+            lim += x_1[:, None] * q[pc + 1]
+            lim.reshape(-1)[plan.limit_h_flat] += x_h * q[n + pc, pc]
+            if plan.mono.size and s.t_f > 1e-3:
+                lim[lim.shape[0] - plan.mono.size :] += ld[plan.mono][:, None] * q[-1]
         jac_eq = None
         if s.eq is not None:
             jac_eq = np.vstack([dacc[0], dacc[-1]]) * s.t_scale**2 + 2 * s.eq[:, None] / s.t_scale
@@ -386,77 +478,11 @@ class SplineProblem:
                 jac_eq *= col_scale
         return jac, jac_eq
 
-    def _heat_jacobian(self, s: _State, plan: _RowPlan, lam_x, ld_x, tq_x):
-        """The thermal rows ``plan.thermal`` of ∂c/∂h = 1 − ∂T(M)/∂h / budget, as (rows, 3, n−1):
-        the parts of −∂T(M)/∂h / budget per piece through h_i, a0 and a1, with
-        ∂T(M)/∂h = Σ_p w_p ∂(AΓ² + Bq̇²)_p/∂h + Σ_p (AΓ² + Bq̇²)_p ∂w_p/∂h."""
-        q = self._quad
-        n = self.robot.n_joints
-        tq, vq = s.torque[:, q], s.qd[:, q]
-        sum_w = self._by_piece_t * s.weights[:, None]  # Σ_p w_p (·) over each piece's points
-        # Σ_p w_p 2Γ ∂Γ/∂(h_i, a0, a1) per joint and piece, (n, 3, n−1); then through A.
-        z = (tq_x[:, :, q] * (2 * tq)[:, None, :]).reshape(3 * n, -1) @ sum_w
-        z = z.reshape(n, 3, -1)
-        z[:, 0] += (tq * tq) @ self._dweights_t
-        y = (plan.heat_a @ z.reshape(n, -1)).reshape(-1, 3, z.shape[2])
-        if s.ddq is None:
-            # Straight path: q̇ = Q' λ̇ with Q' constant, so Bq̇² = λ̇² (B Q'²) per point.
-            bq = plan.heat_b @ (s.dq[:, 0] * s.dq[:, 0])
-            ld = s.ld[q]
-            v = (ld_x[:, q] * (2 * ld)) @ sum_w  # (3, n−1)
-            v[0] += (ld * ld) @ self._dweights_t
-            y += bq[:, None, None] * v
-        else:
-            # ∂q̇ = Q'' λ̇ ∂λ + Q' ∂λ̇
-            vq_x = s.dq[:, None, q] * ld_x[:, q] + s.ddq[:, None, q] * (s.ld[q] * lam_x[:, q])
-            z = (vq_x * (2 * vq)[:, None, :]).reshape(3 * n, -1) @ sum_w
-            z = z.reshape(n, 3, -1)
-            z[:, 0] += (vq * vq) @ self._dweights_t
-            y += (plan.heat_b @ z.reshape(n, -1)).reshape(-1, 3, z.shape[2])
-        return y
-
     def _gauss_newton(
         self, s: _State, a: np.ndarray, b: np.ndarray, col_scale: np.ndarray | None = None
     ) -> np.ndarray:
-        """Σ_p w_p Σ_j (2a_j ∇Γ_jp ∇Γ_jpᵀ + 2b_j ∇q̇_jp ∇q̇_jpᵀ) over the quadrature points, in h
-        (its rows and columns times ``col_scale`` if given); at a state :meth:`_jacobian` has seen.
-
-        With a_j = Σ_k λ_k A_kj / budget_k and b_j likewise for the multipliers λ of the thermal
-        rows, this is the Gauss–Newton part of the Lagrangian's Hessian: the heat integral is a
-        weighted sum of squares, and the part left out (the squares' own curvature, the
-        weights' dependence on h) is what the SQP's BFGS correction learns. Every point's
-        gradient lies in the span of its piece's (h_i, a0, a1): the sum is assembled as 3 × 3
-        blocks per piece, then mapped through Q = [∂Λ̈/∂h; I].
-        """
-        dacc, lam_x, ld_x, tq_x = s.partials
-        q = self._quad
-        n = self.knots.size
-        vq_x = s.dq[:, None, q] * ld_x[None, :, q]
-        if s.ddq is not None:
-            vq_x = vq_x + s.ddq[:, None, q] * (s.ld[q] * lam_x[:, q])[None]
-        z = np.concatenate([tq_x[:, :, q], vq_x])  # (2n_j, 3, P_q)
-        coef = np.concatenate([a, b])[:, None] * (2 * s.weights)[None, :]  # (2n_j, P_q)
-        zc = z * coef[:, None, :]
-        if self.options.quadrature == "gauss":
-            # Gauss points piece-major, g per piece: each piece's 3 × 3 block is one small
-            # product over its (joint, node) pairs, (n − 1, 3, 2n_j·g) @ (n − 1, 2n_j·g, 3).
-            n_z, n_p = z.shape[0], n - 1
-
-            def by_piece(x: np.ndarray) -> np.ndarray:
-                return x.reshape(n_z, 3, n_p, -1).transpose(2, 1, 0, 3).reshape(n_p, 3, -1)
-
-            zp = by_piece(z)
-            per_piece_t = np.matmul(by_piece(zc), zp.transpose(0, 2, 1)).reshape(n_p, 9)
-        else:
-            # The 3 × 3 blocks per point, entries (r, c) in the order of _BLOCK_ROWS/_BLOCK_COLS.
-            blocks = np.einsum("jkp,jkp->kp", zc[:, _BLOCK_ROWS], z[:, _BLOCK_COLS])
-            per_piece_t = (blocks @ self._by_piece_t).T  # (n − 1, 9)
-        big = np.bincount(self._lifted_flat, weights=per_piece_t.ravel(), minlength=(2 * n - 1) ** 2)
-        big = big.reshape(2 * n - 1, 2 * n - 1)
-        lift = np.vstack([dacc, self._eye])
-        if col_scale is not None:
-            lift = lift * col_scale
-        return lift.T @ big @ lift
+        """:func:`.heat_terms.gauss_newton` of this problem (at a state :meth:`_jacobian` has seen)."""
+        return gauss_newton(self, s, a, b, col_scale)
 
     def _scaled(self, s: _State, limits: bool = True):
         """min c(k) over every c of :meth:`evaluate` for the time-scaled intervals k·h, in closed form

@@ -51,7 +51,9 @@ class _RowPlan:
 
     The Jacobian is W @ Q with Q = [∂Λ̈/∂h; I; 1ᵀ] (2n × (n−1)): a limit row at a point of piece
     i has x_a0, x_a1 in columns i, i + 1 (through the knot accelerations), x_h in column n + i
-    (h_i directly) and, for λ̇ ≥ 0, λ̇ in the last column (through t_f).
+    (h_i directly) and, for λ̇ ≥ 0, λ̇ in the last column (through t_f); the limit rows are
+    assembled from those entries directly (:meth:`SplineProblem._jacobian`), the thermal rows
+    (dense in W) by the product.
     """
 
     def __init__(self, problem: SplineProblem, rows: np.ndarray) -> None:
@@ -63,8 +65,10 @@ class _RowPlan:
         lo = np.flatnonzero(rows[blocks["torque_lower"]])
         tq = np.concatenate([up, lo])  # point-major: p·n + j
         tq_p, tq_j = np.divmod(tq, n_j)
-        p_all = problem.points.piece.size
-        # into the (n, 3, P) array of ∂Γ/∂(h_i, a0, a1), raveled: one row per direction
+        # into the (n, 3, P) array of ∂Γ/∂(h_i, a0, a1), raveled: one row per direction; without
+        # thermal rows the partials are taken at the limit points only, P = P_limit
+        p_all = problem.points.piece.size if rows[blocks["thermal"]].any() else problem._n_limit
+        self.n_points = p_all
         self.tq_flat = tq_j * 3 * p_all + tq_p + p_all * np.arange(3)[:, None]
         tlim = problem.tlim[tq_j]
         self.tq_fac = np.concatenate([-1 / tlim[: up.size], 1 / tlim[up.size :]])
@@ -73,10 +77,9 @@ class _RowPlan:
         n_th, n_lim = self.thermal.size, points.size
         self.n_limit_rows = n_lim
         self.n_rows = n_th + n_lim
-        pc = problem.points.piece[points]
-        start = (n_th + np.arange(n_lim)) * (2 * n)
-        mono_rows = start[n_lim - self.mono.size :]
-        self.w_index = np.concatenate([start + pc, start + pc + 1, start + n + pc, mono_rows + 2 * n - 1])
+        # the piece of each limit row's point: its (h_i, a0, a1) are h_i, Λ̈_i, Λ̈_{i+1}
+        self.limit_piece = pc = problem.points.piece[points]
+        self.limit_h_flat = np.arange(n_lim) * (n - 1) + pc  # entry (row, h_i) of the limit block
         if n_th:
             th = problem.thermal
             scale = -1.0 / problem._budget[self.thermal]

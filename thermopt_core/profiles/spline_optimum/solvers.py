@@ -93,6 +93,8 @@ class _Evaluator:
         multipliers of the plan's thermal rows, columns times ``col_scale``; by differences when
         the Jacobian was."""
         s = self.state(h)
+        if not np.any(lam_thermal):  # no thermal row carries a multiplier: the term vanishes
+            return np.zeros((h.size, h.size))
         plan = self.plan
         a = -(lam_thermal @ plan.heat_a)  # Σ_k λ_k A_kj / budget_k
         b = -(lam_thermal @ plan.heat_b)
@@ -114,6 +116,7 @@ class _Evaluator:
 _WORKING_SET_SLACK = 0.3
 _THERMAL_START_SLACK = 0.4
 _LIMIT_START_SLACK = 0.1
+_THERMAL_FAR_SLACK = 1.0
 _GROW_SLACK = 0.3
 # What the SQP sees of every constraint at a trial point outside the box h ≥ h_min.
 _OUTSIDE_BOX = 1e3
@@ -178,8 +181,9 @@ class _SplineNLP:
 
 
 # The SQP's first steps change each interval by at most this fraction of its start value (the
-# bound doubles after every full step that reaches it): the first QP step from the stretched
-# bang-zero-bang shape overshoots otherwise, and the line search cuts it to a tenth.
+# bound doubles after every full step that reaches it and shrinks to the step taken when the
+# line search cuts one that reaches it): the first QP step from the stretched bang-zero-bang
+# shape overshoots otherwise, and the line search cuts it to a tenth.
 _SQP_MAX_STEP = 0.3
 
 
@@ -312,8 +316,10 @@ def _thermal_rows(problem: SplineProblem) -> np.ndarray:
     if th.stop > th.start:
         t = problem.thermal
         key = np.hstack([t.A, t.B, problem.resource[:, None], t.budget_rate[:, None]])
-        _, first = np.unique(key, axis=0, return_index=True)
-        rows[th.start + first] = True
+        first: dict[tuple, int] = {}  # each distinct row's first index (float equality, as np.unique)
+        for i, row in enumerate(key.tolist()):
+            first.setdefault(tuple(row), i)
+        rows[th.start + np.fromiter(first.values(), dtype=np.intp)] = True
     return rows
 
 
@@ -336,6 +342,10 @@ def _initial_working_set(problem: SplineProblem, state: _State) -> np.ndarray:
     limits = con[th.stop :]
     if th.stop > th.start and (limits.size == 0 or con[th].min() <= limits.min()):
         return rows | (con < _THERMAL_START_SLACK)
+    # A thermal row whose allowance exceeds the heat by the whole budget·t_f (relative slack ≥
+    # _THERMAL_FAR_SLACK) stays out like any far row (it joins if an iterate violates it): without
+    # thermal rows the SQP needs no heat Jacobian and no Gauss–Newton term.
+    rows[th] &= con[th] < _THERMAL_FAR_SLACK * state.t_f
     rows |= con < _LIMIT_START_SLACK
     rows[blocks["velocity"]] |= con[blocks["velocity"]] < _WORKING_SET_SLACK
     if problem.options.torque_limits:
