@@ -42,6 +42,7 @@ __all__ = [
     "Prediction",
     "MotionTerms",
     "measured_constraints",
+    "measured_mean_abs_velocity",
     "measured_mean_squares",
     "motion_peaks",
     "motion_peak_torques",
@@ -55,12 +56,14 @@ _MIN_PERCENT = {"accel": 5.0, "vel": 5.0, "decel": 5.0}
 @dataclass(frozen=True)
 class MotionTerms:
     """One motion's part of a cycle prediction: its duration (s), ∫Γ² dt and ∫q̇² dt ((n,), the
-    terms of eq. 1's means) and its limits (2,): max |Γ|/Γ_peak − 1, max |q̇|/q̇_max − 1."""
+    terms of eq. 1's means) and its limits (2,): max |Γ|/Γ_peak − 1, max |q̇|/q̇_max − 1; ∫|q̇| dt
+    (n,) for the band's discrepancy term (None: not known)."""
 
     duration_s: float
     sq_torque: np.ndarray
     sq_velocity: np.ndarray
     limits: np.ndarray
+    abs_velocity: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -76,14 +79,42 @@ class Prediction:
 
 
 def thermal_upper(
-    thermal: ThermalModel, mean_sq_torque: np.ndarray, mean_sq_velocity: np.ndarray, confidence: float
+    thermal: ThermalModel,
+    mean_sq_torque: np.ndarray,
+    mean_sq_velocity: np.ndarray,
+    confidence: float,
+    mean_abs_velocity: np.ndarray | None = None,
 ) -> np.ndarray:
     """Eq. (1)'s stabilised temperature (°C, (m,)) bounded above at ``confidence``: the model's
-    prediction band (parameter covariance and residual σ of the identification); the point
-    estimate when ``confidence`` is 0 or the model carries no uncertainty."""
+    prediction band (parameter covariance and residual σ of the identification, raised by its
+    discrepancy term for the cycle's mean |q̇| (n,) when given); the point estimate when
+    ``confidence`` is 0 or the model carries no uncertainty."""
     if confidence > 0 and getattr(thermal, "has_uncertainty", False):
-        return np.asarray(thermal.predict_upper(mean_sq_torque, mean_sq_velocity, confidence), dtype=float)
+        return np.asarray(
+            thermal.predict_upper(mean_sq_torque, mean_sq_velocity, confidence, mean_abs_velocity),
+            dtype=float,
+        )
     return thermal.predict(mean_sq_torque, mean_sq_velocity)
+
+
+def measured_mean_abs_velocity(
+    m: CycleMeasurement, wait_means_s: Sequence[float] | None = None
+) -> np.ndarray:
+    """mean |q̇_j| (n,) rad/s of a measured cycle with every PLC wait at its mean (the robot is still
+    during a wait: its time only dilutes the mean; :func:`measured_mean_squares`)."""
+    t = np.asarray(m.t, dtype=float)
+    qd = np.abs(np.asarray(m.qd, dtype=float))
+    w = 0.5 * ((qd[1:] + qd[:-1]) * np.diff(t)[:, None]).sum(axis=0)
+    tc = float(t[-1] - t[0])
+    waits = [seg for seg in m.segments if seg.kind == "plc_wait"]
+    if wait_means_s and m.segments and len(waits) == len(wait_means_s):
+        for seg, mean in zip(waits, wait_means_s, strict=True):
+            i0, i1 = _window(t, seg.start_s, seg.end_s)
+            rows = slice(i0, i1) if i1 > i0 else slice(max(i0 - 1, 0), max(i0, 1))
+            extra = mean - (seg.end_s - seg.start_s)
+            w = w + np.mean(qd[rows], axis=0) * extra
+            tc += extra
+    return w / tc
 
 
 def measured_mean_squares(
@@ -128,7 +159,7 @@ def measured_constraints(
     stabilised T (°C)."""
     i2, v2 = measured_mean_squares(m, wait_means_s)
     temperature = thermal.predict(i2, v2)
-    upper = thermal_upper(thermal, i2, v2, confidence)
+    upper = thermal_upper(thermal, i2, v2, confidence, measured_mean_abs_velocity(m, wait_means_s))
     return (upper - thermal.t_max_c) / thermal.budget_rate, temperature
 
 
@@ -290,7 +321,8 @@ class CellProblem(ABC):
         point = self.thermal.predict(i2, v2)
         if self.confidence > 0 and getattr(self.thermal, "has_uncertainty", False):
             # The one-sided bounds at the confidence: the upper one is what the constraint holds.
-            upper = np.asarray(self.thermal.predict_upper(i2, v2, self.confidence), dtype=float)
+            w = measured_mean_abs_velocity(m, self._wait_means_s)
+            upper = np.asarray(self.thermal.predict_upper(i2, v2, self.confidence, w), dtype=float)
             return point, 2.0 * point - upper, upper
         return point, point.copy(), point.copy()
 
@@ -368,7 +400,9 @@ class CellProblem(ABC):
         s = profile.sample_grid(dt)
         i2, v2, _ = cycle_integrals(s.t, s.torque, s.qd)
         limits = self.extra_constraints_of(k, profile)
-        return MotionTerms(float(profile.duration), i2, v2, limits)
+        qd = np.abs(s.qd)
+        w = 0.5 * ((qd[1:] + qd[:-1]) * np.diff(s.t)[:, None]).sum(axis=0)
+        return MotionTerms(float(profile.duration), i2, v2, limits, w)
 
     def _hold_terms(self) -> tuple[np.ndarray, float]:
         """∫Γ² dt (n,) and the duration (s) of the cycle's pauses, gripper actions and PLC waits
@@ -392,8 +426,11 @@ class CellProblem(ABC):
         sq_velocity = np.sum([t.sq_velocity for t in terms], axis=0)
         total = hold_s + float(sum(t.duration_s for t in terms))
         i2, v2 = sq_torque / total, sq_velocity / total
+        w = None
+        if all(t.abs_velocity is not None for t in terms):
+            w = np.sum([t.abs_velocity for t in terms], axis=0) / total
         temperature = thermal.predict(i2, v2)
-        upper = thermal_upper(thermal, i2, v2, self.confidence)
+        upper = thermal_upper(thermal, i2, v2, self.confidence, w)
         limits = np.array([t.limits for t in terms]).reshape(-1, 2)
         c = np.concatenate([(upper - thermal.t_max_c) / thermal.budget_rate, limits[:, 0], limits[:, 1]])
         return Prediction(total, c, temperature)

@@ -228,6 +228,9 @@ class ResourceTables:
             (1 - w) * a.sq_torque + w * b.sq_torque,
             (1 - w) * a.sq_velocity + w * b.sq_velocity,
             (1 - w) * a.limits + w * b.limits,
+            None
+            if a.abs_velocity is None or b.abs_velocity is None
+            else (1 - w) * a.abs_velocity + w * b.abs_velocity,
         )
 
     def predict(self, x: np.ndarray) -> Prediction:

@@ -96,7 +96,7 @@ def check_band(
         m = model.with_limits(t_amb_c=t_amb)
         i2, v2 = load.mean_sq_torque, load.mean_sq_velocity
         pred.append(m.predict(i2, v2)[f])
-        upper.append(m.predict_upper(i2, v2, confidence)[f])
+        upper.append(m.predict_upper(i2, v2, confidence, load.mean_abs_velocity)[f])
         std.append(m.rise_std(i2, v2)[f])
         true.append(plant.representative(plant.steady_state(load, float(t_amb)))[f])
     return BandCheck(points, np.array(pred), np.array(upper), np.array(true), np.array(std), confidence)

@@ -72,6 +72,9 @@ class ThermalDataset:
     run: np.ndarray | None = None
     point_names: tuple[str, ...] = ()
     metadata: dict[str, Any] = field(default_factory=dict)
+    # Optional: mean |q̇_j| (K, n) rad/s of each run's cycle, what the Coulomb and iron losses follow; eq. 1
+    # does not use it, the band's discrepancy term does (discrepancy.py). CSV columns W_1..W_n, JSON "W".
+    mean_abs_velocity: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         arr = {
@@ -101,6 +104,17 @@ class ThermalDataset:
         if np.any(counts > 1):
             raise IdentificationError(f"run: labels must be unique, run {uniq[counts > 1][0]} appears twice")
         _check_finite_and_signs(run, arr)
+        if self.mean_abs_velocity is not None:
+            w = np.asarray(self.mean_abs_velocity, dtype=float)
+            if w.shape != (k, n):
+                raise IdentificationError(f"shapes: mean_abs_velocity is {w.shape}, expected {(k, n)} like I")
+            bad = ~np.isfinite(w) | (w < 0)
+            if bad.any():
+                r, j = np.argwhere(bad)[0]
+                raise IdentificationError(
+                    f"run {run[r]}: W_{j + 1} must be a finite mean |q̇| >= 0, got {w[r, j]:g}"
+                )
+            object.__setattr__(self, "mean_abs_velocity", w)
         names = tuple(self.point_names) or tuple(f"point_{i + 1}" for i in range(tm.shape[1]))
         if len(names) != tm.shape[1]:
             raise IdentificationError(f"shapes: {len(names)} point_names for {tm.shape[1]} points")
@@ -138,6 +152,7 @@ class ThermalDataset:
             t_meas_c=self.t_meas_c[idx],
             duration_s=self.duration_s[idx],
             run=self.run[idx],
+            mean_abs_velocity=None if self.mean_abs_velocity is None else self.mean_abs_velocity[idx],
         )
 
     def with_sensor_noise(self, sigma_k: float, rng: np.random.Generator) -> ThermalDataset:
@@ -157,6 +172,7 @@ class ThermalDataset:
             ["run", "duration_s", "t_amb_c"]
             + [f"I_{j + 1}" for j in range(n)]
             + [f"V_{j + 1}" for j in range(n)]
+            + ([f"W_{j + 1}" for j in range(n)] if self.mean_abs_velocity is not None else [])
             + [f"T_{i + 1}" for i in range(m)]
         )
 
@@ -171,6 +187,8 @@ class ThermalDataset:
             row = [str(self.run[r]), repr(float(self.duration_s[r])), repr(float(self.t_amb_c[r]))]
             row += [repr(float(x)) for x in self.mean_sq_torque[r]]
             row += [repr(float(x)) for x in self.mean_sq_velocity[r]]
+            if self.mean_abs_velocity is not None:
+                row += [repr(float(x)) for x in self.mean_abs_velocity[r]]
             row += [repr(float(x)) for x in self.t_meas_c[r]]
             w.writerow(row)
         return buf.getvalue()
@@ -190,6 +208,9 @@ class ThermalDataset:
         header = [h.strip() for h in rows[0]]
         n = _count_columns(header, "I")
         m = _count_columns(header, "T")
+        n_w = _count_columns(header, "W")
+        if n_w not in (0, n):
+            raise IdentificationError(f"csv columns: {n_w} W_j columns for {n} joints (give all or none)")
         need = ["run", "duration_s", "t_amb_c"] + [f"V_{j + 1}" for j in range(n)]
         for col in need:
             if col not in header:
@@ -224,6 +245,7 @@ class ThermalDataset:
             duration_s=get(["duration_s"])[:, 0],
             run=get(["run"])[:, 0],
             point_names=names if len(names) == m else (),
+            mean_abs_velocity=get([f"W_{j + 1}" for j in range(n)]) if n_w else None,
         )
 
     def to_dict(self) -> dict[str, Any]:
@@ -235,6 +257,7 @@ class ThermalDataset:
             "units": {
                 "I": "(N·m)^2",
                 "V": "(rad/s)^2",
+                "W": "rad/s",
                 "T": "°C",
                 "t_amb_c": "°C",
                 "duration_s": "s",
@@ -248,6 +271,7 @@ class ThermalDataset:
                     "V": self.mean_sq_velocity[r].tolist(),
                     "T": self.t_meas_c[r].tolist(),
                 }
+                | ({} if self.mean_abs_velocity is None else {"W": self.mean_abs_velocity[r].tolist()})
                 for r in range(self.n_runs)
             ],
         }
@@ -273,8 +297,13 @@ class ThermalDataset:
                         continue
                     raise IdentificationError(f"run {item.get('run', r + 1)}: {key} missing")
                 cols[key].append(item[key])
+        has_w = [isinstance(item, dict) and "W" in item for item in runs]
+        if any(has_w) and not all(has_w):
+            first = has_w.index(False) + 1
+            raise IdentificationError(f"run {first}: W missing (give W in every run or none)")
         try:
             arrays = {k: np.array(v, dtype=float) for k, v in cols.items()}
+            w_arr = np.array([item["W"] for item in runs], dtype=float) if all(has_w) else None
         except (TypeError, ValueError) as exc:
             lengths = {k: sorted({len(x) for x in v}) for k, v in cols.items() if k in ("I", "V", "T")}
             raise IdentificationError(
@@ -289,6 +318,7 @@ class ThermalDataset:
             run=arrays["run"],
             point_names=tuple(d.get("point_names", ())),
             metadata=dict(d.get("metadata", {})),
+            mean_abs_velocity=w_arr,
         )
 
     def to_json(self) -> str:

@@ -236,6 +236,7 @@ class ExperimentResult:
             ds.run,
             ds.point_names,
             ds.metadata | {"sensor_noise_k": 0.0},
+            ds.mean_abs_velocity,
         )
 
 
@@ -434,6 +435,7 @@ def run_experiments(
             "design": "targeted" if plan is not None else "random",
             "sensor_noise_k": settings.noise_k,
         },
+        mean_abs_velocity=np.array([ld.mean_abs_velocity for ld in loads]),
     )
     return ExperimentResult(settings, tuple(trajectories), tuple(loads), t_true, dataset)
 

@@ -24,6 +24,7 @@ import scipy.optimize
 import scipy.stats
 
 from .dataset import DATASET_SCHEMA, IdentificationError, ThermalDataset
+from .discrepancy import PointDiscrepancy, discrepancy_features
 from .model import RX90_CASINGS, ThermalModel, casing_mask, now_iso
 from .uncertainty import PredictionUncertainty
 
@@ -201,6 +202,9 @@ class IdentificationReport:
         k = model.quantile_factor(confidence)
         u = model.uncertainty
         assert u is not None
+        w = None if ds.mean_abs_velocity is None else ds.mean_abs_velocity[runs]
+        # The bound's offset over the prediction does not depend on the ambient.
+        upper = pred[runs] + model.predict_upper(i2, v2, confidence, w) - model.predict(i2, v2)
         return {
             "confidence": confidence,
             "one_sided_factor": k.tolist(),
@@ -208,7 +212,9 @@ class IdentificationReport:
             "t_amb_c": ds.t_amb_c[runs].tolist(),
             "predicted_c": pred[runs, idx].tolist(),
             "sigma_k": std.tolist(),
-            "upper_c": (pred[runs, idx] + k * std).tolist(),
+            "upper_c": upper[idx, idx].tolist(),
+            # How far the discrepancy term (the runs' regime-dependent bias) raises the bound over k·σ.
+            "discrepancy_raise_k": (upper[idx, idx] - pred[runs, idx] - k * std).tolist(),
             "model_error_k": u.model_error_k(pred[runs, idx] - ds.t_amb_c[runs]).tolist(),
             "residual_sigma_k": u.sigma_residual_k.tolist(),
             "sensor_sigma_k": u.sigma_sensor_k,
@@ -261,9 +267,11 @@ def prediction_uncertainty(
     mask: np.ndarray,
     sigma_sensor_k: float = 0.0,
     rises: np.ndarray | None = None,
+    dataset: ThermalDataset | None = None,
 ) -> PredictionUncertainty | None:
     """The band's data: each point's θ covariance placed in the full [A_i·, B_i·, γ_i] layout (zeros outside
-    its casing), residual σ and dof; with the measured ``rises`` (K, m) also the relative model error.
+    its casing), residual σ and dof; with the measured ``rises`` (K, m) also the relative model error; with a
+    ``dataset`` that has the runs' mean |q̇|, the residuals' discrepancy GP per point (discrepancy.py).
     None when a fit has no residual degree of freedom."""
     m, n = mask.shape
     if any(f.dof < 1 for f in fits):
@@ -274,6 +282,19 @@ def prediction_uncertainty(
         idx = np.concatenate([joints, n + joints, [2 * n]])
         cov[i][np.ix_(idx, idx)] = fit.cov
     sigma = np.array([math.sqrt(f.rss / f.dof) for f in fits])
+    disc = None
+    if dataset is not None and dataset.mean_abs_velocity is not None:
+        disc = tuple(
+            PointDiscrepancy.fit(
+                discrepancy_features(
+                    dataset.mean_sq_torque, dataset.mean_sq_velocity, dataset.mean_abs_velocity, j
+                ),
+                fit.residuals,
+                j,
+                sigma_sensor_k,
+            )
+            for fit, j in ((f, np.flatnonzero(mask[i])) for i, f in enumerate(fits))
+        )
     rel = base = None
     if rises is not None:
         pairs = np.array(
@@ -283,7 +304,7 @@ def prediction_uncertainty(
             ]
         )
         base, rel = pairs[:, 0], pairs[:, 1]
-    return PredictionUncertainty(cov, sigma, np.array([f.dof for f in fits]), sigma_sensor_k, rel, base)
+    return PredictionUncertainty(cov, sigma, np.array([f.dof for f in fits]), sigma_sensor_k, rel, base, disc)
 
 
 def _folds(k: int, p: int, n_folds: int, rng: np.random.Generator) -> list[np.ndarray] | None:
@@ -355,6 +376,7 @@ def identify(
     nonnegative: bool = True,
     sensor_noise_k: float | None = None,
     model_error: str = "relative",
+    discrepancy: bool = True,
 ) -> IdentificationReport:
     """Fit A, B, γ of eq. (1) per point with non-negativity, intervals and k-fold held-out errors.
 
@@ -362,7 +384,9 @@ def identify(
     ``thermopt_core.thermal.defaults``); ``t_amb_c`` the model's nominal ambient. ``sensor_noise_k``: the
     σ (K) of the sensor that read the runs (default: the dataset's ``metadata["sensor_noise_k"]``, else 0),
     taken out of the residual σ in the model's prediction band (``thermopt_core/thermal/uncertainty.py``),
-    whose model-error term is ``model_error`` "relative" (∝ the predicted rise) or "constant".
+    whose model-error term is ``model_error`` "relative" (∝ the predicted rise) or "constant"; with
+    ``discrepancy`` and the runs' mean |q̇| in the dataset, the band also carries the residuals' GP over the
+    load (discrepancy.py: the bound follows a regime eq. 1 under-predicts).
     """
     if model_error not in ("relative", "constant"):
         raise IdentificationError(f"model_error: expected 'relative' or 'constant', got {model_error!r}")
@@ -409,7 +433,11 @@ def identify(
         point_names=dataset.point_names,
         provenance=prov,
         uncertainty=prediction_uncertainty(
-            fits, mask, sensor_noise_k, dataset.rise if model_error == "relative" else None
+            fits,
+            mask,
+            sensor_noise_k,
+            dataset.rise if model_error == "relative" else None,
+            dataset if discrepancy else None,
         ),
     )
     resid = np.column_stack([f.residuals for f in fits])

@@ -185,19 +185,40 @@ class ThermalModel:
         return np.full(self.n_points, max(0.0, float(scipy.stats.norm.ppf(c))) if c > 0.5 else 0.0)
 
     def predict_upper(
-        self, mean_sq_torque: np.ndarray, mean_sq_velocity: np.ndarray, confidence: float
+        self,
+        mean_sq_torque: np.ndarray,
+        mean_sq_velocity: np.ndarray,
+        confidence: float,
+        mean_abs_velocity: np.ndarray | None = None,
     ) -> np.ndarray:
-        """Bound (°C) on the true stabilised temperature at ``confidence``: predict + k·σ, (m,)/(K, m)."""
+        """Bound (°C) on the true stabilised temperature at ``confidence``: predict + k·σ, (m,)/(K, m); with
+        the cycle's mean |q̇| (n,)/(K, n) rad/s, raised by the discrepancy term where the identification runs
+        show eq. 1 under-predicting (uncertainty.py)."""
         k = self.quantile_factor(confidence)
         pred = self.predict(mean_sq_torque, mean_sq_velocity)
-        if not k.any():
-            return pred
-        return pred + k * self.rise_std(mean_sq_torque, mean_sq_velocity)
+        if not k.any() or self.uncertainty is None:
+            return pred  # no band: σ = 0
+        try:
+            offset = self.uncertainty.upper_offset(
+                mean_sq_torque,
+                mean_sq_velocity,
+                mean_abs_velocity,
+                self.rise(mean_sq_torque, mean_sq_velocity),
+                k,
+            )
+        except UncertaintyError as exc:
+            raise ThermalModelError(str(exc)) from None
+        return pred + offset
 
     def predict_band(
-        self, mean_sq_torque: np.ndarray, mean_sq_velocity: np.ndarray, confidence: float
+        self,
+        mean_sq_torque: np.ndarray,
+        mean_sq_velocity: np.ndarray,
+        confidence: float,
+        mean_abs_velocity: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Central interval (lower, upper) (°C) holding the true stabilised temperature at ``confidence``."""
+        """Central interval (lower, upper) (°C) holding the true stabilised temperature at ``confidence``
+        (the upper end raised like :meth:`predict_upper` when the cycle's mean |q̇| is given)."""
         try:
             c = check_confidence(confidence)
             k = self.uncertainty.two_sided(c) if self.uncertainty is not None else None
@@ -207,7 +228,11 @@ class ThermalModel:
             k = np.full(self.n_points, float(scipy.stats.norm.ppf(0.5 + c / 2)))
         pred = self.predict(mean_sq_torque, mean_sq_velocity)
         half = k * self.rise_std(mean_sq_torque, mean_sq_velocity)
-        return pred - half, pred + half
+        if self.uncertainty is None or mean_abs_velocity is None or not k.any():
+            return pred - half, pred + half
+        rise = self.rise(mean_sq_torque, mean_sq_velocity)
+        up = self.uncertainty.upper_offset(mean_sq_torque, mean_sq_velocity, mean_abs_velocity, rise, k)
+        return pred - half, pred + up
 
     def heat(self, t: np.ndarray, torque: np.ndarray, velocity: np.ndarray) -> np.ndarray:
         """T(M) = ∫(AΓ² + Bq̇²) dt (K·s) of a motion's sampled traces (eq. 4), (m,)."""

@@ -17,6 +17,15 @@ non-linearities — is as present in a new cycle as in the runs). Two forms:
 * ``constant``: s_i² = max(σ̂_i² − σ_sensor², 0), the textbook prediction interval when σ_sensor = 0.
 
 The one-sided multiplier is Student's t with the fit's K − p degrees of freedom.
+
+Both forms treat the misfit as random; it is not: it follows the cycle's mean |q̇| (Coulomb and iron losses),
+which eq. 1 cannot see. With the runs' mean |q̇| known, ``discrepancy`` holds one Gaussian process per point
+over the residuals (``discrepancy.py``) and the bound given a cycle's mean |q̇| W is the larger of the two,
+
+    upper = ΔT̂ + max(k·σ(x),  μ(z) + k·sqrt(xᵀΣ_i x + v(z))),
+
+so a regime the runs show eq. 1 under-predicts raises the bound by the bias they show; elsewhere the band
+stays as it was (the GP alone is not relied on below it: on cycles unlike the runs it is over-confident).
 """
 
 from __future__ import annotations
@@ -28,6 +37,8 @@ from typing import Any
 
 import numpy as np
 import scipy.stats
+
+from .discrepancy import PointDiscrepancy, discrepancy_features
 
 __all__ = ["PredictionUncertainty", "UncertaintyError", "check_confidence"]
 
@@ -67,6 +78,7 @@ class PredictionUncertainty:
     sigma_sensor_k: float = 0.0
     rel_model_error: np.ndarray | None = None
     base_model_error_k: np.ndarray | None = None
+    discrepancy: tuple[PointDiscrepancy, ...] | None = None
 
     def __post_init__(self) -> None:
         cov = np.asarray(self.cov, dtype=float)
@@ -98,6 +110,11 @@ class PredictionUncertainty:
             if base.shape != (m,) or not np.all(np.isfinite(base)) or np.any(base < 0):
                 raise UncertaintyError(f"uncertainty.base_model_error_k: expected {m} finite values >= 0")
             object.__setattr__(self, "base_model_error_k", base)
+        if self.discrepancy is not None:
+            disc = tuple(self.discrepancy)
+            if len(disc) != m or not all(isinstance(d, PointDiscrepancy) for d in disc):
+                raise UncertaintyError(f"uncertainty.discrepancy: expected {m} per-point discrepancy models")
+            object.__setattr__(self, "discrepancy", disc)
         object.__setattr__(self, "cov", cov)
         object.__setattr__(self, "sigma_residual_k", sig)
         object.__setattr__(self, "dof", dof.astype(int))
@@ -133,6 +150,33 @@ class PredictionUncertainty:
         param_var = np.einsum("...p,mpq,...q->...m", x, self.cov, x)
         return np.sqrt(np.maximum(param_var, 0.0) + self.model_error_k(rise) ** 2)
 
+    def upper_offset(
+        self,
+        mean_sq_torque: np.ndarray,
+        mean_sq_velocity: np.ndarray,
+        mean_abs_velocity: np.ndarray | None,
+        rise: np.ndarray,
+        k: np.ndarray,
+    ) -> np.ndarray:
+        """Bound minus prediction (K), (m,)/(K, m), at one-sided multipliers ``k`` (m,): k·σ, raised to the
+        discrepancy's μ + k·sqrt(xᵀΣx + v) when the model has one and ``mean_abs_velocity`` W (n,)/(K, n,) is
+        given (module docstring)."""
+        base = k * self.rise_std(mean_sq_torque, mean_sq_velocity, rise)
+        if self.discrepancy is None or mean_abs_velocity is None:
+            return base
+        i = np.asarray(mean_sq_torque, dtype=float)
+        v = np.asarray(mean_sq_velocity, dtype=float)
+        w = np.asarray(mean_abs_velocity, dtype=float)
+        if w.shape != i.shape:
+            raise UncertaintyError(f"mean_abs_velocity: shape {w.shape}, expected {i.shape} like I")
+        x = np.concatenate([i, v, np.ones(i.shape[:-1] + (1,))], axis=-1)
+        param_var = np.maximum(np.einsum("...p,mpq,...q->...m", x, self.cov, x), 0.0)
+        mu = np.empty_like(base)
+        var = np.empty_like(base)
+        for p, d in enumerate(self.discrepancy):
+            mu[..., p], var[..., p] = d.predict(discrepancy_features(i, v, w, d.joints))
+        return np.maximum(base, mu + k * np.sqrt(param_var + var))
+
     def one_sided(self, confidence: float) -> np.ndarray:
         """Multiplier k_i with P(true rise ≤ prediction + k_i·σ_i) = ``confidence`` (Student t, dof), (m,).
 
@@ -162,6 +206,7 @@ class PredictionUncertainty:
             "base_model_error_k": None
             if self.base_model_error_k is None
             else self.base_model_error_k.tolist(),
+            "discrepancy": None if self.discrepancy is None else [d.to_dict() for d in self.discrepancy],
         }
 
     @classmethod
@@ -183,8 +228,11 @@ class PredictionUncertainty:
                 base_model_error_k=None
                 if d.get("base_model_error_k") is None
                 else np.asarray(d["base_model_error_k"], dtype=float),
+                discrepancy=None
+                if d.get("discrepancy") is None
+                else tuple(PointDiscrepancy.from_dict(x) for x in d["discrepancy"]),
             )
-        except (TypeError, ValueError) as exc:
+        except (TypeError, ValueError, KeyError) as exc:
             if isinstance(exc, UncertaintyError):
                 raise
             raise UncertaintyError(f"uncertainty: not numeric arrays of the right shape ({exc})") from None
