@@ -164,6 +164,20 @@ class PredictionUncertainty:
         base = k * self.rise_std(mean_sq_torque, mean_sq_velocity, rise)
         if self.discrepancy is None or mean_abs_velocity is None:
             return base
+        return np.maximum(
+            base, self.discrepancy_offset(mean_sq_torque, mean_sq_velocity, mean_abs_velocity, k)
+        )
+
+    def discrepancy_offset(
+        self,
+        mean_sq_torque: np.ndarray,
+        mean_sq_velocity: np.ndarray,
+        mean_abs_velocity: np.ndarray,
+        k: np.ndarray,
+    ) -> np.ndarray:
+        """The discrepancy GP's own bound over the prediction, μ + k·sqrt(xᵀΣx + v) (K), (m,)/(K, m)."""
+        if self.discrepancy is None:
+            raise UncertaintyError("uncertainty.discrepancy: this model has none (its runs had no mean |q̇|)")
         i = np.asarray(mean_sq_torque, dtype=float)
         v = np.asarray(mean_sq_velocity, dtype=float)
         w = np.asarray(mean_abs_velocity, dtype=float)
@@ -171,11 +185,11 @@ class PredictionUncertainty:
             raise UncertaintyError(f"mean_abs_velocity: shape {w.shape}, expected {i.shape} like I")
         x = np.concatenate([i, v, np.ones(i.shape[:-1] + (1,))], axis=-1)
         param_var = np.maximum(np.einsum("...p,mpq,...q->...m", x, self.cov, x), 0.0)
-        mu = np.empty_like(base)
-        var = np.empty_like(base)
+        mu = np.empty_like(param_var)
+        var = np.empty_like(param_var)
         for p, d in enumerate(self.discrepancy):
             mu[..., p], var[..., p] = d.predict(discrepancy_features(i, v, w, d.joints))
-        return np.maximum(base, mu + k * np.sqrt(param_var + var))
+        return mu + k * np.sqrt(param_var + var)
 
     def one_sided(self, confidence: float) -> np.ndarray:
         """Multiplier k_i with P(true rise ≤ prediction + k_i·σ_i) = ``confidence`` (Student t, dof), (m,).
