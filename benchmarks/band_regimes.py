@@ -22,12 +22,35 @@ import numpy as np
 from thermopt_core.cell import task_from_name_or_file
 from thermopt_core.cell.generate import generate_case
 from thermopt_core.optimize.band_check import band_rows, task_cycles
-from thermopt_core.thermal.defaults import default_thermal_model
+from thermopt_core.thermal.coverage import near_limit_cycles
+from thermopt_core.thermal.defaults import default_plant, default_thermal_model
 from thermopt_core.thermal.experiments import ExperimentSettings, run_experiments
 from thermopt_core.thermal.identification import identify
 
 HOT5 = Path(__file__).resolve().parent / "review_inputs" / "hot5.json"
 WINDOW_K = (-8.0, 2.0)
+
+
+def excitation_rows(model, seed: int, n: int = 60) -> dict[str, list]:
+    """thermal/coverage.py's near-limit excitation cycles (another seed) against the three bounds."""
+    plant = default_plant()
+    out: dict[str, list] = {k: [] for k in ("x_plain", "x_new", "x_max", "x_cost_plain", "x_cost_new")}
+    out |= {"x_cost_max": [], "x_excess": []}
+    loads, ambients, points = near_limit_cycles(model, n, seed + 1000)
+    k = model.quantile_factor(0.95)
+    for load, t_amb, f in zip(loads, ambients, points, strict=True):
+        m = model.with_limits(t_amb_c=t_amb)
+        i2, v2, w = load.mean_sq_torque, load.mean_sq_velocity, load.mean_abs_velocity
+        pred = m.predict(i2, v2)[f]
+        plain = m.predict_upper(i2, v2, 0.95)[f]
+        new = m.predict_upper(i2, v2, 0.95, w)[f]
+        gp = max(plain, pred + model.uncertainty.discrepancy_offset(i2, v2, w, k)[f])
+        true = plant.representative(plant.steady_state(load, float(t_amb)))[f]
+        for key, bound in (("plain", plain), ("new", new), ("max", gp)):
+            out[f"x_{key}"].append(true <= bound)
+            out[f"x_cost_{key}"].append(bound - pred)
+        out["x_excess"].append(true - new)
+    return out
 
 
 def main() -> None:
@@ -47,11 +70,11 @@ def main() -> None:
         f"cycles: {sum(len(c) for c, _ in cycles.values())} on {len(cases)} tasks ({time.time() - t0:.0f} s)"
     )
     pooled: dict[str, list] = {
-        k: [] for k in ("plain", "new", "gp", "cost_plain", "cost_new", "cost_gp", "excess", "excess_gp")
+        k: [] for k in ("plain", "new", "max", "cost_plain", "cost_new", "cost_max", "excess")
     }
     for seed in [int(s) for s in a.seeds.split(",")]:
         model = identify(run_experiments(ExperimentSettings(n_runs=100, seed=seed)).dataset, seed=seed).model
-        per = {"plain": [], "new": [], "hot5": []}
+        per = {"plain": [], "new": [], "max": [], "hot5": []}
         for name, (cyc, t_max) in cycles.items():
             for r in band_rows(model.with_limits(t_max_c=t_max), cyc, a.confidence):
                 if not (WINDOW_K[0] <= r.predicted_c - r.t_max_c <= WINDOW_K[1]):
@@ -61,17 +84,26 @@ def main() -> None:
                 pooled["cost_plain"].append(r.upper_plain_c - r.predicted_c)
                 pooled["cost_new"].append(r.upper_c - r.predicted_c)
                 pooled["excess"].append(r.true_c - r.upper_c)
-                if r.upper_gp_c is not None:
-                    pooled["gp"].append(r.true_c <= r.upper_gp_c)
-                    pooled["cost_gp"].append(r.upper_gp_c - r.predicted_c)
-                    pooled["excess_gp"].append(r.true_c - r.upper_gp_c)
+                if r.upper_max_c is not None:
+                    per["max"].append(r.true_c <= r.upper_max_c)
+                    pooled["max"].append(r.true_c <= r.upper_max_c)
+                    pooled["cost_max"].append(r.upper_max_c - r.predicted_c)
                 if name == "hot5":
                     per["hot5"].append(f"{r.true_c - r.upper_plain_c:+.2f}/{r.true_c - r.upper_c:+.2f}")
+        exc = excitation_rows(model, seed)
+        for key, vals in exc.items():
+            pooled.setdefault(key, []).extend(vals)
         pooled["plain"] += per["plain"]
         pooled["new"] += per["new"]
         print(
-            f"seed {seed}: {len(per['new'])} cycles, coverage plain {np.mean(per['plain']):.3f} "
-            f"with discrepancy {np.mean(per['new']):.3f}; hot5 truth − bound (plain/new): {per['hot5']}"
+            f"seed {seed}: {len(per['new'])} task cycles, coverage plain {np.mean(per['plain']):.3f} "
+            f"with discrepancy {np.mean(per['new']):.3f} (max form {np.mean(per['max']):.3f}); "
+            f"hot5 truth − bound (plain/new): {per['hot5']}"
+        )
+        print(
+            f"  excitation cycles near T_max 80 °C ({len(exc['x_plain'])}): coverage plain "
+            f"{np.mean(exc['x_plain']):.3f}, with discrepancy {np.mean(exc['x_new']):.3f} (max form "
+            f"{np.mean(exc['x_max']):.3f})"
         )
     print(
         f"pooled {len(pooled['new'])}: coverage plain {np.mean(pooled['plain']):.3f}, with discrepancy "
@@ -79,11 +111,18 @@ def main() -> None:
         f"new {np.mean(pooled['cost_new']):.2f} K; worst truth − bound {np.max(pooled['excess']):+.2f} K "
         f"({time.time() - t0:.0f} s)"
     )
-    if pooled["gp"]:
+    print(
+        f"excitation cycles pooled {len(pooled['x_plain'])}: coverage plain "
+        f"{np.mean(pooled['x_plain']):.3f}, with discrepancy {np.mean(pooled['x_new']):.3f} "
+        f"(bound − prediction {np.mean(pooled['x_cost_new']):.2f}"
+        f" K, plain {np.mean(pooled['x_cost_plain']):.2f} K, worst truth − bound "
+        f"{np.max(pooled['x_excess']):+.2f} K), max form {np.mean(pooled['x_max']):.3f} "
+        f"({np.mean(pooled['x_cost_max']):.2f} K)"
+    )
+    if pooled["max"]:
         print(
-            f"the discrepancy GP alone (not used alone): coverage {np.mean(pooled['gp']):.3f}, bound − "
-            f"prediction mean {np.mean(pooled['cost_gp']):.2f} K, worst truth − bound "
-            f"{np.max(pooled['excess_gp']):+.2f} K"
+            f"task cycles, the 'max' form: coverage {np.mean(pooled['max']):.3f}, bound − prediction mean "
+            f"{np.mean(pooled['cost_max']):.2f} K"
         )
 
 

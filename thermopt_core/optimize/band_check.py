@@ -39,8 +39,9 @@ class TaskCycle:
 
 @dataclass(frozen=True)
 class BandRow:
-    """One cycle against one model at its binding point: predicted, upper bounds without and with the
-    discrepancy term (°C), the truth (°C), the point and T_max."""
+    """One cycle against one model at its binding point: predicted, the plain upper bound (no mean |q̇|), the
+    model's bound as the optimiser uses it (with the measured mean |q̇|), the truth (°C), the point, T_max;
+    and the larger of the plain bound and the discrepancy GP's (the "max" combination), for comparison."""
 
     label: str
     point: int
@@ -49,7 +50,7 @@ class BandRow:
     upper_plain_c: float
     upper_c: float
     true_c: float
-    upper_gp_c: float | None = None  # the discrepancy GP's own bound (not used alone: for comparison)
+    upper_max_c: float | None = None
 
 
 def task_cycles(
@@ -88,7 +89,8 @@ def task_cycles(
 
 
 def band_rows(model: ThermalModel, cycles: Sequence[TaskCycle], confidence: float = 0.95) -> list[BandRow]:
-    """Each cycle against ``model`` (its T_max) at the point whose bound is nearest or most above T_max."""
+    """Each cycle against ``model`` (its T_max) at the point whose bound (as used) is nearest or most above
+    T_max."""
     rows = []
     for c in cycles:
         pred = model.predict(c.mean_sq_torque, c.mean_sq_velocity)
@@ -100,7 +102,7 @@ def band_rows(model: ThermalModel, cycles: Sequence[TaskCycle], confidence: floa
         if u is not None and u.discrepancy is not None:
             k = model.quantile_factor(confidence)
             off = u.discrepancy_offset(c.mean_sq_torque, c.mean_sq_velocity, c.mean_abs_velocity, k)
-            gp = float(pred[p] + off[p])
+            gp = float(max(plain[p], pred[p] + off[p]))
         rows.append(
             BandRow(
                 c.label,

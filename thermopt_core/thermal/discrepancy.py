@@ -12,8 +12,9 @@ on the features of point i's casing joints c,
 
     z = [sqrt(I_c), sqrt(V_c), W_c] / scale,     W = mean |q̇| (rad/s),  scale the runs' spread (f,)
 
-with a zero-mean Gaussian process, kernel σ_f²·exp(−|z − z'|²/(2ℓ²)) and noise σ_n² (σ_n ≥ the sensor σ),
-hyperparameters by maximum marginal likelihood. A new cycle's true rise is then ΔT̂ + μ(z) with variance
+with a zero-mean Gaussian process, kernel σ_f²·exp(−Σ_d (z_d − z'_d)²/(2ℓ_d²)) (one length per feature:
+a feature the residual does not follow gets a long one) and noise σ_n² (σ_n ≥ the sensor σ), hyperparameters
+by maximum marginal likelihood. A new cycle's true rise is then ΔT̂ + μ(z) with variance
 v(z) = σ_f² − k(z)ᵀ(K + σ_n²)⁻¹k(z) + (σ_n² − σ_sensor²): near runs of the same regime the bias is
 corrected and the spread is the local one; far from every run (extrapolation) μ → 0 and v → σ_f² + σ_n² −
 σ_sensor², the whole residual variance.
@@ -45,13 +46,16 @@ def discrepancy_features(
     return np.concatenate([i, v, w], axis=-1)
 
 
-def _kernel(a: np.ndarray, b: np.ndarray, length: float, signal_var: float) -> np.ndarray:
+def _kernel(a: np.ndarray, b: np.ndarray, length: np.ndarray, signal_var: float) -> np.ndarray:
+    """Squared-exponential kernel (Q, K) of rows a (Q, f), b (K, f) with lengths (f,)."""
+    a, b = a / length, b / length
     d2 = np.sum(a**2, axis=1)[:, None] + np.sum(b**2, axis=1)[None, :] - 2.0 * a @ b.T
-    return signal_var * np.exp(-0.5 * np.maximum(d2, 0.0) / length**2)
+    return signal_var * np.exp(-0.5 * np.maximum(d2, 0.0))
 
 
 def _neg_log_likelihood(log_params: np.ndarray, z: np.ndarray, r: np.ndarray, noise_floor: float) -> float:
-    length, sf, sn = np.exp(log_params)
+    length = np.exp(log_params[:-2])
+    sf, sn = np.exp(log_params[-2:])
     noise = noise_floor**2 + sn**2
     k = _kernel(z, z, length, sf**2) + noise * np.eye(z.shape[0])
     try:
@@ -65,21 +69,21 @@ def _neg_log_likelihood(log_params: np.ndarray, z: np.ndarray, r: np.ndarray, no
 @dataclass(frozen=True)
 class PointDiscrepancy:
     """One point's residual GP: casing ``joints`` (c,), training features ``z`` (K, 3c) already divided by
-    ``scale`` (3c,), residuals ``r`` (K,) K, length ℓ (scaled units), signal variance σ_f² and noise
+    ``scale`` (3c,), residuals ``r`` (K,) K, lengths ℓ (3c,) (scaled units), signal variance σ_f² and noise
     variance σ_n² (K²), the sensor σ (K) the runs were read with."""
 
     joints: np.ndarray
     scale: np.ndarray
     z: np.ndarray
     r: np.ndarray
-    length: float
+    length: np.ndarray
     signal_var: float
     noise_var: float
     sigma_sensor_k: float = 0.0
     _chol: Any = field(default=None, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        for name in ("joints", "scale", "z", "r"):
+        for name in ("joints", "scale", "z", "r", "length"):
             object.__setattr__(self, name, np.asarray(getattr(self, name), dtype=float))
         object.__setattr__(self, "joints", self.joints.astype(int))
         k = self.z.shape[0]
@@ -89,8 +93,10 @@ class PointDiscrepancy:
             )
         if self.scale.shape != (3 * self.joints.size,) or np.any(self.scale <= 0):
             raise ValueError(f"discrepancy.scale: expected {3 * self.joints.size} values > 0")
-        if not all(math.isfinite(x) and x > 0 for x in (self.length, self.noise_var)) or self.signal_var < 0:
-            raise ValueError("discrepancy: length and noise_var must be > 0, signal_var >= 0")
+        if self.length.shape != self.scale.shape or not np.all(np.isfinite(self.length) & (self.length > 0)):
+            raise ValueError(f"discrepancy.length: expected {self.scale.size} finite values > 0")
+        if not (math.isfinite(self.noise_var) and self.noise_var > 0) or not self.signal_var >= 0:
+            raise ValueError("discrepancy: noise_var must be > 0 and signal_var >= 0")
         gram = _kernel(self.z, self.z, self.length, self.signal_var) + self.noise_var * np.eye(k)
         chol = scipy.linalg.cho_factor(gram, lower=True)
         object.__setattr__(self, "_chol", (chol, scipy.linalg.cho_solve(chol, self.r)))
@@ -106,21 +112,25 @@ class PointDiscrepancy:
         var = float(np.var(r)) + 1e-12
         dim = z.shape[1]
         best = None
+        top = math.log(20.0 * math.sqrt(dim))
         for l0 in (0.5, 1.0, 2.0):
-            x0 = np.log([l0 * math.sqrt(dim), math.sqrt(0.5 * var), math.sqrt(0.5 * var)])
+            x0 = np.concatenate(
+                [np.full(dim, math.log(l0 * math.sqrt(dim))), np.log([math.sqrt(0.5 * var)] * 2)]
+            )
             res = scipy.optimize.minimize(
                 _neg_log_likelihood,
                 x0,
                 args=(z, r, sigma_sensor_k),
                 method="L-BFGS-B",
-                bounds=[(math.log(0.05), math.log(20.0 * math.sqrt(dim))), (-12.0, 5.0), (-12.0, 5.0)],
+                bounds=[(math.log(0.05), top)] * dim + [(-12.0, 5.0), (-12.0, 5.0)],
             )
             if best is None or res.fun < best.fun:
                 best = res
         assert best is not None
-        length, sf, sn = np.exp(best.x)
+        length = np.exp(best.x[:-2])
+        sf, sn = np.exp(best.x[-2:])
         noise = float(sigma_sensor_k**2 + sn**2)
-        return cls(joints, scale, z, r, float(length), float(sf**2), noise, sigma_sensor_k)
+        return cls(joints, scale, z, r, length, float(sf**2), noise, sigma_sensor_k)
 
     def predict(self, features: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Mean correction μ (K) and its variance v (K²) of a new cycle's true rise over eq. 1's, for raw
@@ -141,7 +151,7 @@ class PointDiscrepancy:
             "scale": self.scale.tolist(),
             "z": self.z.tolist(),
             "r": self.r.tolist(),
-            "length": self.length,
+            "length": self.length.tolist(),
             "signal_var": self.signal_var,
             "noise_var": self.noise_var,
             "sigma_sensor_k": self.sigma_sensor_k,
@@ -154,7 +164,7 @@ class PointDiscrepancy:
             np.asarray(d["scale"], dtype=float),
             np.asarray(d["z"], dtype=float),
             np.asarray(d["r"], dtype=float),
-            float(d["length"]),
+            np.asarray(d["length"], dtype=float),
             float(d["signal_var"]),
             float(d["noise_var"]),
             float(d.get("sigma_sensor_k", 0.0)),

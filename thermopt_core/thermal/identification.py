@@ -213,8 +213,9 @@ class IdentificationReport:
             "predicted_c": pred[runs, idx].tolist(),
             "sigma_k": std.tolist(),
             "upper_c": upper[idx, idx].tolist(),
-            # How far the discrepancy term (the runs' regime-dependent bias) raises the bound over k·σ.
-            "discrepancy_raise_k": (upper[idx, idx] - pred[runs, idx] - k * std).tolist(),
+            # The discrepancy term's bound against the plain predicted + k·σ (K; < 0 where the runs show
+            # eq. 1 over-predicting that regime, > 0 where it under-predicts).
+            "discrepancy_shift_k": (upper[idx, idx] - pred[runs, idx] - k * std).tolist(),
             "model_error_k": u.model_error_k(pred[runs, idx] - ds.t_amb_c[runs]).tolist(),
             "residual_sigma_k": u.sigma_residual_k.tolist(),
             "sensor_sigma_k": u.sigma_sensor_k,

@@ -192,8 +192,8 @@ class ThermalModel:
         mean_abs_velocity: np.ndarray | None = None,
     ) -> np.ndarray:
         """Bound (°C) on the true stabilised temperature at ``confidence``: predict + k·σ, (m,)/(K, m); with
-        the cycle's mean |q̇| (n,)/(K, n) rad/s, raised by the discrepancy term where the identification runs
-        show eq. 1 under-predicting (uncertainty.py)."""
+        the cycle's mean |q̇| (n,)/(K, n) rad/s, the discrepancy term's bound: eq. 1's bias in the cycle's
+        regime, as the identification runs show it, corrected, with the local spread (uncertainty.py)."""
         k = self.quantile_factor(confidence)
         pred = self.predict(mean_sq_torque, mean_sq_velocity)
         if not k.any() or self.uncertainty is None:
@@ -218,7 +218,7 @@ class ThermalModel:
         mean_abs_velocity: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Central interval (lower, upper) (°C) holding the true stabilised temperature at ``confidence``
-        (the upper end raised like :meth:`predict_upper` when the cycle's mean |q̇| is given)."""
+        (with the cycle's mean |q̇|, the discrepancy term's: bias-corrected centre, local spread)."""
         try:
             c = check_confidence(confidence)
             k = self.uncertainty.two_sided(c) if self.uncertainty is not None else None
@@ -228,11 +228,17 @@ class ThermalModel:
             k = np.full(self.n_points, float(scipy.stats.norm.ppf(0.5 + c / 2)))
         pred = self.predict(mean_sq_torque, mean_sq_velocity)
         half = k * self.rise_std(mean_sq_torque, mean_sq_velocity)
-        if self.uncertainty is None or mean_abs_velocity is None or not k.any():
+        u = self.uncertainty
+        if u is None or u.discrepancy is None or mean_abs_velocity is None or not k.any():
             return pred - half, pred + half
         rise = self.rise(mean_sq_torque, mean_sq_velocity)
-        up = self.uncertainty.upper_offset(mean_sq_torque, mean_sq_velocity, mean_abs_velocity, rise, k)
-        return pred - half, pred + up
+        up = u.upper_offset(mean_sq_torque, mean_sq_velocity, mean_abs_velocity, rise, k)
+        # The GP's centre is pred + μ: its two-sided band is centre ± (up − μ) (up = μ + k·s for "gp").
+        mu = u.discrepancy_offset(mean_sq_torque, mean_sq_velocity, mean_abs_velocity, 0.0 * k)
+        lower = pred + 2.0 * mu - up
+        if u.discrepancy_combine == "max":
+            lower = np.minimum(lower, pred - half)
+        return lower, pred + up
 
     def heat(self, t: np.ndarray, torque: np.ndarray, velocity: np.ndarray) -> np.ndarray:
         """T(M) = ∫(AΓ² + Bq̇²) dt (K·s) of a motion's sampled traces (eq. 4), (m,)."""

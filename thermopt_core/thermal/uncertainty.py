@@ -20,12 +20,18 @@ The one-sided multiplier is Student's t with the fit's K − p degrees of freedo
 
 Both forms treat the misfit as random; it is not: it follows the cycle's mean |q̇| (Coulomb and iron losses),
 which eq. 1 cannot see. With the runs' mean |q̇| known, ``discrepancy`` holds one Gaussian process per point
-over the residuals (``discrepancy.py``) and the bound given a cycle's mean |q̇| W is the larger of the two,
+over the residuals (``discrepancy.py``) and the bound given a cycle's mean |q̇| W is, by
+``discrepancy_combine``,
 
-    upper = ΔT̂ + max(k·σ(x),  μ(z) + k·sqrt(xᵀΣ_i x + v(z))),
+    "gp" (default):  upper = ΔT̂ + μ(z) + k·sqrt(xᵀΣ_i x + v(z))
+    "max":           upper = ΔT̂ + max(k·σ(x),  μ(z) + k·sqrt(xᵀΣ_i x + v(z)))
 
-so a regime the runs show eq. 1 under-predicts raises the bound by the bias they show; elsewhere the band
-stays as it was (the GP alone is not relied on below it: on cycles unlike the runs it is over-confident).
+"gp": the bias the runs show in the cycle's regime is corrected (up where eq. 1 under-predicts, down where
+it over-predicts) and the spread is the local one; far from every run μ → 0 and v → the whole residual
+variance. Measured (benchmarks/band_regimes.py, BENCHMARKS.md): 95 % bounds held the truth in 97.7 % of 383
+task cycles and 99.1 % of 340 excitation cycles over 8 identification seeds, at a quarter of the plain
+band's width. "max" never lies below the plain band (wider, for a user who wants that). Without W, or
+for a model whose runs had no mean |q̇|, the plain band.
 """
 
 from __future__ import annotations
@@ -79,6 +85,7 @@ class PredictionUncertainty:
     rel_model_error: np.ndarray | None = None
     base_model_error_k: np.ndarray | None = None
     discrepancy: tuple[PointDiscrepancy, ...] | None = None
+    discrepancy_combine: str = "gp"
 
     def __post_init__(self) -> None:
         cov = np.asarray(self.cov, dtype=float)
@@ -115,6 +122,10 @@ class PredictionUncertainty:
             if len(disc) != m or not all(isinstance(d, PointDiscrepancy) for d in disc):
                 raise UncertaintyError(f"uncertainty.discrepancy: expected {m} per-point discrepancy models")
             object.__setattr__(self, "discrepancy", disc)
+        if self.discrepancy_combine not in ("gp", "max"):
+            raise UncertaintyError(
+                f"uncertainty.discrepancy_combine: expected 'gp' or 'max', got {self.discrepancy_combine!r}"
+            )
         object.__setattr__(self, "cov", cov)
         object.__setattr__(self, "sigma_residual_k", sig)
         object.__setattr__(self, "dof", dof.astype(int))
@@ -158,15 +169,15 @@ class PredictionUncertainty:
         rise: np.ndarray,
         k: np.ndarray,
     ) -> np.ndarray:
-        """Bound minus prediction (K), (m,)/(K, m), at one-sided multipliers ``k`` (m,): k·σ, raised to the
-        discrepancy's μ + k·sqrt(xᵀΣx + v) when the model has one and ``mean_abs_velocity`` W (n,)/(K, n,) is
-        given (module docstring)."""
-        base = k * self.rise_std(mean_sq_torque, mean_sq_velocity, rise)
+        """Bound minus prediction (K), (m,)/(K, m), at one-sided multipliers ``k`` (m,): k·σ, or with the
+        discrepancy (the model has one and ``mean_abs_velocity`` W (n,)/(K, n) is given) its
+        μ + k·sqrt(xᵀΣx + v), alone or at least k·σ by ``discrepancy_combine`` (module docstring)."""
         if self.discrepancy is None or mean_abs_velocity is None:
-            return base
-        return np.maximum(
-            base, self.discrepancy_offset(mean_sq_torque, mean_sq_velocity, mean_abs_velocity, k)
-        )
+            return k * self.rise_std(mean_sq_torque, mean_sq_velocity, rise)
+        gp = self.discrepancy_offset(mean_sq_torque, mean_sq_velocity, mean_abs_velocity, k)
+        if self.discrepancy_combine == "gp":
+            return gp
+        return np.maximum(k * self.rise_std(mean_sq_torque, mean_sq_velocity, rise), gp)
 
     def discrepancy_offset(
         self,
@@ -221,6 +232,7 @@ class PredictionUncertainty:
             if self.base_model_error_k is None
             else self.base_model_error_k.tolist(),
             "discrepancy": None if self.discrepancy is None else [d.to_dict() for d in self.discrepancy],
+            "discrepancy_combine": self.discrepancy_combine,
         }
 
     @classmethod
@@ -245,6 +257,7 @@ class PredictionUncertainty:
                 discrepancy=None
                 if d.get("discrepancy") is None
                 else tuple(PointDiscrepancy.from_dict(x) for x in d["discrepancy"]),
+                discrepancy_combine=str(d.get("discrepancy_combine", "gp")),
             )
         except (TypeError, ValueError, KeyError) as exc:
             if isinstance(exc, UncertaintyError):

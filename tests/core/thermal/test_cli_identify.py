@@ -65,9 +65,10 @@ def test_identify_shows_the_prediction_band_per_point():
     band = json.loads(j.stdout)["prediction_band_near_limit"]
     assert band["confidence"] == 0.95 and len(band["sigma_k"]) == 6 and all(s > 0 for s in band["sigma_k"])
     plain = np.add(band["predicted_c"], np.multiply(band["one_sided_factor"], band["sigma_k"]))
-    # The discrepancy term only ever raises the bound over predicted + k·σ, by what it states.
-    assert np.all(np.asarray(band["discrepancy_raise_k"]) >= -1e-9)
-    np.testing.assert_allclose(band["upper_c"], plain + np.asarray(band["discrepancy_raise_k"]))
+    # The bound is the discrepancy term's: predicted + k·σ shifted by what it states.
+    shift = np.asarray(band["discrepancy_shift_k"])
+    assert np.all(np.isfinite(shift)) and np.any(shift != 0)
+    np.testing.assert_allclose(band["upper_c"], plain + shift)
     assert json.loads(j.stdout)["model"]["uncertainty"]["model_error"] == "relative"
 
 

@@ -2,6 +2,7 @@
 mean |q̇|; the datasets' mean |q̇| columns; the regime the review found (hot5: eq. 1 under-predicts J1)."""
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -11,7 +12,7 @@ from thermopt_core.cell.generate import generate_case
 from thermopt_core.cell.task import load_task
 from thermopt_core.optimize.band_check import band_rows, task_cycles
 from thermopt_core.optimize.problems import measured_mean_abs_velocity, measured_mean_squares
-from thermopt_core.thermal import ThermalModel
+from thermopt_core.thermal import ThermalModel, ThermalModelError
 from thermopt_core.thermal.dataset import IdentificationError, ThermalDataset
 from thermopt_core.thermal.defaults import default_thermal_model
 from thermopt_core.thermal.discrepancy import PointDiscrepancy, discrepancy_features
@@ -108,21 +109,33 @@ def test_dataset_mean_abs_velocity_round_trips_and_is_validated(tmp_path):
         ThermalDataset.from_dict(doc)
 
 
-def test_bound_with_mean_abs_velocity_never_below_the_plain_one_and_survives_json():
+def test_bound_with_mean_abs_velocity_is_the_gp_one_or_at_least_the_plain_one_and_survives_json():
     model = default_thermal_model()
-    assert model.uncertainty is not None and model.uncertainty.discrepancy is not None
+    u = model.uncertainty
+    assert u is not None and u.discrepancy is not None and u.discrepancy_combine == "gp"
     rng = np.random.default_rng(5)
     i2 = rng.uniform(100, 8000, (30, 6))
     v2 = rng.uniform(0.01, 3.0, (30, 6))
     w = np.sqrt(v2) * rng.uniform(0.4, 0.95, (30, 6))
+    k = model.quantile_factor(0.95)
     plain = model.predict_upper(i2, v2, 0.95)
     upper = model.predict_upper(i2, v2, 0.95, w)
-    assert np.all(upper >= plain - 1e-12) and np.any(upper > plain + 0.05)
+    np.testing.assert_allclose(upper, model.predict(i2, v2) + u.discrepancy_offset(i2, v2, w, k), rtol=1e-12)
+    assert np.any(upper > plain + 0.05) and np.any(upper < plain - 0.05)  # the bias both ways
     np.testing.assert_array_equal(model.predict_upper(i2, v2, 0.0, w), model.predict(i2, v2))
     back = ThermalModel.from_json(model.to_json())
     np.testing.assert_allclose(back.predict_upper(i2, v2, 0.95, w), upper, rtol=1e-12)
     lo, hi = model.predict_band(i2, v2, 0.9, w)
-    assert np.all(hi >= model.predict_band(i2, v2, 0.9)[1] - 1e-12) and np.all(lo < model.predict(i2, v2))
+    assert np.all(lo < hi)
+    np.testing.assert_allclose(
+        hi, model.predict_upper(i2, v2, 0.95, w), rtol=1e-12
+    )  # one-sided 95 = 90 % top
+    widest = replace(model, uncertainty=replace(u, discrepancy_combine="max"))
+    np.testing.assert_allclose(widest.predict_upper(i2, v2, 0.95, w), np.maximum(plain, upper), rtol=1e-12)
+    with pytest.raises(ThermalModelError, match="discrepancy_combine"):
+        ThermalModel.from_dict(
+            json.loads(model.to_json().replace('"discrepancy_combine": "gp"', '"discrepancy_combine": "x"'))
+        )
 
 
 def test_a_model_without_mean_abs_velocity_keeps_its_plain_band():
