@@ -29,7 +29,7 @@ def test_band_covers_the_truth_of_near_limit_cycles_on_one_campaign(campaign, ha
 def test_band_coverage_monte_carlo_over_identification_seeds(hardware_robot):
     """10 identification campaigns (seeds incl. 7 and 2006) × 60 random near-limit cycles each."""
     plant = default_plant(hardware_robot)
-    hits, z = [], []
+    hits, z, heights, plain_heights = [], [], [], []
     for seed in (7, 2006, 0, 1, 2, 3, 4, 5, 8, 9):
         ds = run_experiments(
             ExperimentSettings(n_runs=100, seed=seed), plant=plant, robot=hardware_robot
@@ -39,8 +39,14 @@ def test_band_coverage_monte_carlo_over_identification_seeds(hardware_robot):
         check = check_band(report.model, plant, 0.95, n_cycles=60, seed=10_000 + seed, robot=hardware_robot)
         hits.append(check.true_c <= check.upper_c)
         z.append(check.z)
+        heights.extend(check.upper_c - check.predicted_c)
+        plain_heights.extend(report.model.quantile_factor(0.95)[check.point] * check.std_k)
     rate = np.mean(np.concatenate(hits))
     z = np.concatenate(z)
-    # ≈ 430 cycles: the binomial σ at 0.95 is 1 %; the band may be a little conservative, not optimistic.
-    assert 0.93 <= rate <= 0.995, rate
+    # ≈ 430 cycles: the binomial σ at 0.95 is 1 %: the band is not optimistic.
+    assert rate >= 0.93, rate
+    # The plain σ is the right scale of eq. 1's error (z uses it, not the discrepancy term).
     assert 0.75 <= z.std() <= 1.25, z.std()
+    # With the discrepancy term (check_band passes the cycles' mean |q̇|) the bound is not simply wider:
+    # its mean height over the prediction is below the plain band's k·σ.
+    assert np.mean(heights) < np.mean(plain_heights), (np.mean(heights), np.mean(plain_heights))
