@@ -99,7 +99,9 @@ class PointDiscrepancy:
             raise ValueError("discrepancy: noise_var must be > 0 and signal_var >= 0")
         gram = _kernel(self.z, self.z, self.length, self.signal_var) + self.noise_var * np.eye(k)
         chol = scipy.linalg.cho_factor(gram, lower=True)
-        object.__setattr__(self, "_chol", (chol, scipy.linalg.cho_solve(chol, self.r)))
+        # (K + σ_n²)⁻¹ once (from its Cholesky factor): a query is then two matrix products.
+        inverse = scipy.linalg.cho_solve(chol, np.eye(k))
+        object.__setattr__(self, "_chol", (inverse, scipy.linalg.cho_solve(chol, self.r)))
 
     @classmethod
     def fit(cls, features: np.ndarray, residuals: np.ndarray, joints: np.ndarray, sigma_sensor_k: float):
@@ -137,11 +139,10 @@ class PointDiscrepancy:
         ``features`` (..., 3c); shapes (...,)."""
         x = np.asarray(features, dtype=float)
         flat = (x / self.scale).reshape(-1, self.z.shape[1])
-        chol, alpha = self._chol
+        inverse, alpha = self._chol
         ks = _kernel(flat, self.z, self.length, self.signal_var)  # (Q, K)
         mean = ks @ alpha
-        v = scipy.linalg.cho_solve(chol, ks.T)  # (K, Q)
-        var = self.signal_var - np.einsum("qk,kq->q", ks, v)
+        var = self.signal_var - np.einsum("qk,qk->q", ks @ inverse, ks)
         var = np.maximum(var, 0.0) + max(self.noise_var - self.sigma_sensor_k**2, 0.0)
         return mean.reshape(x.shape[:-1]), var.reshape(x.shape[:-1])
 
