@@ -282,6 +282,9 @@ class ResourceTables:
             None
             if a.joint_ratios is None or b.joint_ratios is None
             else (1 - w) * a.joint_ratios + w * b.joint_ratios,
+            None
+            if a.abs_velocity is None or b.abs_velocity is None
+            else (1 - w) * a.abs_velocity + w * b.abs_velocity,
         )
 
     def predict(self, x: np.ndarray) -> Prediction:

@@ -17,6 +17,21 @@ non-linearities — is as present in a new cycle as in the runs). Two forms:
 * ``constant``: s_i² = max(σ̂_i² − σ_sensor², 0), the textbook prediction interval when σ_sensor = 0.
 
 The one-sided multiplier is Student's t with the fit's K − p degrees of freedom.
+
+Both forms treat the misfit as random; it is not: it follows the cycle's mean |q̇| (Coulomb and iron losses),
+which eq. 1 cannot see. With the runs' mean |q̇| known, ``discrepancy`` holds one Gaussian process per point
+over the residuals (``discrepancy.py``) and the bound given a cycle's mean |q̇| W is, by
+``discrepancy_combine``,
+
+    "gp" (default):  upper = ΔT̂ + μ(z) + k·sqrt(xᵀΣ_i x + v(z))
+    "max":           upper = ΔT̂ + max(k·σ(x),  μ(z) + k·sqrt(xᵀΣ_i x + v(z)))
+
+"gp": the bias the runs show in the cycle's regime is corrected (up where eq. 1 under-predicts, down where
+it over-predicts) and the spread is the local one; far from every run μ → 0 and v → the whole residual
+variance. Measured (benchmarks/band_regimes.py, BENCHMARKS.md): 95 % bounds held the truth in 97.7 % of 383
+task cycles and 99.1 % of 340 excitation cycles over 8 identification seeds, at a quarter of the plain
+band's width. "max" never lies below the plain band (wider, for a user who wants that). Without W, or
+for a model whose runs had no mean |q̇|, the plain band.
 """
 
 from __future__ import annotations
@@ -28,6 +43,8 @@ from typing import Any
 
 import numpy as np
 import scipy.stats
+
+from .discrepancy import PointDiscrepancy, discrepancy_features
 
 __all__ = ["PredictionUncertainty", "UncertaintyError", "check_confidence"]
 
@@ -67,6 +84,8 @@ class PredictionUncertainty:
     sigma_sensor_k: float = 0.0
     rel_model_error: np.ndarray | None = None
     base_model_error_k: np.ndarray | None = None
+    discrepancy: tuple[PointDiscrepancy, ...] | None = None
+    discrepancy_combine: str = "gp"
 
     def __post_init__(self) -> None:
         cov = np.asarray(self.cov, dtype=float)
@@ -98,6 +117,15 @@ class PredictionUncertainty:
             if base.shape != (m,) or not np.all(np.isfinite(base)) or np.any(base < 0):
                 raise UncertaintyError(f"uncertainty.base_model_error_k: expected {m} finite values >= 0")
             object.__setattr__(self, "base_model_error_k", base)
+        if self.discrepancy is not None:
+            disc = tuple(self.discrepancy)
+            if len(disc) != m or not all(isinstance(d, PointDiscrepancy) for d in disc):
+                raise UncertaintyError(f"uncertainty.discrepancy: expected {m} per-point discrepancy models")
+            object.__setattr__(self, "discrepancy", disc)
+        if self.discrepancy_combine not in ("gp", "max"):
+            raise UncertaintyError(
+                f"uncertainty.discrepancy_combine: expected 'gp' or 'max', got {self.discrepancy_combine!r}"
+            )
         object.__setattr__(self, "cov", cov)
         object.__setattr__(self, "sigma_residual_k", sig)
         object.__setattr__(self, "dof", dof.astype(int))
@@ -133,6 +161,47 @@ class PredictionUncertainty:
         param_var = np.einsum("...p,mpq,...q->...m", x, self.cov, x)
         return np.sqrt(np.maximum(param_var, 0.0) + self.model_error_k(rise) ** 2)
 
+    def upper_offset(
+        self,
+        mean_sq_torque: np.ndarray,
+        mean_sq_velocity: np.ndarray,
+        mean_abs_velocity: np.ndarray | None,
+        rise: np.ndarray,
+        k: np.ndarray,
+    ) -> np.ndarray:
+        """Bound minus prediction (K), (m,)/(K, m), at one-sided multipliers ``k`` (m,): k·σ, or with the
+        discrepancy (the model has one and ``mean_abs_velocity`` W (n,)/(K, n) is given) its
+        μ + k·sqrt(xᵀΣx + v), alone or at least k·σ by ``discrepancy_combine`` (module docstring)."""
+        if self.discrepancy is None or mean_abs_velocity is None:
+            return k * self.rise_std(mean_sq_torque, mean_sq_velocity, rise)
+        gp = self.discrepancy_offset(mean_sq_torque, mean_sq_velocity, mean_abs_velocity, k)
+        if self.discrepancy_combine == "gp":
+            return gp
+        return np.maximum(k * self.rise_std(mean_sq_torque, mean_sq_velocity, rise), gp)
+
+    def discrepancy_offset(
+        self,
+        mean_sq_torque: np.ndarray,
+        mean_sq_velocity: np.ndarray,
+        mean_abs_velocity: np.ndarray,
+        k: np.ndarray,
+    ) -> np.ndarray:
+        """The discrepancy GP's own bound over the prediction, μ + k·sqrt(xᵀΣx + v) (K), (m,)/(K, m)."""
+        if self.discrepancy is None:
+            raise UncertaintyError("uncertainty.discrepancy: this model has none (its runs had no mean |q̇|)")
+        i = np.asarray(mean_sq_torque, dtype=float)
+        v = np.asarray(mean_sq_velocity, dtype=float)
+        w = np.asarray(mean_abs_velocity, dtype=float)
+        if w.shape != i.shape:
+            raise UncertaintyError(f"mean_abs_velocity: shape {w.shape}, expected {i.shape} like I")
+        x = np.concatenate([i, v, np.ones(i.shape[:-1] + (1,))], axis=-1)
+        param_var = np.maximum(np.einsum("...p,mpq,...q->...m", x, self.cov, x), 0.0)
+        mu = np.empty_like(param_var)
+        var = np.empty_like(param_var)
+        for p, d in enumerate(self.discrepancy):
+            mu[..., p], var[..., p] = d.predict(discrepancy_features(i, v, w, d.joints))
+        return mu + k * np.sqrt(param_var + var)
+
     def one_sided(self, confidence: float) -> np.ndarray:
         """Multiplier k_i with P(true rise ≤ prediction + k_i·σ_i) = ``confidence`` (Student t, dof), (m,).
 
@@ -162,6 +231,8 @@ class PredictionUncertainty:
             "base_model_error_k": None
             if self.base_model_error_k is None
             else self.base_model_error_k.tolist(),
+            "discrepancy": None if self.discrepancy is None else [d.to_dict() for d in self.discrepancy],
+            "discrepancy_combine": self.discrepancy_combine,
         }
 
     @classmethod
@@ -183,8 +254,12 @@ class PredictionUncertainty:
                 base_model_error_k=None
                 if d.get("base_model_error_k") is None
                 else np.asarray(d["base_model_error_k"], dtype=float),
+                discrepancy=None
+                if d.get("discrepancy") is None
+                else tuple(PointDiscrepancy.from_dict(x) for x in d["discrepancy"]),
+                discrepancy_combine=str(d.get("discrepancy_combine", "gp")),
             )
-        except (TypeError, ValueError) as exc:
+        except (TypeError, ValueError, KeyError) as exc:
             if isinstance(exc, UncertaintyError):
                 raise
             raise UncertaintyError(f"uncertainty: not numeric arrays of the right shape ({exc})") from None
