@@ -188,6 +188,7 @@ def test_resources_are_counted_over_each_motions_nominal_at_every_point():
     nominal = problem.predict_command(CycleCommand.nominal())
     low = problem.predict(lo)
     assert low.plannable
+
     # The cycle's residual at every point (s of budget, point estimate) moves by Σ p_i at most
     # (the controller's 4 ms samples of the bang-zero-bang switches: a few 0.01 s).
     def residual_s(pred):
