@@ -40,7 +40,8 @@ def test_95_percent_intervals_cover_the_truth_in_90_to_99_percent_of_200_repetit
     hits = []
     for rep in range(200):
         noisy = clean.with_sensor_noise(0.3, np.random.default_rng([7, rep]))
-        r = identify(noisy, folds=0, t_max_c=300.0)
+        # (the parameters' intervals are the subject: no discrepancy GP, 200 times)
+        r = identify(noisy, folds=0, t_max_c=300.0, discrepancy=False)
         hits.append(
             np.concatenate(
                 [
