@@ -15,10 +15,10 @@ from ...thermal import ThermalModel
 from ..base import Profile
 from ..spline import SplineTimeLaw
 from .checkpoints import adapted_points, probe, row_map, scan_limits
-from .options import SolveStatus, SplineOptions, SplineResult
+from .options import InfeasibleBudgetError, SolveStatus, SplineOptions, SplineResult
 from .problem import SplineProblem
 from .solvers import _Evaluator, _grown_working_set, _initial_working_set, _solve_own, _sqp
-from .start import _FEASIBILITY_TOL, _first_iterate, _initial_shape, _restore_feasibility
+from .start import _FEASIBILITY_TOL, _first_iterate, _initial_shape, _restore_feasibility, _stretched
 from .verify import _verify_and_stretch, split_lambdas
 
 
@@ -154,11 +154,41 @@ def _accept_slack(opt: SplineOptions) -> float:
     return 0.5 * opt.limit_margin / (1 - opt.limit_margin)
 
 
+def _limit_bound_start(robot, path, problem, opt: SplineOptions) -> tuple[np.ndarray, int, object] | None:
+    """The limit-bound optimum (no thermal rows) as the SQP's start, when no stretch of the initial
+    shape meets the thermal budget but that optimum does: a load held against gravity heats more
+    the slower the motion, so the budget can be met only near the limits (a resource the
+    two-level scheme derives from the fastest spline itself). None when it does not meet it."""
+    try:
+        fast = _spline_optimum(robot, path, None, None, opt)
+    except InfeasibleBudgetError:
+        return None
+    h = np.asarray(fast.profile.time_law.h, dtype=float)
+    if h.shape != (problem.knots.size - 1,) or not np.array_equal(fast.profile.time_law.knots, problem.knots):
+        return None  # pragma: no cover - the knots depend on the path and the options only
+    state = problem._state(h)
+    if np.all(state.con >= -_FEASIBILITY_TOL):
+        # (at the limits, and the budget met: often the only feasible scale of this shape,
+        # since slower heats the held load more and faster passes a limit)
+        return h, fast.evaluations + 1, state
+    try:
+        h_start, state, evals = _stretched(problem, state)
+    except InfeasibleBudgetError:
+        return None
+    return h_start, fast.evaluations + evals + 1, state
+
+
 def _spline_optimum(robot, path, thermal, resource, options) -> SplineResult:
     opt = options or SplineOptions()
     problem, h0 = _setup(robot, path, thermal, resource, opt)
     knots = problem.knots
-    h_init, n_evals, state0 = _first_iterate(problem, h0)
+    try:
+        h_init, n_evals, state0 = _first_iterate(problem, h0)
+    except InfeasibleBudgetError:
+        start = _limit_bound_start(robot, path, problem, opt) if thermal is not None else None
+        if start is None:
+            raise
+        h_init, n_evals, state0 = start
     h_min = 1e-4 * h_init.min()
 
     h, best = h_init, None
