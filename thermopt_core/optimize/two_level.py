@@ -121,8 +121,11 @@ class TwoLevelResources(CellProblem):
                 p_hi = float(np.max(self._residuals_s(fastest) - self.nominal_residuals[k]))
                 # (a faster motion that heats no point more than the nominal: a sliver of range)
                 p_hi = max(p_hi, 1e-3)
-                lo.append(self._lowest_plannable(k, 0.0, p_hi))
-                hi.append(p_hi)
+                p_lo = self._lowest_plannable(k, 0.0, p_hi)
+                lo.append(p_lo)
+                # (a motion plannable only at the fastest: a sliver above it, where more budget
+                # changes nothing, so that the bounds stay a range)
+                hi.append(max(p_hi, p_lo + 1e-3))
             self._bounds = (np.array(lo), np.array(hi))
         return self._bounds
 
