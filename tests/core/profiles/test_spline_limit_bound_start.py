@@ -30,3 +30,23 @@ def test_a_budget_only_the_fastest_spline_meets_is_planned_at_the_fastest():
     # Well below it, slower does not help (gravity): still refused, with the reason.
     with pytest.raises(InfeasibleBudgetError, match="no duration meets the thermal budget"):
         spline_optimum(robot, motion.path, thermal, resource - 0.2 * b, opt)
+
+
+def test_a_narrow_interval_of_feasible_stretches_is_found():
+    """A budget met only near the stretch of least heat (the closed-form scale search missed it and
+    the motion was refused while its own message listed a smallest budget under the allowed)."""
+    case = generate_case(13, max_motions=12)
+    thermal = default_thermal_model().with_limits(t_max_c=case.t_max_c)
+    margins = [0.0335, 0.1244, 0.0534, 0.1245, 0.037, 0.1307, 0.0228, 0.0387]
+    problem = TwoLevelResources(case.task, default_rx90(), thermal, limit_margin=margins, table_nodes=3)
+    command = problem.motion_command(5, 0.522)
+    motion = problem.motions[5]
+    robot = problem.planner.robot_for(motion)
+    resource = np.asarray(command.resource_ks)
+    res = spline_optimum(
+        robot, motion.path, thermal, resource, SplineOptions(limit_margin=command.limit_margin)
+    )
+    assert res.status.value in ("optimal", "repaired")
+    b = thermal.budget_rate
+    heat = res.profile.heat(thermal, dt=2e-5)
+    assert np.all(heat - b * res.profile.duration <= resource + 1e-4 * b * res.profile.duration)

@@ -129,6 +129,15 @@ def _stretched(problem: SplineProblem, state: _State) -> tuple[np.ndarray, _Stat
             return hi * h0, problem._state(hi * h0), evals + 1
     if problem.thermal is None:
         raise InfeasibleBudgetError("no duration satisfies the velocity and torque limits along this path")
+    # The closed-form scale search can miss a narrow feasible interval of scales (a budget met
+    # only near the stretch of least heat): the stretch of least excess decides.
+    k_best = _least_excess_scale(problem, h0)
+    if k_best is not None:
+        for k in (k_best, k_best * (1 + 1e-9), k_best * (1 - 1e-9)):
+            s = problem._state(k * h0)
+            evals += 1
+            if np.all(s.con >= 0):
+                return s.h, s, evals
     _raise_infeasible(problem, h0)
     raise AssertionError("unreachable")  # pragma: no cover - _raise_infeasible raises
 
@@ -197,6 +206,24 @@ def _first_iterate(problem: SplineProblem, h0: np.ndarray) -> tuple[np.ndarray, 
         return h, evals, state
     evals += more
     return (h_eq, evals, state_eq) if h_eq.sum() < h.sum() else (h, evals, state)
+
+
+def _least_excess_scale(problem: SplineProblem, h0: np.ndarray) -> float | None:
+    """The scale k of h0 (above the limits' least) with the least thermal excess, when that excess
+    is ≤ 0 at every point (a feasible stretch), else None."""
+    try:
+        h_fast, _ = _stretch_until_feasible(problem.rebound(None), h0)
+    except InfeasibleBudgetError:
+        return None
+    k_fast = float(h_fast.sum() / h0.sum())
+
+    def excess(logk: float) -> float:
+        return float(np.max(problem.thermal_residual(math.exp(logk) * h0) - problem.resource))
+
+    best = minimize_scalar(
+        excess, bounds=(math.log(k_fast), math.log(k_fast) + math.log(1e6)), method="bounded"
+    )
+    return math.exp(best.x) if best.fun <= 0 else None
 
 
 def _raise_infeasible(problem: SplineProblem, h0: np.ndarray) -> None:
