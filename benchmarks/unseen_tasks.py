@@ -169,6 +169,7 @@ def execute_run(spec: dict[str, Any], out_dir: str | None = None) -> dict[str, A
         "repeat_event_cycles": _repeat_events(cell.events),
         "rerun": rerun,
         "optimise_wall_s": optimise_s,
+        "commit": _commit(),  # the library the run used (a render may come later, elsewhere)
         "wall_s": time.perf_counter() - wall0,
     }
     if out_dir is not None:
@@ -538,7 +539,9 @@ def main(argv: list[str] | None = None) -> int:
     meta = {
         "command": "python benchmarks/unseen_tasks.py "
         + " ".join(argv if argv is not None else sys.argv[1:]),
-        "commit": _commit(),
+        # the runs' own commits; records from before they carried one say where it was rendered
+        "commit": ", ".join(sorted({r["commit"] for r in records if r.get("commit")}))
+        or f"unknown (rendered at {_commit()}; the runs did not record theirs)",
         "date": dt.date.today().isoformat(),
         "machine": machine(),
         "runs": len(records),

@@ -64,11 +64,17 @@ class ModifierAdaptation:
         pred = np.maximum(np.asarray(predicted, dtype=float), 1e-6)
         meas = np.asarray(measured, dtype=float)
         relevant = meas >= self.relevant_share * np.max(meas, axis=-1, keepdims=True)
-        k = np.where(relevant, meas / pred, 1.0)
+        return np.where(relevant, meas / pred, 1.0)
+
+    def _ensure_joints(self, n_joints: int) -> None:
+        """The per-joint factors and floors at 1, from the first per-joint data on."""
         if self.joint_scale is None:
-            self.joint_scale = np.ones((self.rows.size, k.shape[-1]))
-            self.joint_floor = np.ones((self.rows.size, k.shape[-1]))
-        return k
+            self.joint_scale = np.ones((self.rows.size, n_joints))
+            self.joint_floor = np.ones((self.rows.size, n_joints))
+
+    def row_of(self, index: int) -> int:
+        """The joint_* row of limit constraint ``index``."""
+        return int(np.searchsorted(self.rows, index))
 
     def effective_scale(self) -> np.ndarray:
         """(n_constraints,) per limit constraint the largest factor it corrects by (its own, or
@@ -114,6 +120,7 @@ class ModifierAdaptation:
         joint = None
         if predicted_joint is not None and measured_joint is not None:
             joint = self._joint_factor(predicted_joint, measured_joint)
+            self._ensure_joints(joint.shape[-1])
         if local:
             self.bias_c = np.where(offset > self.bias_c, offset, 0.5 * (self.bias_c + offset))
             self.scale = np.where(factor > self.scale, factor, 0.5 * (self.scale + factor))
@@ -152,6 +159,7 @@ class ModifierAdaptation:
         self.scale = np.where(self.ratio, np.maximum(self._factor(predicted_c, measured_c), self.floor), 1.0)
         if predicted_joint is not None and measured_joint is not None:
             joint = self._joint_factor(predicted_joint, measured_joint)
+            self._ensure_joints(joint.shape[-1])
             self.joint_scale = np.maximum(joint, self.joint_floor)
         self.n = max(self.n, 1)
 
@@ -171,8 +179,9 @@ class ModifierAdaptation:
             self.floor[index] = max(self.floor[index], k)
             self.scale[index] = max(self.scale[index], k)
             if predicted_joint is not None and measured_joint is not None:
-                row = int(np.searchsorted(self.rows, index))
+                row = self.row_of(index)
                 kj = self._joint_factor(predicted_joint[row : row + 1], measured_joint[row : row + 1])[0]
+                self._ensure_joints(kj.size)
                 self.joint_floor[row] = np.maximum(self.joint_floor[row], kj)
                 self.joint_scale[row] = np.maximum(self.joint_scale[row], kj)
         else:

@@ -422,7 +422,7 @@ class CellOptimisation(StartPhases, RunReporting, RunCheckpoints):
                 measured = np.array(joint, dtype=float)
                 j = event_joint(e)
                 if j is not None and j < measured.shape[1]:
-                    row = i - problem.torque_slice.start
+                    row = self.modifier.row_of(i)
                     measured[row, j] = max(measured[row, j], 1.0)
                 self.modifier.raise_to(
                     i, float(pred.constraints[i]), max(float(c[i]), 0.0), pred.joint_ratios, measured

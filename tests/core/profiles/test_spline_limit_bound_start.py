@@ -46,7 +46,7 @@ def test_a_narrow_interval_of_feasible_stretches_is_found():
     res = spline_optimum(
         robot, motion.path, thermal, resource, SplineOptions(limit_margin=command.limit_margin)
     )
-    assert res.status.value in ("optimal", "repaired")
+    assert res.status.value == "optimal" and res.stretch == 1.0
     b = thermal.budget_rate
     heat = res.profile.heat(thermal, dt=2e-5)
     assert np.all(heat - b * res.profile.duration <= resource + 1e-4 * b * res.profile.duration)

@@ -132,13 +132,12 @@ def _stretched(problem: SplineProblem, state: _State) -> tuple[np.ndarray, _Stat
     # The closed-form scale search can miss a narrow feasible interval of scales (a budget met
     # only near the stretch of least heat): the stretch of least excess decides.
     k_best = _least_excess_scale(problem, h0)
-    if k_best is not None:
-        for k in (k_best, k_best * (1 + 1e-9), k_best * (1 - 1e-9)):
-            s = problem._state(k * h0)
-            evals += 1
-            if np.all(s.con >= 0):
-                return s.h, s, evals
-    _raise_infeasible(problem, h0)
+    for k in (k_best, k_best * (1 + 1e-9), k_best * (1 - 1e-9)):
+        s = problem._state(k * h0)
+        evals += 1
+        if np.all(s.con >= 0):
+            return s.h, s, evals
+    _raise_infeasible(problem, h0, k_best)
     raise AssertionError("unreachable")  # pragma: no cover - _raise_infeasible raises
 
 
@@ -208,36 +207,16 @@ def _first_iterate(problem: SplineProblem, h0: np.ndarray) -> tuple[np.ndarray, 
     return (h_eq, evals, state_eq) if h_eq.sum() < h.sum() else (h, evals, state)
 
 
-def _least_excess_scale(problem: SplineProblem, h0: np.ndarray) -> float | None:
-    """The scale k of h0 (above the limits' least) with the least thermal excess, when that excess
-    is ≤ 0 at every point (a feasible stretch), else None."""
+def _least_excess_scale(problem: SplineProblem, h0: np.ndarray) -> float:
+    """The scale k of h0 with the least thermal excess max_k(residual_k − resource_k), above the
+    least scale the limits allow; raises :class:`InfeasibleBudgetError` when no scale meets them."""
     try:
         h_fast, _ = _stretch_until_feasible(problem.rebound(None), h0)
-    except InfeasibleBudgetError:
-        return None
-    k_fast = float(h_fast.sum() / h0.sum())
-
-    def excess(logk: float) -> float:
-        return float(np.max(problem.thermal_residual(math.exp(logk) * h0) - problem.resource))
-
-    best = minimize_scalar(
-        excess, bounds=(math.log(k_fast), math.log(k_fast) + math.log(1e6)), method="bounded"
-    )
-    return math.exp(best.x) if best.fun <= 0 else None
-
-
-def _raise_infeasible(problem: SplineProblem, h0: np.ndarray) -> None:
-    """Explain why no stretch of the initial shape is feasible, with the smallest budget."""
-    limits_only = problem.rebound(None)
-    try:
-        h_fast, _ = _stretch_until_feasible(limits_only, h0)
     except InfeasibleBudgetError:
         raise InfeasibleBudgetError(
             "no duration satisfies the velocity and torque limits along this path (e.g. a gravity torque "
             "above a joint's peak torque)"
         ) from None
-    if problem.thermal is None:  # pragma: no cover - then the limits-only stretch would have succeeded
-        raise InfeasibleBudgetError("no duration satisfies the limits")
     k_fast = float(h_fast.sum() / h0.sum())
 
     def excess(logk: float) -> float:
@@ -246,7 +225,12 @@ def _raise_infeasible(problem: SplineProblem, h0: np.ndarray) -> None:
     best = minimize_scalar(
         excess, bounds=(math.log(k_fast), math.log(k_fast) + math.log(1e6)), method="bounded"
     )
-    k_best = math.exp(best.x)
+    return math.exp(best.x)
+
+
+def _raise_infeasible(problem: SplineProblem, h0: np.ndarray, k_best: float) -> None:
+    """Explain why no stretch of the initial shape is feasible, with the smallest budget (at the
+    least-excess scale ``k_best``, :func:`_least_excess_scale`)."""
     smallest = problem.thermal_residual(k_best * h0)
     names = problem.thermal.point_names
     worst = int(np.argmax(smallest - problem.resource))
