@@ -157,15 +157,17 @@ def _worker_running(client, key_prefix: str) -> str | None:
     return None
 
 
-def _reference_reports(max_cycles: int, seed: int) -> list[dict]:
+def _reference_run(max_cycles: int, seed: int) -> tuple[list[dict], dict]:
+    """The uninterrupted run's cycle reports and result, as the service serialises them."""
     task, thermal = builtin_task("simple"), default_thermal_model()
     reference = TaskOptimisation(
         SimulatedCell(task, thermal_model=thermal, seed=seed),
         BangZeroBangTuning(task, default_rx90(), thermal),
         OptimisationConfig(max_cycles=max_cycles),
     )
-    reference.run()
-    return [json.loads(json.dumps(jsonable(r.to_dict()))) for r in reference.reports]
+    result = reference.run()
+    as_json = lambda value: json.loads(json.dumps(jsonable(value)))  # noqa: E731
+    return [as_json(r.to_dict()) for r in reference.reports], as_json(result.to_dict())
 
 
 def test_fleet_worker_killed_mid_job_resumes_on_another_without_the_store(tmp_path, fleet):
@@ -202,13 +204,13 @@ def test_fleet_worker_killed_mid_job_resumes_on_another_without_the_store(tmp_pa
     cycles = [e["data"] for e in stored if e["kind"] == "cycle"]
     assert [cy["cycle"] for cy in cycles] == list(range(len(cycles)))  # each once, in order
     assert sum(e["kind"] == "meta" for e in stored) == 1
-    reference = _reference_reports(max_cycles, seed)
+    reference, reference_result = _reference_run(max_cycles, seed)
     assert len(cycles) == len(reference)
     for got, want in zip(cycles, reference, strict=True):
         assert {k: v for k, v in got.items() if k in want} == want
-    assert job["result"]["optimized_cycle_time_s"] == min(
-        r["cycle_time_s"] for r in reference if r["executed"] == "candidate" and max(r["constraints"]) <= 0
-    )
+    # The answer is the uninterrupted run's: the same settings and their expected cycle time.
+    assert job["result"]["x_best"] == reference_result["x_best"]
+    assert job["result"]["optimized_cycle_time_s"] == reference_result["optimized_cycle_time_s"]
 
 
 def test_fleet_job_cancelled_through_the_service(tmp_path, fleet):
