@@ -177,6 +177,13 @@ def execute_run(spec: dict[str, Any], out_dir: str | None = None) -> dict[str, A
     return record
 
 
+def task_seeds(args: argparse.Namespace) -> list[int]:
+    """The generated tasks' seeds: ``--task-seeds`` if given, else ``--tasks`` from ``--first-task``."""
+    if args.task_seeds:
+        return list(args.task_seeds)
+    return list(range(args.first_task, args.first_task + args.tasks))
+
+
 def plan(args: argparse.Namespace) -> list[dict[str, Any]]:
     """Every run of the benchmark, the expensive ones first (two-level, then bzb, then uniform)."""
     specs = []
@@ -185,7 +192,7 @@ def plan(args: argparse.Namespace) -> list[dict[str, Any]]:
     for method in ("two-level", "bzb", "uniform"):
         if method not in args.methods:
             continue
-        for t in range(args.first_task, args.first_task + args.tasks):
+        for t in task_seeds(args):
             for s in range(args.seeds):
                 variants = [] if args.point_estimate_only else [("", extra)]
                 if method != "uniform" and confidence and (args.point_estimate or args.point_estimate_only):
@@ -381,6 +388,13 @@ def confidence_costs(records: list[dict[str, Any]]) -> list[tuple[str, str, floa
     return out
 
 
+def _seed_list(seeds: list[int]) -> str:
+    """``0–19`` for a range, else the seeds one by one."""
+    if seeds == list(range(seeds[0], seeds[0] + len(seeds))):
+        return f"{seeds[0]}–{seeds[-1]}"
+    return ", ".join(str(s) for s in seeds)
+
+
 def render(summary: dict[str, Any], meta: dict[str, Any]) -> str:
     rows, targets = summary["rows"], summary["targets"]
     variants = [v for v in METHODS if any(v in r for r in rows)]
@@ -390,8 +404,8 @@ def render(summary: dict[str, Any], meta: dict[str, Any]) -> str:
         f"`{meta['command']}` at library commit {meta['commit']}, {meta['date']}; {meta['machine']}; "
         f"{meta['runs']} runs, {meta['wall_s']:.0f} s wall with {meta['jobs']} worker(s).",
         "",
-        f"{meta['tasks']} generated tasks (`generate_case(seed)`, seeds {meta['first_task']}–"
-        f"{meta['first_task'] + meta['tasks'] - 1}) × cell seeds 0–{meta['seeds'] - 1} × "
+        f"{len(meta['task_seeds'])} generated tasks (`generate_case(seed)`, seeds "
+        f"{_seed_list(meta['task_seeds'])}) × cell seeds 0–{meta['seeds'] - 1} × "
         f"{', '.join(variants)} (2–{meta['max_motions']} motions); "
         f"budgets: uniform {meta['uniform_cycles']} cycles, bzb / two-level {meta['max_cycles']} "
         f"(default `OptimisationConfig` otherwise). Every answer re-run for {meta['rerun_cycles']} cycles "
@@ -474,6 +488,12 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--tasks", type=int, default=20, help="generated tasks (default 20)")
     p.add_argument("--first-task", type=int, default=0, help="seed of the first generated task")
+    p.add_argument(
+        "--task-seeds",
+        type=int,
+        nargs="+",
+        help="only these generated tasks' seeds (e.g. the thermally bound ones), instead of --tasks",
+    )
     p.add_argument("--seeds", type=int, default=3, help="cell seeds per task and method (default 3)")
     p.add_argument(
         "--max-cycles", type=int, default=200, help="bzb / two-level cycle budget (default 200, the CLI's)"
@@ -548,8 +568,7 @@ def main(argv: list[str] | None = None) -> int:
         # --render-only: the runs' own wall times summed (what one worker would take)
         "wall_s": sum(r["wall_s"] for r in records) if args.render_only else time.perf_counter() - t0,
         "jobs": 1 if args.render_only else args.jobs,
-        "tasks": args.tasks,
-        "first_task": args.first_task,
+        "task_seeds": task_seeds(args),
         "seeds": args.seeds,
         "max_cycles": args.max_cycles,
         "uniform_cycles": args.uniform_cycles,
@@ -561,7 +580,11 @@ def main(argv: list[str] | None = None) -> int:
     (OUT / "unseen_tasks.md").write_text(text)
     print(text)
     full = (
-        args.tasks >= 20 and args.seeds >= 3 and set(args.methods) == set(METHODS) and args.max_motions >= 12
+        not args.task_seeds
+        and args.tasks >= 20
+        and args.seeds >= 3
+        and set(args.methods) == set(METHODS)
+        and args.max_motions >= 12
     )
     if not args.no_write and (full or args.write):
         replace_section(SECTION, text)
