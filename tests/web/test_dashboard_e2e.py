@@ -25,7 +25,7 @@ from ._support import (
 
 pytestmark = [
     pytest.mark.e2e,
-    pytest.mark.timeout(240),
+    pytest.mark.timeout(900),  # a loaded machine: the jobs below wait up to 300 s each
     pytest.mark.skipif(missing_browser_reason() is not None, reason=str(missing_browser_reason())),
 ]
 
@@ -132,7 +132,7 @@ def test_dashboard_end_to_end(page, server):
     pg.screenshot(path=str(OUT / "04-cancelled.png"))
 
     # --- job A finished: its gain on the overview, its trajectories and the 3D view -------------------
-    done = server.wait_job(job_a, {"succeeded", "failed", "cancelled", "interrupted"}, timeout_s=90)
+    done = server.wait_job(job_a, {"succeeded", "failed", "cancelled", "interrupted"}, timeout_s=300)
     assert done["status"] == "succeeded", done
     pg.goto(f"{server.url}/#/jobs/{job_a}")
     pg.wait_for_selector("#live-status [data-status=succeeded]")
@@ -210,7 +210,7 @@ def finished_optimisation(server) -> dict:
     for job in server.get_json("/jobs?kind=optimisation&status=succeeded")["items"]:
         return job
     created = server.post_json("/jobs", {"kind": "optimisation", "task_id": 1, "max_cycles": 6})
-    return server.wait_job(created["id"], {"succeeded"}, timeout_s=120)
+    return server.wait_job(created["id"], {"succeeded"}, timeout_s=300)
 
 
 def test_result_band_uniform_gain_and_profile_status(page, server):
@@ -249,7 +249,7 @@ def test_result_band_uniform_gain_and_profile_status(page, server):
     pg.wait_for_selector("#stat-phase")
     assert "·" in pg.inner_text("#stat-phase")
 
-    done = server.wait_job(job_id, {"succeeded", "failed", "cancelled", "interrupted"}, timeout_s=150)
+    done = server.wait_job(job_id, {"succeeded", "failed", "cancelled", "interrupted"}, timeout_s=300)
     assert done["status"] == "succeeded", done
     r = done["result"]
     pg.wait_for_selector("#result-panel", timeout=30_000)

@@ -181,6 +181,11 @@ class CellOptimisation(StartPhases, RunReporting, RunCheckpoints):
             # task's own settings, which passed one.
             self._nominal_unsafe = True
             self._fallback = other.best_command if other.best_command is not None else other._fallback
+        elif other.best_command is not None:
+            # Until this run has a feasible answer of its own, a refused candidate runs the other
+            # run's (measured inside every limit, and faster): the cell keeps producing at the
+            # best rate known, not the task's own slower settings.
+            self._fallback = other.best_command
         if x_best is not None:
             self._x0_raw = np.asarray(x_best, dtype=float).copy()
         self._nominal_left = 0

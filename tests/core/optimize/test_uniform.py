@@ -136,6 +136,20 @@ def test_the_pipeline_never_ends_slower_than_the_uniform_answer():
         assert opt.reports[0].phase == "nominal" and sum(r.phase == "nominal" for r in opt.reports) == 4
 
 
+def test_a_refused_candidate_runs_the_uniform_answer_until_the_method_has_its_own():
+    """Between the uniform stage and the method's first feasible answer, a screened candidate runs
+    the uniform answer (measured inside every limit, faster than the task's own settings)."""
+    cell, problem = _setup(builtin_task("simple"), method="two-level")
+    opt = TaskOptimisation(cell, problem, OptimisationConfig(max_cycles=40))
+    while opt.main is None:
+        assert opt.step() is not None
+    assert opt.uniform.best_command is not None
+    assert opt.main._fallback == opt.uniform.best_command
+    assert opt.main._fallback != type(opt.main._fallback).nominal()
+    resumed = TaskOptimisation.resume(*_setup(builtin_task("simple"), method="two-level"), opt.checkpoint())
+    assert resumed.main is not None and resumed.main._fallback == opt.uniform.best_command
+
+
 def test_the_pipeline_resumes_bit_identically_in_either_stage():
     task = builtin_task("simple")
     cfg = OptimisationConfig(max_cycles=30)
