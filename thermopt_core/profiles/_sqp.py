@@ -250,6 +250,7 @@ def sqp(
     multipliers0: np.ndarray | None = None,
     max_step: float | None = None,
     warm: WarmStart | None = None,
+    hessian0: float = 1.0,
 ) -> SQPResult:
     """Minimise ``nlp`` from x0 (see the module docstring).
 
@@ -262,7 +263,8 @@ def sqp(
     search cuts a step that reaches it, like a trust region): a safeguard against long steps
     that the line search would cut to a tenth, iteration after iteration. ``warm`` (from
     :meth:`SQPResult.warm_start` of a run on a nearby problem ending at x0) replaces the first
-    B, the multipliers, the penalties and the step bound: no multiplier passes.
+    B, the multipliers, the penalties and the step bound: no multiplier passes. Otherwise the
+    first B is ``hessian0``·I (the identity by default) unless ``curvature`` gives it.
     """
     x = np.array(x0, dtype=float)
     n = x.size
@@ -271,7 +273,7 @@ def sqp(
     jac, jac_e = nlp.jacobians(x)
     n_eval, n_jac, qp_iters = 1, 1, 0
     low = None if lower is None else lower - x
-    b = np.eye(n)
+    b = hessian0 * np.eye(n)
     cur = np.zeros((n, n))
     if warm is not None:
         b = warm.hessian.copy()

@@ -185,6 +185,16 @@ class _SplineNLP:
 # line search cuts one that reaches it): the first QP step from the stretched bang-zero-bang
 # shape overshoots otherwise, and the line search cuts it to a tenth.
 _SQP_MAX_STEP = 0.3
+# Without a known curvature (no thermal row in the working set: a limit-bound problem) the SQP's
+# first B is σI with σ so small that the QP's unconstrained step ‖∇f‖∞ / σ would be this many
+# times the step bound: the bound, not the unit metric of an identity B, limits the first steps.
+# The optimum of a limit-bound problem is a vertex (as many active rows as intervals: time-optimal
+# path tracking rides a limit everywhere), which steps limited by the bound reach like a
+# sequential LP with a trust region, many rows joining the active set per step; with B = I
+# (‖∇f‖∞ is a few hundredths) the first steps were ~0.07 long and 2–10 rows joined per step.
+# Measured (32 + 32 generated motions): 12.1 → 10.8 and 11.5 → 9.8 SQP iterations per solve,
+# flat for σ from 0.003 to 0.03 or this ratio at 100 (see docs/profiles-spline.md).
+_UNCURVED_REACH = 100.0
 
 
 @dataclass(frozen=True)
@@ -229,6 +239,7 @@ def _solve_own(
         if np.array_equal(h0, state.h):  # the point the SQP evaluates first, to the bit
             nlp.ev._key, nlp.ev._state = h0.tobytes(), state
     thermal = nlp.ev.plan.thermal.size > 0
+    grad_inf = float(np.max(np.abs(nlp._grad)))
     res = own_sqp.sqp(
         nlp,
         x0,
@@ -241,6 +252,7 @@ def _solve_own(
         multiplier_passes=1,
         max_step=_SQP_MAX_STEP,
         warm=warm,
+        hessian0=1.0 if thermal else grad_inf / (_UNCURVED_REACH * _SQP_MAX_STEP),
     )
     status = {
         own_sqp.SQPStatus.OPTIMAL: SolveStatus.OPTIMAL,
