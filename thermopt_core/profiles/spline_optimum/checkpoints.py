@@ -37,10 +37,11 @@ class LimitScan:
 
 
 def probe(problem: SplineProblem) -> SplineProblem:
-    """``problem`` with :data:`SCAN_POINTS` evenly spaced limit points per piece."""
+    """``problem`` with :data:`SCAN_POINTS` evenly spaced limit points per piece (and no Gauss
+    nodes: a probe evaluates the limit rows only)."""
     n = problem.knots.size
     tau = np.tile(np.arange(1, SCAN_POINTS + 1) / (SCAN_POINTS + 1), (n - 1, 1))
-    return problem.with_inner_points(tau)
+    return problem.with_inner_points(tau, heat_nodes=False)
 
 
 def scan_limits(probe_problem: SplineProblem, h: np.ndarray) -> LimitScan:

@@ -46,41 +46,48 @@ class SplineProblem:
         self.tlim = robot.peak_torque * (1 - opt.limit_margin)
 
         self._set_points(_uniform_inner(n, max(1, opt.limit_points_per_piece)))
+        mid = (self.knots[:-1] + self.knots[1:]) / 2
+        self._piece_sign = np.sign(path.sample(mid).dq)  # of Q' on each piece (n − 1, n_j)
         self._set_friction()
         # A straight path has constant Q' and Q'' = 0: precompute what depends on them only.
-        self._const_path = None
-        if isinstance(path, LinearPath):
-            s = path.sample(np.zeros(self.points.piece.size))
-            self._const_path = self._path_terms(np.ascontiguousarray(s.dq.T), None)
+        self._const_dq = path.sample(np.zeros(1)).dq[0] if isinstance(path, LinearPath) else None
+        self._set_const_path()
         # Per piece a polynomial: m, c, g are analytic on every piece (no piece straddles a path
         # breakpoint, see .knots), so the interpolant is exact to ~1e-15 (the heat to ~1e-14).
         self._coef = _PieceChebyshev(robot, path, self)
         self._bind(thermal, resource)
 
-    def with_inner_points(self, inner_tau: np.ndarray) -> SplineProblem:
+    def with_inner_points(self, inner_tau: np.ndarray, heat_nodes: bool = True) -> SplineProblem:
         """The same problem with the limit points between the knots at ``inner_tau`` (n − 1, k),
-        any k; shares the path coefficients (their interpolant does not depend on the points)."""
+        any k; shares the path coefficients (their interpolant does not depend on the points).
+        Without ``heat_nodes`` it has no Gauss nodes: a problem for :meth:`_limit_state` and
+        :meth:`_limit_slack` only (the limit points' values are the same to the bit)."""
         inner_tau = np.asarray(inner_tau, dtype=float)
         if inner_tau.ndim != 2 or inner_tau.shape[0] != self.knots.size - 1:
             raise InvalidInput(f"inner_tau: expected shape ({self.knots.size - 1}, k), got {inner_tau.shape}")
         other = copy.copy(self)
-        other._set_points(inner_tau)
+        other._set_points(inner_tau, heat_nodes)
         other._set_friction()
-        if other._const_path is not None:
-            s = other.path.sample(np.zeros(other.points.piece.size))
-            other._const_path = other._path_terms(np.ascontiguousarray(s.dq.T), None)
+        other._set_const_path()
         if hasattr(other._coef, "for_points"):
             other._coef = other._coef.for_points(other)
         other._bind(other.thermal, other.resource)
         return other
+
+    def _set_const_path(self) -> None:
+        """On a straight path, the Q'-dependent terms of :meth:`_path_terms` at every point (Q' is
+        the same everywhere, Q'' = 0); None on other paths."""
+        self._const_path = None
+        if self._const_dq is not None:
+            dq = np.repeat(self._const_dq[:, None], self.points.piece.size, axis=1)  # (n_j, P)
+            self._const_path = self._path_terms(dq, None)
 
     def _set_friction(self) -> None:
         """Coulomb torque F_s sign(q̇) per point, (n_j, P), from the sign of Q' on its piece (a
         piece holds no reversal, see :mod:`.knots`), and at each reversal knot the mean of its two
         sides, with half their difference kept as a margin of the torque rows (both sides hold)."""
         n = self.knots.size
-        mid = (self.knots[:-1] + self.knots[1:]) / 2
-        sign = np.sign(self.path.sample(mid).dq)  # (n − 1, n_j)
+        sign = self._piece_sign  # (n − 1, n_j)
         coul = self.coulomb[:, None] * sign.T[:, self.points.piece]  # (n_j, P)
         left = self.coulomb[:, None] * sign[:-1].T  # inner knots 1 … n − 2: the piece before …
         right = self.coulomb[:, None] * sign[1:].T  # … and after
@@ -90,13 +97,14 @@ class SplineProblem:
         self._coul = coul
         self._rev_margin = (margin / self.tlim[:, None]).T.ravel()  # point-major, like the torque rows
 
-    def _set_points(self, inner_tau: np.ndarray) -> None:
+    def _set_points(self, inner_tau: np.ndarray, heat_nodes: bool = True) -> None:
         """Every point-dependent array, for limit points at fractions ``inner_tau`` (n − 1, k) of
-        each piece besides the knots (the same k on every piece)."""
+        each piece besides the knots (the same k on every piece); no Gauss nodes without
+        ``heat_nodes``."""
         opt, n = self.options, self.knots.size
         # Points: the knots (τ = 0 of each piece, τ = 1 of the last) and evenly spaced points
         # inside each piece carry the limit checks; the Gauss nodes carry the heat integral.
-        gx, gw = _gauss_nodes(self.gauss_points)
+        gx, gw = _gauss_nodes(self.gauss_points) if heat_nodes else (np.zeros(0), np.zeros(0))
         self._plan_cache: dict = {}  # see _plan; a new point layout starts an empty one
         pieces = np.arange(n - 1)
         inside = np.asarray(inner_tau, dtype=float)  # (n − 1, per piece)
@@ -134,7 +142,11 @@ class SplineProblem:
         self._al01, self._be01 = np.stack([self._al0, self._al1]), np.stack([self._be0, self._be1])
         pairs = ((self._al0, self._al1), (self._be0, self._be1), (u, tau))
         self._combine = self._combine_rows(pairs, piece, n)
-        self._combine_limit = self._combine_rows([(c0[:nl], c1[:nl]) for c0, c1 in pairs], piece[:nl], n)
+        self._combine_limit = (
+            self._combine
+            if p_all == nl
+            else self._combine_rows([(c0[:nl], c1[:nl]) for c0, c1 in pairs], piece[:nl], n)
+        )
         l0, l1 = self.knots[piece], self.knots[piece + 1]
         self._base = l0 * u + l1 * tau
         self._dl = l1 - l0
