@@ -22,25 +22,38 @@ def heat_jacobian(problem: SplineProblem, s: _State, plan: _RowPlan, lam_x, ld_x
     q = problem._quad
     n = problem.robot.n_joints
     tq, vq = s.torque[:, q], s.qd[:, q]
-    sum_w = problem._by_piece_t * s.weights[:, None]  # Σ_p w_p (·) over each piece's points
+    if problem.options.quadrature == "gauss":
+        # Gauss nodes piece-major, g per piece with w_p = h_i·gw_k: the sums over each piece's
+        # nodes are products with the g rule weights (no dense points × pieces matrix).
+        n_p, gw = problem.knots.size - 1, problem._gauss_w[: problem.gauss_points]
+        h = s.h
+
+        def piece_sum(x: np.ndarray, weighted: bool = True) -> np.ndarray:
+            """Σ_p w_p x_p (or Σ_p ∂w_p/∂h_i x_p without ``weighted``) per piece, (…, n − 1)."""
+            out = x.reshape(*x.shape[:-1], n_p, -1) @ gw
+            return out * h if weighted else out
+    else:
+        sum_w = problem._by_piece_t * s.weights[:, None]  # Σ_p w_p (·) over each piece's points
+
+        def piece_sum(x: np.ndarray, weighted: bool = True) -> np.ndarray:
+            return x @ sum_w if weighted else x @ problem._dweights_t
+
     # Σ_p w_p 2Γ ∂Γ/∂(h_i, a0, a1) per joint and piece, (n, 3, n−1); then through A.
-    z = (tq_x[:, :, q] * (2 * tq)[:, None, :]).reshape(3 * n, -1) @ sum_w
-    z = z.reshape(n, 3, -1)
-    z[:, 0] += (tq * tq) @ problem._dweights_t
+    z = piece_sum(tq_x[:, :, q] * (2 * tq)[:, None, :])
+    z[:, 0] += piece_sum(tq * tq, weighted=False)
     y = (plan.heat_a @ z.reshape(n, -1)).reshape(-1, 3, z.shape[2])
     if s.ddq is None:
         # Straight path: q̇ = Q' λ̇ with Q' constant, so Bq̇² = λ̇² (B Q'²) per point.
         bq = plan.heat_b @ (s.dq[:, 0] * s.dq[:, 0])
         ld = s.ld[q]
-        v = (ld_x[:, q] * (2 * ld)) @ sum_w  # (3, n−1)
-        v[0] += (ld * ld) @ problem._dweights_t
+        v = piece_sum(ld_x[:, q] * (2 * ld))  # (3, n−1)
+        v[0] += piece_sum(ld * ld, weighted=False)
         y += bq[:, None, None] * v
     else:
         # ∂q̇ = Q'' λ̇ ∂λ + Q' ∂λ̇
         vq_x = s.dq[:, None, q] * ld_x[:, q] + s.ddq[:, None, q] * (s.ld[q] * lam_x[:, q])
-        z = (vq_x * (2 * vq)[:, None, :]).reshape(3 * n, -1) @ sum_w
-        z = z.reshape(n, 3, -1)
-        z[:, 0] += (vq * vq) @ problem._dweights_t
+        z = piece_sum(vq_x * (2 * vq)[:, None, :])
+        z[:, 0] += piece_sum(vq * vq, weighted=False)
         y += (plan.heat_b @ z.reshape(n, -1)).reshape(-1, 3, z.shape[2])
     return y
 
