@@ -87,6 +87,37 @@ def test_curvature_callback_gives_newton_steps():
     assert res.iterations <= plain.iterations
 
 
+class Vertex:
+    """min −0.03 Σx s.t. 1 − x_i − 0.1 x_i² ≥ 0: the optimum is a vertex, every row active, at
+    x_i = (√1.4 − 1) / 0.2, with a small gradient (as in a limit-bound spline problem)."""
+
+    n = 10
+
+    def objective(self, x):
+        return float(-0.03 * x.sum()), np.full(self.n, -0.03)
+
+    def constraints(self, x):
+        return 1.0 - x - 0.1 * x * x, None
+
+    def jacobians(self, x):
+        return -np.diag(1.0 + 0.2 * x), None
+
+    def grow(self, x):
+        return None
+
+
+def test_a_small_first_hessian_reaches_a_vertex_optimum_in_fewer_steps():
+    # B = I keeps the steps near |∇f| = 0.03 (the run creeps towards the vertex); σI with
+    # σ = |∇f| / (100 · step bound) lets the step bound (a trust region) limit them.
+    x0, opt = np.zeros(Vertex.n), (np.sqrt(1.4) - 1) / 0.2
+    small = sqp(Vertex(), x0, tol=1e-12, feas_tol=1e-12, max_step=0.3, hessian0=0.03 / 30)
+    assert small.status is SQPStatus.OPTIMAL
+    np.testing.assert_allclose(small.x, opt, atol=1e-9)
+    assert small.iterations <= 10
+    unit = sqp(Vertex(), x0, tol=1e-12, feas_tol=1e-12, max_step=0.3, max_iter=30)
+    assert unit.status is SQPStatus.ITERATION_LIMIT  # still creeping after 30 steps
+
+
 def test_iteration_limit_is_reported():
     res = sqp(Circle(), np.array([0.5, 0.2]), tol=1e-14, max_iter=2)
     assert res.status is SQPStatus.ITERATION_LIMIT and res.iterations == 2
