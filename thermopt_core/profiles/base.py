@@ -16,6 +16,8 @@ from ..path import JointPath, path_coefficients
 from ..robot import RobotModel
 from ..thermal import ThermalModel
 
+REST_RATE = 1e-9  # 1/s: a |λ̇| below this is a rest end (rounding of either sign)
+
 __all__ = ["TimeLaw", "Profile", "ProfileSample"]
 
 
@@ -84,6 +86,12 @@ class Profile:
         """Everything at times ``t`` (N,) — torques by the planner's robot model (eq. 37)."""
         t = np.asarray(t, dtype=float)
         lam, ld, ldd = self.time_law.evaluate(t)
+        # At a rest end λ̇ is 0 up to rounding, of either sign (±1e-16). Friction at rest is
+        # anywhere within ±F_s; the value continuous with the motion is F_s·sign(Q') (the spline's
+        # own model, eq. 39). A λ̇ of REST_RATE·1e-3 gives it that sign through every consumer's
+        # sign(q̇) (the cell's true dynamics among them), while a rounding sign or an exact 0
+        # made a sample at t = 0 or t_f jump by F_s or 2·F_s: a false "peak |Γ| above its limit".
+        ld = np.where(np.abs(ld) < REST_RATE, 1e-3 * REST_RATE, ld)
         coef = path_coefficients(self.robot, self.path, np.clip(lam, 0.0, 1.0))
         return ProfileSample(
             t,

@@ -19,6 +19,7 @@ __all__ = [
     "SplineTimeLaw",
     "knot_accelerations",
     "knot_acceleration_sensitivity",
+    "lambda_dot_minima",
     "local_time_law",
     "time_law_values",
 ]
@@ -153,3 +154,18 @@ class SplineTimeLaw(TimeLaw):
         piece = np.array([0, last])
         tau = np.array([0.0, (self.duration - self.times[last]) / self.h[last]])
         return time_law_values(self.knots, self.h, self.acc, piece, tau)[1]
+
+
+def lambda_dot_minima(knots: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each piece's interior minimum of λ̇ (eq. 33), exactly: τ (n − 1,) and λ̇ there (+inf on a
+    piece without one). λ̈ is linear on a piece, so λ̇ is least inside it only where λ̈ crosses
+    zero upwards, at τ* = a0 / (a0 − a1); a law leaving or reaching rest with the wrong end
+    acceleration (λ̈(0) < 0, λ̈(t_f) > 0) runs back along the path there."""
+    acc = knot_accelerations(knots, h, 0.0, 0.0)
+    a0, a1 = acc[:-1], acc[1:]
+    dips = (a0 < 0) & (a1 > 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        tau = np.where(dips, a0 / (a0 - a1), 0.5)
+    pieces = np.arange(h.size)
+    ld = time_law_values(knots, h, acc, pieces, tau)[1]
+    return tau, np.where(dips, ld, np.inf)

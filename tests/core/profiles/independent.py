@@ -85,7 +85,8 @@ def verify(robot, path, thermal, law, resource=None, dt: float = 1e-3) -> dict[s
     out = {
         "velocity": float(np.max(np.abs(all_qd) / np.asarray(model.velocityLimit)) - 1),
         "torque": float(np.max(np.abs(all_tau) / np.asarray(model.effortLimit)) - 1),
-        "monotone": float(-min(0.0, law.evaluate(t_nodes)[1].min())),
+        # λ̇ ≥ 0 (the law never runs back along the path), relative: −min λ̇·t_f at the nodes
+        "monotone": float(-min(0.0, law.evaluate(t_nodes)[1].min()) * law.duration),
     }
     if thermal is not None:
         heat = thermal.A @ (w @ tau**2) + thermal.B @ (w @ qd**2)
@@ -97,5 +98,5 @@ def verify(robot, path, thermal, law, resource=None, dt: float = 1e-3) -> dict[s
 
 
 def worst(violation: dict) -> float:
-    """The largest of the relative violations (thermal, torque, velocity)."""
-    return max(v for k, v in violation.items() if k in ("thermal", "torque", "velocity"))
+    """The largest of the relative violations (thermal, torque, velocity, monotone)."""
+    return max(v for k, v in violation.items() if k in ("thermal", "torque", "velocity", "monotone"))

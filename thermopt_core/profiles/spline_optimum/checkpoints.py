@@ -13,27 +13,37 @@ from __future__ import annotations
 
 import numpy as np
 
-from .problem import SplineProblem
+from ..spline import lambda_dot_minima
+from .problem import MONOTONE_SCAN_WEIGHT, SplineProblem
 
 __all__ = ["SCAN_POINTS", "LimitScan", "scan_limits", "adapted_points", "map_rows", "row_map"]
 
 SCAN_POINTS = 24  # evenly spaced probe points per piece
+END_SHARE = 0.02  # of an end piece: where its λ̇ ≥ 0 row goes when the law runs back at that end
 
 
 class LimitScan:
-    """The slack of the tightest limit row at each probe point of each piece, (n − 1, S)."""
+    """The slack of the tightest limit row at each probe point of each piece, (n − 1, S), λ̇ ≥ 0
+    among them (weighted, :data:`.problem.MONOTONE_SCAN_WEIGHT`); and each piece's exact least
+    λ̇ (:func:`lambda_dot_minima`), which the scan's grid can step over."""
 
-    def __init__(self, problem: SplineProblem, worst: np.ndarray) -> None:
-        """``worst``: :meth:`SplineProblem._limit_slack` of ``problem`` at the intervals scanned."""
+    def __init__(self, problem: SplineProblem, worst: np.ndarray, h: np.ndarray | None = None) -> None:
+        """``worst``: :meth:`SplineProblem._limit_slack` of ``problem`` at the intervals scanned
+        ``h`` (None: no exact λ̇ minima)."""
         n = problem.knots.size
         self.knots_slack = worst[:n]
         self.slack = worst[n:].reshape(n - 1, -1)
         self.tau = problem.inner_tau
+        self.mono_tau = np.full(n - 1, 0.5)
+        self.mono_slack = np.full(n - 1, np.inf)
+        if h is not None:
+            self.mono_tau, ld = lambda_dot_minima(problem.knots, np.asarray(h, dtype=float))
+            self.mono_slack = MONOTONE_SCAN_WEIGHT * max(float(np.sum(h)), 1e-3) * ld
 
     @property
     def min_slack(self) -> float:
         """The smallest slack over every probe point and knot (normalised: 1 − |Γ|/Γ_lim, …)."""
-        return float(min(self.slack.min(), self.knots_slack.min()))
+        return float(min(self.slack.min(), self.knots_slack.min(), self.mono_slack.min()))
 
 
 def probe(problem: SplineProblem) -> SplineProblem:
@@ -46,7 +56,7 @@ def probe(problem: SplineProblem) -> SplineProblem:
 
 def scan_limits(probe_problem: SplineProblem, h: np.ndarray) -> LimitScan:
     """:class:`LimitScan` of the intervals h on a probe problem (see :func:`probe`)."""
-    return LimitScan(probe_problem, probe_problem._limit_slack(h))
+    return LimitScan(probe_problem, probe_problem._limit_slack(h, monotone=True), h)
 
 
 def _refined(tau: np.ndarray, val: np.ndarray, k: np.ndarray) -> np.ndarray:
@@ -87,9 +97,18 @@ def adapted_points(scan: LimitScan, current: np.ndarray, adaptive: int, accept: 
         order = np.pad(order, ((0, 0), (0, adaptive - order.shape[1])), mode="edge")
     n_cand = np.minimum(is_min.sum(axis=1), adaptive)
     out[:, k_cur:] = _refined(scan.tau, val, order)
+    # A piece's exact least λ̇, where below zero, takes the last slot (a row there holds λ̇ ≥ 0 on
+    # the whole piece: λ̇ is quadratic in τ with its minimum at that point).
+    backs = scan.mono_slack < -accept
+    # (on the end pieces the law leaves or reaches rest: λ̇ is 0 at that end, and a row within
+    # END_SHARE of it confines the dip there, where its depth is second order in the share)
+    tau = scan.mono_tau.copy()
+    tau[0], tau[-1] = min(tau[0], END_SHARE), max(tau[-1], 1.0 - END_SHARE)
+    out[backs, -1] = tau[backs]
+    n_cand = np.where(backs, np.minimum(n_cand, adaptive - 1), n_cand)
     rows = np.arange(n_p)
     for slot in range(adaptive):  # fillers, one slot at a time: the middle of the widest gap
-        fill = n_cand <= slot
+        fill = (n_cand <= slot) & ~(backs & (slot == adaptive - 1))
         if not fill.any():
             continue
         taus = np.where(np.arange(k_cur + adaptive) < k_cur + slot, out, 1.0)[fill]

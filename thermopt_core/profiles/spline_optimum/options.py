@@ -67,8 +67,27 @@ class SplineOptions:
     verify_dt: float = 1e-3  # dense re-check of the result (s); 0 disables
 
     def __post_init__(self) -> None:
+        for name in ("knots", "max_iter", "adaptive_points", "adapt_rounds", "limit_points_per_piece"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+                raise InvalidInput(f"{name}: a whole number, got {value!r}")
         if not 3 <= self.knots <= 400:
             raise InvalidInput(f"knots: between 3 and 400, got {self.knots}")
+        if self.max_iter < 1 or self.adapt_rounds < 0:
+            raise InvalidInput(
+                f"max_iter: at least 1, adapt_rounds: at least 0, got {self.max_iter}, {self.adapt_rounds}"
+            )
+        # (a negative margin would let the planner's model pass each limit by that share)
+        if not 0.0 <= self.limit_margin < 1.0:
+            raise InvalidInput(f"limit_margin: in [0, 1), got {self.limit_margin}")
+        for name in ("tol", "verify_dt"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value >= 0.0):
+                raise InvalidInput(
+                    f"{name}: finite and at least 0 (verify_dt 0 disables the check), got {value}"
+                )
+        if self.coefficient_grid < 4:
+            raise InvalidInput(f"coefficient_grid: at least 4 λ values, got {self.coefficient_grid}")
         if self.quadrature not in ("gauss", "trapezoid"):
             raise InvalidInput(f"quadrature: 'gauss' or 'trapezoid', got {self.quadrature!r}")
         if self.solver not in ("sqp", "scipy", "nlopt"):

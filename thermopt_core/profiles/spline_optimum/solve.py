@@ -9,7 +9,8 @@ import threading
 import numpy as np
 
 from ..._blas import single_threaded_blas
-from ...path import JointPath
+from ...errors import InvalidInput
+from ...path import JointPath, check_path_limits
 from ...robot import RobotModel
 from ...thermal import ThermalModel
 from ..base import Profile
@@ -19,7 +20,7 @@ from .options import InfeasibleBudgetError, SolveStatus, SplineOptions, SplineRe
 from .problem import SplineProblem
 from .solvers import _Evaluator, _grown_working_set, _initial_working_set, _solve_own, _sqp
 from .start import _FEASIBILITY_TOL, _first_iterate, _initial_shape, _restore_feasibility, _stretched
-from .verify import _verify_and_stretch, split_lambdas
+from .verify import DENSE_MONOTONE_TOL, _verify_and_stretch, split_lambdas
 
 
 def spline_optimum(
@@ -32,10 +33,37 @@ def spline_optimum(
     """The shortest spline time law along ``path`` under the thermal budget and the limits.
 
     ``resource`` is p of eq. (6) in K·s per thermal point; ``None`` means 0 — the motion on
-    its own respects T_max. Raises :class:`InfeasibleBudgetError` when no duration can.
+    its own respects T_max. Raises :class:`InfeasibleBudgetError` when no duration can,
+    :class:`InvalidInput` (or :class:`JointLimitError`) naming what is wrong with an input.
     """
+    _check_inputs(robot, path, thermal, resource, options or SplineOptions())
     with single_threaded_blas():
         return _spline_optimum(robot, path, thermal, resource, options)
+
+
+def _check_inputs(robot, path, thermal, resource, opt: SplineOptions) -> None:
+    """What the problem needs of its inputs, as errors that name the input (a path or a thermal
+    model of another robot, a resource that is not a number, a path outside the joint ranges,
+    nothing to bound the duration)."""
+    n = robot.n_joints
+    if thermal is not None and thermal.n_joints != n:
+        raise InvalidInput(f"thermal: a model of {thermal.n_joints} joints, the robot has {n}")
+    if resource is not None and not np.all(np.isfinite(np.asarray(resource, dtype=float))):
+        raise InvalidInput(
+            f"resource: every value must be a finite number (K·s), got {np.asarray(resource).tolist()}"
+        )
+    if thermal is None and not (opt.velocity_limits or opt.torque_limits):
+        raise InvalidInput(
+            "options: without velocity or torque limits and a thermal model nothing bounds the duration"
+        )
+
+
+def _check_path(robot, path) -> None:
+    """The path's joints are the robot's and inside its ranges (once per set-up: it is cached)."""
+    joints = np.asarray(path.sample(np.zeros(1)).q).shape[-1]
+    if joints != robot.n_joints:
+        raise InvalidInput(f"path: {joints} joint values per configuration, the robot has {robot.n_joints}")
+    check_path_limits(robot, path)
 
 
 # The set-up of a motion's problem (the knots, the path coefficients at every point, the
@@ -64,6 +92,7 @@ def _setup(robot, path, thermal, resource, opt: SplineOptions) -> tuple[SplinePr
         else:
             hit = None
     if hit is None:
+        _check_path(robot, path)
         knots, h0 = _initial_shape(robot, path, opt.knots)
         template = SplineProblem(robot, path, None, knots, None, opt)
         template.probe_problem = probe(template)  # shared by every problem rebound from it
@@ -242,6 +271,15 @@ def _spline_optimum(robot, path, thermal, resource, options) -> SplineResult:
         if stretch_verify != 1.0:
             best_state = problem._state(best)
     stretch = stretch_verify * (restored if restored is not None else 1.0)
+    backwards = first_check is not None and first_check.get("monotone", 0.0) > DENSE_MONOTONE_TOL
+    if backwards and status is SolveStatus.OPTIMAL:
+        # λ̇ ≥ 0 holds at the check points only, and the scan's extra points did not catch every
+        # dip (a stretch cannot repair it): not a solution to report as optimal.
+        status = SolveStatus.SOLVER_STOPPED
+        message = (
+            f"the time law runs back along the path between check points (min λ̇·t_f = "
+            f"{-first_check['monotone']:.2e}); {message}"
+        )
     solver_status = status
     if stretch != 1.0 and status in (SolveStatus.OPTIMAL, SolveStatus.ITERATION_LIMIT):
         status = SolveStatus.REPAIRED  # info["solver_status"] keeps what the solver said

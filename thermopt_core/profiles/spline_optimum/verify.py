@@ -17,12 +17,13 @@ import numpy as np
 from ...path import JointPath
 from ...robot import RobotModel
 from ...thermal import ThermalModel
-from ..spline import SplineTimeLaw
+from ..spline import SplineTimeLaw, lambda_dot_minima
 from .knots import joint_reversals, path_breaks
 
 __all__ = [
     "DENSE_LIMIT_TOL",
     "DENSE_THERMAL_TOL",
+    "DENSE_MONOTONE_TOL",
     "dense_violation",
     "split_lambdas",
     "split_times",
@@ -34,6 +35,8 @@ __all__ = [
 # feasibility tolerance is the same 1e-9) — relative to budget·t_f that is 1e-9 / t_f.
 DENSE_LIMIT_TOL = 1e-9
 DENSE_THERMAL_TOL = 1e-9
+# −min λ̇·t_f: a law running back along the path by more than this is not a solution
+DENSE_MONOTONE_TOL = 1e-6
 HEAT_NODES = 8
 # s; on the 32 generated motions of issue 15 (0.5–10.7 s, straight and via) the heat of the
 # optimum agrees with the same rule on 1 ms sub-intervals to ≤ 2.5e-14 relative at 20, 40 and
@@ -146,6 +149,11 @@ def dense_violation(
     t_heat, w = _heat_nodes(cuts) if thermal is not None else (np.zeros(0), np.zeros(0))
     qd, tau = _dynamics(robot, path, law, np.concatenate([t_lim, t_heat]))
     out = {}
+    # λ̇ ≥ 0 (the law never runs back along the path), as −min λ̇·t_f: on the limit times and at
+    # each piece's exact interior minimum (a dip at a rest end can be shorter than dt)
+    ld = law.evaluate(t_lim)[1]
+    least = min(float(np.min(ld)), float(np.min(lambda_dot_minima(law.knots, law.h)[1])))
+    out["monotone"] = -least * t_f
     if velocity_limits:
         out["velocity"] = float(np.max(np.abs(qd) / robot.velocity_limit - 1))
     if torque_limits:
@@ -159,10 +167,12 @@ def dense_violation(
 
 
 def _dense_ok(violation: dict[str, float], t_f: float) -> bool:
-    """Whether a :func:`dense_violation` result (of a motion of duration t_f) passes."""
+    """Whether a :func:`dense_violation` result (of a motion of duration t_f) passes its limits and
+    heat (what a stretch repairs; λ̇ ≥ 0 it cannot: :data:`DENSE_MONOTONE_TOL`, for the status)."""
     return all(
         (v * t_f <= DENSE_THERMAL_TOL) if k == "thermal" else (v <= DENSE_LIMIT_TOL)
         for k, v in violation.items()
+        if k != "monotone"
     )
 
 

@@ -1,0 +1,92 @@
+"""The time law never runs back along the path: λ̇ ≥ 0 between the check points too, and a profile's
+samples at its rest ends are continuous with the motion (a hostile review found a thermally bound
+wrist move whose law ran back at its end by λ̇ = −0.125, past the joint's range, as `optimal`)."""
+
+import numpy as np
+import pytest
+
+from thermopt_core.errors import InvalidInput
+from thermopt_core.path import LinearPath
+from thermopt_core.profiles import SplineOptions, spline_optimum
+from thermopt_core.profiles.spline import SplineTimeLaw, lambda_dot_minima
+from thermopt_core.robot import JointLimitError, Payload, default_rx90
+from thermopt_core.thermal.defaults import default_thermal_model
+
+# J5 alone up to its upper limit with a 5.49 kg part, the thermal budget binding (review seed 15151)
+_START = [-1.5657254063133264, -0.14959374368041645, -0.7001451002013183, 1.1485021688777657]
+WRIST_MOVE = np.array(
+    [_START + [1.1763941652544117, 0.1393789496487328], _START + [2.0943951023931953, 0.1393789496487328]]
+)
+WRIST_RESOURCE = np.array(
+    [-9.090668407904205, -8.825890752821605, -8.09410031428402, -6.7499320627143025]
+    + [23.152038698892326, 0.3227773228637396]
+)
+
+
+def test_the_least_rate_of_each_piece_is_exact():
+    rng = np.random.default_rng(5)
+    knots = np.linspace(0.0, 1.0, 12)
+    for _ in range(20):
+        h = rng.uniform(0.01, 0.3, 11)
+        h[-1] *= rng.uniform(1, 8)  # a long last piece: the law overshoots and comes back
+        law = SplineTimeLaw(knots, h)
+        tau, least = lambda_dot_minima(knots, h)
+        for i in range(h.size):
+            t = law.times[i] + h[i] * np.linspace(0, 1, 20001)
+            fine = law.evaluate(t)[1].min()
+            if np.isfinite(least[i]):
+                assert least[i] == pytest.approx(fine, abs=1e-6 * np.abs(law.evaluate(t)[1]).max())
+            else:  # no interior minimum: λ̇ is least at the piece's ends
+                assert fine >= min(law.evaluate(t[[0, -1]])[1]) - 1e-12
+
+
+@pytest.mark.parametrize("knots", [15, 30])
+def test_a_thermally_bound_move_to_a_joint_limit_does_not_run_back(knots):
+    robot = default_rx90().with_payload(Payload(mass=5.49, com=(0.0, 0.0, 0.05)))
+    path = LinearPath(WRIST_MOVE[0], WRIST_MOVE[1])
+    res = spline_optimum(robot, path, default_thermal_model(), WRIST_RESOURCE, SplineOptions(knots=knots))
+    law = res.profile.time_law
+    t = np.linspace(0.0, law.duration, 400_001)
+    lam, ld, _ = law.evaluate(t)
+    least = min(ld.min(), lambda_dot_minima(law.knots, law.h)[1].min())
+    assert res.status.value == "optimal"
+    assert -least * law.duration <= 1e-6  # λ̇ ≥ 0 to the dense check's tolerance
+    assert lam.max() <= 1.0 + 1e-9  # so the joint stays inside its range
+    assert res.info["dense_check"]["monotone"] <= 1e-6
+
+
+def test_samples_at_the_rest_ends_are_continuous_with_the_motion():
+    """At t = 0 and t_f λ̇ is 0 up to rounding; the Coulomb term keeps the motion's sign there
+    instead of a rounding sign (a false torque above the peak at t_f before)."""
+    robot, thermal = default_rx90(), default_thermal_model()
+    path = LinearPath(np.array([0.1, -0.5, 0.3, 0.2, 0.4, -0.1]), np.array([1.2, 0.4, -0.6, 1.1, 1.3, 0.8]))
+    prof = spline_optimum(robot, path, thermal).profile
+    t_f = prof.duration
+    s = prof.sample(np.array([0.0, 1e-7, t_f - 1e-7, t_f]))
+    scale = robot.peak_torque
+    assert np.all(np.abs(s.torque[0] - s.torque[1]) / scale < 1e-4)
+    assert np.all(np.abs(s.torque[3] - s.torque[2]) / scale < 1e-4)
+    assert np.all(np.abs(s.qd[[0, 3]]) < 1e-9)
+
+
+def test_inputs_are_checked_where_they_enter():
+    robot, thermal = default_rx90(), default_thermal_model()
+    q0 = np.array([0.1, -0.5, 0.3, 0.2, 0.4, -0.1])
+    path = LinearPath(q0, q0 + 0.5)
+    with pytest.raises(InvalidInput, match="path: 5 joint values"):
+        spline_optimum(robot, LinearPath(q0[:5], q0[:5] + 0.5), thermal)
+    with pytest.raises(JointLimitError, match="joint_5"):
+        spline_optimum(robot, LinearPath(q0, q0 + np.array([0, 0, 0, 0, 3.0, 0])), thermal)
+    with pytest.raises(InvalidInput, match="resource: every value must be a finite"):
+        spline_optimum(robot, path, thermal, np.full(6, np.nan))
+    with pytest.raises(InvalidInput, match="nothing bounds the duration"):
+        spline_optimum(robot, path, None, None, SplineOptions(velocity_limits=False, torque_limits=False))
+    for bad, field in (
+        ({"knots": 30.5}, "knots"),
+        ({"knots": "30"}, "knots"),
+        ({"limit_margin": -0.5}, "limit_margin"),
+        ({"verify_dt": -1.0}, "verify_dt"),
+        ({"max_iter": 0}, "max_iter"),
+    ):
+        with pytest.raises(InvalidInput, match=field):
+            SplineOptions(**bad)
