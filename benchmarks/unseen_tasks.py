@@ -3,6 +3,8 @@
     .venv/bin/python benchmarks/unseen_tasks.py [-j 2] [--tasks 20] [--seeds 3] [--max-cycles 300]
     .venv/bin/python benchmarks/unseen_tasks.py --tasks 2 --seeds 1 --max-cycles 60   # quick check
     .venv/bin/python benchmarks/unseen_tasks.py --render-only                         # from out/
+    .venv/bin/python benchmarks/unseen_tasks.py --task-seeds 1 4 5 --methods two-level --point-estimate \
+        --seeds 1 --max-cycles 60 --no-write             # the confidence's cost on chosen tasks
 
 Tasks come from :func:`thermopt_core.cell.generate.generate_case` (task seeds 0..N−1; each case
 carries its own T_max and states whether the thermal constraint or the torques bind at the uniform
