@@ -16,7 +16,9 @@ from ..path import JointPath, path_coefficients
 from ..robot import RobotModel
 from ..thermal import ThermalModel
 
-REST_RATE = 1e-9  # 1/s: a |λ̇| below this is a rest end (rounding of either sign)
+# −λ̇·t_f below this is no motion back along the path but rest (the dense check of the spline
+# optimum accepts a law to this tolerance, spline_optimum.verify); a sample there is read as rest
+MONOTONE_TOL = 1e-6
 
 __all__ = ["TimeLaw", "Profile", "ProfileSample"]
 
@@ -86,12 +88,14 @@ class Profile:
         """Everything at times ``t`` (N,) — torques by the planner's robot model (eq. 37)."""
         t = np.asarray(t, dtype=float)
         lam, ld, ldd = self.time_law.evaluate(t)
-        # At a rest end λ̇ is 0 up to rounding, of either sign (±1e-16). Friction at rest is
+        # At a rest end λ̇ is 0 up to rounding, of either sign (±1e-16), and a law the spline's
+        # dense check accepts may dip below 0 by MONOTONE_TOL / t_f there. Friction at rest is
         # anywhere within ±F_s; the value continuous with the motion is F_s·sign(Q') (the spline's
-        # own model, eq. 39). A λ̇ of REST_RATE·1e-3 gives it that sign through every consumer's
-        # sign(q̇) (the cell's true dynamics among them), while a rounding sign or an exact 0
-        # made a sample at t = 0 or t_f jump by F_s or 2·F_s: a false "peak |Γ| above its limit".
-        ld = np.where(np.abs(ld) < REST_RATE, 1e-3 * REST_RATE, ld)
+        # own model, eq. 39). A λ̇ of +1e-12 gives it that sign through every consumer's sign(q̇)
+        # (the cell's true dynamics among them), while a rounding sign or an exact 0 made a sample
+        # at t = 0 or t_f jump by F_s or 2·F_s: a false "peak |Γ| above its limit", and heat.
+        rest = MONOTONE_TOL / max(self.duration, 1e-9)
+        ld = np.where((ld <= 1e-12) & (ld > -rest), 1e-12, ld)
         coef = path_coefficients(self.robot, self.path, np.clip(lam, 0.0, 1.0))
         return ProfileSample(
             t,

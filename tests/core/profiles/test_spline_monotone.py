@@ -90,3 +90,30 @@ def test_inputs_are_checked_where_they_enter():
     ):
         with pytest.raises(InvalidInput, match=field):
             SplineOptions(**bad)
+
+
+def test_a_dip_the_dense_check_accepts_is_sampled_as_rest():
+    """The law may end within the dense check's tolerance of running back (−λ̇·t_f ≤ 1e-6, in the
+    last 0.05 % of t_f at 120 knots here): its samples keep the motion's direction, so the
+    Coulomb term and the heat integrated from them are the model's (4.9e-4 of the budget over
+    it before, with the sign flipped there)."""
+    robot = default_rx90().with_payload(Payload(mass=5.49, com=(0.0, 0.0, 0.05)))
+    path = LinearPath(WRIST_MOVE[0], WRIST_MOVE[1])
+    thermal = default_thermal_model()
+    res = spline_optimum(robot, path, thermal, WRIST_RESOURCE, SplineOptions(knots=120))
+    assert res.status.value == "optimal"
+    prof, t_f = res.profile, res.profile.duration
+    t = np.concatenate([np.linspace(0, 2e-3 * t_f, 2001), np.linspace((1 - 2e-3) * t_f, t_f, 2001)])
+    s = prof.sample(t)
+    dq = path.sample(np.clip(s.lam, 0.0, 1.0)).dq
+    moving = np.abs(dq) > 1e-9
+    assert np.all(np.sign(s.qd)[moving] == np.sign(dq)[moving])
+    # the heat of the samples (fine Gauss rule) meets budget + resource as the solver's does
+    xg, wg = np.polynomial.legendre.leggauss(8)
+    edges = np.linspace(0.0, t_f, 20_001)
+    half, mid = np.diff(edges) / 2, (edges[:-1] + edges[1:]) / 2
+    nodes, w = (mid[:, None] + half[:, None] * xg).ravel(), (half[:, None] * wg).ravel()
+    g = prof.sample(nodes)
+    heat = thermal.A @ (w @ g.torque**2) + thermal.B @ (w @ g.qd**2)
+    budget = thermal.budget_rate * t_f
+    assert np.max((heat - budget - WRIST_RESOURCE) / budget) <= 1e-7

@@ -52,7 +52,9 @@ class SplineOptions:
     # limit checks per piece added, between solves, where the limits bind (each piece's worst
     # points on a fine scan) until no limit is exceeded between check points
     adaptive_points: int = 2
-    adapt_rounds: int = 4  # re-solves with moved check points before a stretch repairs the rest
+    # re-solves with added check points before a stretch repairs the rest (a law that runs back at
+    # a rest end can need 5–8: each round confines its dip closer to the end)
+    adapt_rounds: int = 8
     zero_end_acceleration: bool = False
     velocity_limits: bool = True
     torque_limits: bool = True

@@ -17,6 +17,7 @@ import numpy as np
 from ...path import JointPath
 from ...robot import RobotModel
 from ...thermal import ThermalModel
+from ..base import MONOTONE_TOL
 from ..spline import SplineTimeLaw, lambda_dot_minima
 from .knots import joint_reversals, path_breaks
 
@@ -35,8 +36,9 @@ __all__ = [
 # feasibility tolerance is the same 1e-9) — relative to budget·t_f that is 1e-9 / t_f.
 DENSE_LIMIT_TOL = 1e-9
 DENSE_THERMAL_TOL = 1e-9
-# −min λ̇·t_f: a law running back along the path by more than this is not a solution
-DENSE_MONOTONE_TOL = 1e-6
+# −min λ̇·t_f: a law running back along the path by more than this is not a solution (below it,
+# Profile.sample reads the law as at rest)
+DENSE_MONOTONE_TOL = MONOTONE_TOL
 HEAT_NODES = 8
 # s; on the 32 generated motions of issue 15 (0.5–10.7 s, straight and via) the heat of the
 # optimum agrees with the same rule on 1 ms sub-intervals to ≤ 2.5e-14 relative at 20, 40 and
