@@ -79,6 +79,10 @@ def test_inputs_are_checked_where_they_enter():
         spline_optimum(robot, LinearPath(q0, q0 + np.array([0, 0, 0, 0, 3.0, 0])), thermal)
     with pytest.raises(InvalidInput, match="resource: every value must be a finite"):
         spline_optimum(robot, path, thermal, np.full(6, np.nan))
+    with pytest.raises(InvalidInput, match="options: a SplineOptions, got dict"):
+        spline_optimum(robot, path, thermal, None, {"knots": 30})
+    with pytest.raises(InvalidInput, match="resource: numbers"):
+        spline_optimum(robot, path, thermal, ["a"] * 6)
     with pytest.raises(InvalidInput, match="nothing bounds the duration"):
         spline_optimum(robot, path, None, None, SplineOptions(velocity_limits=False, torque_limits=False))
     for bad, field in (
@@ -87,6 +91,9 @@ def test_inputs_are_checked_where_they_enter():
         ({"limit_margin": -0.5}, "limit_margin"),
         ({"verify_dt": -1.0}, "verify_dt"),
         ({"max_iter": 0}, "max_iter"),
+        ({"limit_margin": "0.1"}, "limit_margin: a number"),
+        ({"coefficient_grid": 4.5}, "coefficient_grid: a whole number"),
+        ({"gauss_points": 2.5}, "gauss_points: a whole number"),
     ):
         with pytest.raises(InvalidInput, match=field):
             SplineOptions(**bad)

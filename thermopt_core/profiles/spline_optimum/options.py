@@ -69,10 +69,22 @@ class SplineOptions:
     verify_dt: float = 1e-3  # dense re-check of the result (s); 0 disables
 
     def __post_init__(self) -> None:
-        for name in ("knots", "max_iter", "adaptive_points", "adapt_rounds", "limit_points_per_piece"):
+        counts = (
+            "knots",
+            "max_iter",
+            "adaptive_points",
+            "adapt_rounds",
+            "limit_points_per_piece",
+            "coefficient_grid",
+        )
+        for name in counts + (("gauss_points",) if self.gauss_points is not None else ()):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
                 raise InvalidInput(f"{name}: a whole number, got {value!r}")
+        for name in ("limit_margin", "tol", "verify_dt"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+                raise InvalidInput(f"{name}: a number, got {value!r}")
         if not 3 <= self.knots <= 400:
             raise InvalidInput(f"knots: between 3 and 400, got {self.knots}")
         if self.max_iter < 1 or self.adapt_rounds < 0:

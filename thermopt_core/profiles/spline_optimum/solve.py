@@ -36,6 +36,8 @@ def spline_optimum(
     its own respects T_max. Raises :class:`InfeasibleBudgetError` when no duration can,
     :class:`InvalidInput` (or :class:`JointLimitError`) naming what is wrong with an input.
     """
+    if options is not None and not isinstance(options, SplineOptions):
+        raise InvalidInput(f"options: a SplineOptions, got {type(options).__name__}")
     _check_inputs(robot, path, thermal, resource, options or SplineOptions())
     with single_threaded_blas():
         return _spline_optimum(robot, path, thermal, resource, options)
@@ -48,7 +50,12 @@ def _check_inputs(robot, path, thermal, resource, opt: SplineOptions) -> None:
     n = robot.n_joints
     if thermal is not None and thermal.n_joints != n:
         raise InvalidInput(f"thermal: a model of {thermal.n_joints} joints, the robot has {n}")
-    if resource is not None and not np.all(np.isfinite(np.asarray(resource, dtype=float))):
+    if resource is not None:
+        try:
+            resource = np.asarray(resource, dtype=float)
+        except (TypeError, ValueError):
+            raise InvalidInput(f"resource: numbers (K·s per thermal point), got {resource!r}") from None
+    if resource is not None and not np.all(np.isfinite(resource)):
         raise InvalidInput(
             f"resource: every value must be a finite number (K·s), got {np.asarray(resource).tolist()}"
         )
