@@ -14,18 +14,23 @@ from __future__ import annotations
 import numpy as np
 
 from ..spline import lambda_dot_minima
-from .problem import MONOTONE_SCAN_WEIGHT, SplineProblem
+from .problem import SplineProblem
 
 __all__ = ["SCAN_POINTS", "LimitScan", "scan_limits", "adapted_points", "map_rows", "row_map"]
 
 SCAN_POINTS = 24  # evenly spaced probe points per piece
 END_SHARE = 0.02  # of an end piece: where its λ̇ ≥ 0 row goes when the law runs back at that end
+# Each piece's least λ̇·t_f (≈ 1 on average) at this weight beside the limits' slack: a dip under
+# −(the accepted overshoot of a limit, ~5e-4) / 1e3 adds a check point there, where the monotone
+# row then holds λ̇ ≥ 0 (λ̇ ≥ 0 is a row at the check points only; between them a long end
+# piece's cubic can overshoot λ = 1 and come back).
+MONOTONE_SCAN_WEIGHT = 1e3
 
 
 class LimitScan:
-    """The slack of the tightest limit row at each probe point of each piece, (n − 1, S), λ̇ ≥ 0
-    among them (weighted, :data:`.problem.MONOTONE_SCAN_WEIGHT`); and each piece's exact least
-    λ̇ (:func:`lambda_dot_minima`), which the scan's grid can step over."""
+    """The slack of the tightest limit row at each probe point of each piece, (n − 1, S), and each
+    piece's exact least λ̇ (:func:`lambda_dot_minima`, weighted by :data:`MONOTONE_SCAN_WEIGHT`;
+    the knots' λ̇ are rows of their own)."""
 
     def __init__(self, problem: SplineProblem, worst: np.ndarray, h: np.ndarray | None = None) -> None:
         """``worst``: :meth:`SplineProblem._limit_slack` of ``problem`` at the intervals scanned
@@ -56,7 +61,7 @@ def probe(problem: SplineProblem) -> SplineProblem:
 
 def scan_limits(probe_problem: SplineProblem, h: np.ndarray) -> LimitScan:
     """:class:`LimitScan` of the intervals h on a probe problem (see :func:`probe`)."""
-    return LimitScan(probe_problem, probe_problem._limit_slack(h, monotone=True), h)
+    return LimitScan(probe_problem, probe_problem._limit_slack(h), h)
 
 
 def _refined(tau: np.ndarray, val: np.ndarray, k: np.ndarray) -> np.ndarray:

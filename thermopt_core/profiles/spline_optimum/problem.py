@@ -18,10 +18,6 @@ from .rows import _gauss_nodes, _Points, _RowPlan, _State, _uniform_inner
 from .scaling import scaled_min_con
 
 _PLAN_CACHE_SIZE = 64  # row plans kept per point layout (see SplineProblem._plan)
-# The check-point scan reads λ̇·t_f (≈ 1 on average) at this weight beside the limits' slack: a
-# dip under −(the accepted overshoot of a limit, ~5e-4) / 1e3 between check points adds points
-# there, where the monotone rows then hold λ̇ ≥ 0 (the law must not run back along the path).
-MONOTONE_SCAN_WEIGHT = 1e3
 
 
 class SplineProblem:
@@ -344,18 +340,12 @@ class SplineProblem:
         s.tau_c = v[2 * n :] + coul[:, :nl]
         return s
 
-    def _limit_slack(self, h: np.ndarray, monotone: bool = False) -> np.ndarray:
+    def _limit_slack(self, h: np.ndarray) -> np.ndarray:
         """min over its velocity and torque rows of c at each limit point, (P_limit,): what
-        :meth:`_state` gives those rows, from :meth:`_limit_state` (no heat, no Gauss nodes).
-        ``monotone``: also λ̇·t_f·:data:`MONOTONE_SCAN_WEIGHT` at every point but the two rest
-        ends (the check-point scan: λ̇ ≥ 0 is a constraint at the check points only, and a long
-        last piece's cubic can dip below it between them)."""
+        :meth:`_state` gives those rows, from :meth:`_limit_state` (no heat, no Gauss nodes)."""
         s = self._limit_state(h)
         nl = self._n_limit
         out = np.full(nl, np.inf)
-        if monotone:
-            t_scale = max(float(np.sum(h)), 1e-3)
-            out = np.where(self._inner, MONOTONE_SCAN_WEIGHT * t_scale * s.ld, np.inf)
         if self.options.velocity_limits:
             out = np.minimum(out, 1.0 - s.ld * s.kappa)
         if self.options.torque_limits:

@@ -85,14 +85,15 @@ def split_times(path: JointPath, law: SplineTimeLaw, split_lam: np.ndarray | Non
 
 
 def _dynamics(robot: RobotModel, path: JointPath, law: SplineTimeLaw, t: np.ndarray):
-    """q̇ (N, n) and Γ (N, n) by one RNEA pass; Coulomb friction with the sign of the motion."""
+    """q̇ (N, n), Γ (N, n) by one RNEA pass (Coulomb friction with the sign of the motion), and
+    λ̇ (N,)."""
     lam, ld, ldd = law.evaluate(t)
     s = path.sample(np.clip(lam, 0, 1))
     qd = s.dq * ld[:, None]
     qdd = s.ddq * (ld * ld)[:, None] + s.dq * ldd[:, None]
     # λ̇ ≥ 0: q̇ has the sign of Q' (at the rest ends λ̇ is 0 up to rounding, of either sign).
     tau = robot.rnea(s.q, qd, qdd) + robot.viscous * qd + robot.coulomb * np.sign(s.dq)
-    return qd, tau
+    return qd, tau, ld
 
 
 def _heat_nodes(cuts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -120,7 +121,7 @@ def exact_heat(
     """T(M) (K·s) per thermal point, (m,), exact up to rounding (see the module)."""
     cuts = split_times(path, law) if cuts is None else cuts
     t, w = _heat_nodes(cuts)
-    qd, tau = _dynamics(robot, path, law, t)
+    qd, tau, _ = _dynamics(robot, path, law, t)
     return _heat_sum(thermal, w, qd, tau)
 
 
@@ -149,11 +150,11 @@ def dense_violation(
     # (neither sorted nor deduplicated: only the largest violation over these times is taken)
     t_lim = np.clip(np.concatenate([law.grid(dt), sides]), 0.0, t_f)
     t_heat, w = _heat_nodes(cuts) if thermal is not None else (np.zeros(0), np.zeros(0))
-    qd, tau = _dynamics(robot, path, law, np.concatenate([t_lim, t_heat]))
+    qd, tau, ld = _dynamics(robot, path, law, np.concatenate([t_lim, t_heat]))
     out = {}
-    # λ̇ ≥ 0 (the law never runs back along the path), as −min λ̇·t_f: on the limit times and at
-    # each piece's exact interior minimum (a dip at a rest end can be shorter than dt)
-    ld = law.evaluate(t_lim)[1]
+    # λ̇ ≥ 0 (the law never runs back along the path), as −min λ̇·t_f: on the limit times, at
+    # the heat nodes and at each piece's exact interior minimum (a dip at a rest end can be
+    # shorter than dt)
     least = min(float(np.min(ld)), float(np.min(lambda_dot_minima(law.knots, law.h)[1])))
     out["monotone"] = -least * t_f
     if velocity_limits:
