@@ -29,12 +29,31 @@ class MotionPlanner:
         self.robot = robot
         self.thermal = thermal
         self._robots: dict[tuple[float, float], RobotModel] = {}
+        self._payloads: dict[int, float] = {}
         self._cache: OrderedDict[tuple, Profile] = OrderedDict()
         self._cache_size = cache_size
 
-    def robot_for(self, motion: ResolvedMotion) -> RobotModel:
-        """The planner's robot carrying the payload it was told about for this motion."""
-        return self.robot_for_payload(motion.declared_payload_kg, motion.payload_com_m)
+    def robot_for(self, motion: ResolvedMotion, command: MotionCommand | None = None) -> RobotModel:
+        """The planner's robot carrying this motion's part: the command's ``payload_kg`` when it
+        gives one, else the mass :meth:`set_payloads` identified, else the task's declaration."""
+        mass = None if command is None else command.payload_kg
+        if mass is None:
+            mass = self._payloads.get(motion.index, motion.declared_payload_kg)
+        return self.robot_for_payload(mass, motion.payload_com_m)
+
+    @property
+    def payloads(self) -> dict[int, float]:
+        """{cycle index of a motion: the part mass (kg) the planner uses there instead of the
+        declared one}."""
+        return dict(self._payloads)
+
+    def set_payloads(self, payloads: dict[int, float]) -> None:
+        """Plan each listed motion (cycle index → kg) with that part mass instead of the task's
+        declaration (an identified payload); the profile cache is emptied when they change."""
+        new = {int(k): float(v) for k, v in payloads.items()}
+        if new != self._payloads:
+            self._payloads = new
+            self._cache.clear()
 
     def robot_for_payload(self, mass_kg: float, com_m: float = 0.05) -> RobotModel:
         """The planner's robot with a point payload ``mass_kg`` at ``com_m`` beyond the flange."""
@@ -49,7 +68,7 @@ class MotionPlanner:
         if key in self._cache:
             self._cache.move_to_end(key)
             return self._cache[key]
-        robot = self.robot_for(motion)
+        robot = self.robot_for(motion, command)
         if command.generator == "bzb":
             desc = (command.descriptor or motion.motion.descriptor).to_motion_descriptor()
             profile = bang_zero_bang(robot, motion.path, desc)

@@ -51,6 +51,9 @@ class MotionCommand(BaseModel):
     # Fraction of each joint's velocity and peak torque the spline keeps free: a margin for what
     # the planner's model gets wrong (friction, an undeclared part).
     limit_margin: float = Field(1e-3, ge=0, le=MAX_LIMIT_MARGIN)
+    # The part's mass (kg) the controller plans this motion with, when the optimiser identified
+    # it from the measured torques (the task's declaration may be wrong); None: the declaration.
+    payload_kg: float | None = Field(None, ge=0, le=50)
 
     @model_validator(mode="after")
     def _fields_match_generator(self) -> MotionCommand:

@@ -255,6 +255,7 @@ class Task(_Strict):
         problems: list[tuple[str, str]] = []
         q = self.pose(self.start)
         true_kg, declared_kg, com = 0.0, 0.0, 0.05
+        grip: int | None = None
         out: list[ResolvedMotion] = []
         if robot is not None:
             try:
@@ -267,8 +268,10 @@ class Task(_Strict):
                     true_kg = seg.mass_kg
                     declared_kg = seg.mass_kg if seg.declared_mass_kg is None else seg.declared_mass_kg
                     com = seg.com_offset_m
+                    grip = i
                 else:
                     true_kg = declared_kg = 0.0
+                    grip = None
                 continue
             if not isinstance(seg, Motion):
                 continue
@@ -284,7 +287,7 @@ class Task(_Strict):
                     check_path_limits(robot, path, f"cycle[{i}]")
                 except JointLimitError as exc:
                     problems.append((f"cycle[{i}]", str(exc).removeprefix(f"cycle[{i}]: ")))
-            out.append(ResolvedMotion(i, seg, path, true_kg, declared_kg, com))
+            out.append(ResolvedMotion(i, seg, path, true_kg, declared_kg, com, grip))
             q = target
         if not np.allclose(q, self.pose(self.start), atol=1e-9):
             problems.append(("cycle", "the cycle must end where it starts (add a motion back to 'start')"))
@@ -299,7 +302,8 @@ class Task(_Strict):
         out: list[Hold] = []
         q = self.pose(self.start)
         true_kg, declared_kg, com = 0.0, 0.0, 0.05
-        for seg in self.cycle:
+        grip: int | None = None
+        for i, seg in enumerate(self.cycle):
             if isinstance(seg, Motion):
                 q = self.pose(seg.target)
                 continue
@@ -308,15 +312,17 @@ class Task(_Strict):
                     true_kg = seg.mass_kg
                     declared_kg = seg.mass_kg if seg.declared_mass_kg is None else seg.declared_mass_kg
                     com = seg.com_offset_m
+                    grip = i
                 else:
                     true_kg = declared_kg = 0.0
+                    grip = None
                 duration = seg.duration_s
             elif isinstance(seg, PlcWait):
                 duration = seg.expected_s
             else:
                 duration = seg.duration_s
             if duration > 0:
-                out.append(Hold(q.copy(), duration, true_kg, declared_kg, com))
+                out.append(Hold(q.copy(), duration, true_kg, declared_kg, com, grip, i))
         return out
 
     @classmethod
@@ -326,22 +332,35 @@ class Task(_Strict):
 
 @dataclass(frozen=True)
 class Hold:
-    """The robot at rest at ``q`` (6,) rad for ``duration_s``, carrying a part (true and declared kg)."""
+    """The robot at rest at ``q`` (6,) rad for ``duration_s``, carrying a part (true and declared
+    kg; ``grip_index``: the cycle index of the grip that took it, None: nothing carried), the
+    segment at ``cycle_index``."""
 
     q: np.ndarray
     duration_s: float
     true_payload_kg: float
     declared_payload_kg: float
     payload_com_m: float
+    grip_index: int | None = None
+    cycle_index: int | None = None
 
 
 class ResolvedMotion:
-    """A motion of a task with its geometric path and the payloads it carries."""
+    """A motion of a task with its geometric path and the payloads it carries (``grip_index``:
+    the cycle index of the grip that took the part, None: nothing carried)."""
 
     def __init__(
-        self, index: int, motion: Motion, path: JointPath, true_kg: float, declared_kg: float, com_m: float
+        self,
+        index: int,
+        motion: Motion,
+        path: JointPath,
+        true_kg: float,
+        declared_kg: float,
+        com_m: float,
+        grip_index: int | None = None,
     ) -> None:
         self.index = index
+        self.grip_index = grip_index
         self.motion = motion
         self.path = path
         self.true_payload_kg = true_kg

@@ -174,6 +174,14 @@ def run(args: argparse.Namespace) -> int:
         f"  executed cycles over a limit: {result.violations} ({result.limit_events} with a torque or "
         f"velocity event); screened candidates: {result.screened}"
     )
+    for part in result.payloads:
+        if part["identified_kg"] is None:
+            continue
+        print(
+            f"  part {part['label']}: declared {part['declared_kg']:.2f} kg, identified from the torques "
+            f"{part['identified_kg']:.2f} ± {part['sigma_kg']:.2f} kg"
+            + (" (planned with the identified mass)" if part["adopted"] else " (declaration kept)")
+        )
     if result.predicted_upper_c is not None:
         print(
             f"  predicted stabilised °C (band at {100 * result.confidence:.0f} %) "

@@ -63,6 +63,8 @@ class RunCheckpoints:
             "fallback": self._fallback.model_dump(mode="json"),
             "ratcheted": sorted([k, i] for k, i in self._ratcheted),
             "limit_margins": arr(getattr(self.problem, "limit_margins", None)),
+            "payloads": self.payloads.state(),
+            "part_masses": {str(k): v for k, v in self.problem.part_masses.items()},
             # The two-level resources' meaning (seconds over each motion's nominal residual).
             "resources": "nominal-relative" if hasattr(self.problem, "nominal_residuals") else None,
             "search": self._bridge.state() if isinstance(self._bridge, FactorSearch) else None,
@@ -109,6 +111,9 @@ class RunCheckpoints:
         run._x0_raw = None if checkpoint["x0_raw"] is None else np.asarray(checkpoint["x0_raw"], dtype=float)
         if checkpoint.get("cell") is not None:
             cell.restore(checkpoint["cell"])
+        if checkpoint.get("payloads") is not None:
+            run.payloads.restore(checkpoint["payloads"])
+        problem.set_part_masses({int(k): float(v) for k, v in checkpoint.get("part_masses", {}).items()})
         if checkpoint.get("limit_margins") is not None and hasattr(problem, "set_limit_margins"):
             problem.set_limit_margins(checkpoint["limit_margins"])
         run.x0 = np.asarray(checkpoint["x0"], dtype=float)

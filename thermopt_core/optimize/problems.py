@@ -254,6 +254,35 @@ class CellProblem(ABC):
         self._wait_means_s = [w.expected_s for w in task.cycle if isinstance(w, PlcWait)]
         self._allowance = np.zeros(self.n_constraints)
         self._holds: tuple[np.ndarray, float] | None = None
+        self._part_masses: dict[int, float] = {}
+
+    @property
+    def part_masses(self) -> dict[int, float]:
+        """{cycle index of a grip: the part mass (kg) the planner's model uses instead of the
+        task's declaration} (identified from the measured torques, :mod:`.payload`)."""
+        return dict(self._part_masses)
+
+    def set_part_masses(self, masses: dict[int, float]) -> None:
+        """Plan and predict with these part masses (grip cycle index → kg) in place of the
+        declared ones: every motion and hold carrying the part, and the commands sent to the
+        controller (so it plans with them too). Set before the solver runs (it needs one problem)."""
+        new = {int(k): float(v) for k, v in masses.items()}
+        bad = [k for k, v in new.items() if not (math.isfinite(v) and 0.0 <= v <= 50.0)]
+        if bad:
+            raise InvalidInput(f"part_masses: each in [0, 50] kg, got {[new[k] for k in bad]}")
+        if new == self._part_masses:
+            return
+        self._part_masses = new
+        self.planner.set_payloads({m.index: new[m.grip_index] for m in self.motions if m.grip_index in new})
+        self._models_changed()
+
+    def _models_changed(self) -> None:
+        """Drop what was computed from the planner's models (a subclass's caches)."""
+        self._holds = None
+
+    def payload_of(self, k: int) -> float | None:
+        """The part mass (kg) the command of motion k tells the controller, None: the declared one."""
+        return self._part_masses.get(self.motions[k].grip_index)
 
     @property
     def n_constraints(self) -> int:
@@ -404,7 +433,7 @@ class CellProblem(ABC):
         """The cycle a controller would run for ``command``, with the planner's models only.
 
         PLC waits take their mean; pauses and gripper actions hold the gravity torque of the
-        planner's robot with the declared payload.
+        planner's robot with the part (declared, or identified: :meth:`set_part_masses`).
         """
         try:
             profiles = self.command_profiles(command)
@@ -430,12 +459,13 @@ class CellProblem(ABC):
 
     def _hold_terms(self) -> tuple[np.ndarray, float]:
         """∫Γ² dt (n,) and the duration (s) of the cycle's pauses, gripper actions and PLC waits
-        (each held at its mean, with the planner's gravity torque of the declared payload)."""
+        (each held at its mean, with the planner's gravity torque of the part it carries)."""
         if self._holds is None:
             sq = np.zeros(self.thermal.n_joints)
             total = 0.0
             for hold in self.task.holds():
-                robot = self.planner.robot_for_payload(hold.declared_payload_kg, hold.payload_com_m)
+                mass = self._part_masses.get(hold.grip_index, hold.declared_payload_kg)
+                robot = self.planner.robot_for_payload(mass, hold.payload_com_m)
                 g = robot.gravity(hold.q)[0]
                 sq = sq + g**2 * hold.duration_s
                 total += hold.duration_s

@@ -105,6 +105,7 @@ class RunReporting:
             answer_source=problem.name,
             best_cycle=self.best_at_cycle,
             cycles_to_converge=self._cycles_to_converge(),
+            payloads=[p.to_dict() for p in self.payloads.parts()],
         )
 
     def _cycles_to_converge(self) -> int | None:

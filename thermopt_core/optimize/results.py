@@ -184,6 +184,9 @@ class OptimisationResult:
     # The first cycle after which the best expected cycle time was within 0.5 % of the answer's.
     cycles_to_converge: int | None = None
     answer_source: str = ""  # which method's settings the answer is (the uniform fallback)
+    # The task's parts: declared and identified mass (kg), its standard error, whether the planner
+    # used the identified one (:class:`~.payload.PartPayload`).
+    payloads: list[dict[str, Any]] = field(default_factory=list)
 
     @property
     def gain(self) -> float:

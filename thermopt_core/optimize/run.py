@@ -41,6 +41,7 @@ from .factor_search import FactorSearch
 from .limit_events import event_joint, event_motion
 from .modifier import ModifierAdaptation
 from .noise import NoiseEstimate
+from .payload import PayloadIdentification
 from .penalties import ConstraintStrategy, make_strategy
 from .problems import CellProblem
 from .reporting import RunReporting
@@ -113,6 +114,8 @@ class CellOptimisation(StartPhases, RunReporting, RunCheckpoints):
         ratio[problem.torque_slice] = ratio[problem.velocity_slice] = True
         self.modifier = ModifierAdaptation(problem.n_constraints, ratio)
         self.noise = NoiseEstimate()
+        # The task's parts, identified from the nominal cycles' torques (a wrong declaration).
+        self.payloads = PayloadIdentification(problem.task, problem.planner, problem.motions)
         self.waits = ExpectedWaits(problem.task)
         self.times: dict[str, list[float]] = {}  # measured t_c of each command run
         self._det_times: dict[str, list[float]] = {}  # and the deterministic part (no waits)
@@ -176,6 +179,8 @@ class CellOptimisation(StartPhases, RunReporting, RunCheckpoints):
         self.modifier.restore(other.modifier.state())
         self.last_truth = other.last_truth
         self._ratcheted = set(other._ratcheted)
+        self.payloads.restore(other.payloads.state())
+        self.problem.set_part_masses(other.problem.part_masses)
         if other._nominal_unsafe:
             # A refused candidate runs the other run's kept answer (inside every limit), not the
             # task's own settings, which passed one.
@@ -347,9 +352,14 @@ class CellOptimisation(StartPhases, RunReporting, RunCheckpoints):
         """Run ``command`` on the cell, measure every constraint, learn the offsets and the noise."""
         problem = self.problem
         m = self.cell.execute(command)
+        key = command_key(command)
+        if key == self.nominal_key and self._nominal_left > 0:
+            # The task's own cycles identify its parts before anything is learnt from them: every
+            # prediction (the modifier's, the screen's, the start's) then carries the true mass.
+            self.payloads.add(m, problem.command_profiles(command))
+            problem.set_part_masses(self.payloads.adopted())
         c, temperature = problem.measured(m, command)
         joint = problem.measured_joint_ratios(m)
-        key = command_key(command)
         profiles = problem.command_profiles(command)
         det_quantised = deterministic_time_s(m)
         det = deterministic_time_s(m, [p.duration for p in profiles])

@@ -82,6 +82,12 @@ class TwoLevelResources(CellProblem):
             self._margins = arr
             self._bounds = None
 
+    def _models_changed(self) -> None:
+        super()._models_changed()
+        self._bounds = None
+        self._nominal_residuals = None
+        self.tables.clear()
+
     @property
     def labels(self) -> list[str]:
         return [f"{m.label}.p_s" for m in self.motions]
@@ -192,6 +198,7 @@ class TwoLevelResources(CellProblem):
             knots=self.knots,
             zero_end_acceleration=self.zero_end_acceleration,
             limit_margin=float(self._margins[k]),
+            payload_kg=self.payload_of(k),
         )
 
     def command(self, x: np.ndarray) -> CycleCommand:
@@ -225,6 +232,10 @@ class ResourceTables:
         self.problem = problem
         self.nodes = nodes
         self._tables: dict[int, tuple[tuple[float, float, float], np.ndarray, list[MotionTerms | None]]] = {}
+
+    def clear(self) -> None:
+        """Forget every table (the planner's models changed)."""
+        self._tables.clear()
 
     def _table(self, k: int) -> tuple[np.ndarray, list[MotionTerms | None]]:
         problem = self.problem

@@ -81,6 +81,21 @@ function figures(r) {
     ...row("answer from", r.answer_source || "—", "result-source"),
     ...row("confidence", confidenceText(r.confidence), "result-confidence"),
     ...row("cycles to converge", r.cycles_to_converge ?? "—", "result-converge"),
+    ...row("parts (from the torques)", partsText(r.payloads), "result-parts"),
+  );
+}
+
+/** Each part: declared → identified mass (± its standard error), and whether the planner used it. */
+function partsText(parts) {
+  if (!Array.isArray(parts) || parts.length === 0) return "— (none carried)";
+  return h(
+    "span",
+    {},
+    ...parts.map((p, i) => {
+      const id = Number.isFinite(p.identified_kg) ? `${num(p.identified_kg, 2)} ± ${num(p.sigma_kg, 2)} kg` : "not identified";
+      const used = p.adopted ? " (planned with it)" : " (declaration kept)";
+      return h(`span.part${p.adopted ? ".bad" : ""}`, { dataset: { adopted: String(!!p.adopted) } }, `${i ? "; " : ""}${p.label}: declared ${num(p.declared_kg, 2)} kg → ${id}${used}`);
+    }),
   );
 }
 

@@ -243,9 +243,10 @@ def test_modifier_adapted_start_finds_the_loaded_optimum_in_a_few_cycles(thermal
 
 def test_two_level_splines_keep_free_what_the_nominal_showed_the_model_misses(thermal):
     """The planner's friction is low for the real arm and the 6 kg part is declared as nothing:
-    after the nominal repeats each motion's spline keeps free the share of its limits the
-    measured factor says the model misses; with the catalogue's margin the fastest splines
-    overload the real arm, with the learnt ones they do not."""
+    the nominal repeats identify the part from the measured torques (6 kg within 0.05), and each
+    motion's spline keeps free the share of its limits the measured factor says the model still
+    misses (the friction: a few %). With the declared part the fastest splines overload the real
+    arm; with the identified part and the learnt margins they do not."""
     from thermopt_core.cell import CellSettings
 
     task = builtin_task("pick_and_place_6kg")
@@ -258,9 +259,13 @@ def test_two_level_splines_keep_free_what_the_nominal_showed_the_model_misses(th
     assert any("torque above its peak" in e for e in overload)
     for _ in range(opt.config.noise_repeats):
         opt.step()
+    (grip,) = [i for i, s in enumerate(task.cycle) if getattr(s, "action", None) == "grip"]
+    assert abs(problem.part_masses[grip] - task.cycle[grip].mass_kg) < 0.05
+    (part,) = opt.payloads.parts()
+    assert part.adopted and part.declared_kg == 0.0 and part.sigma_kg < 0.05
     margins = problem.limit_margins
     k = opt.modifier.scale[problem.torque_slice]
-    assert k.max() > 1.2 and np.all(margins >= 1e-3)
+    assert 1.0 < k.max() < 1.1 and np.all(margins >= 1e-3)
     # (1 − margin)·k ≤ 1 − 2·allowance on both limits: the allowance is re-estimated as repeats
     # come, and a limit-bound spline must stay inside the screen's judgement of it.
     # k: the larger of the motion's factor and its joints' (a joint the model under-predicts
@@ -272,8 +277,12 @@ def test_two_level_splines_keep_free_what_the_nominal_showed_the_model_misses(th
         1 - (1 - a[problem.velocity_slice]) / kk[problem.velocity_slice],
     )
     np.testing.assert_allclose(margins, np.clip(need, 1e-3, MAX_LIMIT_MARGIN), atol=1e-6)
-    # The carrying motions need far more room than the empty ones.
-    assert margins.max() > 0.1 and margins.min() < 0.05
+    # The carrying motions' commands tell the controller the identified part, and the fastest
+    # splines now stay inside the real arm's limits.
+    fast = problem.command(problem.bounds()[1])
+    carrying = [k for k, m in enumerate(problem.motions) if m.grip_index == grip]
+    assert carrying and all(fast.motions[k].payload_kg == problem.part_masses[grip] for k in carrying)
+    assert not SimulatedCell(task, thermal_model=thermal, settings=quiet).execute(fast).events
 
 
 def test_peak_torque_constraints_are_per_motion_and_measured_in_each_window(thermal):
