@@ -274,6 +274,9 @@ def run_optimisation(job: JobSink) -> None:
                 # then every repeated command); each cycle's event carries the values then.
                 "noise_allowance": "from the cell's repeated cycles; see each cycle's noise_allowance",
                 "noise_repeats": config.noise_repeats,
+                # The task's parts are identified from the nominal cycles' torques; the result's
+                # payloads give each one's declared and identified mass and whether it was used.
+                "payloads": "identified from the nominal cycles' torques; see the result's payloads",
                 "confidence": problem.confidence,
                 "baseline": "uniform" if (baseline and spec["method"] != "uniform") else None,
                 "t_max_c": thermal.t_max_c.tolist(),
