@@ -176,10 +176,14 @@ def run(args: argparse.Namespace) -> int:
     )
     for part in result.payloads:
         if part["identified_kg"] is None:
+            print(
+                f"  part {part['label']}: declared {part['declared_kg']:.3f} kg, not identified (no torque "
+                "sample carries it, or the cell reports no segment timing): the declaration is used"
+            )
             continue
         print(
-            f"  part {part['label']}: declared {part['declared_kg']:.2f} kg, identified from the torques "
-            f"{part['identified_kg']:.2f} ± {part['sigma_kg']:.2f} kg"
+            f"  part {part['label']}: declared {part['declared_kg']:.3f} kg, identified from the torques "
+            f"{part['identified_kg']:.3f} ± {part['sigma_kg']:.3f} kg"
             + (" (planned with the identified mass)" if part["adopted"] else " (declaration kept)")
         )
     if result.predicted_upper_c is not None:

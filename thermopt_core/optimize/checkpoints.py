@@ -106,6 +106,8 @@ class RunCheckpoints:
                 "thermopt); this one counts them over each motion's nominal: start the job again"
             )
         cfg = OptimisationConfig.from_dict(checkpoint["config"])
+        # The identified parts first: the run's construction computes the problem's bounds.
+        problem.set_part_masses({int(k): float(v) for k, v in checkpoint.get("part_masses", {}).items()})
         run = cls(cell, problem, cfg)
         run.warm = bool(checkpoint["warm"])
         run._x0_raw = None if checkpoint["x0_raw"] is None else np.asarray(checkpoint["x0_raw"], dtype=float)
@@ -113,7 +115,6 @@ class RunCheckpoints:
             cell.restore(checkpoint["cell"])
         if checkpoint.get("payloads") is not None:
             run.payloads.restore(checkpoint["payloads"])
-        problem.set_part_masses({int(k): float(v) for k, v in checkpoint.get("part_masses", {}).items()})
         if checkpoint.get("limit_margins") is not None and hasattr(problem, "set_limit_margins"):
             problem.set_limit_margins(checkpoint["limit_margins"])
         run.x0 = np.asarray(checkpoint["x0"], dtype=float)

@@ -19,8 +19,9 @@ __all__ = ["export_descriptors", "export_trajectory_csv", "export_result_json"]
 
 def export_descriptors(problem: CellProblem, result: OptimisationResult) -> list[dict[str, Any]]:
     """Per motion: its name, generator and settings (accel/vel/decel % for bang-zero-bang,
-    the resource and limit margin for the two-level scheme), the duration of the planner's
-    profile (s), and the profile generator's status and time stretch."""
+    the resource and limit margin for the two-level scheme), the part mass the controller plans
+    it with (``payload_kg``, beside the declared one), the duration of the planner's profile
+    (s), and the profile generator's status and time stretch."""
     commands = result.command.for_task(problem.task)
     profiles = problem.command_profiles(result.command)
     out = []
@@ -43,6 +44,10 @@ def export_descriptors(problem: CellProblem, result: OptimisationResult) -> list
         if cmd.resource_ks is not None:
             row["resource_ks"] = list(cmd.resource_ks)
             row["limit_margin"] = cmd.limit_margin
+        # The part the controller must plan the motion with (identified from the torques when the
+        # declaration was wrong): a spline planned for the declared part would pass the limits.
+        row["payload_kg"] = problem.planner.robot_for(motion, cmd).payload.mass
+        row["declared_payload_kg"] = motion.declared_payload_kg
         out.append(row)
     return out
 

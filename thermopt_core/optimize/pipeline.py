@@ -21,6 +21,7 @@ import numpy as np
 
 from ..cell import Cell, Task
 from ..errors import InvalidInput
+from ..profiles import InfeasibleBudgetError
 from ..robot import RobotModel
 from ..thermal import ThermalModel
 from .factor_search import UniformFactor
@@ -69,6 +70,7 @@ class TaskOptimisation:
         self.main: CellOptimisation | None = None
         self._x0 = None if x0 is None else np.asarray(x0, dtype=float)
         self._cancelled = False
+        self.refused: str | None = None  # why the method's stage could not start, if it could not
 
     # The driving interface of CellOptimisation.
     @property
@@ -103,13 +105,23 @@ class TaskOptimisation:
             and float(u.best_x[0]) >= float(self.uniform_problem.bounds()[1][0]) - 1e-12
         )
 
-    def _start_main(self) -> None:
+    def _start_main(self) -> bool:
+        """The method's stage, from the uniform stage's state (its identified parts first: the
+        stage's bounds are computed with them). False, with :attr:`refused` saying why, when the
+        method cannot plan the task with the parts the cell showed (a part too heavy to hold)."""
         u = self.uniform
-        self.main = CellOptimisation(self.cell, self.problem, self.config, x0=self._x0)
-        x_best = None
-        if isinstance(self.problem, BangZeroBangTuning) and u.best_x is not None and self._x0 is None:
-            x_best = self.uniform_problem.descriptors(u.best_x)
-        self.main.continue_from(u, x_best=x_best)
+        self.problem.set_part_masses(self.uniform_problem.part_masses)
+        try:
+            main = CellOptimisation(self.cell, self.problem, self.config, x0=self._x0)
+            x_best = None
+            if isinstance(self.problem, BangZeroBangTuning) and u.best_x is not None and self._x0 is None:
+                x_best = self.uniform_problem.descriptors(u.best_x)
+            main.continue_from(u, x_best=x_best)
+        except InfeasibleBudgetError as exc:
+            self.refused = str(exc)
+            return False
+        self.main = main
+        return True
 
     def step(self) -> CycleReport | None:
         if self._cancelled:
@@ -121,7 +133,9 @@ class TaskOptimisation:
             if self.uniform.stop_reason == "cancelled" or self._at_hardware_maxima():
                 self._cancelled = True  # nothing left to run
                 return None
-            self._start_main()
+            if not self._start_main():
+                self._cancelled = True  # the method cannot plan the task: the uniform answer stands
+                return None
         return self.main.step()
 
     run = CellOptimisation.run  # step until a stop criterion; callback(report) after every cycle
@@ -134,6 +148,8 @@ class TaskOptimisation:
         u = self.uniform.result()
         if self.main is None:
             r = replace(u, problem=self.problem.name, labels=self.problem.labels, x_best=[])
+            if self.refused is not None and not u.x_best:
+                r.stop_reason = f"{r.stop_reason}; {self.problem.name} could not start: {self.refused}"
         else:
             r = self.main.result()
         r.uniform_cycle_time_s = u.optimized_cycle_time_s if u.x_best else None
@@ -159,7 +175,12 @@ class TaskOptimisation:
                 # status is how the method's own stage ended (its budget, its solver, a cancel).
                 own = self.main.stop_status if self.main is not None else None
                 r.status = own if own is not None else u.status
-            if self.main is None:
+            if self.main is None and self.refused is not None:
+                r.stop_reason = (
+                    f"{r.stop_reason}; {self.problem.name} could not start ({self.refused}): "
+                    "the uniform answer stands"
+                )
+            elif self.main is None:
                 r.stop_reason = (
                     f"{r.stop_reason}; {self.problem.name} had not started: the uniform answer stands"
                 )

@@ -376,7 +376,8 @@ class CellProblem(ABC):
             # The one-sided bounds at the confidence: the upper one is what the constraint holds.
             w = measured_mean_abs_velocity(m, self._wait_means_s)
             upper = np.asarray(self.thermal.predict_upper(i2, v2, self.confidence, w), dtype=float)
-            return point, 2.0 * point - upper, upper
+            lower = np.asarray(self.thermal.predict_lower(i2, v2, self.confidence, w), dtype=float)
+            return point, lower, upper
         return point, point.copy(), point.copy()
 
     def measured(self, m: CycleMeasurement, command: CycleCommand) -> tuple[np.ndarray, np.ndarray]:

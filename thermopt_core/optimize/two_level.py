@@ -168,9 +168,13 @@ class TwoLevelResources(CellProblem):
                     None,
                     options=SplineOptions(limit_margin=float(self._margins[k])),
                 ).profile
-            except InfeasibleBudgetError:
+            except InfeasibleBudgetError as exc:
                 if self._margins[k] <= 1e-3:
-                    raise
+                    mass = self.planner.robot_for(m).payload.mass
+                    raise InfeasibleBudgetError(
+                        f"{m.label}: no spline of this motion stays inside the limits carrying "
+                        f"{mass:g} kg ({exc}); the two-level scheme cannot plan the task"
+                    ) from None
                 self._margins[k] = max(1e-3, round(float(self._margins[k]) - 0.05, 6))
 
     def safe_command(self) -> CycleCommand:

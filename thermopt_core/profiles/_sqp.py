@@ -168,18 +168,26 @@ def solve_elastic_qp(
     upper: np.ndarray | None = None,
     weight: float = 1e3,
 ) -> tuple[np.ndarray | None, np.ndarray, np.ndarray, int, int]:
-    """:func:`solve_qp` with the inequalities relaxed by one slack t ≥ 0 (J d + t ≥ −c), t
-    costing ``weight``·t + ½t²: always feasible without equalities, for an inconsistent
-    linearisation. Returns the same as :func:`solve_qp`, d without t."""
+    """:func:`solve_qp` in elastic mode, always feasible: the inequalities relaxed by one slack
+    t ≥ 0 (J d + t ≥ −c), every equality by two, u⁺, u⁻ ≥ 0 (J_e d − u⁺ + u⁻ = −e), each slack
+    costing ``weight``·s + ½s². For an inconsistent linearisation: rows no step satisfies, or
+    equalities farther than the step bound reaches (zero end accelerations from a start that
+    misses them by more than the bound: the step goes as far towards them as the bound lets).
+    Returns the same as :func:`solve_qp`, d without the slacks."""
     n = g.size
-    h = np.zeros((n + 1, n + 1))
+    p = 0 if eq is None else eq.size
+    k = 1 + 2 * p
+    h = np.zeros((n + k, n + k))
     h[:n, :n] = hessian
-    h[n, n] = 1.0
-    ja = np.hstack([jac, np.ones((c.size, 1))])
-    ja_eq = None if jac_eq is None else np.hstack([jac_eq, np.zeros((jac_eq.shape[0], 1))])
-    lo = np.concatenate([np.full(n, -_INF) if lower is None else lower, [0.0]])
-    up = np.concatenate([np.full(n, _INF) if upper is None else upper, [_INF]])
-    d, lam, lam_e, flag, iters = solve_qp(h, np.append(g, weight), ja, c, ja_eq, eq, lo, None, up)
+    h[n:, n:] = np.eye(k)
+    ja = np.hstack([jac, np.ones((c.size, 1)), np.zeros((c.size, 2 * p))])
+    ja_eq = None
+    if p:
+        ja_eq = np.hstack([jac_eq, np.zeros((p, 1)), -np.eye(p), np.eye(p)])
+    lo = np.concatenate([np.full(n, -_INF) if lower is None else lower, np.zeros(k)])
+    up = np.concatenate([np.full(n, _INF) if upper is None else upper, np.full(k, _INF)])
+    gg = np.concatenate([g, np.full(k, weight)])
+    d, lam, lam_e, flag, iters = solve_qp(h, gg, ja, c, ja_eq, eq, lo, None, up)
     return (None if d is None else d[:n]), lam, lam_e, flag, iters
 
 
@@ -310,12 +318,23 @@ def sqp(
             low = -box if low is None else np.maximum(low, -box)
         d, lam_qp, lam_e_qp, flag, qi = solve_qp(b, g, jac, c, jac_e, e, low, active, box)
         qp_iters += qi
-        if d is None:  # an inconsistent linearisation (or a failure): relax it
+        elastic = d is None
+        if elastic:  # an inconsistent linearisation (or a failure): relax it
             d, lam_qp, lam_e_qp, flag, qi = solve_elastic_qp(b, g, jac, c, jac_e, e, low, box)
             qp_iters += qi
             if d is None:
                 status, message = SQPStatus.QP_FAILED, f"QP sub-problem failed (DAQP exit flag {flag})"
                 break
+            if e is not None and e.size:
+                # Equalities the elastic step leaves unmet although the step bound does not hold
+                # it back: the linearised equalities themselves are inconsistent (more of them
+                # than free directions), and no step of this SQP will meet them.
+                miss = float(np.max(np.abs(e + jac_e @ d)))
+                on_box = box is not None and float(np.max(np.abs(d))) >= 0.99 * box[0]
+                if miss > 1e-9 * max(1.0, float(np.max(np.abs(e)))) and not on_box:
+                    status = SQPStatus.QP_FAILED
+                    message = f"QP sub-problem failed: inconsistent equalities (missed by {miss:.3g})"
+                    break
         lam, lam_e = np.maximum(lam_qp, 0.0), lam_e_qp
         active = lam > 0
         scale = max(1.0, abs(f))
@@ -330,7 +349,12 @@ def sqp(
             rho_e = np.maximum(np.abs(lam_e), 0.5 * (rho_e + np.abs(lam_e)))
         pen0 = _penalty(c, e, rho, rho_e)
         merit0 = f + pen0
-        slope = min(gd - pen0, -1e-300)  # the merit's directional derivative along d (< 0)
+        # The merit's directional derivative along d (< 0): −pen0 for a step meeting the
+        # linearised rows; an elastic step meets them only partly, and its slope counts the rest.
+        rest = 0.0
+        if elastic:
+            rest = _penalty(c + jac @ d, None if e is None else e + jac_e @ d, rho, rho_e)
+        slope = min(gd + rest - pen0, -1e-300)
         alpha, accepted = 1.0, False
         for _ in range(max_backtracks):
             x_t = x + alpha * d

@@ -210,6 +210,32 @@ class ThermalModel:
             raise ThermalModelError(str(exc)) from None
         return pred + offset
 
+    def predict_lower(
+        self,
+        mean_sq_torque: np.ndarray,
+        mean_sq_velocity: np.ndarray,
+        confidence: float,
+        mean_abs_velocity: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """One-sided lower bound (°C) at ``confidence``, the mirror of :meth:`predict_upper` about
+        the band's centre: the prediction, or with the cycle's mean |q̇| the discrepancy term's
+        bias-corrected centre pred + μ (a band whose bias says eq. 1 over-predicts sits below
+        the point estimate; mirrored about the point it would invert)."""
+        upper = self.predict_upper(mean_sq_torque, mean_sq_velocity, confidence, mean_abs_velocity)
+        pred = self.predict(mean_sq_torque, mean_sq_velocity)
+        u = self.uncertainty
+        k = self.quantile_factor(confidence)
+        if u is None or u.discrepancy is None or mean_abs_velocity is None or not k.any():
+            return 2.0 * pred - upper
+        try:
+            mu = u.discrepancy_offset(mean_sq_torque, mean_sq_velocity, mean_abs_velocity, 0.0 * k)
+        except UncertaintyError as exc:
+            raise ThermalModelError(str(exc)) from None
+        lower = 2.0 * (pred + mu) - upper
+        if u.discrepancy_combine == "max":
+            lower = np.minimum(lower, pred - k * self.rise_std(mean_sq_torque, mean_sq_velocity))
+        return lower
+
     def predict_band(
         self,
         mean_sq_torque: np.ndarray,

@@ -92,9 +92,9 @@ function partsText(parts) {
     "span",
     {},
     ...parts.map((p, i) => {
-      const id = Number.isFinite(p.identified_kg) ? `${num(p.identified_kg, 2)} ± ${num(p.sigma_kg, 2)} kg` : "not identified";
+      const id = Number.isFinite(p.identified_kg) ? `${num(p.identified_kg, 3)} ± ${num(p.sigma_kg, 3)} kg` : "not identified";
       const used = p.adopted ? " (planned with it)" : " (declaration kept)";
-      return h(`span.part${p.adopted ? ".bad" : ""}`, { dataset: { adopted: String(!!p.adopted) } }, `${i ? "; " : ""}${p.label}: declared ${num(p.declared_kg, 2)} kg → ${id}${used}`);
+      return h(`span.part${p.adopted ? ".bad" : ""}`, { dataset: { adopted: String(!!p.adopted) } }, `${i ? "; " : ""}${p.label}: declared ${num(p.declared_kg, 3)} kg → ${id}${used}`);
     }),
   );
 }

@@ -1,6 +1,7 @@
 """Parts identified from the controller's torque samples (optimize/payload.py) and their use."""
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -120,3 +121,64 @@ def test_the_identified_parts_survive_a_checkpoint_and_reach_the_main_stage():
     (part,) = result.payloads
     assert part["declared_kg"] == 0.0 and part["adopted"]
     assert part["identified_kg"] == pytest.approx(task.cycle[part["grip_index"]].mass_kg, abs=0.05)
+
+
+def _with_part(mass_kg: float, declared_kg: float):
+    """pick_and_place_6kg with its part's true and declared masses replaced."""
+    task = builtin_task("pick_and_place_6kg")
+    doc = task.model_dump(mode="json")
+    for seg in doc["cycle"]:
+        if seg["kind"] == "gripper" and seg["action"] == "grip":
+            seg["mass_kg"], seg["declared_mass_kg"] = mass_kg, declared_kg
+    doc["name"] = f"part_{mass_kg:g}_declared_{declared_kg:g}"
+    return type(task).model_validate(doc)
+
+
+def test_a_part_declared_far_too_heavy_lets_the_method_start_from_the_identified_one():
+    """A 3 kg part declared 19 kg: with the declaration no two-level spline of the carry is
+    plannable; the main stage is built with the uniform stage's identified part, so it starts,
+    plans the carry for 3 kg (its commands and exported rows say so) and runs without events."""
+    from thermopt_core.optimize.export import export_descriptors
+
+    task = _with_part(3.0, 19.0)
+    thermal = default_thermal_model()
+    problem = make_problem("two-level", task, default_rx90(), thermal)
+    cell = SimulatedCell(task, thermal_model=thermal, seed=2)
+    opt = make_optimisation("two-level", cell, problem, OptimisationConfig(max_cycles=14))
+    while opt.step() is not None:
+        pass
+    assert opt.main is not None and opt.refused is None
+    (grip,) = problem.part_masses
+    assert problem.part_masses[grip] == pytest.approx(3.0, abs=0.05)
+    result = opt.result()
+    assert result.limit_events == 0
+    rows = export_descriptors(problem, result)
+    carrying = [k for k, m in enumerate(problem.motions) if m.grip_index == grip]
+    for k in carrying:
+        assert (
+            rows[k]["payload_kg"] == pytest.approx(3.0, abs=0.05) and rows[k]["declared_payload_kg"] == 19.0
+        )
+
+
+def test_a_part_too_heavy_to_hold_ends_the_run_with_a_reason_not_an_exception():
+    """A 40 kg part declared as nothing: no motion carrying it stays inside the limits. The
+    two-level stage cannot start; the run ends with the uniform stage's result and a stop reason
+    naming the motion and the identified mass."""
+    task = _with_part(40.0, 0.0)
+    thermal = default_thermal_model()
+    problem = make_problem("two-level", task, default_rx90(), thermal)
+    opt = make_optimisation(
+        "two-level",
+        SimulatedCell(task, thermal_model=thermal, seed=1),
+        problem,
+        OptimisationConfig(max_cycles=20),
+    )
+    while opt.step() is not None:
+        pass
+    result = opt.result()
+    assert opt.main is None and opt.refused is not None
+    assert "could not start" in result.stop_reason
+    assert re.search(r"carrying (39\.9|40\.0)\d* kg", result.stop_reason)
+    assert any(f"{m.label}: " in result.stop_reason for m in problem.motions if m.grip_index is not None)
+    (part,) = result.payloads
+    assert part["identified_kg"] == pytest.approx(40.0, abs=0.05)

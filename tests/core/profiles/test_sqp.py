@@ -243,3 +243,45 @@ def test_working_set_grows_inside_the_sqp(rx90, six_dof_path, casing_model):
     assert res.status is SQPStatus.OPTIMAL
     assert nlp.grew >= 1 and nlp.ev.rows.sum() > rows.sum()
     assert problem._state(res.x * h).con.min() >= -1e-9  # every constraint, not only the set's
+
+
+def test_equalities_beyond_the_step_bound_are_relaxed_in_elastic_mode():
+    """e + J_e d = 0 needs d0 = 2 with |d| ≤ 0.5: the QP is infeasible, the elastic one (its
+    equalities relaxed too) steps as far towards the equality as the bound lets."""
+    h, g = np.eye(2), np.zeros(2)
+    jac, c = np.array([[0.0, 1.0]]), np.array([1.0])  # d1 ≥ −1, inactive
+    jac_eq, eq = np.array([[1.0, 0.0]]), np.array([-2.0])
+    box = np.full(2, 0.5)
+    d, *_ = solve_qp(h, g, jac, c, jac_eq, eq, -box, None, box)
+    assert d is None
+    d, _, _, flag, _ = solve_elastic_qp(h, g, jac, c, jac_eq, eq, -box, box)
+    assert flag in (1, 2)
+    np.testing.assert_allclose(d, [0.5, 0.0], atol=1e-9)
+
+
+def test_a_start_far_from_the_equalities_with_a_small_step_bound_still_converges():
+    """A start missing the equality by 6 with steps bounded to 0.05 (the spline's zero end
+    accelerations from a start that misses them): the SQP used to stop with an infeasible
+    sub-problem (a hand-over to SLSQP); elastic steps reach the known optimum."""
+    res = sqp(Circle(0.0), np.array([3.0, -3.0]), tol=1e-12, feas_tol=1e-12, max_step=0.05)
+    assert res.status is SQPStatus.OPTIMAL, res.message
+    np.testing.assert_allclose(res.x, [-1.0, -1.0], atol=1e-7)
+
+
+def test_zero_end_accelerations_on_a_generated_via_motion_need_no_slsqp_fallback(rx90):
+    """A generated via motion (seed 15151) with zero end accelerations at 30 knots: the start
+    misses the end-acceleration equalities by more than the step bound reaches, and DAQP called
+    the sub-problem infeasible (exit flag −1), a hand-over to SLSQP (37 of 480 such solves on
+    three seeds). Elastic equalities keep the own SQP going, to an optimum no longer than SLSQP's."""
+    from thermopt_core.path.generate import random_motions
+    from thermopt_core.thermal.defaults import default_thermal_model
+
+    casing_model = default_thermal_model()
+    motion = random_motions(rx90, 40, 15151)[33]
+    robot = motion.robot(rx90)
+    opt = SplineOptions(knots=30, zero_end_acceleration=True)
+    ours = spline_optimum(robot, motion.path, casing_model, None, opt)
+    ref = spline_optimum(robot, motion.path, casing_model, None, dataclasses.replace(opt, solver="scipy"))
+    assert ours.info["slsqp_fallbacks"] == 0
+    assert ours.status is SolveStatus.OPTIMAL
+    assert ours.duration <= ref.duration * (1 + 1e-6)
