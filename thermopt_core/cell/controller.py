@@ -41,12 +41,6 @@ class MotionPlanner:
             mass = self._payloads.get(motion.index, motion.declared_payload_kg)
         return self.robot_for_payload(mass, motion.payload_com_m)
 
-    @property
-    def payloads(self) -> dict[int, float]:
-        """{cycle index of a motion: the part mass (kg) the planner uses there instead of the
-        declared one}."""
-        return dict(self._payloads)
-
     def set_payloads(self, payloads: dict[int, float]) -> None:
         """Plan each listed motion (cycle index → kg) with that part mass instead of the task's
         declaration (an identified payload); the profile cache is emptied when they change."""

@@ -16,7 +16,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from ..errors import InvalidInput
-from .task import Descriptor, Task
+from .task import MAX_PART_KG, Descriptor, Task
 
 # The largest share of a motion's limits a spline command may keep free (what the planner's
 # model misses there can be most of the torque: an undeclared part on a lightly loaded joint).
@@ -53,7 +53,7 @@ class MotionCommand(BaseModel):
     limit_margin: float = Field(1e-3, ge=0, le=MAX_LIMIT_MARGIN)
     # The part's mass (kg) the controller plans this motion with, when the optimiser identified
     # it from the measured torques (the task's declaration may be wrong); None: the declaration.
-    payload_kg: float | None = Field(None, ge=0, le=50)
+    payload_kg: float | None = Field(None, ge=0, le=MAX_PART_KG)
 
     @model_validator(mode="after")
     def _fields_match_generator(self) -> MotionCommand:

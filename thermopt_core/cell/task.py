@@ -165,6 +165,9 @@ class PlcWait(_Strict):
         return below * a + (1.0 - below) * 0.5 * (a + hi)
 
 
+MAX_PART_KG = 50.0  # the heaviest part a task may declare (and the optimiser may identify)
+
+
 class Gripper(_Strict):
     """Grip or release a part; changes the payload carried from here on.
 
@@ -175,14 +178,19 @@ class Gripper(_Strict):
     kind: Literal["gripper"] = "gripper"
     name: Name | None = None
     action: Literal["grip", "release"]
-    mass_kg: float = Field(0.0, ge=0, le=50)
-    declared_mass_kg: float | None = Field(None, ge=0, le=50)
+    mass_kg: float = Field(0.0, ge=0, le=MAX_PART_KG)
+    declared_mass_kg: float | None = Field(None, ge=0, le=MAX_PART_KG)
     com_offset_m: float = Field(0.05, ge=0, le=1.0)
     duration_s: Seconds = 0.0
 
     @property
     def longest_s(self) -> float:
         return self.duration_s
+
+    @property
+    def declared_kg(self) -> float:
+        """The mass the planner is told (the truth when nothing else is declared)."""
+        return self.mass_kg if self.declared_mass_kg is None else self.declared_mass_kg
 
 
 Segment = Annotated[Motion | Pause | PlcWait | Gripper, Field(discriminator="kind")]
@@ -266,7 +274,7 @@ class Task(_Strict):
             if isinstance(seg, Gripper):
                 if seg.action == "grip":
                     true_kg = seg.mass_kg
-                    declared_kg = seg.mass_kg if seg.declared_mass_kg is None else seg.declared_mass_kg
+                    declared_kg = seg.declared_kg
                     com = seg.com_offset_m
                     grip = i
                 else:
@@ -310,7 +318,7 @@ class Task(_Strict):
             if isinstance(seg, Gripper):
                 if seg.action == "grip":
                     true_kg = seg.mass_kg
-                    declared_kg = seg.mass_kg if seg.declared_mass_kg is None else seg.declared_mass_kg
+                    declared_kg = seg.declared_kg
                     com = seg.com_offset_m
                     grip = i
                 else:

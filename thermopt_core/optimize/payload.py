@@ -25,18 +25,18 @@ from typing import Any
 import numpy as np
 
 from ..cell import CycleMeasurement, MotionPlanner, Task
-from ..cell.task import Gripper, ResolvedMotion
+from ..cell.task import MAX_PART_KG, Gripper, ResolvedMotion
 from ..profiles import Profile
 
 __all__ = ["PartPayload", "PayloadIdentification", "ADOPT_SIGMAS", "ADOPT_MIN_KG"]
 
 # A part's identified mass replaces its declaration only when the difference is beyond this many
-# standard errors (a correctly declared part then keeps its declaration, bit for bit) ...
+# standard errors (a correctly declared part on an arm that matches its model then keeps its
+# declaration, bit for bit; σ counts the sensor noise only) ...
 ADOPT_SIGMAS = 4.0
 # ... and beyond this many kg: below it, a torque changes by less than the sensor noise on the
 # Rx90's wrist (0.1 kg at 0.1 m is 0.1 N·m against a 0.5 % σ of its peak).
 ADOPT_MIN_KG = 0.1
-_MAX_KG = 50.0  # the task format's largest part
 _IRLS_ROUNDS = 4
 
 
@@ -79,6 +79,7 @@ class PayloadIdentification:
         self._c = np.zeros(self.n_joints)  # per joint Σ y²
         self._n = np.zeros(self.n_joints)  # per joint sample count
         self._part_samples = np.zeros(len(self.grips))
+        self._holds = {h.cycle_index: h for h in task.holds()}
 
     @property
     def n_parameters(self) -> int:
@@ -91,7 +92,6 @@ class PayloadIdentification:
         cycle order, on the measurement's time grid ``m.t``): every motion window, and every hold
         whose segment record lines up with the task's cycle."""
         t = np.asarray(m.t, dtype=float)
-        holds = {h.cycle_index: h for h in self.task.holds()}
         aligned = len(m.segments) == len(self.task.cycle)
         for i_seg, seg in enumerate(m.segments):
             i0, i1 = int(np.searchsorted(t, seg.start_s - 1e-9)), int(np.searchsorted(t, seg.end_s - 1e-9))
@@ -110,8 +110,8 @@ class PayloadIdentification:
                     s.qdd,
                     m.torque[i0:i1],
                 )
-            elif aligned and i_seg in holds:
-                h = holds[i_seg]
+            elif aligned and i_seg in self._holds:
+                h = self._holds[i_seg]
                 q = np.tile(h.q, (i1 - i0, 1))
                 zeros = np.zeros_like(q)
                 self._add_rows(
@@ -189,14 +189,14 @@ class PayloadIdentification:
         out = []
         for c, g in enumerate(self.grips):
             seg = self.task.cycle[g]
-            declared = seg.mass_kg if seg.declared_mass_kg is None else seg.declared_mass_kg
+            declared = seg.declared_kg
             n = int(self._part_samples[c])
             var = float(cov[c, c]) if n else float("nan")
             if n == 0 or not np.isfinite(var):
                 out.append(PartPayload(g, seg.name or f"cycle[{g}]", float(declared), None, None, False, n))
                 continue
             dm, sigma = float(theta[c]), float(np.sqrt(max(var, 0.0)))
-            mass = float(np.clip(declared + dm, 0.0, _MAX_KG))
+            mass = float(np.clip(declared + dm, 0.0, MAX_PART_KG))
             adopted = abs(dm) > max(ADOPT_SIGMAS * sigma, ADOPT_MIN_KG)
             out.append(PartPayload(g, seg.name or f"cycle[{g}]", float(declared), mass, sigma, adopted, n))
         return out

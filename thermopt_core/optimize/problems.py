@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..cell import CycleCommand, CycleMeasurement, MotionPlanner, Task
-from ..cell.task import Descriptor, PlcWait
+from ..cell.task import MAX_PART_KG, Descriptor, PlcWait
 from ..errors import InvalidInput
 from ..profiles import HARDWARE_MAX_PERCENT, InfeasibleBudgetError, Profile
 from ..robot import CONTROLLER_PERIOD_S, RobotModel
@@ -267,9 +267,9 @@ class CellProblem(ABC):
         declared ones: every motion and hold carrying the part, and the commands sent to the
         controller (so it plans with them too). Set before the solver runs (it needs one problem)."""
         new = {int(k): float(v) for k, v in masses.items()}
-        bad = [k for k, v in new.items() if not (math.isfinite(v) and 0.0 <= v <= 50.0)]
+        bad = [k for k, v in new.items() if not (math.isfinite(v) and 0.0 <= v <= MAX_PART_KG)]
         if bad:
-            raise InvalidInput(f"part_masses: each in [0, 50] kg, got {[new[k] for k in bad]}")
+            raise InvalidInput(f"part_masses: each in [0, {MAX_PART_KG:g}] kg, got {[new[k] for k in bad]}")
         if new == self._part_masses:
             return
         self._part_masses = new
