@@ -272,7 +272,8 @@ def test_zero_end_accelerations_on_a_generated_via_motion_need_no_slsqp_fallback
     """A generated via motion (seed 15151) with zero end accelerations at 30 knots: the start
     misses the end-acceleration equalities by more than the step bound reaches, and DAQP called
     the sub-problem infeasible (exit flag −1), a hand-over to SLSQP (37 of 480 such solves on
-    three seeds). Elastic equalities keep the own SQP going, to an optimum no longer than SLSQP's."""
+    three seeds). Elastic equalities keep the own SQP going, to an optimum no longer than
+    SLSQP's (to 1e-6)."""
     from thermopt_core.path.generate import random_motions
     from thermopt_core.thermal.defaults import default_thermal_model
 
