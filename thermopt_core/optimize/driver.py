@@ -175,9 +175,19 @@ def _inner_minimise(
         opt.set_lower_bounds(np.zeros(n))
         opt.set_upper_bounds(np.ones(n))
     opt.set_min_objective(fun)
-    # The initial step must fit inside the box around the start point.
-    room = np.minimum(u0, 1.0 - u0)
-    step = np.where(room > 1e-9, np.minimum(rho, np.maximum(room, 1e-6)), rho)
+    if inner.solver == "newuoa":
+        # NEWUOA's first model interpolates u0 ± rho·e_i. Where u0 lies within rho of a bound
+        # (a limit-bound start: speeds at 100 %) a step shrunk to fit makes that coordinate's
+        # two points all but equal to u0, so on a noisy cell the model learns nothing there and
+        # the run crawls: the start moves rho inside instead, its outer points on the bound
+        # (as BOBYQA places its own design).
+        r = min(rho, 0.5)
+        u0 = np.clip(u0, r, 1.0 - r)
+        step = np.full(n, rho)
+    else:
+        # The bounded solvers take the box themselves; their initial step must fit inside it.
+        room = np.minimum(u0, 1.0 - u0)
+        step = np.where(room > 1e-9, np.minimum(rho, np.maximum(room, 1e-6)), rho)
     opt.set_initial_step(step)
     opt.set_xtol_abs(inner.rho_end)
     opt.set_maxeval(inner.max_inner_evals)

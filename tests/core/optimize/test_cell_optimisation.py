@@ -361,3 +361,21 @@ def test_a_measurement_without_segments_falls_back_to_the_whole_cycle(thermal):
     np.testing.assert_array_equal(
         problem.measured(bare, problem.command(problem.nominal()))[0][: raw.size], raw
     )
+
+
+@pytest.mark.slow
+def test_bzb_from_a_limit_bound_start_does_not_crawl_back_to_the_uniform_answer():
+    """Generated task 19 (thermally bound): the model-based start rides the J1 thermal bound with
+    most speeds at their 100 %; NEWUOA's first steps, shrunk to the room left, measured the same
+    as the start for 45 cycles and the uniform answer stood (+0.0 %). With full-size first steps
+    bzb keeps its own point, well under the uniform answer."""
+    from thermopt_core.cell.generate import generate_case
+    from thermopt_core.optimize.pipeline import make_optimisation, make_problem
+
+    case = generate_case(19, max_motions=12)
+    thermal = default_thermal_model().with_limits(t_max_c=case.t_max_c)
+    problem = make_problem("bzb", case.task, default_rx90(), thermal)
+    cell = SimulatedCell(case.task, thermal_model=thermal, seed=0)
+    res = make_optimisation("bzb", cell, problem, OptimisationConfig(max_cycles=60)).run()
+    assert res.answer_source == "bzb", res.stop_reason
+    assert res.optimized_cycle_time_s < 0.9 * res.uniform_cycle_time_s

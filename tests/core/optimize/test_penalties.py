@@ -92,3 +92,28 @@ def test_candidates_stay_inside_the_bounds():
 def test_unknown_strategy_is_refused():
     with pytest.raises(ValueError, match="penalty"):
         make_strategy("barrier", 1)
+
+
+def test_a_start_on_the_bounds_gets_a_full_size_first_design():
+    """A limit-bound start (every speed within 1e-4 of its 100 %) must not shrink NEWUOA's first
+    steps to the room left: on a noisy cell those points measure the same as the start and the
+    run crawls (the bzb stall of generated_19). Each coordinate's first probes reach rho·span
+    into the box, none outside it, and the optimum inside is still found."""
+    seen = []
+    lower, upper = np.zeros(3), np.full(3, 10.0)
+
+    def spy(x):
+        seen.append(x.copy())
+        # optimum (9, 8, 7) inside the box; its constraint x0 + x1 ≤ 17 binding there
+        f = (x[0] - 9.5) ** 2 + (x[1] - 8.5) ** 2 + (x[2] - 7.0) ** 2
+        return f, np.array([x[0] + x[1] - 17.0])
+
+    x0 = upper - np.array([1e-4, 0.0, 1e-4])
+    inner = InnerSolverSettings(rho_begin=0.1, rho_end=1e-7)
+    res = penalty_method(
+        spy, x0, lower, upper, make_strategy("augmented-lagrangian", 1), inner, max_evaluations=3000
+    )
+    design = np.array(seen[: 2 * 3 + 1])
+    assert np.all(np.ptp(design, axis=0) >= 0.1 * 10.0 - 1e-9)
+    assert np.all(np.array(seen) >= lower) and np.all(np.array(seen) <= upper)
+    np.testing.assert_allclose(res.x_final, [9.0, 8.0, 7.0], atol=1e-4)
