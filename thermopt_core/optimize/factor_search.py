@@ -1,8 +1,9 @@
 """The integrator's baseline: one derating factor on every descriptor, found on the cell.
 
 An integrator who cannot tune 3N descriptors scales them all by one factor f — accel, vel and
-decel of every motion at f × their nominal %, each capped at the hardware maxima and floored at
-the tuning's lower bounds — and looks for the largest f whose cycle stays inside every limit.
+decel of every motion at f × their nominal %, each capped at the hardware maxima (vel where its
+motion's velocity stays inside the limit by twice its noise allowance) and floored at the
+tuning's lower bounds — and looks for the largest f whose cycle stays inside every limit.
 :class:`UniformFactor` is that one-parameter problem (x = [ln f]); :class:`FactorSearch` is its
 search, stepped by the cycle loop of :class:`~.run.CellOptimisation` like any solver (ask/tell),
 so the baseline gets the same nominal repeats, noise allowances, modifier-adapted start, limit
@@ -40,7 +41,21 @@ class UniformFactor(BangZeroBangTuning):
     search = "factor"
 
     def _descriptor_bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        return super().bounds()
+        """(3N,) floors and caps of the descriptors: the tuning's bounds, each vel capped where its
+        motion's velocity stays inside the limit by twice that constraint's noise allowance.
+
+        A motion at the controller's 100 % runs at its velocity limit, which the measured
+        constraint (mean plus allowance) reads as over: f would stop at the first motion to reach
+        full speed while every other one could still go faster (a baseline 1.9 where 4.6 is
+        feasible on a generated task). Twice the allowance is the two-level splines' own rule
+        (a limit-bound motion must stay inside the screen's judgement of it); a bang-zero-bang
+        motion's peak velocity ratio is at most vel / 100.
+        """
+        lo, hi = super().bounds()
+        a = np.clip(self.noise_allowance()[self.velocity_slice], 0.0, 0.5)
+        hi = hi.copy()
+        hi[1::3] = np.maximum(lo[1::3], hi[1::3] * (1.0 - 2.0 * a))
+        return lo, hi
 
     def descriptors(self, x: np.ndarray) -> np.ndarray:
         """(3N,) f × nominal clipped to the tuning's bounds (% of the nominal joint limits)."""

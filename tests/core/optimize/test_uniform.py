@@ -45,6 +45,37 @@ def test_the_factor_scales_every_descriptor_within_the_hardware_bounds():
     assert problem.labels == ["ln_factor"] and problem.nominal().tolist() == [0.0]
 
 
+def test_a_motion_at_full_speed_does_not_stop_the_factor():
+    """Each vel is capped where its motion stays inside its velocity limit by twice the allowance
+    (a motion at 100 % runs at its limit, which the measured constraint reads as over): at the
+    top factor every vel is on its own cap and the model puts every motion inside by that much."""
+    task = builtin_task("pick_and_place")
+    _, problem = _setup(task)
+    allowance = np.zeros(problem.n_constraints)
+    allowance[problem.velocity_slice] = np.linspace(0.002, 0.02, len(task.motions))
+    problem.set_noise_allowance(allowance)
+    cap = 100.0 * (1.0 - 2.0 * allowance[problem.velocity_slice])
+    u_hi = problem.bounds()[1]
+    d = problem.descriptors(u_hi).reshape(-1, 3)
+    np.testing.assert_allclose(d[:, 1], cap)  # every vel on its own cap at the top factor
+    pred = problem.predict(u_hi)
+    assert np.all(pred.constraints[problem.velocity_slice] + 2 * allowance[problem.velocity_slice] <= 1e-4)
+
+
+@pytest.mark.slow
+def test_the_baseline_reaches_past_its_first_full_speed_motion():
+    """Generated task 5 (thermally bound): the factor used to stop at 1.90, where its first motion
+    reached 100 % vel, while 4.6 is feasible; the noise-free bisection of the full-knowledge
+    ceiling (benchmarks/gain_ceiling.py) puts the 0.95 answer at 6.868 s."""
+    case = generate_case(5)
+    cell, problem = _setup(case.task, t_max=case.t_max_c, seed=0)
+    res = CellOptimisation(cell, problem, OptimisationConfig(max_cycles=30)).run()
+    assert math.exp(res.x_best[0]) > 3.0
+    for c, events, truth in _rerun(case.task, problem, res.command, case.t_max_c, cycles=6):
+        assert events == () and np.max(c) <= 0
+        assert np.max(truth - case.t_max_c) <= 0.5
+
+
 def test_simple_converges_in_a_handful_of_cycles_inside_the_limits():
     task = builtin_task("simple")
     cell, problem = _setup(task)
