@@ -259,8 +259,11 @@ def summarise(records: list[dict[str, Any]]) -> dict[str, Any]:
         for variant in sorted({k[1] for k in by if k[0] == t}):
             rs = sorted(by[(t, variant)], key=lambda r: r["spec"]["seed"])
             means = [r["rerun"]["mean_s"] if _answered(r) else math.nan for r in rs]
+            expected = [_expected(r) if _answered(r) else math.nan for r in rs]
+            # The issue's gain: 1 − expected / expected, each setting's cycle with its PLC waits at
+            # their expected value (the re-run's mean keeps the draws' scatter, ±0.4 % over 50 cycles)
             gains = [
-                1 - r["rerun"]["mean_s"] / uni[r["spec"]["seed"]]["rerun"]["mean_s"]
+                1 - _expected(r) / _expected(uni[r["spec"]["seed"]])
                 for r in rs
                 if _answered(r) and r["spec"]["seed"] in uni and _answered(uni[r["spec"]["seed"]])
             ]
@@ -268,11 +271,14 @@ def summarise(records: list[dict[str, Any]]) -> dict[str, Any]:
                 "runs": len(rs),
                 "answered": sum(_answered(r) for r in rs),
                 "mean_s": float(np.nanmean(means)) if any(not math.isnan(m) for m in means) else math.nan,
+                "expected_s": float(np.nanmean(expected))
+                if any(not math.isnan(m) for m in expected)
+                else math.nan,
                 "sd_s": float(np.mean([r["rerun"]["sd_s"] for r in rs])),
                 "min_s": min(r["rerun"]["min_s"] for r in rs),
                 "max_s": max(r["rerun"]["max_s"] for r in rs),
-                "gain_nominal": float(np.nanmean([1 - m / row["nominal_s"] for m in means]))
-                if any(not math.isnan(m) for m in means)
+                "gain_nominal": float(np.nanmean([1 - m / row["nominal_s"] for m in expected]))
+                if any(not math.isnan(m) for m in expected)
                 else math.nan,
                 "gain_uniform": float(np.mean(gains)) if gains else None,
                 "min_gain_uniform": min(gains) if gains else None,
@@ -308,9 +314,9 @@ def _targets(records: list[dict[str, Any]], rows: list[dict[str, Any]]) -> list[
     out.append((TARGETS["within_half_k"], f"worst {worst:+.2f} K", bool(ex) and worst <= 0.5))
     slower = []
     for row in rows:
-        u = row.get("uniform", {}).get("mean_s", math.nan)
+        u = row.get("uniform", {}).get("expected_s", math.nan)
         for m in ("bzb", "two-level"):
-            v = row.get(m, {}).get("mean_s", math.nan)
+            v = row.get(m, {}).get("expected_s", math.nan)
             if not (math.isnan(u) or math.isnan(v)) and v > u:
                 slower.append(f"{row['task']} {m} {100 * (v / u - 1):+.1f} %")
     compared = sum(1 for row in rows for m in ("bzb", "two-level") if m in row and "uniform" in row)
@@ -370,8 +376,8 @@ def _targets(records: list[dict[str, Any]], rows: list[dict[str, Any]]) -> list[
 
 
 def confidence_costs(records: list[dict[str, Any]]) -> list[tuple[str, str, float]]:
-    """(task, method, cost) of the 95 % confidence against the point estimate: the re-run mean
-    cycle at the default confidence over the one at confidence 0, on the same cell seeds, minus 1."""
+    """(task, method, cost) of the 95 % confidence against the point estimate: the expected cycle
+    at the default confidence over the one at confidence 0, on the same cell seeds, minus 1."""
     runs = {
         (r["task"], r["spec"].get("variant", r["spec"]["method"]), r["spec"]["seed"]): r
         for r in records
@@ -381,13 +387,19 @@ def confidence_costs(records: list[dict[str, Any]]) -> list[tuple[str, str, floa
     for task in sorted({k[0] for k in runs}):
         for m in ("bzb", "two-level"):
             pairs = [
-                (runs[(task, m, s)]["rerun"]["mean_s"], runs[(task, f"{m}@0", s)]["rerun"]["mean_s"])
+                (_expected(runs[(task, m, s)]), _expected(runs[(task, f"{m}@0", s)]))
                 for (t, v, s) in runs
                 if t == task and v == m and (task, f"{m}@0", s) in runs
             ]
             if pairs:
                 out.append((task, m, float(np.mean([a / b - 1 for a, b in pairs]))))
     return out
+
+
+def _expected(record: dict[str, Any]) -> float:
+    """The answer's expected cycle time on its re-run: each cycle's deterministic part (as the
+    controller ran it) with every PLC wait at its expected value, averaged."""
+    return float(record["rerun"]["expected_s"])
 
 
 def _seed_list(seeds: list[int]) -> str:
@@ -422,9 +434,11 @@ def render(summary: dict[str, Any], meta: dict[str, Any]) -> str:
         lines.append(f"| {target} | {measured} | {'–' if met is None else ('yes' if met else '**no**')} |")
     lines += [
         "",
-        "### Per task (means over the cell seeds; cycle times are the re-run's mean, s)",
+        "### Per task (means over the cell seeds; cycle times in s)",
         "",
-        "Columns per method: re-run mean t_c ± sd (min–max) · gain over the uniform answer · worst "
+        "Columns per method: expected t_c (the re-run's cycles with each PLC wait at its expected "
+        "value) · the re-run's measured mean t_c ± sd (min–max) · gain over the uniform answer "
+        "(expected t_c) · worst "
         "true stabilised T − T_max (K) · runs whose re-run had an event · median cycles to convergence "
         "· (bzb, two-level) runs whose answer is the method's own point, not the uniform fallback.",
         "",
@@ -444,6 +458,7 @@ def render(summary: dict[str, Any], meta: dict[str, Any]) -> str:
                 else f" · {_fmt(None if f['gain_uniform'] is None else 100 * f['gain_uniform'], '+.1f')} %"
             )
             cells.append(
+                f"{_fmt(f.get('expected_s', math.nan), '.3f')} · "
                 f"{_fmt(f['mean_s'], '.2f')} ± {_fmt(f['sd_s'], '.2f')} ({_fmt(f['min_s'], '.2f')}–"
                 f"{_fmt(f['max_s'], '.2f')}){gain} · {f['worst_excess_k']:+.2f} K · "
                 f"{f['rerun_event_runs']} ev · {_fmt(f['conv_median'], '.0f')} cyc"
@@ -460,7 +475,7 @@ def render(summary: dict[str, Any], meta: dict[str, Any]) -> str:
             "",
             "### Cost of the 95 % confidence against the point estimate (confidence 0), same cell seeds",
             "",
-            "Re-run mean cycle at confidence 0.95 / at 0, − 1 (positive: the confidence costs time).",
+            "Expected cycle at confidence 0.95 / at 0, − 1 (positive: the confidence costs time).",
             "",
             "| task | bound | bzb | two-level |",
             "|---|---|---|---|",
