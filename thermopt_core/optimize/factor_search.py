@@ -131,7 +131,10 @@ class FactorSearch:
         lo = self.lower if self.lo is None else self.lo
         if self.hi is None:
             if self.lo is not None and self.lo >= self.upper - 1e-12:
-                raise SolverFinished("the factor is at the hardware maxima")
+                raise SolverFinished(
+                    "the factor is at its top: every descriptor at its hardware maximum (vel at its "
+                    "velocity cap, inside the limit by twice its noise allowance)"
+                )
             root = self._root(lo, self.upper)
             if root is None:
                 # The model says the maxima are inside (or nothing above lo is): try the maxima,
