@@ -368,7 +368,9 @@ def test_bzb_from_a_limit_bound_start_does_not_crawl_back_to_the_uniform_answer(
     """Generated task 19 (thermally bound): the model-based start rides the J1 thermal bound with
     most speeds at their 100 %; NEWUOA's first steps, shrunk to the room left, measured the same
     as the start for 45 cycles and the uniform answer stood (+0.0 %). With full-size first steps
-    bzb keeps its own point, well under the uniform answer."""
+    bzb keeps its own point, under the uniform answer. (Since the uniform baseline reaches past
+    its first full-speed motion, this seed's run no longer stalls with the old design either:
+    `test_a_start_on_the_bounds_gets_a_full_size_first_design` is the design's own test.)"""
     from thermopt_core.cell.generate import generate_case
     from thermopt_core.optimize.pipeline import make_optimisation, make_problem
 
@@ -378,4 +380,4 @@ def test_bzb_from_a_limit_bound_start_does_not_crawl_back_to_the_uniform_answer(
     cell = SimulatedCell(case.task, thermal_model=thermal, seed=0)
     res = make_optimisation("bzb", cell, problem, OptimisationConfig(max_cycles=60)).run()
     assert res.answer_source == "bzb", res.stop_reason
-    assert res.optimized_cycle_time_s < 0.9 * res.uniform_cycle_time_s
+    assert res.optimized_cycle_time_s < 0.995 * res.uniform_cycle_time_s
