@@ -132,6 +132,21 @@ class NoiselessCell:
         }
 
 
+def _cycle_fields(r: dict[str, Any]) -> dict[str, Any]:
+    """The record's fields of one noiseless cell cycle (times, margins, temperatures, events)."""
+    return {
+        "t_c": r["t_c"],
+        "t_c_continuous": r["t_c_continuous"],
+        "margins": r["margins"],
+        "binding": r["binding"],
+        "temperature_c": r["temperature_c"].tolist(),
+        "bound_c": r["bound_c"].tolist(),
+        "excess_k": r["excess_k"],
+        "point_excess_k": r["point_excess_k"],
+        "events": r["events"],
+    }
+
+
 def uniform_ceiling(
     case: GeneratedCase,
     thermal: ThermalModel,
@@ -179,15 +194,7 @@ def uniform_ceiling(
     return {
         "ln_factor": a,
         "factor": math.exp(a),
-        "t_c": ra["t_c"],
-        "t_c_continuous": ra["t_c_continuous"],
-        "margins": ra["margins"],
-        "binding": ra["binding"],
-        "temperature_c": ra["temperature_c"].tolist(),
-        "bound_c": ra["bound_c"].tolist(),
-        "excess_k": ra["excess_k"],
-        "point_excess_k": ra["point_excess_k"],
-        "events": ra["events"],
+        **_cycle_fields(ra),
         "cell_runs": cell.runs,
         "note": note,
     }
@@ -334,15 +341,7 @@ def two_level_ceiling(
         "at_lower_bound": at_lo,
         "at_upper_bound": at_hi,
         "t_c_interpolated_continuous": interpolated,
-        "t_c": r["t_c"],
-        "t_c_continuous": r["t_c_continuous"],
-        "margins": r["margins"],
-        "binding": r["binding"],
-        "temperature_c": r["temperature_c"].tolist(),
-        "bound_c": r["bound_c"].tolist(),
-        "excess_k": r["excess_k"],
-        "point_excess_k": r["point_excess_k"],
-        "events": r["events"],
+        **_cycle_fields(r),
         "settle_excess_k": trace,
         "limit_margins": problem.limit_margins.tolist(),
         "solves": solves,
