@@ -48,8 +48,10 @@ class UniformFactor(BangZeroBangTuning):
         constraint (mean plus allowance) reads as over: f would stop at the first motion to reach
         full speed while every other one could still go faster (a baseline 1.9 where 4.6 is
         feasible on a generated task). Twice the allowance is the two-level splines' own rule
-        (a limit-bound motion must stay inside the screen's judgement of it); a bang-zero-bang
-        motion's peak velocity ratio is at most vel / 100.
+        (a limit-bound motion must stay inside the screen's judgement of it). A bang-zero-bang
+        motion's peak velocity ratio is vel / 100 on a straight path; on a via path the path's
+        largest slope is sampled, so it can exceed that (+1.8 % at ~30 via points): the measured
+        constraint still judges it, the cap then keeps less room (docs/optimize.md).
         """
         lo, hi = super().bounds()
         a = np.clip(self.noise_allowance()[self.velocity_slice], 0.0, 0.5)
