@@ -46,7 +46,7 @@ class UniformFactor(BangZeroBangTuning):
 
         A motion at the controller's 100 % runs at its velocity limit, which the measured
         constraint (mean plus allowance) reads as over: f would stop at the first motion to reach
-        full speed while every other one could still go faster (a baseline 1.9 where 4.6 is
+        full speed while every other one could still go faster (a baseline 1.9 where 5.0 is
         feasible on a generated task). Twice the allowance is the two-level splines' own rule
         (a limit-bound motion must stay inside the screen's judgement of it). A bang-zero-bang
         motion's peak velocity ratio is vel / 100 on a straight path; on a via path the path's

@@ -45,7 +45,7 @@ def test_the_factor_scales_every_descriptor_within_the_hardware_bounds():
     assert problem.labels == ["ln_factor"] and problem.nominal().tolist() == [0.0]
 
 
-def test_a_motion_at_full_speed_does_not_stop_the_factor():
+def test_each_vel_is_capped_inside_its_velocity_limit_by_twice_its_allowance():
     """Each vel is capped where its motion stays inside its velocity limit by twice the allowance
     (a motion at 100 % runs at its limit, which the measured constraint reads as over): at the
     top factor every vel is on its own cap and the model puts every motion inside by that much."""
