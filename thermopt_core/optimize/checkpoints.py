@@ -63,6 +63,7 @@ class RunCheckpoints:
             "fallback": self._fallback.model_dump(mode="json"),
             "ratcheted": sorted([k, i] for k, i in self._ratcheted),
             "limit_margins": arr(getattr(self.problem, "limit_margins", None)),
+            "velocity_caps": arr(getattr(self.problem, "velocity_caps", None)),
             "payloads": self.payloads.state(),
             "part_masses": {str(k): v for k, v in self.problem.part_masses.items()},
             # The two-level resources' meaning (seconds over each motion's nominal residual).
@@ -117,6 +118,8 @@ class RunCheckpoints:
             run.payloads.restore(checkpoint["payloads"])
         if checkpoint.get("limit_margins") is not None and hasattr(problem, "set_limit_margins"):
             problem.set_limit_margins(checkpoint["limit_margins"])
+        if checkpoint.get("velocity_caps") is not None and hasattr(problem, "set_velocity_caps"):
+            problem.set_velocity_caps(checkpoint["velocity_caps"])
         run.x0 = np.asarray(checkpoint["x0"], dtype=float)
         run._nominal_left = int(checkpoint["nominal_left"])
         run.log = [dict(e) for e in checkpoint["log"]]

@@ -40,9 +40,46 @@ class UniformFactor(BangZeroBangTuning):
     model_start_evaluations = 60
     search = "factor"
 
+    _vel_room: np.ndarray | None = None  # (N,) share of each vel maximum usable, once frozen
+
+    @property
+    def velocity_caps(self) -> np.ndarray | None:
+        """(N,) each motion's vel cap as a share of its hardware maximum, once frozen (else
+        ``None``: the cap follows the live noise allowance, 1 − 2a)."""
+        return None if self._vel_room is None else self._vel_room.copy()
+
+    def set_velocity_caps(self, room: np.ndarray | list[float] | None) -> None:
+        """Freeze each motion's vel cap at ``room`` (N,) × its hardware maximum (``None``: live).
+
+        The cycle loop sets it before the search starts (from the allowance and the modifier's
+        velocity factor, :meth:`velocity_room`) and never after: the factor's bounds and
+        :meth:`descriptors` then stay those of every command the search measured."""
+        if room is None:
+            self._vel_room = None
+            return
+        r = np.asarray(room, dtype=float).ravel()
+        if r.size != len(self.motions) or not np.all(np.isfinite(r)):
+            raise ValueError(f"set_velocity_caps: one finite share per motion, got {r.tolist()}")
+        self._vel_room = np.clip(r, 0.0, 1.0)
+
+    def velocity_room(self, velocity_factor: np.ndarray | None = None) -> np.ndarray:
+        """(N,) (1 − 2a) / k: the share of its velocity limit each motion's peak may predict.
+
+        a: the live noise allowance of the motion's velocity constraint; k (N,): the modifier's
+        factor on its predicted peak ratio (≥ 1). The measured constraint is the largest of the
+        controller's noisy samples, so over a long cruise it reads about 3σ of the noise high —
+        as much as 2a: capped at 1 − 2a alone such a motion measures ≈ −a, fails the kept test,
+        and the factor stops where it reaches full speed (a 5.2 rad J1 sweep: 1.99 where 22.5
+        is feasible). The factor learnt at the nominal carries that read-out bias (divided by
+        the nominal's slower peak, so it over-corrects a little: safe)."""
+        a = np.clip(self.noise_allowance()[self.velocity_slice], 0.0, 0.5)
+        k = np.ones_like(a) if velocity_factor is None else np.asarray(velocity_factor, dtype=float)
+        return (1.0 - 2.0 * a) / np.maximum(k, 1.0)
+
     def _descriptor_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """(3N,) floors and caps of the descriptors: the tuning's bounds, each vel capped where its
-        motion's velocity stays inside the limit by twice that constraint's noise allowance.
+        motion's velocity stays inside the limit by twice that constraint's noise allowance
+        (and the velocity read-out's bias, once :meth:`set_velocity_caps` froze them).
 
         A motion at the controller's 100 % runs at its velocity limit, which the measured
         constraint (mean plus allowance) reads as over: f would stop at the first motion to reach
@@ -54,9 +91,9 @@ class UniformFactor(BangZeroBangTuning):
         constraint still judges it, the cap then keeps less room (docs/optimize.md).
         """
         lo, hi = super().bounds()
-        a = np.clip(self.noise_allowance()[self.velocity_slice], 0.0, 0.5)
+        room = self.velocity_room() if self._vel_room is None else self._vel_room
         hi = hi.copy()
-        hi[1::3] = np.maximum(lo[1::3], hi[1::3] * (1.0 - 2.0 * a))
+        hi[1::3] = np.maximum(lo[1::3], hi[1::3] * room)
         return lo, hi
 
     def descriptors(self, x: np.ndarray) -> np.ndarray:

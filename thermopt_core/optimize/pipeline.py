@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from ..cell import Cell, Task
+from ..cell import Cell, CycleCommand, Task
 from ..errors import InvalidInput
 from ..profiles import InfeasibleBudgetError
 from ..robot import RobotModel
@@ -115,7 +115,9 @@ class TaskOptimisation:
             main = CellOptimisation(self.cell, self.problem, self.config, x0=self._x0)
             x_best = None
             if isinstance(self.problem, BangZeroBangTuning) and u.best_x is not None and self._x0 is None:
-                x_best = self.uniform_problem.descriptors(u.best_x)
+                # The descriptors the cell measured (the kept command), not the factor's map of
+                # best_x: the caps it was measured under may have moved before they froze.
+                x_best = _bzb_descriptors(u.best_command, self.problem)
             main.continue_from(u, x_best=x_best)
         except InfeasibleBudgetError as exc:
             self.refused = str(exc)
@@ -232,3 +234,20 @@ def make_optimisation(
     if method == "uniform" or not baseline:
         return CellOptimisation(cell, problem, config, x0=x0)
     return TaskOptimisation(cell, problem, config, x0=x0)
+
+
+def _bzb_descriptors(command: CycleCommand | None, problem: BangZeroBangTuning) -> np.ndarray | None:
+    """(3N,) the accel, vel, decel (%) a bang-zero-bang ``command`` runs, each motion the task
+    keeps (``None``, or the nominal command's empty list) at its own; ``None`` if some motion is
+    not bang-zero-bang."""
+    if command is None:
+        return None
+    own = problem.nominal().reshape(-1, 3)
+    out = own.copy()
+    for k, m in enumerate(command.motions):
+        if m is not None and m.generator != "bzb":
+            return None
+        if m is None or m.descriptor is None:
+            continue
+        out[k] = [m.descriptor.accel, m.descriptor.vel, m.descriptor.decel]
+    return out.ravel()

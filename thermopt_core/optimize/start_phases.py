@@ -73,8 +73,9 @@ class StartPhases:
         the planner's model misses there (the learnt factor k: (1 − margin)·k ≤ 1 − 2·allowance:
         the allowance is re-estimated as repeats accumulate, and a limit-bound spline must stay
         inside the screen's judgement of it), and the bounds, start and safe point follow.
-        ``extra`` (n_constraints,): more room to keep (the first start's caution). Frozen once
-        the solver runs (it needs one problem)."""
+        ``extra`` (n_constraints,): more room to keep (the first start's caution). The uniform
+        factor's vel caps follow the same rule (:meth:`~.factor_search.UniformFactor.velocity_room`).
+        Frozen once the solver runs (it needs one problem)."""
         problem = self.problem
         if hasattr(problem, "set_limit_margins"):
             a, k = 2.0 * problem.noise_allowance(), self.modifier.effective_scale()
@@ -84,6 +85,12 @@ class StartPhases:
             need = np.maximum(1.0 - (1.0 - a[tq]) / k[tq], 1.0 - (1.0 - a[vl]) / k[vl])
             problem.set_limit_margins(np.clip(need, 1e-3, MAX_LIMIT_MARGIN))
             self.nominal_x = problem.nominal()
+        if hasattr(problem, "set_velocity_caps"):
+            # The uniform factor's vel caps: the allowance and the read-out's bias, as for the
+            # splines (no first-start caution: the cap is a bound, the screen judges the rest).
+            problem.set_velocity_caps(
+                problem.velocity_room(self.modifier.effective_scale()[problem.velocity_slice])
+            )
         self.lower, self.upper = problem.bounds()
         self.x0 = np.clip(self.nominal_x if self._x0_raw is None else self._x0_raw, self.lower, self.upper)
         if self._refine_x is not None:

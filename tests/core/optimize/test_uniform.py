@@ -62,6 +62,74 @@ def test_each_vel_is_capped_inside_its_velocity_limit_by_twice_its_allowance():
     assert np.all(pred.constraints[problem.velocity_slice] + 2 * allowance[problem.velocity_slice] <= 1e-4)
 
 
+def test_frozen_caps_keep_the_velocity_read_out_bias_and_no_longer_follow_the_allowance():
+    """Frozen (before the search starts), each cap is (1 − 2a) / k with k the modifier's factor on
+    the motion's predicted peak: a later allowance moves neither the bounds nor the descriptors,
+    and a checkpoint carries them."""
+    task = builtin_task("pick_and_place")
+    _, problem = _setup(task)
+    n = len(task.motions)
+    allowance = np.zeros(problem.n_constraints)
+    allowance[problem.velocity_slice] = 0.004
+    problem.set_noise_allowance(allowance)
+    k = np.linspace(1.0, 1.01, n)
+    room = problem.velocity_room(k)
+    np.testing.assert_allclose(room, (1 - 0.008) / k)
+    np.testing.assert_allclose(problem.velocity_room(np.full(n, 0.9)), 1 - 0.008)  # k < 1: never looser
+    problem.set_velocity_caps(room)
+    u_hi = problem.bounds()[1]
+    d = problem.descriptors(u_hi).reshape(-1, 3)
+    np.testing.assert_allclose(d[:, 1], 100.0 * room)
+    problem.set_noise_allowance(4 * allowance)  # more repeats, a wider allowance: frozen caps stay
+    np.testing.assert_allclose(problem.bounds()[1], u_hi)
+    np.testing.assert_allclose(problem.descriptors(u_hi).reshape(-1, 3)[:, 1], 100.0 * room)
+    np.testing.assert_allclose(problem.velocity_caps, room)
+    with pytest.raises(ValueError, match="one finite share per motion"):
+        problem.set_velocity_caps([0.99])
+
+
+def _long_cruise_task():
+    """J1 sweeps of 5.2 rad at a 50 % nominal (a long cruise at full speed once derated) and a
+    slow J2 nudge; written for this test, like a new user's task file."""
+    from thermopt_core.cell.task import Task
+
+    d = lambda a, v: {"accel": a, "vel": v, "decel": a}  # noqa: E731
+    return Task.model_validate(
+        {
+            "name": "long_cruise",
+            "poses": {
+                "l": [-2.6, -0.9, -1.2, 0.0, -0.9, 0.0],
+                "r": [2.6, -0.9, -1.2, 0.0, -0.9, 0.0],
+                "r2": [2.6, -0.6, -1.2, 0.0, -0.9, 0.0],
+            },
+            "start": "l",
+            "cycle": [
+                {"kind": "motion", "name": "sweep", "target": "r", "descriptor": d(100, 50)},
+                {"kind": "motion", "name": "nudge", "target": "r2", "descriptor": d(10, 8)},
+                {"kind": "motion", "name": "nudge back", "target": "r", "descriptor": d(10, 8)},
+                {"kind": "pause", "duration_s": 6.0},
+                {"kind": "motion", "name": "sweep back", "target": "l", "descriptor": d(100, 50)},
+            ],
+        }
+    )
+
+
+def test_a_long_full_speed_cruise_does_not_stop_the_factor():
+    """The measured velocity constraint is the largest of noisy samples: over a long cruise it
+    reads ~3σ high, as much as the cap's 2a, so capped at 1 − 2a the sweeps measured ≈ −a, failed
+    the kept test and stopped the factor at 1.99 where the torques allow ~22. With the read-out
+    bias in the frozen cap the factor passes full speed; the answer stays inside every limit."""
+    task = _long_cruise_task()
+    cell, problem = _setup(task, seed=0)
+    res = CellOptimisation(cell, problem, OptimisationConfig(max_cycles=30)).run()
+    assert math.exp(res.x_best[0]) > 10.0, res.stop_reason
+    assert problem.velocity_caps is not None and np.all(problem.velocity_caps < 1.0)
+    vel = [m.descriptor.vel for m in res.command.motions]
+    np.testing.assert_allclose(vel, 100.0 * problem.velocity_caps)  # the sweeps at their caps
+    for c, events, _ in _rerun(task, problem, res.command, 80.0, cycles=6):
+        assert events == () and np.max(c[problem.velocity_slice]) < 0
+
+
 @pytest.mark.slow
 def test_the_baseline_reaches_past_its_first_full_speed_motion():
     """Generated task 5 (thermally bound): the factor used to stop at 1.90, where its first motion
@@ -179,6 +247,19 @@ def test_a_refused_candidate_runs_the_uniform_answer_until_the_method_has_its_ow
     assert opt.main._fallback != type(opt.main._fallback).nominal()
     resumed = TaskOptimisation.resume(*_setup(builtin_task("simple"), method="two-level"), opt.checkpoint())
     assert resumed.main is not None and resumed.main._fallback == opt.uniform.best_command
+
+
+def test_the_bzb_stage_starts_from_the_descriptors_the_cell_ran():
+    """bzb's warm start and best point to beat are the uniform answer's measured command, not
+    the factor's map of its x (the caps it ran under are not the final ones before they freeze)."""
+    cell, problem = _setup(builtin_task("pick_and_place"), method="bzb")
+    opt = TaskOptimisation(cell, problem, OptimisationConfig(max_cycles=40))
+    while opt.main is None:
+        assert opt.step() is not None
+    motions = opt.uniform.best_command.motions
+    ran = [[m.descriptor.accel, m.descriptor.vel, m.descriptor.decel] for m in motions]
+    np.testing.assert_array_equal(opt.main._x0_raw, np.ravel(ran))
+    assert opt.main._candidates[opt.uniform.best_key]["x"] == np.ravel(ran).tolist()
 
 
 def test_the_pipeline_resumes_bit_identically_in_either_stage():
