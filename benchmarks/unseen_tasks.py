@@ -493,12 +493,16 @@ def render(summary: dict[str, Any], meta: dict[str, Any]) -> str:
 
 
 def _commit() -> str:
+    """The checkout's short commit, ``+changes`` when the library differs from it (a run on an
+    uncommitted edit must not be credited to the commit)."""
     try:
-        return subprocess.run(
+        head = subprocess.run(
             ["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True, check=True
         ).stdout.strip()
+        dirty = subprocess.run(["git", "diff", "--quiet", "HEAD", "--", "thermopt_core"], cwd=ROOT).returncode
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
+    return head + ("+changes" if dirty else "")
 
 
 def main(argv: list[str] | None = None) -> int:
