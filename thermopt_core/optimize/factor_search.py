@@ -51,9 +51,10 @@ class UniformFactor(BangZeroBangTuning):
     def set_velocity_caps(self, room: np.ndarray | list[float] | None) -> None:
         """Freeze each motion's vel cap at ``room`` (N,) × its hardware maximum (``None``: live).
 
-        The cycle loop sets it before the search starts (from the allowance and the modifier's
-        velocity factor, :meth:`velocity_room`) and never after: the factor's bounds and
-        :meth:`descriptors` then stay those of every command the search measured."""
+        The cycle loop sets it once, at the end of the nominal repeats (:meth:`velocity_room`
+        of that allowance and of the read-out bias measured there), before any other command
+        runs: the factor's bounds and :meth:`descriptors` then stay those of every command the
+        search measures, and the top factor is the one the cell ran."""
         if room is None:
             self._vel_room = None
             return
@@ -62,19 +63,21 @@ class UniformFactor(BangZeroBangTuning):
             raise ValueError(f"set_velocity_caps: one finite share per motion, got {r.tolist()}")
         self._vel_room = np.clip(r, 0.0, 1.0)
 
-    def velocity_room(self, velocity_factor: np.ndarray | None = None) -> np.ndarray:
-        """(N,) (1 − 2a) / k: the share of its velocity limit each motion's peak may predict.
+    def velocity_room(self, read_out_bias: np.ndarray | None = None) -> np.ndarray:
+        """(N,) 1 − 2a − b: the share of its velocity limit each motion's predicted peak may use.
 
-        a: the live noise allowance of the motion's velocity constraint; k (N,): the modifier's
-        factor on its predicted peak ratio (≥ 1). The measured constraint is the largest of the
-        controller's noisy samples, so over a long cruise it reads about 3σ of the noise high —
-        as much as 2a: capped at 1 − 2a alone such a motion measures ≈ −a, fails the kept test,
-        and the factor stops where it reaches full speed (a 5.2 rad J1 sweep: 1.99 where 22.5
-        is feasible). The factor learnt at the nominal carries that read-out bias (divided by
-        the nominal's slower peak, so it over-corrects a little: safe)."""
+        a: the live noise allowance of the motion's velocity constraint; b (N,): the measured
+        constraint's bias over the model's prediction, in shares of the limit (≥ 0). The
+        measured constraint is the largest of the controller's noisy samples, so over a long
+        cruise it reads about 3σ of the noise high — as much as 2a: capped at 1 − 2a alone such
+        a motion measures ≈ −a, fails the kept test, and the factor stops where it reaches full
+        speed (a 5.2 rad J1 sweep: 1.99 where 22.5 is feasible). The bias is additive (sensor
+        noise does not grow with the speed), so the one measured at the nominal holds at full
+        speed; a slower nominal cruises longer over more samples, so it reads a little higher
+        there (safe)."""
         a = np.clip(self.noise_allowance()[self.velocity_slice], 0.0, 0.5)
-        k = np.ones_like(a) if velocity_factor is None else np.asarray(velocity_factor, dtype=float)
-        return (1.0 - 2.0 * a) / np.maximum(k, 1.0)
+        b = np.zeros_like(a) if read_out_bias is None else np.asarray(read_out_bias, dtype=float)
+        return np.clip(1.0 - 2.0 * a - np.clip(b, 0.0, 0.5), 0.0, 1.0)
 
     def _descriptor_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """(3N,) floors and caps of the descriptors: the tuning's bounds, each vel capped where its

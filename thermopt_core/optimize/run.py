@@ -216,8 +216,12 @@ class CellOptimisation(StartPhases, RunReporting, RunCheckpoints):
                 f"stagnation: no gain above {cfg.stagnation_tol_s} s in {window} cycles",
             )
         if isinstance(self._bridge, FactorSearch):
-            # The kept factor can fall back (a repeat raised the allowance): the bracket follows.
-            self._bridge.sync(None if self.best_x is None else float(self.best_x[0]))
+            # The largest factor still kept can fall back (a repeat raised the allowance): the
+            # bracket follows. Not the best point's: on a tie of the (4 ms) cycle times that is
+            # a smaller factor, and the bracket re-opened below a factor just kept asked the
+            # same midpoint again until the stagnation stop (a hostile review: 58 cycles).
+            kept = [float(rec["x"][0]) for key, rec in self._candidates.items() if self._kept(key)]
+            self._bridge.sync(max(kept) if kept else None)
         try:
             x = self._bridge.ask()
         except SolverFinished as done:

@@ -74,7 +74,8 @@ class StartPhases:
         the allowance is re-estimated as repeats accumulate, and a limit-bound spline must stay
         inside the screen's judgement of it), and the bounds, start and safe point follow.
         ``extra`` (n_constraints,): more room to keep (the first start's caution). The uniform
-        factor's vel caps follow the same rule (:meth:`~.factor_search.UniformFactor.velocity_room`).
+        factor's vel caps are set here once, at the end of the nominal repeats
+        (:meth:`~.factor_search.UniformFactor.velocity_room`).
         Frozen once the solver runs (it needs one problem)."""
         problem = self.problem
         if hasattr(problem, "set_limit_margins"):
@@ -85,16 +86,27 @@ class StartPhases:
             need = np.maximum(1.0 - (1.0 - a[tq]) / k[tq], 1.0 - (1.0 - a[vl]) / k[vl])
             problem.set_limit_margins(np.clip(need, 1e-3, MAX_LIMIT_MARGIN))
             self.nominal_x = problem.nominal()
-        if hasattr(problem, "set_velocity_caps"):
-            # The uniform factor's vel caps: the allowance and the read-out's bias, as for the
-            # splines (no first-start caution: the cap is a bound, the screen judges the rest).
-            problem.set_velocity_caps(
-                problem.velocity_room(self.modifier.effective_scale()[problem.velocity_slice])
-            )
+        if hasattr(problem, "set_velocity_caps") and problem.velocity_caps is None:
+            # The uniform factor's vel caps, once, from the nominal repeats (before any other
+            # command runs): the allowance and the velocity read-out's bias measured there.
+            problem.set_velocity_caps(problem.velocity_room(self._velocity_read_out_bias()))
         self.lower, self.upper = problem.bounds()
         self.x0 = np.clip(self.nominal_x if self._x0_raw is None else self._x0_raw, self.lower, self.upper)
         if self._refine_x is not None:
             self._refine_x = np.clip(self._refine_x, self.lower, self.upper)
+
+    def _velocity_read_out_bias(self) -> np.ndarray:
+        """(N,) how far each motion's measured velocity constraint read over the model's at the
+        nominal repeats (mean, ≥ 0; shares of the limit): the noise on the largest sample, which
+        the velocity model (the commanded profile, exact) does not have."""
+        problem = self.problem
+        vl = problem.velocity_slice
+        group = self.noise.groups.get(self.nominal_key)
+        pred = problem.predict_command(CycleCommand.nominal())
+        if not group or not pred.plannable:
+            return np.zeros(vl.stop - vl.start)
+        measured = np.mean(np.asarray(group, dtype=float), axis=0)[vl]
+        return np.maximum(measured - pred.constraints[vl], 0.0)
 
     def _refinement_cycle(self) -> CycleReport:
         """Run the current start candidate, learn the offset there, re-solve the corrected model."""

@@ -63,19 +63,19 @@ def test_each_vel_is_capped_inside_its_velocity_limit_by_twice_its_allowance():
 
 
 def test_frozen_caps_keep_the_velocity_read_out_bias_and_no_longer_follow_the_allowance():
-    """Frozen (before the search starts), each cap is (1 − 2a) / k with k the modifier's factor on
-    the motion's predicted peak: a later allowance moves neither the bounds nor the descriptors,
-    and a checkpoint carries them."""
+    """Frozen, each cap is 1 − 2a − b with b the velocity read-out's bias (additive: sensor noise
+    does not grow with the speed): a later allowance moves neither the bounds nor the
+    descriptors, and a checkpoint carries them."""
     task = builtin_task("pick_and_place")
     _, problem = _setup(task)
     n = len(task.motions)
     allowance = np.zeros(problem.n_constraints)
     allowance[problem.velocity_slice] = 0.004
     problem.set_noise_allowance(allowance)
-    k = np.linspace(1.0, 1.01, n)
-    room = problem.velocity_room(k)
-    np.testing.assert_allclose(room, (1 - 0.008) / k)
-    np.testing.assert_allclose(problem.velocity_room(np.full(n, 0.9)), 1 - 0.008)  # k < 1: never looser
+    bias = np.linspace(0.0, 0.003, n)
+    room = problem.velocity_room(bias)
+    np.testing.assert_allclose(room, 1 - 0.008 - bias)
+    np.testing.assert_allclose(problem.velocity_room(np.full(n, -0.01)), 1 - 0.008)  # never looser
     problem.set_velocity_caps(room)
     u_hi = problem.bounds()[1]
     d = problem.descriptors(u_hi).reshape(-1, 3)
@@ -86,6 +86,56 @@ def test_frozen_caps_keep_the_velocity_read_out_bias_and_no_longer_follow_the_al
     np.testing.assert_allclose(problem.velocity_caps, room)
     with pytest.raises(ValueError, match="one finite share per motion"):
         problem.set_velocity_caps([0.99])
+
+
+def _slow_nominal_task():
+    """A 5 rad J1 move (J2 alongside) at 1 % vel and 2 % accel, an 8 s pause: a nominal so slow
+    that the velocity read-out's noise is half of the measured peak (hostile review, session 10)."""
+    from thermopt_core.cell.task import Task
+
+    d = {"accel": 2, "vel": 1, "decel": 2}
+    return Task.model_validate(
+        {
+            "name": "slow_nominal",
+            "poses": {"a": [-2.5, -0.8, -1.1, 0.0, -0.8, 0.0], "b": [2.5, -0.5, -1.1, 0.0, -0.8, 0.0]},
+            "start": "a",
+            "cycle": [
+                {"kind": "motion", "name": "out", "target": "b", "descriptor": d},
+                {"kind": "pause", "duration_s": 8.0},
+                {"kind": "motion", "name": "back", "target": "a", "descriptor": d},
+            ],
+        }
+    )
+
+
+def test_caps_are_set_once_from_the_nominal_and_the_answer_is_what_ran():
+    """The caps are set once, at the end of the nominal repeats: every command the search ran maps
+    to its x (the top factor is the one the cell ran), and a very slow nominal does not shrink
+    them (a factor on the 1 % peak read 1.53 there: caps at 0.65, vel 78.6 % where 99.5 % is safe)."""
+    task = _slow_nominal_task()
+    cell, problem = _setup(task, seed=0)
+    run = CellOptimisation(cell, problem, OptimisationConfig(max_cycles=30))
+    caps = []
+    while run.step() is not None:
+        caps.append(None if problem.velocity_caps is None else problem.velocity_caps.tolist())
+    res = run.result()
+    set_at = [i for i, c in enumerate(caps) if c is not None]
+    assert set_at and all(caps[i] == caps[set_at[0]] for i in set_at)  # set once, never moved
+    assert np.all(problem.velocity_caps > 0.98)
+    assert problem.command(np.asarray(res.x_best)) == res.command
+    for c, events, _ in _rerun(task, problem, res.command, 80.0, cycles=6):
+        assert events == () and np.max(c[problem.velocity_slice]) < 0
+
+
+def test_a_tie_of_the_cycle_times_does_not_loop_the_factor_search():
+    """A kept factor whose (4 ms-quantised) cycle time ties the best's is still the bracket's
+    lower end: the search used to fall back to the best's factor and ask the same midpoint
+    until the stagnation stop (long cruise, cell seed 3: 58 identical cycles)."""
+    task = _long_cruise_task()
+    cell, problem = _setup(task, seed=3)
+    res = CellOptimisation(cell, problem, OptimisationConfig(max_cycles=40)).run()
+    assert res.status is OptimisationStatus.CONVERGED and res.cycles < 25, (res.cycles, res.stop_reason)
+    assert "stagnation" not in res.stop_reason
 
 
 def _long_cruise_task():
