@@ -107,7 +107,7 @@ def test_simulate_t_max_overrides_every_point():
     assert cycle["true_margin_k"] == pytest.approx(margin)
 
 
-@pytest.mark.parametrize("value", ["20", "nan", "inf"])
+@pytest.mark.parametrize("value", ["20", "nan", "inf", "150"])
 def test_t_max_below_the_floor_or_not_finite_exits_2(value):
     for command in ("simulate", "optimize"):
         r = _run(command, "--task", "simple", "--t-max", value)

@@ -107,6 +107,12 @@ def test_job_requests_are_validated_by_field(client: TestClient):
         422,
         "body.t_max_c",
     )
+    far = _problem(
+        client.post("/api/v1/jobs", json={"kind": "optimisation", "task_id": 1, "t_max_c": 150}),
+        422,
+        "body.t_max_c",
+    )
+    assert "extrapolated" in json.dumps(far)  # far above the demo model's identification runs
     _problem(
         client.post("/api/v1/jobs", json={"kind": "optimisation", "task_id": 1, "solver": "adam"}),
         422,

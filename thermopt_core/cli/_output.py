@@ -28,8 +28,9 @@ def print_json(obj: Any) -> None:
 def thermal_with_t_max(model: ThermalModel, t_max_c: float | None) -> ThermalModel:
     """``model`` with every point's T_max set to ``t_max_c`` (°C; ``None``: unchanged).
 
-    A non-finite value or one not above T_amb + γ of some point is refused naming ``--t-max``
-    (a ``UsageError``: exit status 2)."""
+    A non-finite value, one not above T_amb + γ of some point, or one far above the model's
+    identification (:meth:`ThermalModel.extrapolation`) is refused naming ``--t-max`` (a
+    ``UsageError``: exit status 2)."""
     from . import UsageError
 
     if t_max_c is None:
@@ -43,7 +44,11 @@ def thermal_with_t_max(model: ThermalModel, t_max_c: float | None) -> ThermalMod
             f"--t-max: {t_max_c:g} °C is not above T_amb + γ = {floor[i]:.1f} °C at {model.point_names[i]}; "
             "no cycle can respect it"
         )
-    return model.with_limits(t_max_c=t_max_c)
+    limited = model.with_limits(t_max_c=t_max_c)
+    why = limited.extrapolation()
+    if why is not None:
+        raise UsageError(f"--t-max: {why}")
+    return limited
 
 
 def seed_arg(text: str) -> int:

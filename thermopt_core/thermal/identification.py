@@ -424,6 +424,8 @@ def identify(
         "runs": dataset.n_runs,
         "date": now_iso(),
         "method": "per-point non-negative least squares of eq. (1) on the casing's joints",
+        # how far the runs went: a limit far above them would extrapolate the model
+        "identified_max_c": np.round(t_amb_c + np.max(dataset.rise, axis=0), 2).tolist(),
     } | (provenance or {})
     model = ThermalModel(
         A,

@@ -23,9 +23,13 @@ import scipy.stats
 from ..errors import ThermoptError
 from .uncertainty import PredictionUncertainty, UncertaintyError, check_confidence
 
-__all__ = ["ThermalModel", "ThermalModelError", "cycle_integrals", "RX90_CASINGS"]
+__all__ = ["ThermalModel", "ThermalModelError", "cycle_integrals", "RX90_CASINGS", "EXTRAPOLATION_MARGIN_K"]
 
 SCHEMA = "thermopt.thermal_model/1"
+# How far (K) a limit may lie above the hottest temperature the identification's runs reached at
+# any point before the model is refused for it: eq. 1 misses the copper resistance's rise with
+# temperature, so far above its runs it under-predicts (docs/thermal.md §7).
+EXTRAPOLATION_MARGIN_K = 10.0
 
 # The Rx90's actuators sit in pairs in three casings (report §2.1).
 RX90_CASINGS: tuple[tuple[int, ...], ...] = ((0, 1), (2, 3), (4, 5))
@@ -145,6 +149,34 @@ class ThermalModel:
             self,
             t_max_c=self.t_max_c if t_max_c is None else t_max_c,
             t_amb_c=self.t_amb_c if t_amb_c is None else t_amb_c,
+        )
+
+    @property
+    def identified_max_c(self) -> np.ndarray | None:
+        """(m,) °C the hottest stabilised temperature the identification's runs reached at each
+        point (at the model's T_amb), from ``provenance``; ``None`` for a model without it."""
+        value = self.provenance.get("identified_max_c")
+        if value is None:
+            return None
+        arr = np.asarray(value, dtype=float).ravel()
+        return arr if arr.shape == (self.n_points,) and np.all(np.isfinite(arr)) else None
+
+    def extrapolation(self) -> str | None:
+        """Why this model must not be used at its T_max, or ``None``: every point's limit more than
+        :data:`EXTRAPOLATION_MARGIN_K` above the hottest temperature any of its identification runs
+        reached (the model would be extrapolated there; eq. 1 has no copper-resistance rise)."""
+        hottest = self.identified_max_c
+        if hottest is None:
+            return None
+        top = float(np.max(hottest))
+        if float(np.min(self.t_max_c)) <= top + EXTRAPOLATION_MARGIN_K:
+            return None
+        i = int(np.argmax(hottest))
+        return (
+            f"{float(np.min(self.t_max_c)):g} °C is more than {EXTRAPOLATION_MARGIN_K:g} K above the "
+            f"hottest temperature the thermal model was identified at ({top:.1f} °C, {self.point_names[i]}): "
+            "it would be extrapolated (eq. 1 misses the windings' resistance rise); identify it with runs "
+            "near that limit first (thermopt identify --t-max …)"
         )
 
     # ----- predictions --------------------------------------------------------------------

@@ -109,6 +109,9 @@ def check_t_max(task: Task, model: ThermalModel, t_max_c: float | list[float] | 
         limited = model if t_max_c is None else model.with_limits(t_max_c=t_max_c)
     except ThermalModelError as exc:
         raise _unprocessable(field, str(exc).removeprefix("t_max_c: ")) from None
+    why = limited.extrapolation()
+    if why is not None:
+        raise _unprocessable(field, why)
     rest = rest_temperature_c(task, model)
     below = np.flatnonzero(limited.t_max_c <= rest)
     if below.size:

@@ -26,6 +26,21 @@ def test_shipped_model_loads_with_limit_and_provenance():
     assert model.has_uncertainty and np.all(model.quantile_factor(0.95) > 1.6)
 
 
+def test_a_limit_far_above_the_identification_is_refused_as_extrapolation():
+    """The shipped campaign reached 88–90 °C at its hottest points; a limit more than 10 K above
+    every temperature it saw would extrapolate eq. 1 (the windings' resistance rise it lacks: a
+    review's answer at T_max 150 was 3.65 K over in truth)."""
+    model = default_thermal_model()
+    hottest = model.identified_max_c
+    assert hottest is not None and 85 < hottest.max() < 95 and np.all(hottest > model.t_amb_c + 30)
+    assert model.extrapolation() is None  # the shipped 80 °C
+    assert model.with_limits(t_max_c=hottest.max() + 9.9).extrapolation() is None
+    why = model.with_limits(t_max_c=150.0).extrapolation()
+    assert why is not None and "150 °C" in why and "identif" in why
+    no_record = ThermalModel(model.A, model.B, model.gamma, model.t_amb_c, 150.0)  # (an older model)
+    assert no_record.identified_max_c is None and no_record.extrapolation() is None
+
+
 def test_calibration_a_holding_6kg_flat_at_rest_stays_10K_below(figures):
     assert figures["a_margin_plant_k"] >= 10 and figures["a_margin_model_k"] >= 10
 
@@ -61,6 +76,7 @@ def test_regenerating_the_shipped_model_gives_the_same_numbers():
     for name in ("A", "B", "gamma", "t_max_c", "t_amb_c"):
         np.testing.assert_allclose(getattr(fresh, name), getattr(shipped, name), rtol=1e-9, atol=1e-15)
     assert fresh.point_names == shipped.point_names
+    np.testing.assert_allclose(fresh.identified_max_c, shipped.identified_max_c, rtol=0, atol=0.006)
     assert shipped.has_uncertainty and fresh.has_uncertainty
     np.testing.assert_allclose(fresh.uncertainty.cov, shipped.uncertainty.cov, rtol=1e-9, atol=1e-18)
     np.testing.assert_allclose(
