@@ -17,7 +17,7 @@ from .bridge import ReplayMismatch
 from .factor_search import FactorSearch
 from .noise import NoiseEstimate
 from .problems import CellProblem
-from .results import CycleReport, OptimisationConfig
+from .results import CycleReport, OptimisationConfig, OptimisationStatus
 
 if TYPE_CHECKING:
     from .run import CellOptimisation
@@ -69,6 +69,15 @@ class RunCheckpoints:
             # The two-level resources' meaning (seconds over each motion's nominal residual).
             "resources": "nominal-relative" if hasattr(self.problem, "nominal_residuals") else None,
             "search": self._bridge.state() if isinstance(self._bridge, FactorSearch) else None,
+            # A run that stopped in the cycle it reported (nothing safe to run) stays stopped: its
+            # next step would otherwise ask the solver again and run a command past a limit.
+            "stopped": None
+            if not self._finished
+            else {
+                "status": self.status.value,
+                "reason": self.stop_reason,
+                "stop_status": None if self.stop_status is None else self.stop_status.value,
+            },
             "best": {
                 "x": arr(self.best_x),
                 "key": self.best_key,
@@ -179,4 +188,12 @@ class RunCheckpoints:
             run.lower, run.upper = problem.bounds()
         if checkpoint.get("search") is not None:
             run._start_bridge(checkpoint["search"])
+        stopped = checkpoint.get("stopped")
+        if stopped is not None:
+            run.status, run.stop_reason = OptimisationStatus(stopped["status"]), stopped["reason"]
+            status = stopped["stop_status"]
+            run.stop_status = None if status is None else OptimisationStatus(status)
+            run._finished = True
+            if run._bridge is not None:
+                run._bridge.close()
         return run

@@ -113,7 +113,7 @@ class UniformFactor(BangZeroBangTuning):
         """ln f from where every descriptor sits at its floor to where all are at their maxima."""
         lo, hi = self._descriptor_bounds()
         nominal = super().nominal()
-        return np.array([math.log(np.max(lo / nominal))]), np.array([math.log(np.max(hi / nominal))])
+        return np.array([math.log(np.min(lo / nominal))]), np.array([math.log(np.max(hi / nominal))])
 
     def nominal(self) -> np.ndarray:
         return np.zeros(1)

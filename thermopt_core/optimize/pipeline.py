@@ -105,6 +105,12 @@ class TaskOptimisation:
             and float(u.best_x[0]) >= float(self.uniform_problem.bounds()[1][0]) - 1e-12
         )
 
+    def _nothing_safe(self) -> bool:
+        """The uniform stage stopped with nothing run inside every limit: the task's own
+        settings passed one, and so did the slowest settings run in place of a refused candidate."""
+        u = self.uniform
+        return u.status is OptimisationStatus.INFEASIBLE and u._nominal_unsafe and u.best_command is None
+
     def _start_main(self) -> bool:
         """The method's stage, from the uniform stage's state (its identified parts first: the
         stage's bounds are computed with them). False, with :attr:`refused` saying why, when the
@@ -137,6 +143,13 @@ class TaskOptimisation:
                 return None
             if not self._start_main():
                 self._cancelled = True  # the method cannot plan the task: the uniform answer stands
+                return None
+            if self._nothing_safe():
+                # The method's stage would run the same slowest settings in place of every
+                # refused candidate, and pass the same limit again: it does not run a cycle.
+                self.main = None
+                self.refused = "the task's own settings and the slowest ones both passed a limit"
+                self._cancelled = True
                 return None
         return self.main.step()
 

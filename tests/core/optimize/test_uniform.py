@@ -312,6 +312,92 @@ def test_the_bzb_stage_starts_from_the_descriptors_the_cell_ran():
     assert opt.main._candidates[opt.uniform.best_key]["x"] == np.ravel(ran).tolist()
 
 
+def _unsafe_nominal_task():
+    """A 15 kg part declared as 1 kg, carried at accel 300 %: the task's own settings and the
+    slowest ones both pass a torque peak (hostile review, session 10)."""
+    from thermopt_core.cell.task import Task
+
+    d = {"accel": 300, "vel": 100, "decel": 300}
+    return Task.model_validate(
+        {
+            "name": "nominal_unsafe",
+            "poses": {"a": [-2.0, -0.3, -1.2, 0.0, -0.9, 0.0], "b": [2.0, -0.3, -0.6, 0.0, -0.9, 0.0]},
+            "start": "a",
+            "cycle": [
+                {"kind": "gripper", "action": "grip", "mass_kg": 15.0, "duration_s": 0.2}
+                | {"declared_mass_kg": 1.0, "com_offset_m": 0.15},
+                {"kind": "motion", "name": "go", "target": "b", "descriptor": d},
+                {"kind": "gripper", "action": "release", "duration_s": 0.2},
+                {"kind": "pause", "duration_s": 0.2},
+                {"kind": "motion", "name": "back", "target": "a", "descriptor": d},
+            ],
+        }
+    )
+
+
+def test_nothing_safe_to_run_stays_stopped_through_a_resume_and_a_method_stage():
+    """Stopped because even the slowest settings passed a limit, a run resumed from its last
+    checkpoint runs nothing more (it used to ask the solver again and pass the peak once more),
+    and bzb / two-level do not start a stage that would run the same settings again."""
+    task = _unsafe_nominal_task()
+    cell, problem = _setup(task, seed=3)
+    straight = CellOptimisation(cell, problem, OptimisationConfig(max_cycles=40))
+    full = straight.run()
+    assert full.status is OptimisationStatus.INFEASIBLE and full.limit_events >= 1
+    cell, problem = _setup(task, seed=3)
+    first = CellOptimisation(cell, problem, OptimisationConfig(max_cycles=40))
+    while first.step() is not None:
+        pass
+    cell2, problem2 = _setup(task, seed=3)
+    resumed = CellOptimisation.resume(cell2, problem2, json.loads(json.dumps(first.checkpoint())))
+    assert resumed.step() is None
+    assert json.dumps(resumed.result().to_dict(), default=str) == json.dumps(full.to_dict(), default=str)
+    for method in ("bzb", "two-level"):
+        cell, problem = _setup(task, method=method, seed=3)
+        res = make_optimisation(method, cell, problem, OptimisationConfig(max_cycles=40)).run()
+        assert res.status is OptimisationStatus.INFEASIBLE
+        assert res.limit_events == full.limit_events and res.cycles == full.cycles
+        assert "could not start" in res.stop_reason
+
+
+def test_a_nominal_below_the_floor_does_not_raise_the_lowest_factor():
+    """The factor's range starts where every descriptor sits at its floor (the smallest
+    floor / nominal), not the largest: a 1 % vel motion (floor 5 %) had put every other motion
+    at 5 × its nominal at the lowest factor, over the thermal limit, and the run ended
+    infeasible (hostile review, session 10; bzb found 5.65 s)."""
+    from thermopt_core.cell.task import Task
+
+    def d(a, v):
+        return {"accel": a, "vel": v, "decel": a}
+
+    task = Task.model_validate(
+        {
+            "name": "mixed_regimes",
+            "poses": {
+                "a": [-2.6, -0.9, -1.2, 0.0, -0.9, 0.0],
+                "b": [2.6, -0.9, -1.2, 0.0, -0.9, 0.0],
+                "c": [2.6, -0.9, -1.2, 3.0, -0.9, 0.0],
+                "d": [2.0, -0.9, -1.2, 3.0, -0.9, 0.0],
+            },
+            "start": "a",
+            "cycle": [
+                {"kind": "motion", "name": "full", "target": "b", "descriptor": d(80, 100)},
+                {"kind": "motion", "name": "tri", "target": "c", "descriptor": d(3, 100)},
+                {"kind": "motion", "name": "slow", "target": "d", "descriptor": d(3, 1)},
+                {"kind": "motion", "name": "back", "target": "a", "descriptor": d(50, 50)},
+            ],
+        }
+    )
+    cell, problem = _setup(task, seed=0)
+    lo = problem.bounds()[0][0]
+    floors = UniformFactor._descriptor_bounds(problem)[0]
+    np.testing.assert_allclose(problem.descriptors(np.array([lo])), floors)
+    res = CellOptimisation(cell, problem, OptimisationConfig(max_cycles=40)).run()
+    assert res.status is OptimisationStatus.CONVERGED and res.x_best and math.exp(res.x_best[0]) < 5.0
+    for c, events, truth in _rerun(task, problem, res.command, 80.0, cycles=4):
+        assert events == () and np.max(c) <= 0 and np.max(truth) <= 80.5
+
+
 def test_the_pipeline_resumes_bit_identically_in_either_stage():
     task = builtin_task("simple")
     cfg = OptimisationConfig(max_cycles=30)
