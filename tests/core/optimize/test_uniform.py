@@ -91,21 +91,8 @@ def test_frozen_caps_keep_the_velocity_read_out_bias_and_no_longer_follow_the_al
 def _slow_nominal_task():
     """A 5 rad J1 move (J2 alongside) at 1 % vel and 2 % accel, an 8 s pause: a nominal so slow
     that the velocity read-out's noise is half of the measured peak (hostile review, session 10)."""
-    from thermopt_core.cell.task import Task
-
-    d = {"accel": 2, "vel": 1, "decel": 2}
-    return Task.model_validate(
-        {
-            "name": "slow_nominal",
-            "poses": {"a": [-2.5, -0.8, -1.1, 0.0, -0.8, 0.0], "b": [2.5, -0.5, -1.1, 0.0, -0.8, 0.0]},
-            "start": "a",
-            "cycle": [
-                {"kind": "motion", "name": "out", "target": "b", "descriptor": d},
-                {"kind": "pause", "duration_s": 8.0},
-                {"kind": "motion", "name": "back", "target": "a", "descriptor": d},
-            ],
-        }
-    )
+    poses = {"a": [-2.5, -0.8, -1.1, 0.0, -0.8, 0.0], "b": [2.5, -0.5, -1.1, 0.0, -0.8, 0.0]}
+    return _task("slow_nominal", poses, [("out", "b", 2, 1), 8.0, ("back", "a", 2, 1)])
 
 
 def test_caps_are_set_once_from_the_nominal_and_the_answer_is_what_ran():
@@ -138,30 +125,35 @@ def test_a_tie_of_the_cycle_times_does_not_loop_the_factor_search():
     assert "stagnation" not in res.stop_reason
 
 
-def _long_cruise_task():
-    """J1 sweeps of 5.2 rad at a 50 % nominal (a long cruise at full speed once derated) and a
-    slow J2 nudge; written for this test, like a new user's task file."""
+def _task(name, poses, steps):
+    """A task written from scratch, like a new user's file: ``steps`` are (motion name, target,
+    accel, vel) with decel = accel, a pause's duration (s), or an element as it is (a dict); the
+    cycle starts at the first pose."""
     from thermopt_core.cell.task import Task
 
-    d = lambda a, v: {"accel": a, "vel": v, "decel": a}  # noqa: E731
-    return Task.model_validate(
-        {
-            "name": "long_cruise",
-            "poses": {
-                "l": [-2.6, -0.9, -1.2, 0.0, -0.9, 0.0],
-                "r": [2.6, -0.9, -1.2, 0.0, -0.9, 0.0],
-                "r2": [2.6, -0.6, -1.2, 0.0, -0.9, 0.0],
-            },
-            "start": "l",
-            "cycle": [
-                {"kind": "motion", "name": "sweep", "target": "r", "descriptor": d(100, 50)},
-                {"kind": "motion", "name": "nudge", "target": "r2", "descriptor": d(10, 8)},
-                {"kind": "motion", "name": "nudge back", "target": "r", "descriptor": d(10, 8)},
-                {"kind": "pause", "duration_s": 6.0},
-                {"kind": "motion", "name": "sweep back", "target": "l", "descriptor": d(100, 50)},
-            ],
-        }
-    )
+    def element(step):
+        if isinstance(step, dict):
+            return step
+        if isinstance(step, float):
+            return {"kind": "pause", "duration_s": step}
+        name, target, accel, vel = step
+        descriptor = {"accel": accel, "vel": vel, "decel": accel}
+        return {"kind": "motion", "name": name, "target": target, "descriptor": descriptor}
+
+    cycle = [element(step) for step in steps]
+    return Task.model_validate({"name": name, "poses": poses, "start": next(iter(poses)), "cycle": cycle})
+
+
+def _long_cruise_task():
+    """J1 sweeps of 5.2 rad at a 50 % nominal (a long cruise at full speed once derated) and a
+    slow J2 nudge."""
+    poses = {
+        "l": [-2.6, -0.9, -1.2, 0.0, -0.9, 0.0],
+        "r": [2.6, -0.9, -1.2, 0.0, -0.9, 0.0],
+        "r2": [2.6, -0.6, -1.2, 0.0, -0.9, 0.0],
+    }
+    steps = [("sweep", "r", 100, 50), ("nudge", "r2", 10, 8), ("nudge back", "r", 10, 8), 6.0]
+    return _task("long_cruise", poses, steps + [("sweep back", "l", 100, 50)])
 
 
 def test_a_long_full_speed_cruise_does_not_stop_the_factor():
@@ -315,24 +307,12 @@ def test_the_bzb_stage_starts_from_the_descriptors_the_cell_ran():
 def _unsafe_nominal_task():
     """A 15 kg part declared as 1 kg, carried at accel 300 %: the task's own settings and the
     slowest ones both pass a torque peak (hostile review, session 10)."""
-    from thermopt_core.cell.task import Task
-
-    d = {"accel": 300, "vel": 100, "decel": 300}
-    return Task.model_validate(
-        {
-            "name": "nominal_unsafe",
-            "poses": {"a": [-2.0, -0.3, -1.2, 0.0, -0.9, 0.0], "b": [2.0, -0.3, -0.6, 0.0, -0.9, 0.0]},
-            "start": "a",
-            "cycle": [
-                {"kind": "gripper", "action": "grip", "mass_kg": 15.0, "duration_s": 0.2}
-                | {"declared_mass_kg": 1.0, "com_offset_m": 0.15},
-                {"kind": "motion", "name": "go", "target": "b", "descriptor": d},
-                {"kind": "gripper", "action": "release", "duration_s": 0.2},
-                {"kind": "pause", "duration_s": 0.2},
-                {"kind": "motion", "name": "back", "target": "a", "descriptor": d},
-            ],
-        }
-    )
+    poses = {"a": [-2.0, -0.3, -1.2, 0.0, -0.9, 0.0], "b": [2.0, -0.3, -0.6, 0.0, -0.9, 0.0]}
+    grip = {"kind": "gripper", "action": "grip", "mass_kg": 15.0, "duration_s": 0.2}
+    grip |= {"declared_mass_kg": 1.0, "com_offset_m": 0.15}
+    release = {"kind": "gripper", "action": "release", "duration_s": 0.2}
+    steps = [grip, ("go", "b", 300, 100), release, 0.2, ("back", "a", 300, 100)]
+    return _task("nominal_unsafe", poses, steps)
 
 
 def test_nothing_safe_to_run_stays_stopped_through_a_resume_and_a_method_stage():
@@ -365,29 +345,14 @@ def test_a_nominal_below_the_floor_does_not_raise_the_lowest_factor():
     floor / nominal), not the largest: a 1 % vel motion (floor 5 %) had put every other motion
     at 5 × its nominal at the lowest factor, over the thermal limit, and the run ended
     infeasible (hostile review, session 10; bzb found 5.65 s)."""
-    from thermopt_core.cell.task import Task
-
-    def d(a, v):
-        return {"accel": a, "vel": v, "decel": a}
-
-    task = Task.model_validate(
-        {
-            "name": "mixed_regimes",
-            "poses": {
-                "a": [-2.6, -0.9, -1.2, 0.0, -0.9, 0.0],
-                "b": [2.6, -0.9, -1.2, 0.0, -0.9, 0.0],
-                "c": [2.6, -0.9, -1.2, 3.0, -0.9, 0.0],
-                "d": [2.0, -0.9, -1.2, 3.0, -0.9, 0.0],
-            },
-            "start": "a",
-            "cycle": [
-                {"kind": "motion", "name": "full", "target": "b", "descriptor": d(80, 100)},
-                {"kind": "motion", "name": "tri", "target": "c", "descriptor": d(3, 100)},
-                {"kind": "motion", "name": "slow", "target": "d", "descriptor": d(3, 1)},
-                {"kind": "motion", "name": "back", "target": "a", "descriptor": d(50, 50)},
-            ],
-        }
-    )
+    poses = {
+        "a": [-2.6, -0.9, -1.2, 0.0, -0.9, 0.0],
+        "b": [2.6, -0.9, -1.2, 0.0, -0.9, 0.0],
+        "c": [2.6, -0.9, -1.2, 3.0, -0.9, 0.0],
+        "d": [2.0, -0.9, -1.2, 3.0, -0.9, 0.0],
+    }
+    steps = [("full", "b", 80, 100), ("tri", "c", 3, 100), ("slow", "d", 3, 1), ("back", "a", 50, 50)]
+    task = _task("mixed_regimes", poses, steps)
     cell, problem = _setup(task, seed=0)
     lo = problem.bounds()[0][0]
     floors = UniformFactor._descriptor_bounds(problem)[0]
