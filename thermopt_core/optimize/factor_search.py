@@ -48,16 +48,13 @@ class UniformFactor(BangZeroBangTuning):
         ``None``: the cap follows the live noise allowance, 1 − 2a)."""
         return None if self._vel_room is None else self._vel_room.copy()
 
-    def set_velocity_caps(self, room: np.ndarray | list[float] | None) -> None:
-        """Freeze each motion's vel cap at ``room`` (N,) × its hardware maximum (``None``: live).
+    def set_velocity_caps(self, room: np.ndarray | list[float]) -> None:
+        """Freeze each motion's vel cap at ``room`` (N,) × its hardware maximum.
 
         The cycle loop sets it once, at the end of the nominal repeats (:meth:`velocity_room`
         of that allowance and of the read-out bias measured there), before any other command
         runs: the factor's bounds and :meth:`descriptors` then stay those of every command the
         search measures, and the top factor is the one the cell ran."""
-        if room is None:
-            self._vel_room = None
-            return
         r = np.asarray(room, dtype=float).ravel()
         if r.size != len(self.motions) or not np.all(np.isfinite(r)):
             raise ValueError(f"set_velocity_caps: one finite share per motion, got {r.tolist()}")
