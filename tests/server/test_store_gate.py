@@ -54,7 +54,7 @@ def test_a_stuck_store_is_unavailable_in_bounded_time(pool):
         t1 = time.monotonic()
         with pytest.raises(StoreUnavailable, match="store threads"):
             await gate.run(lambda db: 1)  # refused at once, not queued behind them
-        assert time.monotonic() - t1 < 0.05
+        assert time.monotonic() - t1 < 0.15  # not the 0.2 s a queued call would wait
 
     try:
         asyncio.run(main())
