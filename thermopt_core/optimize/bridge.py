@@ -101,9 +101,9 @@ class SolverBridge:
             raise SolverFinished(self.stop_reason or "solver finished")
         return x
 
-    def tell(self, f: float, c: np.ndarray, feasible: bool = False) -> None:
-        """The answer for the point :meth:`ask` returned last (``feasible``: unused, the penalty
-        method judges by ``c`` itself)."""
+    def tell(self, f: float, c: np.ndarray, feasible: bool = False, screened: bool = False) -> None:
+        """The answer for the point :meth:`ask` returned last (``feasible``, ``screened``: unused,
+        the penalty method judges by ``c`` itself)."""
         self._answers.put((float(f), np.asarray(c, dtype=float)))
 
     def close(self) -> None:

@@ -146,19 +146,30 @@ class FactorSearch:
         self.tol = math.log1p(rel_tol)
         self.lo = feasible_u
         self.hi: float | None = None
+        # Set when the bracket's upper end is a factor the screen refused (never measured): the
+        # model that refused it may be anchored far below it, so it is re-judged once the model
+        # learns more, where a measured failure stays the upper end.
+        self.hi_screened = False
         self.widths: list[float] = []
         self.pending: float | None = None
         self.stop_reason = ""
         if state is not None:
             self.lo, self.hi, self.widths = state["lo"], state["hi"], list(state["widths"])
             self.pending = state["pending"]
+            self.hi_screened = bool(state.get("hi_screened", False))
 
     @property
     def started(self) -> bool:
         return True
 
     def state(self) -> dict[str, Any]:
-        return {"lo": self.lo, "hi": self.hi, "widths": self.widths, "pending": self.pending}
+        return {
+            "lo": self.lo,
+            "hi": self.hi,
+            "hi_screened": self.hi_screened,
+            "widths": self.widths,
+            "pending": self.pending,
+        }
 
     def _root(self, a: float, b: float) -> float | None:
         ga, gb = self.margin_of(a), self.margin_of(b)
@@ -166,8 +177,15 @@ class FactorSearch:
             return None
         return float(brentq(self.margin_of, a, b, xtol=1e-5, rtol=1e-8))
 
+    def _release_screened_hi(self, lo: float) -> None:
+        """Drop an upper end only the screen set once the corrected model judges it inside."""
+        if self.hi_screened and self.hi is not None and self.margin_of(self.hi) <= 0:
+            self.hi, self.hi_screened = None, False
+            self.widths.append(self.upper - lo)  # the bracket re-opened: not a halving
+
     def _next(self) -> float:
         lo = self.lower if self.lo is None else self.lo
+        self._release_screened_hi(lo)
         if self.hi is None:
             if self.lo is not None and self.lo >= self.upper - 1e-12:
                 raise SolverFinished(
@@ -201,23 +219,24 @@ class FactorSearch:
         ):
             self.lo = kept_u
             if self.hi is not None and self.lo is not None and self.hi <= self.lo:
-                self.hi = None
+                self.hi, self.hi_screened = None, False
 
     def ask(self) -> np.ndarray:
         if self.pending is None:
             self.pending = self._next()
         return np.array([self.pending])
 
-    def tell(self, f: float, c: np.ndarray, feasible: bool = False) -> None:
+    def tell(self, f: float, c: np.ndarray, feasible: bool = False, screened: bool = False) -> None:
+        """``feasible``: kept inside every limit; ``screened``: refused by the screen, not run."""
         u, self.pending = self.pending, None
         if u is None:
             raise RuntimeError("tell() without ask()")
         if feasible and (self.lo is None or u > self.lo):
             self.lo = u
-        elif not feasible and (self.hi is None or u < self.hi):
-            self.hi = u
+        elif not feasible and (self.hi is None or u < self.hi or (u == self.hi and not screened)):
+            self.hi, self.hi_screened = u, screened
         if self.hi is not None and self.lo is not None and self.hi <= self.lo:
-            self.hi = None  # noise: a factor below the kept one failed; the kept one stands
+            self.hi, self.hi_screened = None, False  # noise: a factor below the kept one failed
         if self.hi is not None:
             self.widths.append(self.hi - (self.lower if self.lo is None else self.lo))
 

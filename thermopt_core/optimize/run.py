@@ -296,7 +296,7 @@ class CellOptimisation(StartPhases, RunReporting, RunCheckpoints):
         report = self._report(
             x, "incumbent" if screened else "candidate", run, f_answer, c_answer, screened, "solver"
         )
-        self._bridge.tell(float(f_answer), np.asarray(c_answer, dtype=float), feasible=kept)
+        self._bridge.tell(float(f_answer), np.asarray(c_answer, dtype=float), kept, screened)
         return report
 
     def _screened(self, x: np.ndarray) -> bool:

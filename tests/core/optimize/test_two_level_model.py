@@ -131,6 +131,26 @@ def test_the_factor_bracket_follows_the_kept_factor_down():
     assert search.lo is None and search.hi == 0.35
 
 
+def test_a_screened_upper_end_is_judged_again_once_the_model_learns_more():
+    """A factor the screen refused (never run) is the bracket's upper end only while the model
+    still refuses it: re-anchored nearer (the boundary moved from ln f 0.5 to 1.0), the search
+    goes past it; a factor measured over a limit stays the upper end whatever the model says."""
+    boundary = {"u": 0.5}
+    search = FactorSearch(-1.0, 2.0, 0.0, lambda u: u - boundary["u"])
+    u = float(search.ask()[0])
+    assert abs(u - 0.5) < 1e-4  # the model's boundary
+    search.tell(10.0, np.ones(1), feasible=False, screened=True)
+    assert search.hi == u and search.hi_screened
+    boundary["u"] = 1.0  # the modifier, anchored at a kept point nearer, moves the boundary up
+    assert abs(float(search.ask()[0]) - 1.0) < 1e-4 and search.hi is None
+    search.tell(10.0, np.ones(1), feasible=False)  # run, and measured over a limit
+    assert abs(search.hi - 1.0) < 1e-4 and not search.hi_screened
+    boundary["u"] = 1.5  # the model now says inside there: the measurement stands
+    assert 0.0 < float(search.ask()[0]) < search.hi and abs(search.hi - 1.0) < 1e-4
+    restored = FactorSearch(-1.0, 2.0, 0.0, lambda u: u - boundary["u"], state=search.state())
+    assert restored.hi == search.hi and not restored.hi_screened
+
+
 def test_the_solver_is_told_each_constraint_with_its_allowance():
     """What the solver hears for a cycle it ran is the measurement plus the noise allowance
     (how the screen and the kept test judge it); for a screened one, the corrected model plus it."""
