@@ -60,6 +60,21 @@ def test_via_point_extrema_are_exact(via_path):
     np.testing.assert_allclose(hi, dense.max(axis=0), atol=1e-9)
 
 
+@pytest.mark.parametrize("n_via", [1, 3, 30])
+def test_derivative_maxima_are_exact(n_via):
+    """max |Q'| and |Q''| by the pieces' roots, against 400,001 samples and the knots (|Q''| is
+    piecewise linear: it peaks at a knot; a 30-via path has narrow peaks between 201 samples)."""
+    rng = np.random.default_rng(300 + n_via)
+    path = ViaPointPath(rng.uniform(-1.5, 1.5, (n_via + 2, 6)))
+    d1, d2 = path.derivative_maxima()
+    dense = path.sample(np.union1d(np.linspace(0, 1, 400001), path.knots))
+    sampled = np.abs(dense.dq).max(axis=0)  # misses a quadratic peak by O(step²): below, barely
+    assert np.all(d1 >= sampled * (1 - 1e-12)) and np.all(d1 <= sampled * (1 + 1e-7))
+    np.testing.assert_allclose(d2, np.abs(dense.ddq).max(axis=0), rtol=1e-12)
+    line = LinearPath(np.zeros(6), np.arange(6.0))
+    np.testing.assert_array_equal(line.derivative_maxima()[0], np.arange(6.0))
+
+
 def test_path_outside_limits_is_refused_naming_the_joint(rx90):
     q0 = np.zeros(6)
     q1 = np.array([0, 0, 0, 0, 0, 0.0])

@@ -104,12 +104,6 @@ class TrapezoidalTimeLaw(TimeLaw):
         return lam, lam_dot, lam_ddot
 
 
-def _path_speed_factors(path: JointPath, n: int = 201) -> tuple[np.ndarray, np.ndarray]:
-    """max over λ of |dQ_j/dλ| and |d²Q_j/dλ²|, each (n_joints,)."""
-    s = path.sample(np.linspace(0.0, 1.0, n))
-    return np.abs(s.dq).max(axis=0), np.abs(s.ddq).max(axis=0)
-
-
 def bang_zero_bang(robot: RobotModel, path: JointPath, descriptor: MotionDescriptor | None = None) -> Profile:
     """The trapezoidal profile along ``path`` that respects ``descriptor``'s scaled joint limits.
 
@@ -120,7 +114,7 @@ def bang_zero_bang(robot: RobotModel, path: JointPath, descriptor: MotionDescrip
     vmax = robot.velocity_limit * desc.vel / 100.0
     amax = nominal_acceleration(robot) * desc.accel / 100.0
     dmax = nominal_acceleration(robot) * desc.decel / 100.0
-    d1, d2 = _path_speed_factors(path)
+    d1, d2 = path.derivative_maxima()
     moving = d1 > 1e-12
     if not moving.any():
         raise InvalidInput("path: start and end coincide; a motion needs a displacement")

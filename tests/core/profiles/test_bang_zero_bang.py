@@ -59,6 +59,18 @@ def test_curved_path_respects_limits(rx90):
     assert np.all(np.abs(s.qdd) <= nominal_acceleration(rx90) * (1 + 1e-9))
 
 
+def test_a_many_via_path_keeps_the_velocity_ratio_under_vel(rx90):
+    """peak |q̇_j| / v_max_j ≤ vel / 100 on a 30-via path, to rounding (it was +1.8 % with the
+    path's slopes taken from 201 samples; the uniform baseline's vel cap relies on it)."""
+    rng = np.random.default_rng(36)
+    lo, hi = rx90.model.lowerPositionLimit, rx90.model.upperPositionLimit
+    path = ViaPointPath(rng.uniform(0.5 * lo, 0.5 * hi, (32, 6)))
+    desc = MotionDescriptor(100, 10, 100)
+    s = bang_zero_bang(rx90, path, desc).sample_grid(1e-3)
+    ratio = np.max(np.abs(s.qd) / rx90.velocity_limit)
+    assert 0.0999 < ratio <= 0.10 * (1 + 1e-9), ratio
+
+
 @pytest.mark.parametrize("field, value", [("accel", 0.0), ("vel", 120.0), ("decel", float("nan"))])
 def test_descriptor_refuses_bad_percentages(field, value):
     with pytest.raises(ValueError, match=field):
