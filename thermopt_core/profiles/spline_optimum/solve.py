@@ -217,7 +217,6 @@ def _limit_bound_start(robot, path, problem, opt: SplineOptions) -> tuple[np.nda
 def _spline_optimum(robot, path, thermal, resource, options) -> SplineResult:
     opt = options or SplineOptions()
     problem, h0 = _setup(robot, path, thermal, resource, opt)
-    knots = problem.knots
     try:
         h_init, n_evals, state0 = _first_iterate(problem, h0)
     except InfeasibleBudgetError:
@@ -225,10 +224,21 @@ def _spline_optimum(robot, path, thermal, resource, options) -> SplineResult:
         if start is None:
             raise
         h_init, n_evals, state0 = start
+    return _optimised(robot, path, thermal, problem, h_init, n_evals, state0)[0]
+
+
+def _optimised(
+    robot, path, thermal, problem: SplineProblem, h_init, n_evals: int, state0, working=None
+) -> tuple[SplineResult, SplineProblem]:
+    """The SQP and check-point rounds from the start ``h_init`` (n − 1,) — ``state0`` the
+    problem's state there, ``n_evals`` the evaluations it took, ``working`` the first working set
+    (None: :func:`._initial_working_set` of ``state0``) — then the dense verification and the
+    status. Returns the result and the problem with its final check points."""
+    opt, knots = problem.options, problem.knots
     h_min = 1e-4 * h_init.min()
 
     h, best = h_init, None
-    working = _initial_working_set(problem, state0)
+    working = _initial_working_set(problem, state0) if working is None else working
     probe_problem = getattr(problem, "probe_problem", None) or probe(problem.rebound(None))
     totals = {"iterations": 0, "evaluations": n_evals, "rounds": [], "fallbacks": 0, "adapted": 0}
     restored = None
@@ -292,7 +302,7 @@ def _spline_optimum(robot, path, thermal, resource, options) -> SplineResult:
         status = SolveStatus.REPAIRED  # info["solver_status"] keeps what the solver said
     law = SplineTimeLaw(knots, best)
     heat = best_state.heat
-    return SplineResult(
+    result = SplineResult(
         profile=Profile(law, path, robot, generator="spline", status=status.value, stretch=stretch),
         status=status,
         iterations=totals["iterations"],
@@ -313,3 +323,4 @@ def _spline_optimum(robot, path, thermal, resource, options) -> SplineResult:
             "dense_check": first_check,  # the dense re-check of the unstretched result
         },
     )
+    return result, problem

@@ -1,0 +1,205 @@
+"""Nested refinement (issue 15): a solve at more knots started from the optimum at fewer.
+
+The knots for n are a subset of those for n' > n (:mod:`.knots`), so the n-knot time law is a
+spline on the n' knots too: the clamped cubic through a superset of its own knots (at the times
+where it passes them) is itself. :func:`re_expressed` gives those intervals; the n'-knot SQP
+starts there (:func:`spline_refined`). Its result is returned only if it is no longer than the
+previous one and passes the dense verification; otherwise the previous law itself, re-expressed
+on the n' knots (the same profile, checked again densely), with ``info["kept_previous"]`` and a
+status that claims no optimality. Chained (:func:`spline_refinements`), t_f never increases.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from ..._blas import single_threaded_blas
+from ...errors import InvalidInput
+from ..base import Profile
+from ..spline import SplineTimeLaw, time_law_values
+from .options import SolveStatus, SplineOptions, SplineResult
+from .solve import _ADAPT_SLACK, _check_inputs, _optimised, _setup, spline_optimum
+from .solvers import _initial_working_set
+from .verify import DENSE_MONOTONE_TOL, _dense_ok, dense_violation
+
+__all__ = ["re_expressed", "spline_refined", "spline_refinements"]
+
+_BISECTIONS = 64  # of τ in [0, 1]: to rounding
+
+
+def _crossings(law: SplineTimeLaw, piece: np.ndarray, lam: np.ndarray) -> np.ndarray:
+    """τ (k,) in (0, 1) with λ = ``lam`` (k,) at fraction τ of the pieces ``piece`` (k,) of
+    ``law``, by vectorised bisection (λ runs from Λ_i to Λ_{i+1} across piece i)."""
+    lo, hi = np.zeros(lam.size), np.ones(lam.size)
+    for _ in range(_BISECTIONS):
+        mid = (lo + hi) / 2
+        below = time_law_values(law.knots, law.h, law.acc, piece, mid)[0] < lam
+        lo, hi = np.where(below, mid, lo), np.where(below, hi, mid)
+    return (lo + hi) / 2
+
+
+def re_expressed(law: SplineTimeLaw, knots: np.ndarray) -> np.ndarray:
+    """Intervals h (n' − 1,) on ``knots`` (n',), a superset of ``law.knots`` (n,), with which the
+    clamped spline is ``law`` itself (to rounding): each piece split where ``law`` passes the new
+    knots. Its duration is never above ``law.duration`` (an interval is shortened by the sum's
+    rounding, if need be). Raises :class:`InvalidInput` if the knot sets are not nested."""
+    knots = np.asarray(knots, dtype=float)
+    old = law.knots
+    pos = np.minimum(np.searchsorted(knots, old), knots.size - 1)
+    if knots.size < old.size or not np.array_equal(knots[pos], old):
+        raise InvalidInput("knots: the previous law's knots are not a subset of these (not nested)")
+    new = np.ones(knots.size, dtype=bool)
+    new[pos] = False
+    lam = knots[new]
+    piece = np.searchsorted(old, lam) - 1  # old[piece] < lam < old[piece + 1]
+    times = np.empty(knots.size)
+    times[pos] = law.times
+    times[new] = law.times[piece] + _crossings(law, piece, lam) * law.h[piece]
+    h = np.diff(times)
+    if np.any(h <= 0):  # pragma: no cover - a crossing strictly inside its piece
+        raise RuntimeError("re-expressed law: a new knot's time falls on an old one")
+    for _ in range(8):  # the cumulative sum of the split intervals may round above t_f
+        excess = float(np.cumsum(h)[-1]) - law.duration
+        if excess <= 0:
+            break
+        h[np.argmax(h)] -= max(excess, float(np.spacing(law.duration)))
+    return h
+
+
+def spline_refined(
+    robot,
+    path,
+    thermal,
+    resource: np.ndarray | None,
+    options: SplineOptions,
+    previous: SplineResult,
+) -> SplineResult:
+    """:func:`.spline_optimum` at ``options.knots`` started from ``previous``, a result on the same
+    motion, resource and options at fewer knots (its knots a subset of these).
+
+    The previous law re-expressed on these knots (:func:`re_expressed`) is the SQP's start. The
+    returned t_f is ≤ ``previous.duration``, exactly: if the new solve ends longer or fails the
+    dense verification (λ̇ < 0 between check points, or no stretch passes), the previous law on
+    these knots is returned with its dense check, ``info["kept_previous"]`` True and the status
+    ``solver_stopped`` (``repaired`` if the previous was stretched). ``info["refined_from"]``: the
+    previous knot count (``SplineOptions.knots``).
+    """
+    if not isinstance(options, SplineOptions):
+        raise InvalidInput(f"options: a SplineOptions, got {type(options).__name__}")
+    if not isinstance(previous, SplineResult) or not isinstance(previous.profile.time_law, SplineTimeLaw):
+        raise InvalidInput("previous: a SplineResult of spline_optimum or spline_refined")
+    _check_inputs(robot, path, thermal, resource, options)
+    with single_threaded_blas():
+        return _refined(robot, path, thermal, resource, options, previous)
+
+
+def _refined(robot, path, thermal, resource, opt: SplineOptions, previous: SplineResult) -> SplineResult:
+    problem, _ = _setup(robot, path, thermal, resource, opt)
+    old_law = previous.profile.time_law
+    n_previous = opt.knots - (problem.knots.size - old_law.knots.size)
+    if n_previous >= opt.knots:
+        raise InvalidInput(f"options.knots: more than the previous {n_previous}, got {opt.knots}")
+    h_start = re_expressed(old_law, problem.knots)
+    state0 = problem._state(h_start)
+    working = _initial_working_set(problem, state0) | (state0.con < _ADAPT_SLACK)
+    try:
+        result, _ = _optimised(robot, path, thermal, problem, h_start, 1, state0, working)
+    except RuntimeError:  # no stretch passes the dense check
+        result = None
+    if result is not None and _acceptable(result, previous, opt):
+        result.info.update(refined_from=n_previous, kept_previous=False)
+        return result
+    return _kept(robot, path, thermal, problem, h_start, state0, previous, n_previous, result)
+
+
+def _acceptable(result: SplineResult, previous: SplineResult, opt: SplineOptions) -> bool:
+    """Whether the refined solve's ``result`` is no longer than ``previous`` and passed the dense
+    verification (unstretched, or after its stretch: the law does not run back either way)."""
+    if result.duration > previous.duration:
+        return False
+    check = result.info.get("dense_check")
+    if opt.verify_dt == 0 or check is None:
+        return result.status is not SolveStatus.SOLVER_STOPPED
+    return check.get("monotone", 0.0) <= DENSE_MONOTONE_TOL
+
+
+def _kept(robot, path, thermal, problem, h, state, previous, n_previous, attempt) -> SplineResult:
+    """``previous``'s law on ``problem``'s knots (intervals ``h``, ``state`` the problem's state
+    there), densely checked again, with what the refined solve ``attempt`` (None: it failed its
+    verification) ended at."""
+    opt = problem.options
+    law = SplineTimeLaw(problem.knots, h)
+    check = None
+    if opt.verify_dt > 0:
+        split_lam = getattr(problem, "split_lam", None)
+        check = dense_violation(
+            robot,
+            path,
+            thermal,
+            problem.resource,
+            law,
+            opt.verify_dt,
+            opt.velocity_limits,
+            opt.torque_limits,
+            split_lam,
+        )
+    passes = check is None or (_dense_ok(check, law.duration) and check["monotone"] <= DENSE_MONOTONE_TOL)
+    status = SolveStatus.REPAIRED if previous.stretch != 1.0 else SolveStatus.SOLVER_STOPPED
+    if attempt is None:
+        why = "its result failed the dense verification"
+    else:
+        why = (
+            f"it ended at t_f = {attempt.duration:.12g} s ({attempt.status.value}), "
+            f"above {previous.duration:.12g} s"
+        )
+    message = (
+        f"the {n_previous}-knot law kept, re-expressed on {opt.knots} knots: the {opt.knots}-knot solve "
+        f"started from it did not improve on it ({why})"
+    )
+    info = dict(attempt.info) if attempt is not None else {}
+    info.update(
+        solver_message=message,
+        solver_status=status.value,
+        dense_check=check,
+        refined_from=n_previous,
+        kept_previous=True,
+        kept_passes_dense_check=passes,
+        attempt=None if attempt is None else {"duration": attempt.duration, "status": attempt.status.value},
+    )
+    return SplineResult(
+        profile=Profile(law, path, robot, generator="spline", status=status.value, stretch=previous.stretch),
+        status=status,
+        iterations=0 if attempt is None else attempt.iterations,
+        evaluations=1 if attempt is None else attempt.evaluations,
+        initial_duration=law.duration,
+        heat=state.heat if state.heat is not None else np.zeros(0),
+        resource=problem.resource,
+        stretch_after_verify=previous.stretch_after_verify,
+        stretch=previous.stretch,
+        info=info,
+    )
+
+
+def spline_refinements(
+    robot,
+    path,
+    thermal,
+    resource: np.ndarray | None,
+    counts,
+    options: SplineOptions | None = None,
+) -> list[SplineResult]:
+    """Results at the increasing knot counts ``counts`` (k,), each refined from the one before
+    (:func:`spline_refined`; the first by :func:`.spline_optimum`) with ``options`` but its
+    ``knots``: their durations are non-increasing, exactly."""
+    counts = [int(c) for c in counts]
+    if not counts or any(b <= a for a, b in zip(counts, counts[1:], strict=False)):
+        raise InvalidInput(f"counts: strictly increasing knot counts, got {counts}")
+    base = options or SplineOptions()
+    out = [spline_optimum(robot, path, thermal, resource, dataclasses.replace(base, knots=counts[0]))]
+    for n in counts[1:]:
+        out.append(
+            spline_refined(robot, path, thermal, resource, dataclasses.replace(base, knots=n), out[-1])
+        )
+    return out
