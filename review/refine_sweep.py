@@ -1,17 +1,16 @@
 """Issue 15, nested refinement: t_f over every knot count 8…40 on random_motions(rx90, 8, seed=303),
-independent solves (spline_optimum per count) against the chain (spline_refinements).
+independent solves (spline_optimum per count) against the chain (spline_refinements), in one run.
 
-    PYTHONPATH=$PWD /work/main/.venv/bin/python review/refine_sweep.py [--lo 8] [--hi 40]
+    PYTHONPATH=$PWD /work/main/.venv/bin/python review/refine_sweep.py [--lo 8] [--hi 40] [--carry]
 
-Prints per motion the increases of t_f (count, relative size) of each mode, the kept-previous
-steps of the chain, the wall times of both modes and their ratio; the set-up cache is cleared
-before each motion's sweep in each mode (every set-up is computed in both).
+Prints per motion the increases of t_f of each mode (count → count + 1, relative), the chain's
+kept-previous steps, the limit points per piece at the last count, the wall times of both modes
+and their ratio, and the chain's t_f relative to the independent one at the same count. The
+set-up cache is cleared before each motion's sweep in each mode (every set-up is computed in both).
 """
 
 import argparse
 import time
-
-import numpy as np
 
 from thermopt_core.path.generate import random_motions, thermal_resource
 from thermopt_core.profiles import SplineOptions, spline_optimum
@@ -22,7 +21,10 @@ from thermopt_core.thermal.defaults import default_thermal_model
 
 
 def increases(tf, counts):
-    return [(counts[i], counts[i + 1], tf[i + 1] / tf[i] - 1) for i in range(len(tf) - 1) if tf[i + 1] > tf[i]]
+    """(n, n + 1, relative rise) of every rise of t_f from one count to the next."""
+    return [
+        (counts[i], counts[i + 1], tf[i + 1] / tf[i] - 1) for i in range(len(tf) - 1) if tf[i + 1] > tf[i]
+    ]
 
 
 def main() -> None:
@@ -31,6 +33,7 @@ def main() -> None:
     ap.add_argument("--hi", type=int, default=40)
     ap.add_argument("--seed", type=int, default=303)
     ap.add_argument("--count", type=int, default=8)
+    ap.add_argument("--carry", action="store_true", help="carry the previous result's check points")
     args = ap.parse_args()
     counts = list(range(args.lo, args.hi + 1))
     rx90, th = default_rx90(), default_thermal_model()
@@ -38,10 +41,10 @@ def main() -> None:
     for m in random_motions(rx90, args.count, seed=args.seed):
         robot = m.robot(rx90)
         motions.append((m, robot, thermal_resource(robot, m, th)))
-    tot = {"indep": 0.0, "chain": 0.0}
-    n_inc = {"indep": 0, "chain": 0}
-    kept_total, it_tot = 0, {"indep": 0, "chain": 0}
-    statuses = {}
+    wall = {"indep": 0.0, "chain": 0.0}
+    rises = {"indep": [], "chain": []}
+    iters = {"indep": 0, "chain": 0}
+    kept_total, statuses, worst_rel = 0, {}, 0.0
     for m, robot, p in motions:
         solve_mod._setup_cache.clear()
         t0 = time.perf_counter()
@@ -49,34 +52,41 @@ def main() -> None:
         t_ind = time.perf_counter() - t0
         solve_mod._setup_cache.clear()
         t0 = time.perf_counter()
-        ch = spline_refinements(robot, m.path, th, p, counts)
+        ch = spline_refinements(robot, m.path, th, p, counts, carry_points=args.carry)
         t_ch = time.perf_counter() - t0
         tf_i, tf_c = [r.duration for r in ind], [r.duration for r in ch]
         inc_i, inc_c = increases(tf_i, counts), increases(tf_c, counts)
         kept = [n for n, r in zip(counts, ch, strict=True) if r.info.get("kept_previous")]
-        gain = max(tf_c[i] / tf_i[i] - 1 for i in range(len(counts)))
-        best = min(tf_c[i] / tf_i[i] - 1 for i in range(len(counts)))
+        rel = [c / i - 1 for c, i in zip(tf_c, tf_i, strict=True)]
+        worst_rel = max(worst_rel, max(rel))
         for r in ch:
             statuses[r.status.value] = statuses.get(r.status.value, 0) + 1
-        tot["indep"] += t_ind
-        tot["chain"] += t_ch
-        n_inc["indep"] += len(inc_i)
-        n_inc["chain"] += len(inc_c)
+        wall["indep"] += t_ind
+        wall["chain"] += t_ch
+        rises["indep"] += inc_i
+        rises["chain"] += inc_c
         kept_total += len(kept)
-        it_tot["indep"] += sum(r.iterations for r in ind)
-        it_tot["chain"] += sum(r.iterations for r in ch)
-        print(
-            f"{m.label}: indep {t_ind:.2f} s, increases {[(a, b, f'{d:+.2e}') for a, b, d in inc_i]}; "
-            f"chain {t_ch:.2f} s (x{t_ch / t_ind:.2f}), increases {len(inc_c)}, kept at {kept}; "
-            f"chain/indep t_f per count in [{best:+.2e}, {gain:+.2e}]; t_f(40) {tf_i[-1]:.9f} / {tf_c[-1]:.9f}",
-            flush=True,
-        )
+        iters["indep"] += sum(r.iterations for r in ind)
+        iters["chain"] += sum(r.iterations for r in ch)
+        k_i, k_c = ind[-1].info["check_points"].shape[1], ch[-1].info["check_points"].shape[1]
+        print(f"{m.label}:")
+        print(f"  independent {t_ind:.2f} s, rises {[(a, b, f'{d:+.2e}') for a, b, d in inc_i]}")
+        print(f"  chain {t_ch:.2f} s (x{t_ch / t_ind:.2f}), rises {len(inc_c)}, kept previous at {kept}")
+        print(f"  chain / independent t_f - 1 per count in [{min(rel):+.2e}, {max(rel):+.2e}]")
+        print(f"  limit points per piece at {counts[-1]}: independent {k_i}, chain {k_c}", flush=True)
+    big = [d for *_, d in rises["indep"] if d > 1e-9]
+    steps = len(motions) * (len(counts) - 1)
+    ratio = wall["chain"] / wall["indep"]
+    print(f"TOTAL {len(motions)} motions x {len(counts)} counts (carry_points={args.carry}):")
     print(
-        f"TOTAL: {len(motions)} motions x {len(counts)} counts; increases indep {n_inc['indep']}, "
-        f"chain {n_inc['chain']}; kept-previous steps {kept_total} of {len(motions) * (len(counts) - 1)}; "
-        f"wall indep {tot['indep']:.1f} s, chain {tot['chain']:.1f} s, ratio {tot['chain'] / tot['indep']:.3f}; "
-        f"SQP iterations indep {it_tot['indep']}, chain {it_tot['chain']}; chain statuses {statuses}"
+        f"  rises, independent: {len(rises['indep'])} ({len(big)} above 1e-9, max {max(big, default=0):.2e})"
     )
+    print(f"  rises, chain: {len(rises['chain'])}; kept-previous steps {kept_total} of {steps}")
+    print(f"  wall: independent {wall['indep']:.1f} s, chain {wall['chain']:.1f} s, ratio {ratio:.3f}")
+    print(
+        f"  SQP iterations: independent {iters['indep']}, chain {iters['chain']}; chain statuses {statuses}"
+    )
+    print(f"  largest chain / independent t_f - 1 at one count: {worst_rel:+.2e}")
 
 
 if __name__ == "__main__":

@@ -68,6 +68,34 @@ def re_expressed(law: SplineTimeLaw, knots: np.ndarray) -> np.ndarray:
     return h
 
 
+def _filled(points: np.ndarray, k: int) -> np.ndarray:
+    """``points`` (m,) in (0, 1) and k − m fillers, each the middle of the widest gap, sorted (k,)."""
+    out = np.sort(points)
+    while out.size < k:
+        edges = np.concatenate([[0.0], out, [1.0]])
+        g = int(np.argmax(np.diff(edges)))
+        out = np.insert(out, g, 0.5 * (edges[g] + edges[g + 1]))
+    return out
+
+
+def carried_points(law: SplineTimeLaw, inner_tau: np.ndarray, h: np.ndarray, knots: np.ndarray) -> np.ndarray:
+    """The limit check points ``inner_tau`` (n − 1, k) of ``law``'s pieces, as fractions of the
+    pieces of the finer ``knots`` (n',) with the intervals ``h`` (n' − 1,) of :func:`re_expressed`:
+    the same instants, (n' − 1, k). A split piece's two parts share its points (one on a new knot
+    dropped: the knot's rows check it), each topped up with the middles of its widest gaps."""
+    times = np.concatenate([[0.0], np.cumsum(h)])
+    piece = np.searchsorted(law.knots, knots[:-1], side="right") - 1  # the old piece of each new one
+    start = (times[:-1] - law.times[piece]) / law.h[piece]  # the new piece's span in old τ
+    end = np.where(np.isin(knots[1:], law.knots), 1.0, (times[1:] - law.times[piece]) / law.h[piece])
+    k = inner_tau.shape[1]
+    out = np.empty((knots.size - 1, k))
+    for j in range(knots.size - 1):
+        tau = inner_tau[piece[j]]
+        inside = tau[(tau > start[j]) & (tau < end[j])]
+        out[j] = _filled((inside - start[j]) / (end[j] - start[j]), k)
+    return out
+
+
 def spline_refined(
     robot,
     path,
@@ -75,6 +103,7 @@ def spline_refined(
     resource: np.ndarray | None,
     options: SplineOptions,
     previous: SplineResult,
+    carry_points: bool = False,
 ) -> SplineResult:
     """:func:`.spline_optimum` at ``options.knots`` started from ``previous``, a result on the same
     motion, resource and options at fewer knots (its knots a subset of these).
@@ -85,6 +114,11 @@ def spline_refined(
     these knots is returned with its dense check, ``info["kept_previous"]`` True and the status
     ``solver_stopped`` (``repaired`` if the previous was stretched). ``info["refined_from"]``: the
     previous knot count (``SplineOptions.knots``).
+
+    The new problem starts from the evenly spaced check points of an independent solve; with
+    ``carry_points`` from the previous result's (``info["check_points"]``, :func:`carried_points`):
+    fewer check-point rounds, but they accumulate along a chain and each one holds the limits to
+    the margin, so t_f ends longer (up to 1e-4 relative at 40 knots, docs/profiles-spline.md).
     """
     if not isinstance(options, SplineOptions):
         raise InvalidInput(f"options: a SplineOptions, got {type(options).__name__}")
@@ -92,16 +126,19 @@ def spline_refined(
         raise InvalidInput("previous: a SplineResult of spline_optimum or spline_refined")
     _check_inputs(robot, path, thermal, resource, options)
     with single_threaded_blas():
-        return _refined(robot, path, thermal, resource, options, previous)
+        return _refined(robot, path, thermal, resource, options, previous, carry_points)
 
 
-def _refined(robot, path, thermal, resource, opt: SplineOptions, previous: SplineResult) -> SplineResult:
+def _refined(robot, path, thermal, resource, opt, previous: SplineResult, carry: bool) -> SplineResult:
     problem, _ = _setup(robot, path, thermal, resource, opt)
     old_law = previous.profile.time_law
+    h_start = re_expressed(old_law, problem.knots)
     n_previous = opt.knots - (problem.knots.size - old_law.knots.size)
     if n_previous >= opt.knots:
         raise InvalidInput(f"options.knots: more than the previous {n_previous}, got {opt.knots}")
-    h_start = re_expressed(old_law, problem.knots)
+    points = previous.info.get("check_points")
+    if carry and points is not None and points.shape[0] == old_law.h.size:
+        problem = problem.with_inner_points(carried_points(old_law, points, h_start, problem.knots))
     state0 = problem._state(h_start)
     working = _initial_working_set(problem, state0) | (state0.con < _ADAPT_SLACK)
     try:
@@ -189,6 +226,7 @@ def spline_refinements(
     resource: np.ndarray | None,
     counts,
     options: SplineOptions | None = None,
+    carry_points: bool = False,
 ) -> list[SplineResult]:
     """Results at the increasing knot counts ``counts`` (k,), each refined from the one before
     (:func:`spline_refined`; the first by :func:`.spline_optimum`) with ``options`` but its

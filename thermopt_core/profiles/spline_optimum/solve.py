@@ -321,6 +321,7 @@ def _optimised(
             "slsqp_fallbacks": totals["fallbacks"],  # rounds the own SQP handed to SciPy's SLSQP
             "check_point_moves": totals["adapted"],  # re-solves with check points moved to the limits
             "dense_check": first_check,  # the dense re-check of the unstretched result
+            "check_points": problem.inner_tau,  # (n − 1, k) τ of the final limit points (refine.py)
         },
     )
     return result, problem

@@ -1,0 +1,167 @@
+"""Issue 15, nested refinement: a solve at more knots started from the optimum at fewer never ends
+longer (exactly), its start is the previous function itself, and every result passes the
+independent verifier (tests/core/profiles/independent.py)."""
+
+import numpy as np
+import pytest
+
+from thermopt_core.errors import InvalidInput
+from thermopt_core.path.generate import random_motions, thermal_resource
+from thermopt_core.profiles import SolveStatus, SplineOptions, spline_optimum
+from thermopt_core.profiles.spline import SplineTimeLaw
+from thermopt_core.profiles.spline_optimum import refine
+from thermopt_core.profiles.spline_optimum.knots import knot_placement
+from thermopt_core.profiles.spline_optimum.refine import (
+    carried_points,
+    re_expressed,
+    spline_refined,
+    spline_refinements,
+)
+from thermopt_core.thermal.defaults import default_thermal_model
+
+from .independent import verify, worst
+
+
+@pytest.fixture(scope="module")
+def thermal():
+    return default_thermal_model()
+
+
+@pytest.fixture(scope="module")
+def motions(rx90, thermal):
+    """random_motions(rx90, 8, seed=303) as (label, robot, path, resource): 00 straight and
+    thermally bound, 04 through 3 via points (its independent t_f rose 25 → 26 and 33 → 34 knots),
+    05 through 4."""
+    out = []
+    for m in random_motions(rx90, 8, seed=303):
+        robot = m.robot(rx90)
+        out.append((m.label, robot, m.path, thermal_resource(robot, m, thermal)))
+    return out
+
+
+def _same_function(a: SplineTimeLaw, b: SplineTimeLaw, samples: int = 20001) -> tuple[float, float, float]:
+    """max |Δλ|, max |Δλ̇|·t_f, max |Δλ̈| / max |λ̈| of two laws on a grid over a's duration."""
+    t = np.linspace(0.0, a.duration, samples)
+    (la, da, aa), (lb, db, ab) = a.evaluate(t), b.evaluate(t)
+    return (
+        float(np.max(np.abs(la - lb))),
+        float(np.max(np.abs(da - db)) * a.duration),
+        float(np.max(np.abs(aa - ab)) / np.max(np.abs(aa))),
+    )
+
+
+@pytest.mark.parametrize("index", [0, 4])
+def test_re_expressed_law_is_the_previous_function(motions, thermal, index):
+    _, robot, path, p = motions[index]
+    res = spline_optimum(robot, path, thermal, p, SplineOptions(knots=8))
+    law = res.profile.time_law
+    for n in (9, 15, 40):
+        knots = knot_placement(robot, path, n)[0]
+        assert np.all(np.isin(law.knots, knots))  # nested
+        finer = SplineTimeLaw(knots, re_expressed(law, knots))
+        assert finer.knots.size > law.knots.size
+        d_lam, d_rate, d_acc = _same_function(law, finer)
+        assert d_lam <= 1e-12 and d_rate <= 1e-10 and d_acc <= 1e-9, (n, d_lam, d_rate, d_acc)
+        assert finer.duration <= law.duration
+        assert finer.duration == pytest.approx(law.duration, rel=1e-14)
+
+
+def test_re_expressed_rejects_knots_that_are_not_nested(motions, thermal):
+    _, robot, path, p = motions[4]
+    law = spline_optimum(robot, path, thermal, p, SplineOptions(knots=8)).profile.time_law
+    knots = knot_placement(robot, path, 15)[0]
+    with pytest.raises(InvalidInput, match="not nested"):
+        re_expressed(law, np.delete(knots, np.flatnonzero(np.isin(knots, law.knots))[3]))
+    with pytest.raises(InvalidInput, match="not nested"):
+        re_expressed(law, knots + 1e-9 * (knots > 0) * (knots < 1))
+
+
+def _check_chain(robot, path, thermal, p, counts, results, verify_all=False):
+    tf = [r.duration for r in results]
+    assert all(b <= a for a, b in zip(tf, tf[1:], strict=False)), tf  # exactly, no tolerance
+    for n_prev, n, prev, r in zip(counts, counts[1:], results, results[1:], strict=False):
+        assert r.info["refined_from"] == n_prev
+        assert r.profile.time_law.knots.size - prev.profile.time_law.knots.size == n - n_prev
+        if r.info["kept_previous"]:
+            # the previous law itself on the finer knots, never claimed optimal, densely re-checked
+            assert r.status is not SolveStatus.OPTIMAL
+            assert r.info["kept_passes_dense_check"]
+            d_lam, d_rate, _ = _same_function(prev.profile.time_law, r.profile.time_law)
+            assert d_lam <= 1e-12 and d_rate <= 1e-10
+        elif r.status is SolveStatus.OPTIMAL:
+            assert r.stretch == 1.0
+    for r in results if verify_all else [results[-1]] + [r for r in results if r.info.get("kept_previous")]:
+        v = verify(robot, path, thermal, r.profile.time_law, p)
+        assert worst(v) <= 1e-6, v
+
+
+@pytest.mark.parametrize(
+    ("index", "counts"),
+    [(4, [8, 16, 25, 26, 33, 34]), (0, [8, 15, 30]), (5, [8, 12, 20])],
+)
+def test_chained_duration_never_increases(motions, thermal, index, counts):
+    _, robot, path, p = motions[index]
+    results = spline_refinements(robot, path, thermal, p, counts)
+    assert len(results) == len(counts)
+    assert "refined_from" not in results[0].info  # the first is an independent solve
+    _check_chain(robot, path, thermal, p, counts, results)
+
+
+def test_carried_check_points_are_the_same_instants(motions, thermal):
+    _, robot, path, p = motions[4]
+    prev = spline_optimum(robot, path, thermal, p, SplineOptions(knots=8))
+    law, tau = prev.profile.time_law, prev.info["check_points"]
+    assert tau.shape[0] == law.h.size and tau.shape[1] > 2  # check points were added where limits bind
+    knots = knot_placement(robot, path, 12)[0]
+    h = re_expressed(law, knots)
+    new = carried_points(law, tau, h, knots)
+    assert new.shape == (knots.size - 1, tau.shape[1])
+    assert np.all((new > 0) & (new < 1)) and np.all(np.diff(new, axis=1) > 0)
+    old_t = (law.times[:-1, None] + tau * law.h[:, None]).ravel()
+    new_t = (np.concatenate([[0.0], np.cumsum(h)])[:-1, None] + new * h[:, None]).ravel()
+    gap = np.min(np.abs(new_t[None, :] - old_t[:, None]), axis=1)
+    assert np.max(gap) <= 1e-12 * law.duration  # every old check point is one of the new ones
+
+
+def test_chain_with_carried_check_points_never_lengthens(motions, thermal):
+    _, robot, path, p = motions[4]
+    counts = [8, 12, 16]
+    results = spline_refinements(robot, path, thermal, p, counts, carry_points=True)
+    assert results[1].info["check_points"].shape[1] >= results[0].info["check_points"].shape[1]
+    _check_chain(robot, path, thermal, p, counts, results)
+
+
+def test_a_kept_previous_law_is_reported_as_such(motions, thermal, monkeypatch):
+    _, robot, path, p = motions[4]
+    prev = spline_optimum(robot, path, thermal, p, SplineOptions(knots=10))
+    monkeypatch.setattr(refine, "_acceptable", lambda *args: False)  # the refined solve "ends longer"
+    r = spline_refined(robot, path, thermal, p, SplineOptions(knots=14), prev)
+    assert r.info["kept_previous"] and r.info["refined_from"] == 10
+    assert r.info["attempt"]["duration"] > 0
+    assert r.status is SolveStatus.SOLVER_STOPPED and r.profile.status == "solver_stopped"
+    assert "10-knot law kept" in r.info["solver_message"]
+    assert r.duration <= prev.duration
+    assert r.info["kept_passes_dense_check"] and r.info["dense_check"]["torque"] <= 1e-9
+    _check_chain(robot, path, thermal, p, [10, 14], [prev, r], verify_all=True)
+
+
+def test_refinement_rejects_what_is_not_a_refinement(motions, thermal):
+    _, robot, path, p = motions[4]
+    prev = spline_optimum(robot, path, thermal, p, SplineOptions(knots=12))
+    with pytest.raises(InvalidInput, match="more than the previous 12"):
+        spline_refined(robot, path, thermal, p, SplineOptions(knots=12), prev)
+    with pytest.raises(InvalidInput, match="not nested"):
+        spline_refined(robot, motions[5][2], thermal, None, SplineOptions(knots=20), prev)
+    with pytest.raises(InvalidInput, match="strictly increasing"):
+        spline_refinements(robot, path, thermal, p, [8, 8, 12])
+    with pytest.raises(InvalidInput, match="SplineResult"):
+        spline_refined(robot, path, thermal, p, SplineOptions(knots=20), prev.profile)
+
+
+@pytest.mark.slow
+def test_chained_sweep_of_every_count_never_increases(motions, thermal):
+    """Every count 8…40 on the 8 motions of seed 303 (independently solved, t_f rose twice there)."""
+    counts = list(range(8, 41))
+    for _, robot, path, p in motions:
+        results = spline_refinements(robot, path, thermal, p, counts)
+        _check_chain(robot, path, thermal, p, counts, results)
