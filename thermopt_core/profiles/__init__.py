@@ -25,6 +25,8 @@ from .spline_optimum import (
     SplineResult,
     dense_violation,
     spline_optimum,
+    spline_refined,
+    spline_refinements,
 )
 
 __all__ = [
@@ -49,4 +51,6 @@ __all__ = [
     "dense_violation",
     "nominal_acceleration",
     "spline_optimum",
+    "spline_refined",
+    "spline_refinements",
 ]

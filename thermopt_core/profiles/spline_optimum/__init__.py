@@ -16,11 +16,14 @@ with Γ from the path dynamics (eq. 37). Modules, one concept each:
 - :mod:`.start` — the stretched bang-zero-bang start (§4.2.2), the stretch repair;
 - :mod:`.solvers` — the own SQP with its working set, SciPy's and NLopt's SLSQP;
 - :mod:`.verify` — the dense re-check by direct RNEA, the heat exact across reversals;
-- :mod:`.solve` — :func:`spline_optimum`, which ties them together.
+- :mod:`.solve` — :func:`spline_optimum`, which ties them together;
+- :mod:`.refine` — :func:`spline_refined`, :func:`spline_refinements`: more knots from the
+  optimum at fewer (nested refinement: t_f never increases).
 """
 
 from .options import InfeasibleBudgetError, SolveStatus, SplineOptions, SplineResult
 from .problem import SplineProblem
+from .refine import spline_refined, spline_refinements
 from .solve import spline_optimum
 from .verify import dense_violation
 
@@ -32,4 +35,6 @@ __all__ = [
     "SplineResult",
     "dense_violation",
     "spline_optimum",
+    "spline_refined",
+    "spline_refinements",
 ]

@@ -164,8 +164,9 @@ def _acceptable(result: SplineResult, previous: SplineResult, opt: SplineOptions
 
 def _kept(robot, path, thermal, problem, h, state, previous, n_previous, attempt) -> SplineResult:
     """``previous``'s law on ``problem``'s knots (intervals ``h``, ``state`` the problem's state
-    there), densely checked again, with what the refined solve ``attempt`` (None: it failed its
-    verification) ended at."""
+    there), densely checked again (``info["dense_check"]``, ``info["kept_passes_dense_check"]``),
+    with what the refined solve ``attempt`` (None: it failed its verification) ended at
+    (``info["attempt"]``; the other keys of ``info`` are the attempt's: its rounds, check points …)."""
     opt = problem.options
     law = SplineTimeLaw(problem.knots, h)
     check = None
@@ -195,6 +196,8 @@ def _kept(robot, path, thermal, problem, h, state, previous, n_previous, attempt
         f"the {n_previous}-knot law kept, re-expressed on {opt.knots} knots: the {opt.knots}-knot solve "
         f"started from it did not improve on it ({why})"
     )
+    if not passes:  # pragma: no cover - the same law passed the same check on fewer knots
+        message += f"; its dense re-check on these knots fails: {check}"
     info = dict(attempt.info) if attempt is not None else {}
     info.update(
         solver_message=message,
