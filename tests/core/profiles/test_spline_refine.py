@@ -123,10 +123,18 @@ def test_carried_check_points_are_the_same_instants(motions, thermal):
     assert np.max(gap) <= 1e-12 * law.duration  # every old check point is one of the new ones
 
 
-def test_chain_with_carried_check_points_never_lengthens(motions, thermal):
+def test_chain_with_carried_check_points_never_lengthens(motions, thermal, monkeypatch):
     _, robot, path, p = motions[4]
     counts = [8, 12, 16]
+    calls = []
+
+    def counted(*args):
+        calls.append(args[1].shape)
+        return carried_points(*args)
+
+    monkeypatch.setattr(refine, "carried_points", counted)
     results = spline_refinements(robot, path, thermal, p, counts, carry_points=True)
+    assert len(calls) == len(counts) - 1
     assert results[1].info["check_points"].shape[1] >= results[0].info["check_points"].shape[1]
     _check_chain(robot, path, thermal, p, counts, results)
 

@@ -240,7 +240,6 @@ def spline_refinements(
     base = options or SplineOptions()
     out = [spline_optimum(robot, path, thermal, resource, dataclasses.replace(base, knots=counts[0]))]
     for n in counts[1:]:
-        out.append(
-            spline_refined(robot, path, thermal, resource, dataclasses.replace(base, knots=n), out[-1])
-        )
+        opt = dataclasses.replace(base, knots=n)
+        out.append(spline_refined(robot, path, thermal, resource, opt, out[-1], carry_points))
     return out
