@@ -19,7 +19,7 @@ m = random_motions(rx90, 8, seed=303)[4]
 robot = m.robot(rx90)
 p = thermal_resource(robot, m, th)
 print(m.label)
-for n, n2 in ((25, 26), (33, 34), (8, 40)):
+for n, n2 in ((8, 9), (8, 15), (25, 26), (33, 34), (8, 40)):
     a = spline_optimum(robot, m.path, th, p, SplineOptions(knots=n))
     b = spline_optimum(robot, m.path, th, p, SplineOptions(knots=n2))
     knots2 = knot_placement(robot, m.path, n2)[0]

@@ -1,7 +1,8 @@
 """Issue 15, nested refinement: t_f over every knot count 8…40 on random_motions(rx90, 8, seed=303),
 independent solves (spline_optimum per count) against the chain (spline_refinements), in one run.
 
-    PYTHONPATH=$PWD /work/main/.venv/bin/python review/refine_sweep.py [--lo 8] [--hi 40] [--carry]
+    PYTHONPATH=$PWD /work/main/.venv/bin/python review/refine_sweep.py \
+        [--lo 8] [--hi 40] [--counts 8,15,30] [--carry]
 
 Prints per motion the increases of t_f of each mode (count → count + 1, relative), the chain's
 kept-previous steps, the limit points per piece at the last count, the wall times of both modes
@@ -27,15 +28,24 @@ def increases(tf, counts):
     ]
 
 
+def t_last(robot, m, th, p, n: int) -> float:
+    """Wall time of one independent solve at ``n`` knots (set-up included)."""
+    solve_mod._setup_cache.clear()
+    t0 = time.perf_counter()
+    spline_optimum(robot, m.path, th, p, SplineOptions(knots=n))
+    return time.perf_counter() - t0
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--lo", type=int, default=8)
     ap.add_argument("--hi", type=int, default=40)
     ap.add_argument("--seed", type=int, default=303)
     ap.add_argument("--count", type=int, default=8)
+    ap.add_argument("--counts", type=str, default="", help="comma-separated counts instead of lo…hi")
     ap.add_argument("--carry", action="store_true", help="carry the previous result's check points")
     args = ap.parse_args()
-    counts = list(range(args.lo, args.hi + 1))
+    counts = [int(c) for c in args.counts.split(",")] if args.counts else list(range(args.lo, args.hi + 1))
     rx90, th = default_rx90(), default_thermal_model()
     motions = []
     for m in random_motions(rx90, args.count, seed=args.seed):
@@ -43,6 +53,7 @@ def main() -> None:
         motions.append((m, robot, thermal_resource(robot, m, th)))
     wall = {"indep": 0.0, "chain": 0.0}
     rises = {"indep": [], "chain": []}
+    last_only = 0.0  # independent solves at the last count alone
     iters = {"indep": 0, "chain": 0}
     kept_total, statuses, worst_rel = 0, {}, 0.0
     for m, robot, p in motions:
@@ -54,6 +65,7 @@ def main() -> None:
         t0 = time.perf_counter()
         ch = spline_refinements(robot, m.path, th, p, counts, carry_points=args.carry)
         t_ch = time.perf_counter() - t0
+        last_only += t_last(robot, m, th, p, counts[-1])
         tf_i, tf_c = [r.duration for r in ind], [r.duration for r in ch]
         inc_i, inc_c = increases(tf_i, counts), increases(tf_c, counts)
         kept = [n for n, r in zip(counts, ch, strict=True) if r.info.get("kept_previous")]
@@ -87,6 +99,7 @@ def main() -> None:
         f"  SQP iterations: independent {iters['indep']}, chain {iters['chain']}; chain statuses {statuses}"
     )
     print(f"  largest chain / independent t_f - 1 at one count: {worst_rel:+.2e}")
+    print(f"  chain / one independent solve at {counts[-1]} knots alone: {wall['chain'] / last_only:.2f}")
 
 
 if __name__ == "__main__":
