@@ -12,11 +12,15 @@ status that claims no optimality. Chained (:func:`spline_refinements`), t_f neve
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 
 import numpy as np
 
 from ..._blas import single_threaded_blas
 from ...errors import InvalidInput
+from ...path import JointPath
+from ...robot import RobotModel
+from ...thermal import ThermalModel
 from ..base import Profile
 from ..spline import SplineTimeLaw, time_law_values
 from .options import SolveStatus, SplineOptions, SplineResult
@@ -24,7 +28,7 @@ from .solve import _ADAPT_SLACK, _check_inputs, _optimised, _setup, spline_optim
 from .solvers import _initial_working_set
 from .verify import DENSE_MONOTONE_TOL, _dense_ok, dense_violation
 
-__all__ = ["re_expressed", "spline_refined", "spline_refinements"]
+__all__ = ["carried_points", "re_expressed", "spline_refined", "spline_refinements"]
 
 _BISECTIONS = 64  # of τ in [0, 1]: to rounding
 
@@ -97,9 +101,9 @@ def carried_points(law: SplineTimeLaw, inner_tau: np.ndarray, h: np.ndarray, kno
 
 
 def spline_refined(
-    robot,
-    path,
-    thermal,
+    robot: RobotModel,
+    path: JointPath,
+    thermal: ThermalModel | None,
     resource: np.ndarray | None,
     options: SplineOptions,
     previous: SplineResult,
@@ -223,11 +227,11 @@ def _kept(robot, path, thermal, problem, h, state, previous, n_previous, attempt
 
 
 def spline_refinements(
-    robot,
-    path,
-    thermal,
+    robot: RobotModel,
+    path: JointPath,
+    thermal: ThermalModel | None,
     resource: np.ndarray | None,
-    counts,
+    counts: Sequence[int],
     options: SplineOptions | None = None,
     carry_points: bool = False,
 ) -> list[SplineResult]:
