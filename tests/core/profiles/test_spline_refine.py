@@ -104,7 +104,7 @@ def test_chained_duration_never_increases(motions, thermal, index, counts):
     results = spline_refinements(robot, path, thermal, p, counts)
     assert len(results) == len(counts)
     assert "refined_from" not in results[0].info  # the first is an independent solve
-    _check_chain(robot, path, thermal, p, counts, results)
+    _check_chain(robot, path, thermal, p, counts, results, verify_all=True)
 
 
 def test_carried_check_points_are_the_same_instants(motions, thermal):
