@@ -173,3 +173,23 @@ def test_chained_sweep_of_every_count_never_increases(motions, thermal):
     for _, robot, path, p in motions:
         results = spline_refinements(robot, path, thermal, p, counts)
         _check_chain(robot, path, thermal, p, counts, results)
+
+
+def _generated(rx90, thermal, count, seed):
+    for m in random_motions(rx90, count, seed=seed):
+        robot = m.robot(rx90)
+        yield m.label, robot, m.path, thermal_resource(robot, m, thermal)
+
+
+def test_chained_duration_never_increases_on_other_generated_motions(rx90, thermal):
+    counts = [8, 15, 30]
+    for _, robot, path, p in _generated(rx90, thermal, 4, 404):
+        _check_chain(robot, path, thermal, p, counts, spline_refinements(robot, path, thermal, p, counts))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [7, 11])
+def test_chained_duration_never_increases_up_to_120_knots(rx90, thermal, seed):
+    counts = [8, 15, 30, 60, 120]
+    for _, robot, path, p in _generated(rx90, thermal, 8, seed):
+        _check_chain(robot, path, thermal, p, counts, spline_refinements(robot, path, thermal, p, counts))
