@@ -146,7 +146,7 @@ def _refined(robot, path, thermal, resource, opt, previous: SplineResult, carry:
     state0 = problem._state(h_start)
     working = _initial_working_set(problem, state0) | (state0.con < _ADAPT_SLACK)
     try:
-        result, _ = _optimised(robot, path, thermal, problem, h_start, 1, state0, working)
+        result = _optimised(robot, path, thermal, problem, h_start, 1, state0, working)
     except RuntimeError:  # no stretch passes the dense check
         result = None
     if result is not None and _acceptable(result, previous, opt):

@@ -224,16 +224,16 @@ def _spline_optimum(robot, path, thermal, resource, options) -> SplineResult:
         if start is None:
             raise
         h_init, n_evals, state0 = start
-    return _optimised(robot, path, thermal, problem, h_init, n_evals, state0)[0]
+    return _optimised(robot, path, thermal, problem, h_init, n_evals, state0)
 
 
 def _optimised(
     robot, path, thermal, problem: SplineProblem, h_init, n_evals: int, state0, working=None
-) -> tuple[SplineResult, SplineProblem]:
+) -> SplineResult:
     """The SQP and check-point rounds from the start ``h_init`` (n − 1,) — ``state0`` the
     problem's state there, ``n_evals`` the evaluations it took, ``working`` the first working set
     (None: :func:`._initial_working_set` of ``state0``) — then the dense verification and the
-    status. Returns the result and the problem with its final check points."""
+    status (``info["check_points"]``: the final check points, (n − 1, k))."""
     opt, knots = problem.options, problem.knots
     h_min = 1e-4 * h_init.min()
 
@@ -302,7 +302,7 @@ def _optimised(
         status = SolveStatus.REPAIRED  # info["solver_status"] keeps what the solver said
     law = SplineTimeLaw(knots, best)
     heat = best_state.heat
-    result = SplineResult(
+    return SplineResult(
         profile=Profile(law, path, robot, generator="spline", status=status.value, stretch=stretch),
         status=status,
         iterations=totals["iterations"],
@@ -324,4 +324,3 @@ def _optimised(
             "check_points": problem.inner_tau,  # (n − 1, k) τ of the final limit points (refine.py)
         },
     )
-    return result, problem
