@@ -24,8 +24,7 @@ from ...thermal import ThermalModel
 from ..base import Profile
 from ..spline import SplineTimeLaw, time_law_values
 from .options import SolveStatus, SplineOptions, SplineResult
-from .solve import _ADAPT_SLACK, _check_inputs, _optimised, _setup, spline_optimum
-from .solvers import _initial_working_set
+from .solve import _check_inputs, _optimised, _setup, spline_optimum
 from .verify import DENSE_MONOTONE_TOL, _dense_ok, dense_violation
 
 __all__ = ["carried_points", "re_expressed", "spline_refined", "spline_refinements"]
@@ -144,9 +143,8 @@ def _refined(robot, path, thermal, resource, opt, previous: SplineResult, carry:
     if carry and points is not None and points.shape[0] == old_law.h.size:
         problem = problem.with_inner_points(carried_points(old_law, points, h_start, problem.knots))
     state0 = problem._state(h_start)
-    working = _initial_working_set(problem, state0) | (state0.con < _ADAPT_SLACK)
     try:
-        result = _optimised(robot, path, thermal, problem, h_start, 1, state0, working)
+        result = _optimised(robot, path, thermal, problem, h_start, 1, state0)
     except RuntimeError:  # no stretch passes the dense check
         result = None
     if result is not None and _acceptable(result, previous, opt):

@@ -227,18 +227,15 @@ def _spline_optimum(robot, path, thermal, resource, options) -> SplineResult:
     return _optimised(robot, path, thermal, problem, h_init, n_evals, state0)
 
 
-def _optimised(
-    robot, path, thermal, problem: SplineProblem, h_init, n_evals: int, state0, working=None
-) -> SplineResult:
+def _optimised(robot, path, thermal, problem: SplineProblem, h_init, n_evals: int, state0) -> SplineResult:
     """The SQP and check-point rounds from the start ``h_init`` (n − 1,) — ``state0`` the
-    problem's state there, ``n_evals`` the evaluations it took, ``working`` the first working set
-    (None: :func:`._initial_working_set` of ``state0``) — then the dense verification and the
-    status (``info["check_points"]``: the final check points, (n − 1, k))."""
+    problem's state there, ``n_evals`` the evaluations it took — then the dense verification and
+    the status (``info["check_points"]``: the final check points, (n − 1, k))."""
     opt, knots = problem.options, problem.knots
     h_min = 1e-4 * h_init.min()
 
     h, best = h_init, None
-    working = _initial_working_set(problem, state0) if working is None else working
+    working = _initial_working_set(problem, state0)
     probe_problem = getattr(problem, "probe_problem", None) or probe(problem.rebound(None))
     totals = {"iterations": 0, "evaluations": n_evals, "rounds": [], "fallbacks": 0, "adapted": 0}
     restored = None
