@@ -184,7 +184,8 @@ def _generated(rx90, thermal, count, seed):
 def test_chained_duration_never_increases_on_other_generated_motions(rx90, thermal):
     counts = [8, 15, 30]
     for _, robot, path, p in _generated(rx90, thermal, 4, 404):
-        _check_chain(robot, path, thermal, p, counts, spline_refinements(robot, path, thermal, p, counts))
+        results = spline_refinements(robot, path, thermal, p, counts)
+        _check_chain(robot, path, thermal, p, counts, results, verify_all=True)
 
 
 @pytest.mark.slow
