@@ -217,7 +217,6 @@ def _limit_bound_start(robot, path, problem, opt: SplineOptions) -> tuple[np.nda
 def _spline_optimum(robot, path, thermal, resource, options) -> SplineResult:
     opt = options or SplineOptions()
     problem, h0 = _setup(robot, path, thermal, resource, opt)
-    knots = problem.knots
     try:
         h_init, n_evals, state0 = _first_iterate(problem, h0)
     except InfeasibleBudgetError:
@@ -225,6 +224,14 @@ def _spline_optimum(robot, path, thermal, resource, options) -> SplineResult:
         if start is None:
             raise
         h_init, n_evals, state0 = start
+    return _optimised(robot, path, thermal, problem, h_init, n_evals, state0)
+
+
+def _optimised(robot, path, thermal, problem: SplineProblem, h_init, n_evals: int, state0) -> SplineResult:
+    """The SQP and check-point rounds from the start ``h_init`` (n − 1,) — ``state0`` the
+    problem's state there, ``n_evals`` the evaluations it took — then the dense verification and
+    the status (``info["check_points"]``: the final check points, (n − 1, k))."""
+    opt, knots = problem.options, problem.knots
     h_min = 1e-4 * h_init.min()
 
     h, best = h_init, None
@@ -311,5 +318,6 @@ def _spline_optimum(robot, path, thermal, resource, options) -> SplineResult:
             "slsqp_fallbacks": totals["fallbacks"],  # rounds the own SQP handed to SciPy's SLSQP
             "check_point_moves": totals["adapted"],  # re-solves with check points moved to the limits
             "dense_check": first_check,  # the dense re-check of the unstretched result
+            "check_points": problem.inner_tau,  # (n − 1, k) τ of the final limit points (refine.py)
         },
     )
