@@ -1,7 +1,7 @@
 """Issue 15, nested refinement: t_f over every knot count 8…40 on random_motions(rx90, 8, seed=303),
 independent solves (spline_optimum per count) against the chain (spline_refinements), in one run.
 
-    PYTHONPATH=$PWD /work/main/.venv/bin/python review/refine_sweep.py \
+    PYTHONPATH=$PWD /work/main/.venv/bin/python benchmarks/knot_refinement.py \
         [--lo 8] [--hi 40] [--counts 8,15,30] [--carry]
 
 Prints per motion the increases of t_f of each mode (count → count + 1, relative), the chain's
