@@ -164,6 +164,21 @@ def test_refinement_rejects_what_is_not_a_refinement(motions, thermal):
         spline_refinements(robot, path, thermal, p, [8, 8, 12])
     with pytest.raises(InvalidInput, match="SplineResult"):
         spline_refined(robot, path, thermal, p, SplineOptions(knots=20), prev.profile)
+    with pytest.raises(InvalidInput, match="another thermal resource"):
+        spline_refined(robot, path, thermal, 0.9 * p, SplineOptions(knots=20), prev)
+
+
+def test_a_previous_law_over_this_problems_limits_is_never_returned(motions, thermal, monkeypatch):
+    """Kept only if it passes the finer problem's own dense check: the torque-bound optimum for a
+    3 kg part, refined for a 12 kg one, is refused naming ``previous``, not returned as an answer."""
+    from thermopt_core.robot import Payload
+
+    _, robot, path, p = motions[4]  # 3 kg, limit-bound
+    prev = spline_optimum(robot, path, thermal, p, SplineOptions(knots=10))
+    heavier = robot.with_payload(Payload(mass=12.0, com=(0.0, 0.0, 0.05)))
+    monkeypatch.setattr(refine, "_acceptable", lambda *args: False)
+    with pytest.raises(InvalidInput, match="previous: its law fails"):
+        spline_refined(heavier, path, thermal, p, SplineOptions(knots=14), prev)
 
 
 @pytest.mark.slow

@@ -136,6 +136,11 @@ def _refined(robot, path, thermal, resource, opt, previous: SplineResult, carry:
     problem, _ = _setup(robot, path, thermal, resource, opt)
     old_law = previous.profile.time_law
     h_start = re_expressed(old_law, problem.knots)
+    if not np.array_equal(np.asarray(previous.resource), np.asarray(problem.resource)):
+        raise InvalidInput(
+            "previous: solved for another thermal resource; refine a result of the same motion, "
+            "resource and options"
+        )
     n_previous = opt.knots - (problem.knots.size - old_law.knots.size)
     if n_previous >= opt.knots:
         raise InvalidInput(f"options.knots: more than the previous {n_previous}, got {opt.knots}")
@@ -198,8 +203,11 @@ def _kept(robot, path, thermal, problem, h, state, previous, n_previous, attempt
         f"the {n_previous}-knot law kept, re-expressed on {opt.knots} knots: the {opt.knots}-knot solve "
         f"started from it did not improve on it ({why})"
     )
-    if not passes:  # pragma: no cover - the same law passed the same check on fewer knots
-        message += f"; its dense re-check on these knots fails: {check}"
+    if not passes:  # a law over a limit is not an answer: previous was another problem's
+        raise InvalidInput(
+            f"previous: its law fails this problem's dense check ({check}); refine a result of the "
+            "same motion, resource and options"
+        )
     info = dict(attempt.info) if attempt is not None else {}
     info.update(
         solver_message=message,
