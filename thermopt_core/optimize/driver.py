@@ -66,6 +66,12 @@ class PenaltyMethodResult:
     stop_reason: str = ""
 
 
+def one_dimensional_solver(name: str, n: int) -> str:
+    """The solver run for ``n`` parameters: NLopt's NEWUOA needs at least two (one motion's
+    two-level budget is one), so a single parameter goes to BOBYQA, its bounded sibling."""
+    return "bobyqa" if n < 2 and name in ("newuoa", "newuoa-bound") else name
+
+
 def _nlopt_algorithm(name: str) -> int:
     return {
         "newuoa": nlopt.LN_NEWUOA,
@@ -170,12 +176,13 @@ def _inner_minimise(
             best["u"], best["phi"] = inside.copy(), phi
         return phi + _BOX_PENALTY * float(np.sum((u - inside) ** 2))
 
-    opt = nlopt.opt(_nlopt_algorithm(inner.solver), n)
-    if inner.solver != "newuoa":  # NLopt's plain NEWUOA takes no bounds: the box is in `fun`
+    solver = one_dimensional_solver(inner.solver, n)
+    opt = nlopt.opt(_nlopt_algorithm(solver), n)
+    if solver != "newuoa":  # NLopt's plain NEWUOA takes no bounds: the box is in `fun`
         opt.set_lower_bounds(np.zeros(n))
         opt.set_upper_bounds(np.ones(n))
     opt.set_min_objective(fun)
-    if inner.solver == "newuoa":
+    if solver == "newuoa":
         # NEWUOA's first model interpolates u0 ± rho·e_i. Where u0 lies within rho of a bound
         # (a limit-bound start: speeds at 100 %) a step shrunk to fit makes that coordinate's
         # two points all but equal to u0, so on a noisy cell the model learns nothing there and

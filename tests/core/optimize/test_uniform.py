@@ -407,3 +407,21 @@ def test_bad_inputs_name_the_field():
         OptimisationConfig(noise_repeats=1)
     with pytest.raises(ValueError, match="solver"):
         OptimisationConfig(solver="simplex")
+
+
+@pytest.mark.parametrize("solver", ["newuoa", "newuoa-bound"])
+def test_a_single_motion_task_runs_two_level_with_newuoa(solver):
+    """One motion is one two-level parameter, and NLopt's NEWUOA needs two: the run used to end in
+    ``nlopt.invalid_argument`` after its uniform stage (hostile review, session 11); it now runs
+    BOBYQA there and ends with an answer."""
+    poses = {
+        "a": [0.0, -1.0, -1.2, 0.0, -0.8, 0.0],
+        "b": [1.0, -0.8, -1.4, 0.0, -0.8, 0.0],
+        "c": [-1.0, -0.8, -1.4, 0.0, -0.8, 0.0],
+    }
+    loop = {"kind": "motion", "name": "loop", "target": "a", "path": "via", "via": ["b", "c"]}
+    task = _task("single_loop", poses, [loop | {"descriptor": {"accel": 30, "vel": 40, "decel": 30}}])
+    cell, problem = _setup(task, method="two-level")
+    config = OptimisationConfig(max_cycles=14, solver=solver)
+    res = make_optimisation("two-level", cell, problem, config).run()
+    assert res.optimized_cycle_time_s <= res.uniform_cycle_time_s and not res.events
