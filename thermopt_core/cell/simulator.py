@@ -49,7 +49,8 @@ class CellSettings:
 class ProductionSpan:
     """Production fast-forwarded by :meth:`SimulatedCell.fast_forward`: ``t_s`` (K,) s since the cell
     started, the sensor's ``readings_c`` (K, m) °C (noisy), ``ambient_c`` (K,), the plant's true
-    ``true_c`` (K, m) and stabilised ``true_stabilised_c`` (K, m) °C, and the real cycle it repeated."""
+    ``true_c`` (K, m) and stabilised ``true_stabilised_c`` (K, m) °C, the real cycle run first and
+    the expected cycle the span repeats."""
 
     t_s: np.ndarray
     readings_c: np.ndarray
@@ -58,6 +59,8 @@ class ProductionSpan:
     true_stabilised_c: np.ndarray
     cycles: int
     measurement: CycleMeasurement
+    # The cycle the span repeats: ``measurement`` with every PLC wait at its expected duration.
+    expected: CycleMeasurement | None = None
 
 
 @dataclass
@@ -272,7 +275,9 @@ class SimulatedCell:
         """Production of ``command`` for ``duration_s`` s: one cycle run in full (:meth:`execute`; not again
         while the same command follows), then its loss means repeated cycle after cycle on the plant (exact
         exponential steps), the ambient following its profile; a sensor reading per step. Steps hold whole
-        cycles, as many as fit in ``group_s`` s (0: one cycle a step). PLC waits keep that cycle's draw."""
+        cycles, as many as fit in ``group_s`` s (0: one cycle a step). The repeated cycles are the
+        setting's expected one: every PLC wait at its expected duration, the long-run mean power
+        (a wait's losses are linear in its duration), not the first cycle's draw repeated for hours."""
         if not (np.isfinite(duration_s) and duration_s > 0):
             raise ValueError(f"duration_s: must be > 0 s, got {duration_s}")
         st = self._state
@@ -281,12 +286,12 @@ class SimulatedCell:
         cached = getattr(self, "_ff_cache", None)
         if cached is not None and cached[0] == key:
             # The same setting: its cycle's losses are known, production goes on without re-running it.
-            _, load, m = cached
+            _, load, m, expected = cached
         else:
             m = self.execute(command)
-            load = self.plant.load(m.t, self._last_true_torque, self._last_true_velocity)
-            self._ff_cache = (key, load, m)
-        tc = m.cycle_time_s
+            load, expected = self._expected_load(command, m)
+            self._ff_cache = (key, load, m, expected)
+        tc = load.duration
         per_step = max(1, int(group_s // tc)) if group_s > 0 else 1
         h = per_step * tc
         # At least one step: production always moves on (the last may end up to a step past the span).
@@ -316,7 +321,7 @@ class SimulatedCell:
         assert st.temperature_rng is not None
         noisy = true + st.temperature_rng.normal(0.0, self.settings.temperature_noise_k, true.shape)
         ran = 0 if cached is not None and cached[0] == key else 1
-        return ProductionSpan(ts, noisy, amb, true, stab, ran + n_steps * per_step, m)
+        return ProductionSpan(ts, noisy, amb, true, stab, ran + n_steps * per_step, m, expected)
 
     # ----- helpers ---------------------------------------------------------------------------
     def _true_robot(self, kg: float, com: float) -> RobotModel:
@@ -334,6 +339,24 @@ class SimulatedCell:
         if seg.distribution == "normal":
             return max(seg.min_s, float(rng.normal(seg.mean_s, seg.std_s)))
         return max(seg.min_s, float(rng.uniform(seg.mean_s - seg.std_s, seg.mean_s + seg.std_s)))
+
+    def _expected_load(
+        self, command: CycleCommand | None, measured: CycleMeasurement
+    ) -> tuple[Any, CycleMeasurement]:
+        """The plant's load of ``command``'s expected cycle (PLC waits at their expected durations)
+        and that cycle, the cell's state left as it was; ``measured`` and its own load if the task
+        has no PLC wait."""
+        waits = [w.expected_s for w in self._task.cycle if isinstance(w, PlcWait)]
+        if not waits:
+            return self.plant.load(measured.t, self._last_true_torque, self._last_true_velocity), measured
+        saved = self.checkpoint()
+        self._wait_override = iter([float(w) for w in waits])
+        try:
+            m = self.execute(command)
+            return self.plant.load(m.t, self._last_true_torque, self._last_true_velocity), m
+        finally:
+            self._wait_override = None
+            self.restore(saved)
 
     def expected_truth(self, command: CycleCommand | None = None, wait_durations_s=None) -> TrueThermalState:
         """The truth channel for a setting's *expected* cycle: every PLC wait at its expected

@@ -59,6 +59,11 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--margin-k: must be >= 0 K, got {args.margin_k}")
     task = task_from_name_or_file(args.task)
     settings = None if args.settings is None else load_settings_export(args.settings)
+    if settings is not None and settings.task_name not in (None, task.name):
+        raise UsageError(
+            f"--settings: optimised for the task {settings.task_name!r}, not {task.name!r}; "
+            "export the settings of this task (thermopt optimize --task … --export …)"
+        )
     if settings is not None and len(settings.command.motions) not in (0, len(task.motions)):
         raise UsageError(
             f"--settings: {len(settings.command.motions)} motions for the task's {len(task.motions)}"

@@ -203,8 +203,9 @@ class ProductionMonitor:
         span = self.cell.fast_forward(
             min(cfg.step_s, max(self._end_s - self.cell.clock_s, 1e-3)), self.command
         )
-        self.cycle_time_s = span.measurement.cycle_time_s
-        model_rise, shares = self._model_rise(span.measurement)
+        repeated = span.expected or span.measurement  # the cycle production averages to
+        self.cycle_time_s = repeated.cycle_time_s
+        model_rise, shares = self._model_rise(repeated)
         if not self.estimator._started or not np.allclose(model_rise, self.estimator.model_rise, atol=0.2):
             self.estimator.set_model(model_rise, shares)
         for k in range(span.t_s.size):

@@ -26,8 +26,16 @@ __all__ = ["SettingsExport", "build_monitor", "load_settings_export", "summarize
 class SettingsExport:
     """What ``thermopt optimize --export`` wrote: the command, the parameters, the problem kind, T_max."""
 
-    def __init__(self, command: CycleCommand, x: list[float] | None, problem: str, t_max_c: list[float]):
+    def __init__(
+        self,
+        command: CycleCommand,
+        x: list[float] | None,
+        problem: str,
+        t_max_c: list[float],
+        task_name: str | None = None,
+    ):
         self.command, self.x, self.problem, self.t_max_c = command, x, problem, t_max_c
+        self.task_name = task_name  # the task it was optimised for (None: not recorded)
 
     @classmethod
     def from_dict(cls, d: Any) -> SettingsExport:
@@ -52,7 +60,8 @@ class SettingsExport:
             # The uniform derating's settings (alone, or standing as a method's answer): the
             # re-optimisation tunes them as bang-zero-bang descriptors, from the task's own.
             problem, x = "bzb", None
-        return cls(command, x, problem, [float(v) for v in r["t_max_c"]])
+        task = r.get("task") if isinstance(r.get("task"), str) else None
+        return cls(command, x, problem, [float(v) for v in r["t_max_c"]], task)
 
 
 def load_settings_export(path: str | Path) -> SettingsExport:

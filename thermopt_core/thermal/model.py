@@ -23,13 +23,23 @@ import scipy.stats
 from ..errors import ThermoptError
 from .uncertainty import PredictionUncertainty, UncertaintyError, check_confidence
 
-__all__ = ["ThermalModel", "ThermalModelError", "cycle_integrals", "RX90_CASINGS", "EXTRAPOLATION_MARGIN_K"]
+__all__ = [
+    "ThermalModel",
+    "ThermalModelError",
+    "cycle_integrals",
+    "RX90_CASINGS",
+    "EXTRAPOLATION_MARGIN_K",
+    "COPPER_TEMPERATURE_COEFFICIENT",
+]
 
 SCHEMA = "thermopt.thermal_model/1"
 # How far (K) a limit may lie above the hottest temperature the identification's runs reached at
 # any point before the model is refused for it: eq. 1 misses the copper resistance's rise with
 # temperature, so far above its runs it under-predicts (docs/thermal.md §7).
 EXTRAPOLATION_MARGIN_K = 10.0
+# Copper's resistance rises by this share per kelvin (IEC 60028, annealed copper at 20 °C): above
+# the hottest identification run the Joule part of a rise grows by it, and eq. 1 cannot know.
+COPPER_TEMPERATURE_COEFFICIENT = 0.00393
 
 # The Rx90's actuators sit in pairs in three casings (report §2.1).
 RX90_CASINGS: tuple[tuple[int, ...], ...] = ((0, 1), (2, 3), (4, 5))
@@ -216,6 +226,19 @@ class ThermalModel:
             raise ThermalModelError(str(exc)) from None
         return np.full(self.n_points, max(0.0, float(scipy.stats.norm.ppf(c))) if c > 0.5 else 0.0)
 
+    def extrapolation_allowance(self, mean_sq_torque: np.ndarray, upper: np.ndarray) -> np.ndarray:
+        """What a bound ``upper`` (m,)/(K, m) °C misses above the hottest identification run H_i:
+        the Joule part J_i = (A·I)_i of the rise grows by α per kelvin of winding temperature, so
+        e_i = α·max(0, U_i − H_i)·J_i / (1 − α·J_i) (the rise e itself heats the copper too);
+        0 without the record of H (docs/thermal.md §7)."""
+        hottest = self.identified_max_c
+        upper = np.asarray(upper, dtype=float)
+        if hottest is None:
+            return np.zeros_like(upper)
+        joule = np.maximum(np.asarray(mean_sq_torque, dtype=float) @ self.A.T, 0.0)
+        alpha_j = np.minimum(COPPER_TEMPERATURE_COEFFICIENT * joule, 0.5)
+        return COPPER_TEMPERATURE_COEFFICIENT * np.maximum(upper - hottest, 0.0) * joule / (1.0 - alpha_j)
+
     def predict_upper(
         self,
         mean_sq_torque: np.ndarray,
@@ -225,7 +248,21 @@ class ThermalModel:
     ) -> np.ndarray:
         """Bound (°C) on the true stabilised temperature at ``confidence``: predict + k·σ, (m,)/(K, m); with
         the cycle's mean |q̇| (n,)/(K, n) rad/s, the discrepancy term's bound: eq. 1's bias in the cycle's
-        regime, as the identification runs show it, corrected, with the local spread (uncertainty.py)."""
+        regime, as the identification runs show it, corrected, with the local spread (uncertainty.py);
+        above the identification's hottest runs, plus :meth:`extrapolation_allowance` (confidence > 0.5)."""
+        upper = self._upper_within_runs(mean_sq_torque, mean_sq_velocity, confidence, mean_abs_velocity)
+        if not self.quantile_factor(confidence).any():
+            return upper  # the point estimate (confidence 0): eq. 1 as the report has it
+        return upper + self.extrapolation_allowance(mean_sq_torque, upper)
+
+    def _upper_within_runs(
+        self,
+        mean_sq_torque: np.ndarray,
+        mean_sq_velocity: np.ndarray,
+        confidence: float,
+        mean_abs_velocity: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """:meth:`predict_upper` without the extrapolation allowance."""
         k = self.quantile_factor(confidence)
         pred = self.predict(mean_sq_torque, mean_sq_velocity)
         if not k.any() or self.uncertainty is None:
@@ -253,7 +290,7 @@ class ThermalModel:
         the band's centre: the prediction, or with the cycle's mean |q̇| the discrepancy term's
         bias-corrected centre pred + μ (a band whose bias says eq. 1 over-predicts sits below
         the point estimate; mirrored about the point it would invert)."""
-        upper = self.predict_upper(mean_sq_torque, mean_sq_velocity, confidence, mean_abs_velocity)
+        upper = self._upper_within_runs(mean_sq_torque, mean_sq_velocity, confidence, mean_abs_velocity)
         pred = self.predict(mean_sq_torque, mean_sq_velocity)
         u = self.uncertainty
         k = self.quantile_factor(confidence)
@@ -284,6 +321,13 @@ class ThermalModel:
             raise ThermalModelError(str(exc)) from None
         if k is None:
             k = np.full(self.n_points, float(scipy.stats.norm.ppf(0.5 + c / 2)))
+        lower, upper = self._band_within_runs(mean_sq_torque, mean_sq_velocity, k, mean_abs_velocity)
+        if not k.any():
+            return lower, upper
+        return lower, upper + self.extrapolation_allowance(mean_sq_torque, upper)
+
+    def _band_within_runs(self, mean_sq_torque, mean_sq_velocity, k: np.ndarray, mean_abs_velocity):
+        """:meth:`predict_band` with the multiplier ``k`` (m,), without the extrapolation allowance."""
         pred = self.predict(mean_sq_torque, mean_sq_velocity)
         half = k * self.rise_std(mean_sq_torque, mean_sq_velocity)
         u = self.uncertainty

@@ -58,3 +58,19 @@ def test_fast_forward_matches_the_plant_exact_steps():
     # The same command again: production goes on without re-running its cycle.
     again = cell.fast_forward(600.0)
     assert again.measurement is m and again.t_s[0] > span.t_s[-1]
+
+
+def test_fast_forward_repeats_the_expected_cycle_not_the_first_draw():
+    """Hours of production average the PLC waits: the plant follows the cycle with every wait at its
+    expected duration, whatever the first cycle drew (a review's monitor read 69.9–85.2 °C over five
+    seeds of one wide-wait task, three of them false alarms)."""
+    task = builtin_task("load_unload")  # two normal PLC waits
+    spans = [SimulatedCell(task, seed=s).fast_forward(3600.0) for s in range(4)]
+    drawn = {round(sp.measurement.cycle_time_s, 3) for sp in spans}
+    assert len(drawn) > 1  # the first cycles differ
+    expected = SimulatedCell(task, seed=0).expected_truth().stabilised_c
+    for sp in spans:
+        assert sp.expected is not None and sp.expected is not sp.measurement
+        # (within the cells' own torque noise, which expected_truth leaves out: ~2e-4 K)
+        np.testing.assert_allclose(sp.true_stabilised_c[-1], expected, atol=0.01)
+        np.testing.assert_allclose(sp.true_c[-1], spans[0].true_c[-1], atol=0.01)

@@ -94,6 +94,25 @@ def test_monitor_cli_json_fields_and_bad_input():
         assert bad.returncode == 2 and field in bad.stderr and "Traceback" not in bad.stderr
 
 
+def test_monitor_refuses_the_settings_of_another_task(tmp_path):
+    """An export records the task it was optimised for; another task's settings (a review ran a
+    wrist task's answer on a hotter one: T_max crossed at 3 h) are refused naming --settings."""
+    export = {
+        "result": {
+            "task": "pick_and_place",
+            "command": {"motions": []},
+            "x_best": [],
+            "problem": "bzb",
+            "t_max_c": [80.0] * 6,
+        }
+    }
+    path = tmp_path / "other.json"
+    path.write_text(json.dumps(export))
+    bad = _run_cli("monitor", "--task", "simple", "--settings", str(path), "--hours", "1")
+    assert bad.returncode == 2 and "--settings" in bad.stderr and "'pick_and_place'" in bad.stderr
+    assert "Traceback" not in bad.stderr
+
+
 def test_warmup_view_of_nominal_and_faster_cycles():
     from thermopt_core.cell import SimulatedCell
     from thermopt_core.monitor import warmup_view

@@ -425,3 +425,18 @@ def test_a_single_motion_task_runs_two_level_with_newuoa(solver):
     config = OptimisationConfig(max_cycles=14, solver=solver)
     res = make_optimisation("two-level", cell, problem, config).run()
     assert res.optimized_cycle_time_s <= res.uniform_cycle_time_s and not res.events
+
+
+def test_a_limit_above_the_identified_range_holds_in_truth():
+    """J1 reversals of 0.15 rad with 3 kg at T_max 95 °C, 7 K above J1's hottest identification run
+    (hostile review, session 11): the answer ended +1.0 K over in truth, the copper resistance's
+    rise missing from eq. 1; the bound's extrapolation allowance keeps it inside."""
+    poses = {"a": [0.0, -1.0, -1.2, 0.0, -0.8, 0.0], "b": [0.15, -1.0, -1.2, 0.0, -0.8, 0.0]}
+    grip = {"kind": "gripper", "action": "grip", "mass_kg": 3.0, "duration_s": 0.0}
+    release = {"kind": "gripper", "action": "release", "duration_s": 0.0}
+    task = _task("j1_tiny", poses, [grip, ("j1 out", "b", 30, 40), ("j1 back", "a", 30, 40), release])
+    cell, problem = _setup(task, t_max=95.0, seed=0)
+    res = CellOptimisation(cell, problem, OptimisationConfig(max_cycles=30)).run()
+    assert res.optimized_cycle_time_s < res.nominal_cycle_time_s
+    truths = [truth for _, events, truth in _rerun(task, problem, res.command, 95.0) if not events]
+    assert len(truths) == 8 and max(float(np.max(t)) for t in truths) <= 95.0

@@ -41,6 +41,35 @@ def test_a_limit_far_above_the_identification_is_refused_as_extrapolation():
     assert no_record.identified_max_c is None and no_record.extrapolation() is None
 
 
+def test_above_the_hottest_run_the_bound_carries_the_copper_rise():
+    """Above a point's hottest identification run H_i the bound adds α·(U_i − H_i)·J_i / (1 − α·J_i),
+    J_i = (A·I)_i the Joule part of the rise; below H_i, and at confidence 0, nothing changes."""
+    from thermopt_core.thermal.model import COPPER_TEMPERATURE_COEFFICIENT as alpha
+
+    model = default_thermal_model()
+    hottest = model.identified_max_c
+    v2 = np.full(6, 0.2)
+    hot = np.array([12000.0, 0, 0, 0, 0, 0])  # J1 far above its 88 °C
+    mild = hot / 10
+    plain = model._upper_within_runs(mild, v2, 0.95)
+    assert np.all(plain < hottest) and np.array_equal(model.predict_upper(mild, v2, 0.95), plain)
+    plain = model._upper_within_runs(hot, v2, 0.95)
+    joule = model.A @ hot
+    assert plain[0] > hottest[0] + 5
+    expected = plain + alpha * np.maximum(plain - hottest, 0) * joule / (1 - alpha * joule)
+    np.testing.assert_allclose(model.predict_upper(hot, v2, 0.95), expected, rtol=1e-12)
+    assert np.array_equal(model.predict_upper(hot, v2, 0.0), model.predict(hot, v2))
+    lower, upper = model.predict_band(hot, v2, 0.9)
+    assert upper[0] > model._band_within_runs(hot, v2, model.uncertainty.two_sided(0.9), None)[1][0]
+    assert lower[0] < model.predict(hot, v2)[0]
+    batch = model.predict_upper(np.vstack([mild, hot]), np.vstack([v2, v2]), 0.95)
+    np.testing.assert_allclose(batch[1], expected, rtol=1e-12)
+    no_record = ThermalModel(
+        model.A, model.B, model.gamma, model.t_amb_c, 150.0, uncertainty=model.uncertainty
+    )
+    np.testing.assert_array_equal(no_record.extrapolation_allowance(hot, plain + 50), np.zeros(6))
+
+
 def test_calibration_a_holding_6kg_flat_at_rest_stays_10K_below(figures):
     assert figures["a_margin_plant_k"] >= 10 and figures["a_margin_model_k"] >= 10
 

@@ -110,7 +110,8 @@ def test_dataset_mean_abs_velocity_round_trips_and_is_validated(tmp_path):
 
 
 def test_bound_with_mean_abs_velocity_is_the_gp_one_or_at_least_the_plain_one_and_survives_json():
-    model = default_thermal_model()
+    # The band alone: these loads reach far above the runs, where the bound adds the copper term.
+    model = replace(default_thermal_model(), provenance={})
     u = model.uncertainty
     assert u is not None and u.discrepancy is not None and u.discrepancy_combine == "gp"
     rng = np.random.default_rng(5)

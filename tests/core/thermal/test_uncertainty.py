@@ -1,5 +1,6 @@
 """The prediction band of the thermal model: known least-squares answers, JSON, old models, bad input."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -44,6 +45,8 @@ def test_band_matches_the_textbook_ols_prediction_interval():
     ds, _ = _linear_dataset(seed=5, noise_k=0.4)
     model = identify(ds, sensor_noise_k=0.0, model_error="constant").model
     assert model.has_uncertainty
+    # The band alone: the test loads lie above the runs, where the bound adds the copper term.
+    model = dataclasses.replace(model, provenance={})
     rng = np.random.default_rng(6)
     i0, v0 = rng.uniform(500, 2e4, (7, 6)), rng.uniform(0.05, 4.0, (7, 6))
     std = model.rise_std(i0, v0)
