@@ -196,6 +196,14 @@ class Gripper(_Strict):
 Segment = Annotated[Motion | Pause | PlcWait | Gripper, Field(discriminator="kind")]
 
 
+def _coinciding(poses: np.ndarray, via: list[str]) -> str | None:
+    """The first two consecutive points of a via path (poses (K, n): start, vias, target) that are
+    the same pose, named by the task's entries; None if none."""
+    names = ["the start", *[f"via[{k}] ({v!r})" for k, v in enumerate(via)], "the target"]
+    same = np.flatnonzero(np.linalg.norm(np.diff(poses, axis=0), axis=1) < 1e-9)
+    return None if same.size == 0 else f"{names[same[0]]} and {names[same[0] + 1]}"
+
+
 class Task(_Strict):
     """A cyclic robot task."""
 
@@ -287,7 +295,13 @@ class Task(_Strict):
             if seg.path == "joint":
                 path: JointPath = LinearPath(q, target)
             else:
-                path = ViaPointPath(np.vstack([q, *[self.pose(v) for v in seg.via], target]))
+                poses = np.vstack([q, *[self.pose(v) for v in seg.via], target])
+                same = _coinciding(poses, seg.via)
+                if same is not None:  # (ViaPointPath would count path points, not the task's entries)
+                    problems.append((f"cycle[{i}].via", f"{same} are the same pose; remove one"))
+                    q = target  # the next motion starts there all the same
+                    continue
+                path = ViaPointPath(poses)
             if np.allclose(q, target) and seg.path == "joint":
                 problems.append((f"cycle[{i}].target", "the motion does not move (target equals its start)"))
             elif robot is not None:

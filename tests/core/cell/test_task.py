@@ -67,6 +67,25 @@ def test_outside_joint_limits_is_named(rx90):
     assert "joint_1" in probs["cycle[0]"]
 
 
+def test_a_via_point_on_its_neighbour_is_named_by_the_task_entry(rx90):
+    """via ["b", "a", "b"] to "b": the task's via[2] and the target coincide (the path's own error
+    counted path points, "via points 3 and 4", and named no field); the next motion is judged from
+    the target all the same."""
+    d = {
+        "name": "via_dup",
+        "poses": {"a": [0.0, -1.0, -1.2, 0.0, -0.8, 0.0], "b": [1.0, -0.8, -1.4, 0.0, -0.8, 0.0]},
+        "start": "a",
+        "cycle": [
+            {"kind": "motion", "target": "b", "path": "via", "via": ["b", "a", "b"]},
+            {"kind": "motion", "target": "a"},
+        ],
+    }
+    probs = _problems(d, rx90)
+    assert probs == {"cycle[0].via": "via[2] ('b') and the target are the same pose; remove one"}
+    d["cycle"][0]["via"] = ["a", "b"]
+    assert "the start and via[0] ('a')" in _problems(d, rx90)["cycle[0].via"]
+
+
 def test_negative_time_is_named():
     d = _simple()
     d["cycle"][1]["duration_s"] = -0.5
