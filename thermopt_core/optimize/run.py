@@ -235,6 +235,14 @@ class CellOptimisation(StartPhases, RunReporting, RunCheckpoints):
         if screened:
             # The cell keeps producing with the best feasible settings known (or the safe ones).
             command = self.best_command if self.best_command is not None else self._fallback
+            if self.best_command is None and self._nominal_unsafe and self._over_a_hard_limit(command):
+                # Holding the part passes a peak at any speed (the identified mass says so): the
+                # slowest settings would only repeat the nominal's event.
+                return self._finish(
+                    OptimisationStatus.INFEASIBLE,
+                    "the task's own settings passed a limit and the corrected model puts the slowest "
+                    "ones over a hard limit too: nothing was run inside every limit",
+                )
         else:
             command = problem.command(x)
         run = self._execute(command, learn=False)
@@ -298,6 +306,16 @@ class CellOptimisation(StartPhases, RunReporting, RunCheckpoints):
         )
         self._bridge.tell(float(f_answer), np.asarray(c_answer, dtype=float), kept, screened)
         return report
+
+    def _over_a_hard_limit(self, command: CycleCommand) -> bool:
+        """Whether the corrected model puts ``command`` over a torque or velocity limit itself (not
+        only into its noise allowance): what a limit event there would measure again."""
+        problem = self.problem
+        pred = problem.predict_command(command)
+        if not pred.plannable or self.modifier.n == 0:
+            return False
+        _, c = self.modifier.correct(pred)
+        return bool(max(np.max(c[problem.torque_slice]), np.max(c[problem.velocity_slice])) > 0)
 
     def _screened(self, x: np.ndarray) -> bool:
         """Whether x must not run: a command the controller cannot plan (screen or not), or

@@ -440,3 +440,22 @@ def test_a_limit_above_the_identified_range_holds_in_truth():
     assert res.optimized_cycle_time_s < res.nominal_cycle_time_s
     truths = [truth for _, events, truth in _rerun(task, problem, res.command, 95.0) if not events]
     assert len(truths) == 8 and max(float(np.max(t)) for t in truths) <= 95.0
+
+
+def test_a_part_too_heavy_to_hold_at_any_speed_has_one_event_cycle_only():
+    """20 kg declared as 2 kg on a flat arm: the nominal passes J2's peak, and the identified mass
+    says the slowest settings would too (static torque). The run stops there, one event cycle, where
+    it used to run the slowest settings into the same event (hostile review, session 11)."""
+    poses = {
+        "a": [-0.8, -1.5708, 0.0, 0.0, 0.0, 0.0],
+        "b": [0.8, -1.5708, 0.0, 0.0, 0.0, 0.0],
+        "up": [0.0, -0.3, -1.2, 0.0, -0.8, 0.0],
+    }
+    grip = {"kind": "gripper", "action": "grip", "mass_kg": 20.0, "declared_mass_kg": 2.0, "duration_s": 0.3}
+    release = {"kind": "gripper", "action": "release", "duration_s": 0.3}
+    steps = [("to a", "a", 100, 100), grip, ("carry flat", "b", 30, 40), release, ("back up", "up", 30, 40)]
+    task = _task("overload_hold", {"up": poses["up"], "a": poses["a"], "b": poses["b"]}, steps)
+    cell, problem = _setup(task)
+    res = CellOptimisation(cell, problem, OptimisationConfig(max_cycles=20)).run()
+    assert res.status is OptimisationStatus.INFEASIBLE and res.cycles == 1, (res.cycles, res.stop_reason)
+    assert "slowest ones over a hard limit" in res.stop_reason
