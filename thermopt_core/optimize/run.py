@@ -215,6 +215,19 @@ class CellOptimisation(StartPhases, RunReporting, RunCheckpoints):
                 OptimisationStatus.CONVERGED,
                 f"stagnation: no gain above {cfg.stagnation_tol_s} s in {window} cycles",
             )
+        if (
+            self.best_x is None
+            and self.screened >= window
+            and self._fallback not in (CycleCommand.nominal(), problem.slowest_command())
+        ):
+            # A later stage none of whose candidates the screen let run (a two-level range that
+            # starts at the nominal's heat on a task whose nominal is too hot): the earlier
+            # stage's answer, which every refused cycle ran, stands.
+            return self._finish(
+                OptimisationStatus.CONVERGED,
+                f"{self.screened} candidates refused by the screen and none kept: the earlier "
+                "stage's answer stands",
+            )
         if isinstance(self._bridge, FactorSearch):
             # The largest factor still kept can fall back (a repeat raised the allowance): the
             # bracket follows. Not the best point's: on a tie of the (4 ms) cycle times that is

@@ -203,8 +203,9 @@ class IdentificationReport:
         u = model.uncertainty
         assert u is not None
         w = None if ds.mean_abs_velocity is None else ds.mean_abs_velocity[runs]
-        # The bound's offset over the prediction does not depend on the ambient.
-        upper = pred[runs] + model.predict_upper(i2, v2, confidence, w) - model.predict(i2, v2)
+        # The bound's offset over the prediction does not depend on the ambient. The band of the
+        # runs themselves: the extrapolation allowance above the hottest run is not the band's.
+        upper = pred[runs] + model._upper_within_runs(i2, v2, confidence, w) - model.predict(i2, v2)
         return {
             "confidence": confidence,
             "one_sided_factor": k.tolist(),
