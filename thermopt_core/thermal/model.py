@@ -227,17 +227,24 @@ class ThermalModel:
         return np.full(self.n_points, max(0.0, float(scipy.stats.norm.ppf(c))) if c > 0.5 else 0.0)
 
     def extrapolation_allowance(self, mean_sq_torque: np.ndarray, upper: np.ndarray) -> np.ndarray:
-        """What a bound ``upper`` (m,)/(K, m) °C misses above the hottest identification run H_i:
-        the Joule part J_i = (A·I)_i of the rise grows by α per kelvin of winding temperature, so
-        e_i = α·max(0, U_i − H_i)·J_i / (1 − α·J_i) (the rise e itself heats the copper too);
-        0 without the record of H (docs/thermal.md §7)."""
+        """What a bound ``upper`` (m,)/(K, m) °C misses above the hottest identification runs H:
+        each motor's Joule heat grows by α per kelvin of its winding above its point's hottest run,
+        so point i gains e_i = Σ_j A_ij·I_j·α·max(0, U_j − H_j) / (1 − α·A_jj·I_j) (the division:
+        the copper heated by its own extra heat); 0 without the record of H. One point per motor
+        (m = n) is assumed; otherwise every source of point i is taken at point i's excess.
+        (docs/thermal.md §7)"""
         hottest = self.identified_max_c
         upper = np.asarray(upper, dtype=float)
         if hottest is None:
             return np.zeros_like(upper)
-        joule = np.maximum(np.asarray(mean_sq_torque, dtype=float) @ self.A.T, 0.0)
-        alpha_j = np.minimum(COPPER_TEMPERATURE_COEFFICIENT * joule, 0.5)
-        return COPPER_TEMPERATURE_COEFFICIENT * np.maximum(upper - hottest, 0.0) * joule / (1.0 - alpha_j)
+        i2 = np.maximum(np.asarray(mean_sq_torque, dtype=float), 0.0)
+        alpha = COPPER_TEMPERATURE_COEFFICIENT
+        excess = alpha * np.maximum(upper - hottest, 0.0)
+        if self.n_points != self.n_joints:
+            joule = i2 @ self.A.T
+            return excess * joule / (1.0 - np.minimum(alpha * joule, 0.5))
+        own = i2 * np.diagonal(self.A)
+        return (i2 * excess / (1.0 - np.minimum(alpha * own, 0.5))) @ self.A.T
 
     def predict_upper(
         self,

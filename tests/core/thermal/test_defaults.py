@@ -42,8 +42,9 @@ def test_a_limit_far_above_the_identification_is_refused_as_extrapolation():
 
 
 def test_above_the_hottest_run_the_bound_carries_the_copper_rise():
-    """Above a point's hottest identification run H_i the bound adds α·(U_i − H_i)·J_i / (1 − α·J_i),
-    J_i = (A·I)_i the Joule part of the rise; below H_i, and at confidence 0, nothing changes."""
+    """Above a motor's hottest identification run H_j its Joule heat A_ij·I_j grows by α·(U_j − H_j)
+    (and by its own extra heat: / (1 − α·A_jj·I_j)) at every point i it reaches; below every H,
+    and at confidence 0, nothing changes."""
     from thermopt_core.thermal.model import COPPER_TEMPERATURE_COEFFICIENT as alpha
 
     model = default_thermal_model()
@@ -54,9 +55,11 @@ def test_above_the_hottest_run_the_bound_carries_the_copper_rise():
     plain = model._upper_within_runs(mild, v2, 0.95)
     assert np.all(plain < hottest) and np.array_equal(model.predict_upper(mild, v2, 0.95), plain)
     plain = model._upper_within_runs(hot, v2, 0.95)
-    joule = model.A @ hot
     assert plain[0] > hottest[0] + 5
-    expected = plain + alpha * np.maximum(plain - hottest, 0) * joule / (1 - alpha * joule)
+    own = model.A[0, 0] * hot[0]  # J1's motor is the only source
+    extra = model.A[:, 0] * hot[0] * alpha * (plain[0] - hottest[0]) / (1 - alpha * own)
+    expected = plain + extra
+    assert extra[0] > 1.0 and 0 < extra[1] < extra[0] and np.all(extra[2:] == 0)
     np.testing.assert_allclose(model.predict_upper(hot, v2, 0.95), expected, rtol=1e-12)
     assert np.array_equal(model.predict_upper(hot, v2, 0.0), model.predict(hot, v2))
     lower, upper = model.predict_band(hot, v2, 0.9)
