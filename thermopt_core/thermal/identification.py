@@ -205,7 +205,8 @@ class IdentificationReport:
         w = None if ds.mean_abs_velocity is None else ds.mean_abs_velocity[runs]
         # The bound's offset over the prediction does not depend on the ambient. The band of the
         # runs themselves: the extrapolation allowance above the hottest run is not the band's.
-        upper = pred[runs] + model._upper_within_runs(i2, v2, confidence, w) - model.predict(i2, v2)
+        band = model.predict_upper(i2, v2, confidence, w, band_only=True)
+        upper = pred[runs] + band - model.predict(i2, v2)
         return {
             "confidence": confidence,
             "one_sided_factor": k.tolist(),

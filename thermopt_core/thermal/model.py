@@ -252,25 +252,21 @@ class ThermalModel:
         mean_sq_velocity: np.ndarray,
         confidence: float,
         mean_abs_velocity: np.ndarray | None = None,
+        band_only: bool = False,
     ) -> np.ndarray:
         """Bound (°C) on the true stabilised temperature at ``confidence``: predict + k·σ, (m,)/(K, m); with
         the cycle's mean |q̇| (n,)/(K, n) rad/s, the discrepancy term's bound: eq. 1's bias in the cycle's
         regime, as the identification runs show it, corrected, with the local spread (uncertainty.py);
-        above the identification's hottest runs, plus :meth:`extrapolation_allowance` (confidence > 0.5)."""
-        upper = self._upper_within_runs(mean_sq_torque, mean_sq_velocity, confidence, mean_abs_velocity)
-        if not self.quantile_factor(confidence).any():
-            return upper  # the point estimate (confidence 0): eq. 1 as the report has it
+        above the identification's hottest runs, plus :meth:`extrapolation_allowance` (confidence > 0.5;
+        ``band_only``: without it)."""
+        k = self.quantile_factor(confidence)
+        upper = self._band_upper(mean_sq_torque, mean_sq_velocity, k, mean_abs_velocity)
+        if band_only or not k.any():
+            return upper  # (confidence 0: the point estimate, eq. 1 as the report has it)
         return upper + self.extrapolation_allowance(mean_sq_torque, upper)
 
-    def _upper_within_runs(
-        self,
-        mean_sq_torque: np.ndarray,
-        mean_sq_velocity: np.ndarray,
-        confidence: float,
-        mean_abs_velocity: np.ndarray | None = None,
-    ) -> np.ndarray:
-        """:meth:`predict_upper` without the extrapolation allowance."""
-        k = self.quantile_factor(confidence)
+    def _band_upper(self, mean_sq_torque, mean_sq_velocity, k: np.ndarray, mean_abs_velocity) -> np.ndarray:
+        """The band's one-sided upper end for the multiplier ``k`` (m,) (:meth:`predict_upper`)."""
         pred = self.predict(mean_sq_torque, mean_sq_velocity)
         if not k.any() or self.uncertainty is None:
             return pred  # no band: σ = 0
@@ -297,7 +293,7 @@ class ThermalModel:
         the band's centre: the prediction, or with the cycle's mean |q̇| the discrepancy term's
         bias-corrected centre pred + μ (a band whose bias says eq. 1 over-predicts sits below
         the point estimate; mirrored about the point it would invert)."""
-        upper = self._upper_within_runs(mean_sq_torque, mean_sq_velocity, confidence, mean_abs_velocity)
+        upper = self.predict_upper(mean_sq_torque, mean_sq_velocity, confidence, mean_abs_velocity, True)
         pred = self.predict(mean_sq_torque, mean_sq_velocity)
         u = self.uncertainty
         k = self.quantile_factor(confidence)

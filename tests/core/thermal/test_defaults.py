@@ -52,9 +52,9 @@ def test_above_the_hottest_run_the_bound_carries_the_copper_rise():
     v2 = np.full(6, 0.2)
     hot = np.array([12000.0, 0, 0, 0, 0, 0])  # J1 far above its 88 °C
     mild = hot / 10
-    plain = model._upper_within_runs(mild, v2, 0.95)
+    plain = model.predict_upper(mild, v2, 0.95, band_only=True)
     assert np.all(plain < hottest) and np.array_equal(model.predict_upper(mild, v2, 0.95), plain)
-    plain = model._upper_within_runs(hot, v2, 0.95)
+    plain = model.predict_upper(hot, v2, 0.95, band_only=True)
     assert plain[0] > hottest[0] + 5
     own = model.A[0, 0] * hot[0]  # J1's motor is the only source
     extra = model.A[:, 0] * hot[0] * alpha * (plain[0] - hottest[0]) / (1 - alpha * own)
