@@ -18,7 +18,7 @@ import numpy as np
 
 from ..robot import CONTROLLER_PERIOD_S, Payload, RobotModel, default_rx90, simulated_hardware_rx90
 from ..thermal import ThermalModel
-from ..thermal.plant import ThermalPlant
+from ..thermal.plant import CycleLoad, ThermalPlant
 from .ambient import AmbientProfile
 from .controller import MotionPlanner
 from .protocol import CycleCommand, CycleMeasurement, SegmentRecord, TemperatureReadings, TrueThermalState
@@ -342,7 +342,7 @@ class SimulatedCell:
 
     def _expected_load(
         self, command: CycleCommand | None, measured: CycleMeasurement
-    ) -> tuple[Any, CycleMeasurement]:
+    ) -> tuple[CycleLoad, CycleMeasurement]:
         """The plant's load of ``command``'s expected cycle (PLC waits at their expected durations)
         and that cycle, the cell's state left as it was; ``measured`` and its own load if the task
         has no PLC wait."""

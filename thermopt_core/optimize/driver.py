@@ -66,7 +66,7 @@ class PenaltyMethodResult:
     stop_reason: str = ""
 
 
-def one_dimensional_solver(name: str, n: int) -> str:
+def _runnable_solver(name: str, n: int) -> str:
     """The solver run for ``n`` parameters: NLopt's NEWUOA needs at least two (one motion's
     two-level budget is one), so a single parameter goes to BOBYQA, its bounded sibling."""
     return "bobyqa" if n < 2 and name in ("newuoa", "newuoa-bound") else name
@@ -176,7 +176,7 @@ def _inner_minimise(
             best["u"], best["phi"] = inside.copy(), phi
         return phi + _BOX_PENALTY * float(np.sum((u - inside) ** 2))
 
-    solver = one_dimensional_solver(inner.solver, n)
+    solver = _runnable_solver(inner.solver, n)
     opt = nlopt.opt(_nlopt_algorithm(solver), n)
     if solver != "newuoa":  # NLopt's plain NEWUOA takes no bounds: the box is in `fun`
         opt.set_lower_bounds(np.zeros(n))

@@ -293,7 +293,9 @@ class ThermalModel:
         the band's centre: the prediction, or with the cycle's mean |q̇| the discrepancy term's
         bias-corrected centre pred + μ (a band whose bias says eq. 1 over-predicts sits below
         the point estimate; mirrored about the point it would invert)."""
-        upper = self.predict_upper(mean_sq_torque, mean_sq_velocity, confidence, mean_abs_velocity, True)
+        upper = self.predict_upper(
+            mean_sq_torque, mean_sq_velocity, confidence, mean_abs_velocity, band_only=True
+        )
         pred = self.predict(mean_sq_torque, mean_sq_velocity)
         u = self.uncertainty
         k = self.quantile_factor(confidence)
