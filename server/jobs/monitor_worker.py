@@ -31,7 +31,13 @@ def _spec_monitor(spec: dict[str, Any]):
             ),
         )
     ambient = AmbientProfile(base_c=spec["ambient_c"], ramps=ramps)
-    config = MonitorConfig(hours=spec["hours"], margin_k=spec["margin_k"], reoptimise=spec["reoptimise"])
+    config = MonitorConfig(
+        hours=spec["hours"],
+        margin_k=spec["margin_k"],
+        reoptimise=spec["reoptimise"],
+        # Jobs stored before the field existed ran on the estimate alone.
+        alarm_confidence=spec.get("alarm_confidence", 0.5),
+    )
     return build_monitor(task, settings, ambient, config, seed=int(spec["seed"]), thermal=thermal)
 
 

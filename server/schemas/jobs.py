@@ -124,6 +124,13 @@ class MonitorCreate(BaseModel):
     ramp_start_h: float = Field(0.0, ge=0, le=1000, allow_inf_nan=False)
     ramp_hours: float = Field(1.0, gt=0, le=1000, allow_inf_nan=False)
     margin_k: float = Field(0.5, ge=0, le=50, allow_inf_nan=False)
+    alarm_confidence: float = Field(
+        0.95,
+        ge=0.5,
+        lt=1,
+        allow_inf_nan=False,
+        description="alarm when the stabilised temperature passes T_max − margin at this confidence",
+    )
     reoptimise: bool = Field(False, description="re-optimise automatically on alarm")
     seed: int = Field(0, ge=0, le=2**31 - 1)
     pace_s: float = Field(0.0, ge=0, le=60, description="least wall time per minute of production (demos)")

@@ -23,6 +23,7 @@ def test_monitor_job_raises_alarms_and_reports(client: TestClient):
     assert samples and len(samples[-1]["data"]["stabilized_c"]) == 6
     result = client.get(f"/api/v1/jobs/{job_id}/result").json()["result"]
     assert {"alarms", "true_cross_t_h", "stabilized_estimate_error_k_at_1h"} <= set(result)
+    assert result["alarm_confidence"] == 0.95
     # A finished job takes no request; an optimisation is no monitor.
     assert client.post(f"/api/v1/jobs/{job_id}/reoptimise").status_code == 409
 
@@ -34,6 +35,7 @@ def test_monitor_job_bad_input_is_422_by_field(client: TestClient):
         ({"task_id": 99}, "body.task_id"),
         ({"optimisation_job_id": 99}, "body.optimisation_job_id"),
         ({"t_max_c": 30.0}, "body.t_max_c"),
+        ({"alarm_confidence": 1.0}, "body.monitor.alarm_confidence"),
     ):
         r = client.post("/api/v1/jobs", json={"kind": "monitor", "task_id": 1} | extra)
         assert r.status_code == 422, r.text

@@ -26,6 +26,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--ramp-start-h", type=float, default=0.0, help="when the ramp starts (h)")
     p.add_argument("--ramp-hours", type=float, default=1.0, help="how long the ramp lasts (h)")
     p.add_argument("--margin-k", type=float, default=0.5, help="alarm when stabilised > T_max − margin (K)")
+    p.add_argument(
+        "--alarm-confidence",
+        type=float,
+        default=0.95,
+        help="how sure the readings must be that stabilised > T_max − margin (in [0.5, 1), default 0.95)",
+    )
     p.add_argument("--reoptimise", action="store_true", help="re-optimise with the corrected model on alarm")
     p.add_argument("--seed", type=seed_arg, default=0, help="seed of the simulated cell")
     p.add_argument("--json", action="store_true", help="print one JSON object")
@@ -68,7 +74,14 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(
             f"--settings: {len(settings.command.motions)} motions for the task's {len(task.motions)}"
         )
-    config = MonitorConfig(hours=args.hours, margin_k=args.margin_k, reoptimise=args.reoptimise)
+    if not (math.isfinite(args.alarm_confidence) and 0.5 <= args.alarm_confidence < 1):
+        raise UsageError(f"--alarm-confidence: must lie in [0.5, 1), got {args.alarm_confidence}")
+    config = MonitorConfig(
+        hours=args.hours,
+        margin_k=args.margin_k,
+        reoptimise=args.reoptimise,
+        alarm_confidence=args.alarm_confidence,
+    )
     monitor = build_monitor(task, settings, _ambient(args), config, seed=args.seed)
     t0 = time.perf_counter()
     monitor.run()

@@ -6,7 +6,11 @@ Every ``step_s`` of production the monitor fuses the motor temperature readings 
 prior, the learnt offset δ = estimate − model is the modifier adaptation on temperature. Alarms:
 
 * ``stabilized_above_limit`` — the stabilised temperature predicted at the ambient forecast ``lookahead_h``
-  ahead (the current ambient plus its rising trend) passes T_max − ``margin_k``;
+  ahead (the current ambient plus its rising trend) passes T_max − ``margin_k`` at ``alarm_confidence``:
+  its one-sided lower bound, estimate − z·σ, lies above that line. The optimiser's answers sit at T_max
+  by design (their upper bound at the job's confidence), so an alarm on the estimate alone (z = 0,
+  ``alarm_confidence`` 0.5) fires on them whenever the estimate errs high by the margin — a review
+  met one at 1.2 h on a J6-bound answer 0.9 K inside in truth (estimate error 1.4 K, 2σ);
 * ``offset_drift`` — the offset leaves the identification's band, |δ| > ``band_z``·σ_ident, with the
   estimate confident (σ of δ below σ_ident).
 
@@ -23,6 +27,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
+from scipy.stats import norm
 
 from ..cell import CycleCommand, SimulatedCell
 from ..errors import InvalidInput
@@ -53,6 +58,7 @@ class MonitorConfig:
     reoptimise_margin_k: float = 1.0  # a re-optimised setting aims this far below T_max − margin
     hysteresis_k: float = 0.3
     confident_fraction: float = 0.6  # an estimate counts once its σ is below this share of the prior's
+    alarm_confidence: float = 0.95  # how sure the readings must make an over-limit forecast; 0.5: the estimate
 
     def __post_init__(self) -> None:
         checks = {
@@ -64,6 +70,7 @@ class MonitorConfig:
             "trend_window_h": self.trend_window_h > 0,
             "sensor_noise_k": self.sensor_noise_k > 0,
             "reoptimise_cycles": self.reoptimise_cycles >= 6,
+            "alarm_confidence": 0.5 <= self.alarm_confidence < 1,
         }
         for name, ok in checks.items():
             value = getattr(self, name)
@@ -249,20 +256,23 @@ class ProductionMonitor:
         predicted = est.stabilised_c + ambient_rise_ahead_k
         model_ahead = est.model_c + ambient_rise_ahead_k
         band = 1.96 * est.stabilised_std_k
+        # The one-sided lower bound at alarm_confidence: the readings' own σ decides, not a constant.
+        lower = predicted - float(norm.ppf(cfg.alarm_confidence)) * est.stabilised_std_k
         raised = []
         for i, name in enumerate(self.thermal.point_names):
             conditions = {
                 "stabilized_above_limit": (
-                    predicted[i] > t_max[i] - cfg.margin_k
+                    lower[i] > t_max[i] - cfg.margin_k
                     # The model's own prediction, or an estimate the readings have made confident: the
                     # first minutes' readings alone do not decide (their σ is still the prior's).
                     and (
                         model_ahead[i] > t_max[i] - cfg.margin_k
                         or est.stabilised_std_k[i] < cfg.confident_fraction * self.sigma_ident[i]
                     ),
-                    predicted[i] < t_max[i] - cfg.margin_k - cfg.hysteresis_k,
+                    lower[i] < t_max[i] - cfg.margin_k - cfg.hysteresis_k,
                     f"{name}: predicted stabilised {predicted[i]:.1f} °C (±{band[i]:.1f} K) passes "
-                    f"T_max − margin = {t_max[i] - cfg.margin_k:.1f} °C",
+                    f"T_max − margin = {t_max[i] - cfg.margin_k:.1f} °C at {cfg.alarm_confidence:.0%} "
+                    f"confidence (lower bound {lower[i]:.1f} °C)",
                 ),
                 "offset_drift": (
                     abs(est.offset_k[i]) > cfg.band_z * self.sigma_ident[i]

@@ -133,6 +133,7 @@ def summarize(monitor: ProductionMonitor) -> dict[str, Any]:
         "hours": monitor.config.hours,
         "t_max_c": t_max.tolist(),
         "margin_k": monitor.config.margin_k,
+        "alarm_confidence": monitor.config.alarm_confidence,
         "cycle_time_s": monitor.cycle_time_s,
         "alarms": [a.to_dict() for a in h.alarms],
         "true_cross_t_h": cross,

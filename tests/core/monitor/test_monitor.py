@@ -64,6 +64,25 @@ def test_constant_ambient_with_room_raises_no_alarm():
     assert summarize(mon)["alarms"] == []
 
 
+@pytest.mark.parametrize("task", ["pick_and_place", "simple"])
+def test_a_cell_inside_its_limit_by_less_than_the_estimate_error_raises_no_alarm(task):
+    """T_max 0.9 K above the plant's true stabilised temperature on every point — where an optimised
+    answer sits — gives no over-limit alarm at the default confidence; the estimate alone (0.5) alarms."""
+    probe = build_monitor(builtin_task(task), config=MonitorConfig(hours=0.02), seed=0)
+    probe.step()
+    truth = np.asarray(probe.history.samples[-1].true_stabilized_c)
+    thermal = default_thermal_model().with_limits(t_max_c=(truth + 0.9).tolist())
+
+    def over_limit_alarms(confidence):
+        cfg = MonitorConfig(hours=3.0, alarm_confidence=confidence)
+        mon = build_monitor(builtin_task(task), config=cfg, seed=2, thermal=thermal)
+        mon.run()
+        return [a for a in mon.history.alarms if a.kind == "stabilized_above_limit"]
+
+    assert over_limit_alarms(0.95) == []
+    assert over_limit_alarms(0.5)  # the rule the default replaces: the same run alarms
+
+
 def test_a_model_error_no_torque_shows_is_an_offset_drift():
     # The model believes the brakes heat 6 K less than they do: the measured transient shows the offset.
     base = default_thermal_model()
@@ -89,6 +108,8 @@ def test_monitor_cli_json_fields_and_bad_input():
         (("--ramp-hours", "0", "--ambient-ramp", "3"), "--ramp-hours"),
         (("--settings", "/nonexistent.json"), "--settings"),
         (("--ambient-c", "nan"), "--ambient-c"),
+        (("--alarm-confidence", "1"), "--alarm-confidence"),
+        (("--alarm-confidence", "0.2"), "--alarm-confidence"),
     ):
         bad = _run_cli("monitor", "--task", "simple", *args)
         assert bad.returncode == 2 and field in bad.stderr and "Traceback" not in bad.stderr
