@@ -58,7 +58,7 @@ class MonitorConfig:
     reoptimise_margin_k: float = 1.0  # a re-optimised setting aims this far below T_max − margin
     hysteresis_k: float = 0.3
     confident_fraction: float = 0.6  # an estimate counts once its σ is below this share of the prior's
-    alarm_confidence: float = 0.95  # how sure the readings must make an over-limit forecast; 0.5: the estimate
+    alarm_confidence: float = 0.95  # how sure the readings must make an over-limit forecast (0.5: estimate)
 
     def __post_init__(self) -> None:
         checks = {
