@@ -1,12 +1,15 @@
 """The ``thermopt`` command line: one module per subcommand, each with ``register(subparsers)``.
 
-Bad input exits with status 2 and a one-line message naming the field and the reason.
+Bad input exits with status 2 and a one-line message naming the field and the reason. A file the
+system refuses (a full disk, no permission) exits 1 naming the file; anything else is a bug and exits
+1 with its type and message (``THERMOPT_DEBUG=1`` re-raises it with the traceback); Ctrl-C exits 130.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from collections.abc import Sequence
 from importlib.metadata import entry_points
@@ -48,10 +51,31 @@ def main(argv: Sequence[str] | None = None) -> int:
         with single_threaded_blas():
             return int(args.func(args) or 0)
     except ThermoptError as exc:
-        # What the core raises on purpose for invalid input (limits, constants, data, task files);
-        # anything else is a bug and keeps its traceback.
+        # What the core raises on purpose for invalid input (limits, constants, data, task files).
         print(f"thermopt {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f"thermopt {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except OSError as exc:
+        if _debug():
+            raise
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"thermopt {args.command}: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 1
+    except Exception as exc:  # a bug: the operator gets one line, the developer the traceback on request
+        if _debug():
+            raise
+        print(
+            f"thermopt {args.command}: internal error ({type(exc).__name__}: {exc}); this is a bug in "
+            "thermopt — re-run with THERMOPT_DEBUG=1 for the traceback and report it",
+            file=sys.stderr,
+        )
+        return 1
+
+
+def _debug() -> bool:
+    return os.environ.get("THERMOPT_DEBUG", "").strip().lower() in ("1", "true", "yes", "on")
 
 
 if __name__ == "__main__":  # pragma: no cover
