@@ -2,6 +2,7 @@
 
     PYTHONPATH=. .venv/bin/python benchmarks/gain_ceiling.py [--task-seeds 1 4 5 7 11 13 16 17 18 19]
         [--confidence 0] [--grid 9] [--catalogue] [--json FILE]
+    PYTHONPATH=. .venv/bin/python benchmarks/gain_ceiling.py --task-file TASK.json ... --t-max 80
 
 For each task (``generate_case(seed, max_motions=12)``, its ``t_max_c``) both methods are solved
 with *full knowledge* and no noise under one constraint set, "the report's definition" of
@@ -350,9 +351,20 @@ def two_level_ceiling(
     }
 
 
-def ceiling(seed: int, grid: int, catalogue: bool, confidence: float = 0.0) -> dict[str, Any]:
+def _file_case(path: Path, t_max_c: float) -> GeneratedCase:
+    """A hand-written task file as a case (its figures other than the task and T_max unused)."""
+    from thermopt_core.cell import task_from_name_or_file
+
+    return GeneratedCase(
+        seed=-1, task=task_from_name_or_file(str(path)), t_max_c=t_max_c, bound="file", nominal=None, draws=0
+    )
+
+
+def ceiling(
+    seed: int, grid: int, catalogue: bool, confidence: float = 0.0, case: GeneratedCase | None = None
+) -> dict[str, Any]:
     wall0 = time.perf_counter()
-    case = generate_case(seed, max_motions=12)
+    case = case or generate_case(seed, max_motions=12)
     thermal = default_thermal_model().with_limits(t_max_c=case.t_max_c)
     out: dict[str, Any] = {
         "task": case.task.name,
@@ -428,11 +440,23 @@ def main(argv: list[str] | None = None) -> int:
         "(default 0: the point estimate, the report's definition; 0.95: what the runs hold)",
     )
     p.add_argument("--json", type=Path, help="write the records here")
+    p.add_argument(
+        "--task-file",
+        type=Path,
+        nargs="+",
+        help="hand-written task files instead of generated seeds (with --t-max)",
+    )
+    p.add_argument("--t-max", type=float, default=80.0, help="T_max (°C) of --task-file tasks")
     args = p.parse_args(argv)
     t0 = time.perf_counter()
     rows = []
-    for seed in args.task_seeds:
-        r = ceiling(seed, args.grid, args.catalogue, args.confidence)
+    jobs = (
+        [(0, _file_case(f, args.t_max)) for f in args.task_file]
+        if args.task_file
+        else [(seed, None) for seed in args.task_seeds]
+    )
+    for seed, case in jobs:
+        r = ceiling(seed, args.grid, args.catalogue, args.confidence, case)
         rows.append(r)
         print(
             f"{r['task']}: uniform {r['uniform']['t_c']:.4f} s, two-level {r['two_level']['t_c']:.4f} s, "

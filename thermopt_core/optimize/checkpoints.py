@@ -66,6 +66,7 @@ class RunCheckpoints:
             "velocity_caps": arr(getattr(self.problem, "velocity_caps", None)),
             "payloads": self.payloads.state(),
             "part_masses": {str(k): v for k, v in self.problem.part_masses.items()},
+            "thermal_offset": arr(getattr(self.problem, "thermal_offset", None)),
             # The two-level resources' meaning (seconds over each motion's nominal residual).
             "resources": "nominal-relative" if hasattr(self.problem, "nominal_residuals") else None,
             "search": self._bridge.state() if isinstance(self._bridge, FactorSearch) else None,
@@ -118,6 +119,8 @@ class RunCheckpoints:
         cfg = OptimisationConfig.from_dict(checkpoint["config"])
         # The identified parts first: the run's construction computes the problem's bounds.
         problem.set_part_masses({int(k): float(v) for k, v in checkpoint.get("part_masses", {}).items()})
+        if checkpoint.get("thermal_offset") is not None and hasattr(problem, "set_thermal_offset"):
+            problem.set_thermal_offset(checkpoint["thermal_offset"])
         run = cls(cell, problem, cfg)
         run.warm = bool(checkpoint["warm"])
         run._x0_raw = None if checkpoint["x0_raw"] is None else np.asarray(checkpoint["x0_raw"], dtype=float)

@@ -117,6 +117,10 @@ class TaskOptimisation:
         method cannot plan the task with the parts the cell showed (a part too heavy to hold)."""
         u = self.uniform
         self.problem.set_part_masses(self.uniform_problem.part_masses)
+        if isinstance(self.problem, TwoLevelResources):
+            # What the nominal repeats measured over the model's thermal rows: the resources'
+            # range reaches below the nominal's heat when that cycle measured over T_max.
+            self.problem.set_thermal_offset(u.modifier.bias_c[: self.problem.thermal.n_points])
         try:
             main = CellOptimisation(self.cell, self.problem, self.config, x0=self._x0)
             x_best = None

@@ -61,6 +61,7 @@ class TwoLevelResources(CellProblem):
         self.zero_end_acceleration = zero_end_acceleration
         self._bounds: tuple[np.ndarray, np.ndarray] | None = None
         self._nominal_residuals: np.ndarray | None = None
+        self._thermal_offset = np.zeros(thermal.n_points)
         self.set_limit_margins(limit_margin)
         self.tables = ResourceTables(self, table_nodes)
 
@@ -80,6 +81,22 @@ class TwoLevelResources(CellProblem):
         arr = np.round(arr, 6)
         if getattr(self, "_margins", None) is None or not np.array_equal(arr, self._margins):
             self._margins = arr
+            self._bounds = None
+
+    @property
+    def thermal_offset(self) -> np.ndarray:
+        """(m,) what the cell measured over the model's thermal constraints (measured − predicted,
+        in the constraints' units): the range's lower end follows it."""
+        return self._thermal_offset.copy()
+
+    def set_thermal_offset(self, offset: Sequence[float] | np.ndarray) -> None:
+        """The measured thermal offsets (m,) of the modifier adaptation, e.g. the uniform stage's
+        at its nominal repeats: a cycle the model judges inside at p = 0 may measure over T_max."""
+        arr = np.round(np.asarray(offset, dtype=float).reshape(self.thermal.n_points), 9)
+        if not np.all(np.isfinite(arr)):
+            raise InvalidInput(f"thermal_offset: must be finite, got {arr.tolist()}")
+        if not np.array_equal(arr, self._thermal_offset):
+            self._thermal_offset = arr
             self._bounds = None
 
     def _models_changed(self) -> None:
@@ -117,9 +134,9 @@ class TwoLevelResources(CellProblem):
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """From 0, the nominal motion's residual at every point (or the lowest shift the spline can
-        meet under its margin, :meth:`_lowest_plannable`), to the shift at which the limit-bound
-        fastest spline (:meth:`_fastest`, which may lower a margin no spline can keep) is inside
-        at every point."""
+        meet under its margin, :meth:`_lowest_plannable`; below 0 where that cycle is over T_max,
+        :meth:`_extend_below_nominal`), to the shift at which the limit-bound fastest spline
+        (:meth:`_fastest`, which may lower a margin no spline can keep) is inside at every point."""
         if self._bounds is None:
             lo, hi = [], []
             for k in range(len(self.motions)):
@@ -133,7 +150,26 @@ class TwoLevelResources(CellProblem):
                 # changes nothing, so that the bounds stay a range)
                 hi.append(max(p_hi, p_lo + 1e-3))
             self._bounds = (np.array(lo), np.array(hi))
+            self._extend_below_nominal()
         return self._bounds
+
+    def _extend_below_nominal(self) -> None:
+        """Where the cycle of every motion as hot as its nominal is already over T_max (a tight
+        T_max, a hot PLC wait), the range reaches below p = 0 — motions cooler than their nominal —
+        by twice that cycle's excess E = max_k c_k·t_c (s of budget: the resources sum into the
+        cycle's residual), down to what each spline can still meet. Without it every command of the
+        range was over T_max: a review's two-level stage was refused throughout and only the
+        uniform answer stood. A cycle inside at p = 0 keeps the range [0, …] (and its tables)."""
+        lo, hi = self._bounds
+        pred = self.predict(lo)
+        if not pred.plannable:
+            return
+        m = self.thermal.n_points
+        excess = float(np.max(pred.constraints[:m] + self._thermal_offset)) * pred.cycle_time_s
+        if not excess > 0:
+            return
+        new = np.array([self._lowest_plannable(k, lo[k] - 2.0 * excess, lo[k]) for k in range(len(lo))])
+        self._bounds = (new, np.maximum(hi, new + 1e-3))
 
     def _plannable(self, k: int, p: float) -> bool:
         try:
@@ -179,7 +215,8 @@ class TwoLevelResources(CellProblem):
 
     def safe_command(self) -> CycleCommand:
         """The lower bounds: every motion no hotter per point than its nominal bang-zero-bang, and
-        faster (the spline optimum for the nominal's own heat)."""
+        faster (the spline optimum for the nominal's own heat) — or cooler, where that cycle is
+        over T_max (:meth:`_extend_below_nominal`)."""
         return self.command(self.bounds()[0])
 
     def safe_point(self) -> np.ndarray:

@@ -197,6 +197,11 @@ def test_resources_are_counted_over_each_motions_nominal_at_every_point():
     case = generate_case(13, max_motions=12)
     thermal = default_thermal_model().with_limits(t_max_c=case.t_max_c)
     problem = TwoLevelResources(case.task, default_rx90(), thermal, table_nodes=3)
+    # Its third part is over-declared: with the declared mass its nominal is predicted 7.6 K over
+    # T_max (and the range would reach below 0); the run plans with the masses the cell showed.
+    problem.set_part_masses(
+        {m.grip_index: m.true_payload_kg for m in case.task.resolve() if m.grip_index is not None}
+    )
     lo, hi = problem.bounds()
     b = thermal.budget_rate
     for k, motion in enumerate(problem.motions):
@@ -216,3 +221,29 @@ def test_resources_are_counted_over_each_motions_nominal_at_every_point():
 
     assert np.all(residual_s(low) <= residual_s(nominal) + np.sum(lo) + 0.05)
     assert low.cycle_time_s < nominal.cycle_time_s
+
+
+def test_a_nominal_over_t_max_extends_the_range_below_the_nominals_heat():
+    """Where the cycle of every motion as hot as its nominal (p = 0) is over T_max — by the model,
+    or by what the cell measured over it (:meth:`set_thermal_offset`) — the lower bounds go below
+    0 and the safe point is inside; a cycle inside at p = 0 keeps the range from 0. (A review's
+    two-level stage on a nominal 1 % over T_max was refused on every candidate.)"""
+    thermal = default_thermal_model().with_limits(t_max_c=60.0)
+    problem = TwoLevelResources(builtin_task("load_unload"), default_rx90(), thermal, table_nodes=3)
+    lo, _ = problem.bounds()
+    m = thermal.n_points
+    c0 = problem.predict(lo).constraints[:m]
+    assert np.all(lo >= 0.0) and np.max(c0) <= 0.0  # inside at p = 0: the range is unchanged
+    # The cell measured that cycle hotter than the model at its worst point: over T_max by 0.02.
+    offset = np.zeros(m)
+    worst = int(np.argmax(c0))
+    offset[worst] = -c0[worst] + 0.02
+    problem.set_thermal_offset(offset)
+    low, high = problem.bounds()
+    assert np.all(low < 0.0) and np.all(high > low)
+    pred = problem.predict(low)
+    assert pred.plannable and np.max(pred.constraints[:m] + offset) < 0.0  # the safe point is inside
+    problem.set_thermal_offset(np.zeros(m))
+    assert np.array_equal(problem.bounds()[0], lo)
+    with pytest.raises(InvalidInput, match="thermal_offset"):
+        problem.set_thermal_offset([np.nan] * m)
