@@ -84,7 +84,9 @@ TARGETS = {
 
 
 @functools.lru_cache(maxsize=64)
-def _case(task_seed: int, max_motions: int = 12) -> GeneratedCase:
+def _case(task_seed: int, max_motions: int = 12, hot_nominal: bool = False) -> GeneratedCase:
+    if hot_nominal:  # thermally bound below the task's own cycle (GeneratorOptions.hot_nominal)
+        return generate_case(task_seed, max_motions=max_motions, bound="thermal", hot_nominal=True)
     return generate_case(task_seed, max_motions=max_motions)
 
 
@@ -137,7 +139,7 @@ def _rerun(case: GeneratedCase, problem, command: CycleCommand, seed: int, cycle
 def execute_run(spec: dict[str, Any], out_dir: str | None = None) -> dict[str, Any]:
     """One (task, cell seed, method) run to its stop, then its answer re-run on a fresh cell."""
     wall0 = time.perf_counter()
-    case = _case(spec["task_seed"], spec.get("max_motions", 12))
+    case = _case(spec["task_seed"], spec.get("max_motions", 12), spec.get("hot_nominal", False))
     thermal = default_thermal_model().with_limits(t_max_c=case.t_max_c)
     robot = default_rx90()
     method = spec["method"]
@@ -202,7 +204,8 @@ def plan(args: argparse.Namespace) -> list[dict[str, Any]]:
                 for tag, cfg in variants:
                     specs.append(
                         {
-                            "name": f"t{t:02d}_{method}{tag.replace('@', '_c')}_s{s}",
+                            "name": f"{'hot' if args.hot_nominal else 't'}{t:02d}_{method}"
+                            f"{tag.replace('@', '_c')}_s{s}",
                             "task_seed": t,
                             "seed": s,
                             "method": method + tag,
@@ -211,6 +214,7 @@ def plan(args: argparse.Namespace) -> list[dict[str, Any]]:
                             "uniform_cycles": args.uniform_cycles,
                             "rerun_cycles": args.rerun_cycles,
                             "max_motions": args.max_motions,
+                            "hot_nominal": args.hot_nominal,
                         }
                     )
     for spec in specs:  # "bzb@0" runs the bzb problem with the config's point estimate
@@ -412,13 +416,14 @@ def _seed_list(seeds: list[int]) -> str:
 def render(summary: dict[str, Any], meta: dict[str, Any]) -> str:
     rows, targets = summary["rows"], summary["targets"]
     variants = [v for v in METHODS if any(v in r for r in rows)]
+    hot = ", bound='thermal', hot_nominal=True" if meta.get("hot_nominal") else ""
     lines = [
         SECTION,
         "",
         f"`{meta['command']}` at library commit {meta['commit']}, {meta['date']}; {meta['machine']}; "
         f"{meta['runs']} runs, {meta['wall_s']:.0f} s wall with {meta['jobs']} worker(s).",
         "",
-        f"{len(meta['task_seeds'])} generated tasks (`generate_case(seed)`, seeds "
+        f"{len(meta['task_seeds'])} generated tasks (`generate_case(seed{hot})`, seeds "
         f"{_seed_list(meta['task_seeds'])}) × cell seeds 0–{meta['seeds'] - 1} × "
         f"{', '.join(variants)} (2–{meta['max_motions']} motions); "
         f"budgets: uniform {meta['uniform_cycles']} cycles, bzb / two-level {meta['max_cycles']} "
@@ -537,6 +542,11 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="only the confidence-0 runs of bzb / two-level (then --render-only --point-estimate)",
     )
+    p.add_argument(
+        "--hot-nominal",
+        action="store_true",
+        help="thermally bound tasks with T_max below their own cycle (generate_case(hot_nominal=True))",
+    )
     p.add_argument("-j", "--jobs", type=int, default=1, help="worker processes (default 1)")
     p.add_argument("--write", action="store_true", help="write BENCHMARKS.md even for a partial run")
     p.add_argument("--no-write", action="store_true", help="never write BENCHMARKS.md")
@@ -595,6 +605,7 @@ def main(argv: list[str] | None = None) -> int:
         "uniform_cycles": args.uniform_cycles,
         "rerun_cycles": args.rerun_cycles,
         "max_motions": args.max_motions,
+        "hot_nominal": args.hot_nominal,
     }
     text = render(summary, meta)
     OUT.mkdir(exist_ok=True)
@@ -606,6 +617,7 @@ def main(argv: list[str] | None = None) -> int:
         and args.seeds >= 3
         and set(args.methods) == set(METHODS)
         and args.max_motions >= 12
+        and not args.hot_nominal
     )
     if not args.no_write and (full or args.write):
         replace_section(SECTION, text)

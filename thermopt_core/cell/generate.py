@@ -31,7 +31,7 @@ from ..robot import RobotModel, default_rx90
 from ..thermal import ThermalModel
 from .protocol import CycleCommand
 from .simulator import CellSettings, SimulatedCell
-from .task import Descriptor, Task, TaskError, load_task
+from .task import MIN_DESCRIPTOR_PCT, Descriptor, Task, TaskError, load_task
 
 __all__ = [
     "GeneratorOptions",
@@ -74,6 +74,11 @@ class GeneratorOptions:
     nominal_margin_k: float = 2.0
     # T_max of a thermal case: nominal + margin + u·(T_fast − nominal − 2·margin), u in this range.
     thermal_position: tuple[float, float] = (0.25, 0.75)
+    # A thermal case's T_max below its nominal's temperature (a tight limit on a hot task: the
+    # optimisers must slow it down): T_max = T_slow + margin + u·(T_nom − T_slow − 2·margin), T_slow
+    # the cycle at half the nominal descriptors. Off by default: the seeded sets stay as they were.
+    hot_nominal: bool = False
+    hot_slow_factor: float = 0.5
     max_draws: int = 40
 
     def __post_init__(self) -> None:
@@ -350,7 +355,11 @@ class _Cycle:
 
 
 def _scaled(d: Descriptor, f: float) -> Descriptor:
-    """Every field × f, capped at the hardware maxima."""
+    """Every field × f, capped at the hardware maxima (and, slowed, floored at the controller's least)."""
+    if f < 1.0:
+        return Descriptor(
+            **{k: max(getattr(d, k) * f, MIN_DESCRIPTOR_PCT) for k in ("accel", "vel", "decel")}
+        )
     return Descriptor(**{k: min(getattr(d, k) * f, _HW_MAX[k]) for k in ("accel", "vel", "decel")})
 
 
@@ -454,14 +463,27 @@ def _checked(doc, variants, wanted, u, robot, thermal, settings, opts, seed, dra
     factor, fast = _fastest_uniform(cell, task, thermal, robot, _max_factor(task))
     t_nom, t_fast = float(np.max(nominal.temperature_c)), float(np.max(fast.temperature_c))
     margin = opts.nominal_margin_k
-    if wanted == "thermal":
+    if wanted == "thermal" and opts.hot_nominal:
+        slow = _run(cell, task, thermal, robot, opts.hot_slow_factor)
+        t_slow = float(np.max(slow.temperature_c))
+        if slow.events or t_nom - t_slow < 2 * margin + 1.0:
+            return None  # the slowed cycle is barely cooler: no T_max under the nominal is reachable
+        t_max = round(t_slow + margin + u * (t_nom - t_slow - 2 * margin), 1)
+        if not t_slow + margin <= t_max <= t_nom - margin:
+            return None
+        budget = t_max - thermal.t_amb_c - thermal.gamma
+        if np.any(budget <= 0):
+            return None
+        bound: Bound = "thermal"
+        variants = {**variants, "hot_nominal": True}
+    elif wanted == "thermal":
         if t_fast - t_nom < 2 * margin + 1.0:
             return None  # the fastest uniform cycle is barely warmer: no T_max binds between
         t_max = round(t_nom + margin + u * (t_fast - t_nom - 2 * margin), 1)
         t_max = min(t_max, opts.t_max_c)
         if not t_nom + margin <= t_max <= t_fast - margin:
             return None
-        bound: Bound = "thermal"
+        bound = "thermal"
     else:
         t_max = opts.t_max_c
         if t_fast <= t_max - margin:
@@ -471,7 +493,7 @@ def _checked(doc, variants, wanted, u, robot, thermal, settings, opts, seed, dra
         else:
             return None  # torque-bound wanted, but the motors' limit binds first (or too close to tell)
     budget = t_max - thermal.t_amb_c - thermal.gamma
-    if np.any(budget <= 0) or t_nom > t_max - margin:
+    if np.any(budget <= 0) or (t_nom > t_max - margin and not variants.get("hot_nominal")):
         return None
     task = load_task(
         {

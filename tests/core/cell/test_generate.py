@@ -78,6 +78,28 @@ def test_a_thermal_case_binds_before_the_torques(cases):
         assert case.nominal.max_temperature_c <= case.t_max_c - 2.0
 
 
+def test_a_hot_nominal_case_runs_over_its_t_max_and_a_slowed_cycle_inside():
+    """hot_nominal: T_max below the task's own cycle (the optimisers must slow it), checked
+    independently on a noise-free cell: the nominal over T_max in truth or by the model, the
+    cycle at half the descriptors inside by the margin."""
+    case = generate_case(903, bound="thermal", hot_nominal=True)
+    assert case.bound == "thermal" and case.variants["hot_nominal"] is True
+    assert case.nominal.max_temperature_c >= case.t_max_c + 2.0
+    cell = SimulatedCell(case.task, settings=CellSettings(noise=False, plc_jitter=False))
+    thermal = default_thermal_model()
+    for factor, over in ((1.0, True), (0.5, False)):
+        m = cell.execute(
+            CycleCommand.bang_zero_bang([_scaled(mo.descriptor, factor) for _, mo in case.task.motions])
+        )
+        hottest = max(np.max(m.truth.stabilised_c), np.max(thermal.predict_cycle(m.t, m.torque, m.qd)))
+        assert bool(hottest > case.t_max_c) is over
+        if not over:
+            assert hottest <= case.t_max_c - 2.0
+    # The option draws nothing: the default sets are unchanged.
+    assert generate_case(903, bound="thermal").to_json() != case.to_json()
+    assert generate_case(3, bound="thermal").to_json() == generate_case(3, bound="thermal").to_json()
+
+
 def test_forced_bound_and_bad_options():
     assert generate_case(3, bound="thermal").bound == "thermal"
     assert generate_case(3, bound="torque").bound in ("torque", "hardware")
