@@ -187,6 +187,11 @@ class TaskOptimisation:
                 "best_cycle",
             ):
                 setattr(r, name, getattr(u, name))
+            key = self.uniform.best_key
+            if self.main is not None and key is not None and self.main.times.get(key):
+                # The method's stage ran the same settings too (its incumbent in place of a refused
+                # candidate): its times list carries the baseline's and its own runs of them.
+                r.measured_at_best = self.main._summary(self.main.times[key])
             r.x_best = []
             r.answer_source = "uniform"
             if r.status is OptimisationStatus.INFEASIBLE:

@@ -462,15 +462,28 @@ def test_a_part_too_heavy_to_hold_at_any_speed_has_one_event_cycle_only():
 
 
 @pytest.mark.slow
-def test_a_two_level_stage_that_can_run_nothing_stops_and_the_uniform_answer_stands():
-    """Wrist reversals at T_max 74.5 °C, below the nominal's J4: the two-level range starts at the
-    nominal's heat, so the screen refuses every candidate; the stage spent its whole budget (150
-    cycles, hostile review, session 11) and now stops after its stagnation window of refusals."""
+def test_a_two_level_stage_on_a_nominal_over_t_max_runs_cooler_motions_of_its_own():
+    """Wrist reversals at T_max 74.5 °C, below the nominal's J4. The two-level range started at
+    the nominal's heat, so the screen refused every candidate (150 cycles, hostile review,
+    session 11); it now reaches below it (the uniform stage measured the nominal over T_max), and
+    the stage runs candidates with a motion cooler than its nominal. Whichever answer stands,
+    its measured figures count every cycle run at its settings, in both stages."""
     poses = {"a": [0.0, -0.8, -1.4, -4.4, 1.9, -4.4], "b": [0.0, -0.8, -1.4, 4.4, -1.7, 4.4]}
     grip = {"kind": "gripper", "action": "grip", "mass_kg": 4.0, "duration_s": 0.05, "com_offset_m": 0.15}
     release = {"kind": "gripper", "action": "release", "duration_s": 0.05}
     task = _task("wrist_hot", poses, [grip, ("wrist out", "b", 30, 40), release, ("wrist back", "a", 30, 40)])
     cell, problem = _setup(task, method="two-level", t_max=74.5, seed=0)
-    res = make_optimisation("two-level", cell, problem, OptimisationConfig(max_cycles=200)).run()
-    assert res.cycles < 100 and "refused by the screen and none kept" in res.stop_reason, res.stop_reason
-    assert res.optimized_cycle_time_s == res.uniform_cycle_time_s and not res.events
+    opt = make_optimisation("two-level", cell, problem, OptimisationConfig(max_cycles=200))
+    res = opt.run()
+    assert np.min(problem.bounds()[0]) < 0.0
+    own = [r for r in opt.reports if r.problem == "two-level" and r.executed == "candidate"]
+    assert own and any(min(r.x) < 0.0 for r in own)
+    assert res.optimized_cycle_time_s <= res.uniform_cycle_time_s and not res.events
+    if res.answer_source == "uniform":
+        # Every run of those settings, the two-level stage's incumbent runs of them included.
+        key = opt.uniform.best_key
+        assert (
+            res.measured_at_best["n"]
+            == len(opt.main.times[key])
+            >= opt.uniform.result().measured_at_best["n"]
+        )
