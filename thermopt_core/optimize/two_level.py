@@ -62,6 +62,8 @@ class TwoLevelResources(CellProblem):
         self._bounds: tuple[np.ndarray, np.ndarray] | None = None
         self._nominal_residuals: np.ndarray | None = None
         self._thermal_offset = np.zeros(thermal.n_points)
+        # (m,) the points a negative resource cools: those over T_max in the cycle at p = 0.
+        self._cooled = np.zeros(thermal.n_points)
         self.set_limit_margins(limit_margin)
         self.tables = ResourceTables(self, table_nodes)
 
@@ -161,13 +163,20 @@ class TwoLevelResources(CellProblem):
         range was over T_max: a review's two-level stage was refused throughout and only the
         uniform answer stood. A cycle inside at p = 0 keeps the range [0, …] (and its tables)."""
         lo, hi = self._bounds
+        self._cooled = np.zeros(self.thermal.n_points)
         pred = self.predict(lo)
         if not pred.plannable:
             return
         m = self.thermal.n_points
-        excess = float(np.max(pred.constraints[:m] + self._thermal_offset)) * pred.cycle_time_s
+        over = pred.constraints[:m] + self._thermal_offset
+        excess = float(np.max(over)) * pred.cycle_time_s
         if not excess > 0:
             return
+        # A negative resource lowers the motion's budget at the cycle's points over T_max only: the
+        # same seconds at every point would make a point the motion hardly heats (its residual ≈
+        # −d) demand d ≥ d⁰ + |p| — every motion slower by |p| (on a generated 2-motion task every
+        # two-level point was slower than the uniform answer).
+        self._cooled = (over > 0).astype(float)
         new = np.array([self._lowest_plannable(k, lo[k] - 2.0 * excess, lo[k]) for k in range(len(lo))])
         self._bounds = (new, np.maximum(hi, new + 1e-3))
 
@@ -231,8 +240,10 @@ class TwoLevelResources(CellProblem):
 
     def motion_command(self, k: int, p: float) -> MotionCommand:
         """Motion k's spline command for resource p (s of budget over its nominal residual at every
-        point) under its limit margin."""
-        resource = (self.nominal_residuals[k] + p) * self.thermal.budget_rate
+        point; a negative p at the points :meth:`_extend_below_nominal` cools only) under its limit
+        margin."""
+        shift = p if p >= 0 else p * self._cooled
+        resource = (self.nominal_residuals[k] + shift) * self.thermal.budget_rate
         return MotionCommand(
             generator="spline",
             resource_ks=tuple(float(r) for r in resource),
@@ -281,7 +292,7 @@ class ResourceTables:
     def _table(self, k: int) -> tuple[np.ndarray, list[MotionTerms | None]]:
         problem = self.problem
         lo, hi = problem.bounds()
-        key = (float(problem.limit_margins[k]), float(lo[k]), float(hi[k]))
+        key = (float(problem.limit_margins[k]), float(lo[k]), float(hi[k]), problem._cooled.tobytes())
         cached = self._tables.get(k)
         if cached is not None and cached[0] == key:
             return cached[1], cached[2]
