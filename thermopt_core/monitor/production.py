@@ -10,7 +10,8 @@ prior, the learnt offset δ = estimate − model is the modifier adaptation on t
   its one-sided lower bound, estimate − z·σ, lies above that line. The optimiser's answers sit at T_max
   by design (their upper bound at the job's confidence), so an alarm on the estimate alone (z = 0,
   ``alarm_confidence`` 0.5) fires on them whenever the estimate errs high by the margin — a review
-  met one at 1.2 h on a J6-bound answer 0.9 K inside in truth (estimate error 1.4 K, 2σ);
+  met one at 1.2 h on a J6-bound answer 0.9 K inside in truth (estimate error 1.4 K, 2σ); or the filtered
+  temperature itself passes T_max (a small overheat the forecast's σ hides);
 * ``offset_drift`` — the offset leaves the identification's band, |δ| > ``band_z``·σ_ident, with the
   estimate confident (σ of δ below σ_ident).
 
@@ -258,19 +259,29 @@ class ProductionMonitor:
         band = 1.96 * est.stabilised_std_k
         # The one-sided lower bound at alarm_confidence: the readings' own σ decides, not a constant.
         lower = predicted - float(norm.ppf(cfg.alarm_confidence)) * est.stabilised_std_k
+        # The filtered temperature itself past T_max: the limit is passed whatever the forecast says.
+        # The forecast's σ stays ≈ 0.35 K for hours, so at 0.95 its lower bound clears T_max − 0.5 K
+        # only once the estimate is over T_max: a review's cells 0.1–0.4 K over in truth ran 8 h
+        # without the forecast alarm; this one comes when the temperature gets there.
+        passed = est.current_c > t_max
         raised = []
         for i, name in enumerate(self.thermal.point_names):
             conditions = {
                 "stabilized_above_limit": (
-                    lower[i] > t_max[i] - cfg.margin_k
+                    bool(passed[i])
+                    or lower[i] > t_max[i] - cfg.margin_k
                     # The model's own prediction, or an estimate the readings have made confident: the
                     # first minutes' readings alone do not decide (their σ is still the prior's).
                     and (
                         model_ahead[i] > t_max[i] - cfg.margin_k
                         or est.stabilised_std_k[i] < cfg.confident_fraction * self.sigma_ident[i]
                     ),
-                    lower[i] < t_max[i] - cfg.margin_k - cfg.hysteresis_k,
-                    f"{name}: predicted stabilised {predicted[i]:.1f} °C (±{band[i]:.1f} K) passes "
+                    lower[i] < t_max[i] - cfg.margin_k - cfg.hysteresis_k
+                    and est.current_c[i] < t_max[i] - cfg.hysteresis_k,
+                    f"{name}: temperature {est.current_c[i]:.1f} °C already above T_max {t_max[i]:.1f} °C "
+                    f"(predicted stabilised {predicted[i]:.1f} °C ±{band[i]:.1f} K)"
+                    if passed[i]
+                    else f"{name}: predicted stabilised {predicted[i]:.1f} °C (±{band[i]:.1f} K) passes "
                     f"T_max − margin = {t_max[i] - cfg.margin_k:.1f} °C at {cfg.alarm_confidence:.0%} "
                     f"confidence (lower bound {lower[i]:.1f} °C)",
                 ),
@@ -339,16 +350,32 @@ class ProductionMonitor:
             x0=self.x,
         )
         result = opt.run()
-        # No feasible point in the budget: the result's command is the task's nominal (the safe setting).
-        self.command = result.command
-        self.x = np.asarray(result.x_best, dtype=float) if result.x_best else None
+        stop_reason = result.stop_reason
+        after = result.optimized_cycle_time_s
+        if result.x_best:
+            self.command = result.command
+            self.x = np.asarray(result.x_best, dtype=float)
+        else:
+            # Nothing feasible in the budget. The task's own settings (the result's command then) are
+            # no fallback: on a task whose own cycle is over T_max they are the hottest setting of all
+            # (a review's cell reached 125 °C on them). The gentlest bang-zero-bang settings run.
+            from ..optimize.problems import BangZeroBangTuning
+
+            gentlest = BangZeroBangTuning(problem.task, problem.planner.robot, corrected)
+            self.command = gentlest.slowest_command()
+            self.x = None
+            after = math.nan
+            stop_reason = (
+                f"{stop_reason}; no feasible setting: the gentlest settings (every descriptor at its "
+                "floor) run until the operator re-optimises"
+            )
         rec = _Reoptimisation(
             t_h=self.t_h,
             cycle_time_before_s=before,
-            cycle_time_after_s=result.optimized_cycle_time_s,
+            cycle_time_after_s=after,
             t_amb_c=float(corrected.t_amb_c[0]),
             offset_k=(corrected.gamma - self.thermal.gamma).tolist(),
-            stop_reason=result.stop_reason,
+            stop_reason=stop_reason,
             x=list(result.x_best),
         )
         self.history.reoptimisations.append(rec)

@@ -1,6 +1,7 @@
 """The production monitor: stabilised estimate after 1 h, alarms before the truth passes T_max, the offset."""
 
 import json
+import math
 import subprocess
 import sys
 from dataclasses import replace
@@ -8,7 +9,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from thermopt_core.cell import builtin_task
+from thermopt_core.cell import CycleCommand, builtin_task
 from thermopt_core.cell.ambient import AmbientProfile
 from thermopt_core.monitor import MonitorConfig, build_monitor, summarize
 from thermopt_core.thermal.defaults import default_thermal_model
@@ -153,3 +154,41 @@ def test_warmup_view_of_nominal_and_faster_cycles():
     assert np.all(band[0] == 0) and np.all(band[-1] > 1.0)
     with pytest.raises(ValueError, match="hours"):
         warmup_view(thermal, default_transient_model(), m.t, m.torque, m.qd, sigma, hours=0)
+
+
+def test_a_small_overheat_the_forecast_hides_alarms_when_the_temperature_passes_t_max():
+    """0.15 K over in truth: the forecast's lower bound (here at 0.99) never clears T_max − margin,
+    but the filtered temperature passing T_max raises the alarm (a review's cells 0.1–0.4 K over
+    ran 8 h without one at 0.95)."""
+    probe = build_monitor(builtin_task("pick_and_place"), config=MonitorConfig(hours=0.02), seed=0)
+    probe.step()
+    truth = np.asarray(probe.history.samples[-1].true_stabilized_c)
+    base = default_thermal_model()
+    # (a point whose truth lies under the model's floor T_amb + γ cannot bind: its limit above it)
+    thermal = base.with_limits(t_max_c=np.maximum(truth - 0.15, base.t_amb_c + base.gamma + 1.0).tolist())
+    cfg = MonitorConfig(hours=6.0, alarm_confidence=0.99)
+    mon = build_monitor(builtin_task("pick_and_place"), config=cfg, seed=2, thermal=thermal)
+    mon.run()
+    out = summarize(mon)
+    assert out["true_cross_t_h"] is not None
+    over = [a for a in mon.history.alarms if a.kind == "stabilized_above_limit"]
+    assert over and "already above T_max" in over[0].message
+    assert over[0].t_h <= out["true_cross_t_h"] + 0.5
+
+
+def test_a_reoptimisation_that_finds_nothing_runs_the_gentlest_settings_not_the_tasks_own():
+    """With nothing feasible in its budget the re-optimisation used to hand the cell the task's own
+    settings — on a task whose own cycle is over T_max, the hottest of all (a review: 125 °C)."""
+    from thermopt_core.optimize.problems import BangZeroBangTuning
+    from thermopt_core.robot import default_rx90
+
+    base = default_thermal_model()
+    # 2 K above the model's floor T_amb + γ: 0.5 K of budget once the re-optimisation's margins are off.
+    thermal = base.with_limits(t_max_c=(base.t_amb_c + base.gamma + 2.0).tolist())
+    task = builtin_task("pick_and_place")
+    mon = build_monitor(task, config=MonitorConfig(hours=1.0, reoptimise_cycles=6), seed=1, thermal=thermal)
+    mon.step()
+    rec = mon.reoptimise()
+    gentlest = BangZeroBangTuning(task, default_rx90(), mon.corrected_model()).slowest_command()
+    assert "gentlest settings" in rec.stop_reason and math.isnan(rec.cycle_time_after_s)
+    assert mon.command == gentlest and mon.command != CycleCommand.nominal()
