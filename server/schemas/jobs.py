@@ -118,7 +118,7 @@ class MonitorCreate(BaseModel):
     )
     thermal_model_id: RowId | None = Field(None, description="default: the newest stored model")
     t_max_c: Temperature | list[Temperature] | None = Field(None, description="override T_max (°C)")
-    hours: float = Field(8.0, gt=0, le=72, description="hours of simulated production")
+    hours: float = Field(8.0, ge=0.01, le=72, description="hours of simulated production")
     ambient_c: float = Field(25.0, ge=-20, le=60, allow_inf_nan=False)
     ambient_ramp_k: float = Field(0.0, ge=-40, le=40, allow_inf_nan=False)
     ramp_start_h: float = Field(0.0, ge=0, le=1000, allow_inf_nan=False)

@@ -142,3 +142,35 @@ def test_optimize_uniform_method(tmp_path):
     descriptors = json.loads(stem.with_suffix(".json").read_text())["motions"]
     # one factor: every motion's accel and decel scaled alike from the same nominal (30/40/30 %)
     assert len({round(d["accel_pct"] / 30.0, 9) for d in descriptors}) == 1
+
+
+def test_export_where_the_file_system_refuses_fails_before_the_run(tmp_path):
+    """/proc passes os.access but refuses the file: the run used to complete, then exit 1 and lose
+    its results. It now fails at once, leaving no file behind where there was none."""
+    r = _run("optimize", "--task", "load_unload", "--max-cycles", "5000", "--export", "/proc/x", timeout=60)
+    assert r.returncode == 2 and "--export: cannot write '/proc/x.json'" in r.stderr and r.stdout == ""
+    stem = tmp_path / "ok"
+    r = _run(
+        "optimize", "--task", "simple", "--max-cycles", "6", "--export", str(stem), "--method", "uniform"
+    )
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "ok.json").stat().st_size > 0
+
+
+def test_a_huge_or_deeply_nested_task_exits_2_naming_the_field(tmp_path):
+    """1e200 rad passed the finite check and ended in an internal error (exit 1); so did a task
+    file nested thousands deep (RecursionError)."""
+    from thermopt_core.cell import builtin_task
+    from thermopt_core.cell.generate import task_json
+
+    task = json.loads(task_json(builtin_task("simple")))
+    name = next(iter(task["poses"]))
+    task["poses"][name][5] = 1e200
+    path = tmp_path / "huge.json"
+    path.write_text(json.dumps(task))
+    r = _run("simulate", "--task", str(path))
+    assert r.returncode == 2 and f"poses.{name}[5]" in r.stderr and "100" in r.stderr, r.stderr
+    deep = tmp_path / "deep.json"
+    deep.write_text("[" * 100_000 + "]" * 100_000)
+    r = _run("simulate", "--task", str(deep))
+    assert r.returncode == 2 and "nested too deeply" in r.stderr and "Traceback" not in r.stderr

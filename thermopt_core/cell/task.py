@@ -43,6 +43,9 @@ _PROBLEM_SEP = " | "
 MIN_DESCRIPTOR_PCT = 1.0  # a motion at 1 % of the nominal limits is already ~100x slower
 MAX_SEGMENTS = 200
 MAX_POSES = 200
+# No robot joint turns 16 revolutions: a larger value is a typo (1e200 passed the finite check and
+# overflowed the path's polynomials into an internal error).
+MAX_JOINT_RAD = 100.0
 MAX_VIA_POINTS = 32
 MAX_SEGMENT_S = 600.0  # one pause, PLC wait (mean, spread, floor) or gripper action
 MAX_HOLDS_S = 900.0  # every non-motion segment of one cycle together, at its longest draw (225k samples)
@@ -53,7 +56,8 @@ _NAME_PATTERN = r"^[^\x00-\x1f\x7f]*$"
 
 Name = Annotated[str, Field(min_length=1, max_length=MAX_NAME_CHARS, pattern=_NAME_PATTERN)]
 Seconds = Annotated[float, Field(ge=0, le=MAX_SEGMENT_S)]
-JointVector = Annotated[list[float], Field(min_length=6, max_length=6)]
+JointValue = Annotated[float, Field(allow_inf_nan=False, ge=-MAX_JOINT_RAD, le=MAX_JOINT_RAD)]
+JointVector = Annotated[list[JointValue], Field(min_length=6, max_length=6)]
 PoseRef = Name | JointVector
 
 
@@ -417,6 +421,8 @@ def load_task(data: str | dict[str, Any], source: str = "task") -> Task:
             data = json.loads(data)
         except json.JSONDecodeError as exc:
             raise TaskError([(source, f"not valid JSON: {exc.msg} at line {exc.lineno}")]) from None
+        except RecursionError:
+            raise TaskError([(source, "JSON nested too deeply to be a task")]) from None
     try:
         return Task.model_validate(data)
     except ValidationError as exc:

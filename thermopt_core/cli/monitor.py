@@ -46,10 +46,10 @@ def _ambient(args: argparse.Namespace) -> AmbientProfile:
         raise UsageError(f"--ambient-c: must lie in [-20, 60] °C, got {args.ambient_c}")
     if abs(args.ambient_ramp) > 40:
         raise UsageError(f"--ambient-ramp: must lie in [-40, 40] K, got {args.ambient_ramp}")
-    if args.ramp_start_h < 0:
-        raise UsageError(f"--ramp-start-h: must be >= 0 h, got {args.ramp_start_h}")
-    if args.ramp_hours <= 0:
-        raise UsageError(f"--ramp-hours: must be > 0 h, got {args.ramp_hours}")
+    if not 0 <= args.ramp_start_h <= 1000:
+        raise UsageError(f"--ramp-start-h: must lie in [0, 1000] h, got {args.ramp_start_h}")
+    if not 0 < args.ramp_hours <= 1000:
+        raise UsageError(f"--ramp-hours: must lie in (0, 1000] h, got {args.ramp_hours}")
     ramps = ()
     if args.ambient_ramp:
         ramps = (
@@ -59,8 +59,8 @@ def _ambient(args: argparse.Namespace) -> AmbientProfile:
 
 
 def run(args: argparse.Namespace) -> int:
-    if not (math.isfinite(args.hours) and 0 < args.hours <= 72):
-        raise UsageError(f"--hours: must lie in (0, 72], got {args.hours}")
+    if not (math.isfinite(args.hours) and 0.01 <= args.hours <= 72):
+        raise UsageError(f"--hours: must lie in [0.01, 72], got {args.hours}")
     if not (math.isfinite(args.margin_k) and args.margin_k >= 0):
         raise UsageError(f"--margin-k: must be >= 0 K, got {args.margin_k}")
     task = task_from_name_or_file(args.task)
@@ -70,10 +70,10 @@ def run(args: argparse.Namespace) -> int:
             f"--settings: optimised for the task {settings.task_name!r}, not {task.name!r}; "
             "export the settings of this task (thermopt optimize --task … --export …)"
         )
-    if settings is not None and len(settings.command.motions) not in (0, len(task.motions)):
-        raise UsageError(
-            f"--settings: {len(settings.command.motions)} motions for the task's {len(task.motions)}"
-        )
+    if settings is not None:
+        from ..thermal.defaults import default_thermal_model
+
+        settings.check_for(task, default_thermal_model())
     if not (math.isfinite(args.alarm_confidence) and 0.5 <= args.alarm_confidence < 1):
         raise UsageError(f"--alarm-confidence: must lie in [0.5, 1), got {args.alarm_confidence}")
     config = MonitorConfig(

@@ -89,6 +89,16 @@ def export_paths(stem: Path) -> tuple[Path, Path]:
     for path in paths:
         if path.is_dir():
             raise UsageError(f"--export: {str(path)!r} is a directory")
+        # os.access says yes where the file system refuses (/proc): open the file itself now, not
+        # after the whole run, and leave nothing behind that was not there.
+        existed = path.exists()
+        try:
+            with open(path, "a"):
+                pass
+        except OSError as exc:
+            raise UsageError(f"--export: cannot write {str(path)!r} ({exc.strerror or exc})") from None
+        if not existed:
+            path.unlink(missing_ok=True)
     return paths
 
 

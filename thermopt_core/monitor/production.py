@@ -79,6 +79,9 @@ class MonitorConfig:
                 raise InvalidInput(f"{name}: invalid value {value!r}")
         if self.hours > 72:
             raise InvalidInput(f"hours: at most 72 h of production, got {self.hours}")
+        if self.hours < 0.01:
+            # Less than one cycle's look at the cell (36 s): nothing to report, not even a cycle time.
+            raise InvalidInput(f"hours: at least 0.01 h of production, got {self.hours}")
 
 
 @dataclass(frozen=True)

@@ -55,13 +55,63 @@ class SettingsExport:
             command = CycleCommand.model_validate(r["command"])
         except Exception as exc:  # pydantic's ValidationError: named in the message
             raise InvalidInput(f"settings: result.command invalid ({exc})") from None
-        problem, x = r["problem"], [float(v) for v in r["x_best"]]
+        problem = r["problem"]
+        x = _finite_list(r["x_best"], "x_best")
+        t_max = _finite_list(r["t_max_c"], "t_max_c")
+        if not t_max:
+            raise InvalidInput("settings: result.t_max_c is empty")
         if problem == "uniform" or r.get("answer_source") == "uniform" or not x:
             # The uniform derating's settings (alone, or standing as a method's answer): the
             # re-optimisation tunes them as bang-zero-bang descriptors, from the task's own.
             problem, x = "bzb", None
         task = r.get("task") if isinstance(r.get("task"), str) else None
-        return cls(command, x, problem, [float(v) for v in r["t_max_c"]], task)
+        return cls(command, x, problem, t_max, task)
+
+    def check_for(self, task: Task, thermal: ThermalModel) -> None:
+        """Refuse (naming ``--settings``) an export that is not a setting of ``task``'s problem: its
+        parameters' count, its commands' generator, and its T_max inside the model's identification
+        (the same bound as ``optimize --t-max``)."""
+        n = len(task.motions)
+        motions = self.command.motions
+        if motions and len(motions) != n:
+            raise InvalidInput(f"--settings: {len(motions)} motions for the task's {n}")
+        if self.x is not None:
+            want = 3 * n if self.problem == "bzb" else n
+            if len(self.x) != want:
+                raise InvalidInput(
+                    f"--settings: result.x_best has {len(self.x)} values; a {self.problem} setting of "
+                    f"this {n}-motion task has {want}"
+                )
+            generator = "bzb" if self.problem == "bzb" else "spline"
+            other = [m.generator for m in motions if m is not None and m.generator != generator]
+            if other:
+                raise InvalidInput(
+                    f"--settings: result.problem is {self.problem!r} but its command runs "
+                    f"{other[0]!r} motions"
+                )
+        if len(self.t_max_c) not in (1, thermal.n_points):
+            raise InvalidInput(
+                f"--settings: result.t_max_c has {len(self.t_max_c)} values for {thermal.n_points} points"
+            )
+        try:
+            limited = thermal.with_limits(t_max_c=self.t_max_c)
+        except ValueError as exc:
+            raise InvalidInput(f"--settings: result.t_max_c: {exc}") from None
+        why = limited.extrapolation()
+        if why is not None:
+            raise InvalidInput(f"--settings: result.t_max_c: {why}")
+
+
+def _finite_list(value: Any, name: str) -> list[float]:
+    """``value`` as a list of finite floats, or InvalidInput naming ``result.<name>``."""
+    if not isinstance(value, list) or not all(
+        isinstance(v, (int, float)) and not isinstance(v, bool) for v in value
+    ):
+        raise InvalidInput(f"settings: result.{name} must be a list of numbers, got {value!r:.80}")
+    out = [float(v) for v in value]
+    if not all(math.isfinite(v) for v in out):
+        raise InvalidInput(f"settings: result.{name} must be finite, got {out!r:.80}")
+    return out
 
 
 def load_settings_export(path: str | Path) -> SettingsExport:

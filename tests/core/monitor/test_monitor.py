@@ -192,3 +192,34 @@ def test_a_reoptimisation_that_finds_nothing_runs_the_gentlest_settings_not_the_
     gentlest = BangZeroBangTuning(task, default_rx90(), mon.corrected_model()).slowest_command()
     assert "gentlest settings" in rec.stop_reason and math.isnan(rec.cycle_time_after_s)
     assert mon.command == gentlest and mon.command != CycleCommand.nominal()
+
+
+@pytest.mark.parametrize(
+    "edit, field",
+    [
+        ({"x_best": None}, "result.x_best"),
+        ({"x_best": ["a"]}, "result.x_best"),
+        ({"x_best": [float("nan")] * 3}, "result.x_best"),
+        ({"x_best": [100.0, 100.0]}, "result.x_best has 2 values"),
+        ({"problem": "two-level"}, "result.x_best has 6 values"),
+        ({"t_max_c": [1000.0] * 6}, "result.t_max_c"),
+        ({"t_max_c": [80.0] * 3}, "result.t_max_c has 3 values"),
+    ],
+)
+def test_an_edited_export_is_refused_naming_its_field(tmp_path, edit, field):
+    """Edited exports used to pass and fail hours into production (exit 1 at the first
+    re-optimisation), or at once with an internal error; a T_max of 1000 °C was taken as is."""
+    export = {
+        "result": {
+            "task": "simple",
+            "command": {"motions": []},
+            "x_best": [100.0] * 6,  # the simple task's two motions
+            "problem": "bzb",
+            "t_max_c": [80.0] * 6,
+        }
+    }
+    export["result"].update(edit)
+    path = tmp_path / "edited.json"
+    path.write_text(json.dumps(export))
+    bad = _run_cli("monitor", "--task", "simple", "--settings", str(path), "--hours", "0.05")
+    assert bad.returncode == 2 and field in bad.stderr and "Traceback" not in bad.stderr, bad.stderr
