@@ -44,12 +44,12 @@ def make_problem(
 
 
 def uniform_budget(config: OptimisationConfig) -> int:
-    """Cycles the baseline may use inside a job's budget: its nominal repeats, its start and a
-    bracketing search of ~10 factors, at most half the budget."""
-    return max(
-        config.noise_repeats + 1,
-        min(config.max_cycles // 2, config.noise_repeats + config.start_refinements + 11),
-    )
+    """Cycles the baseline may use inside a job's budget: half of it. Its bracketing search stops
+    by itself after ~10 factors (its nominal repeats and start before them); a task whose search
+    meets the screen needs more, and the method's gain is stated over this baseline. (With the
+    repeats + start + 11 it had before, a review's heavy task stopped its baseline at 18 cycles and
+    20.035 s where `--method uniform` reaches 19.275 s: the gains read 11.4 / 24.3 % for 7.9 / 21.3 %.)"""
+    return max(config.noise_repeats + 1, config.max_cycles // 2)
 
 
 class TaskOptimisation:
