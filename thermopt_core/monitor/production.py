@@ -13,7 +13,9 @@ prior, the learnt offset δ = estimate − model is the modifier adaptation on t
   met one at 1.2 h on a J6-bound answer 0.9 K inside in truth (estimate error 1.4 K, 2σ); or the filtered
   temperature itself passes T_max (a small overheat the forecast's σ hides);
 * ``offset_drift`` — the offset leaves the identification's band, |δ| > ``band_z``·σ_ident, with the
-  estimate confident (σ of δ below σ_ident).
+  estimate confident (σ of δ below σ_ident);
+* ``limit_event`` — the controller reported a torque or velocity event in the cycle running (a hard
+  limit passed every cycle: a review's task over J2's peak ran 8 h with "no alarm").
 
 A re-optimisation (:meth:`ProductionMonitor.reoptimise`, automatic with ``reoptimise``) solves the same
 problem on the cell with the model corrected by δ at the forecast ambient and T_max − margin, warm-started
@@ -38,7 +40,7 @@ from .estimator import StabilisedEstimate, StabilisedEstimator
 
 __all__ = ["Alarm", "MonitorConfig", "MonitorSample", "ProductionMonitor"]
 
-ALARM_KINDS = ("stabilized_above_limit", "offset_drift")
+ALARM_KINDS = ("stabilized_above_limit", "offset_drift", "limit_event")
 
 
 @dataclass(frozen=True)
@@ -90,11 +92,11 @@ class Alarm:
 
     t_h: float
     kind: str
-    point: str
-    predicted_stabilized_c: float
-    band_k: float
-    t_max_c: float
-    offset_k: float
+    point: str  # a thermal point, or the motion of a limit_event
+    predicted_stabilized_c: float | None  # None for a limit_event (no temperature involved)
+    band_k: float | None
+    t_max_c: float | None
+    offset_k: float | None
     message: str
 
     def to_dict(self) -> dict[str, Any]:
@@ -175,7 +177,7 @@ class ProductionMonitor:
             rise0_k=None if cold else rise0,
         )
         self.history = _History()
-        self._active: set[tuple[str, int]] = set()
+        self._active: set[tuple[str, int | str]] = set()
         self._t_prev = cell.clock_s
         self._amb_prev = cell.ambient_at(cell.clock_s)
         self._amb_log: list[tuple[float, float]] = [(self._t_prev, self._amb_prev)]
@@ -246,6 +248,7 @@ class ProductionMonitor:
             )
         )
         raised = self._alarms(est, amb_ahead - amb_now)
+        raised += self._limit_alarms(span.measurement.events)
         over = any(kind == "stabilized_above_limit" for kind, _ in self._active)
         last = self.history.reoptimisations[-1].t_h if self.history.reoptimisations else -math.inf
         if cfg.reoptimise and over and self.t_h - last >= cfg.reoptimise_cooldown_h:
@@ -314,6 +317,32 @@ class ProductionMonitor:
                     raised.append(alarm)
                 elif off and key in self._active:
                     self._active.discard(key)
+        return raised
+
+    def _limit_alarms(self, events: tuple[str, ...] | list[str]) -> list[Alarm]:
+        """One ``limit_event`` alarm per motion whose running cycle passed a hard limit (raised again
+        only after a cycle without)."""
+        raised = []
+        hit = {e.split(":", 1)[0]: e for e in events}
+        for label, event in hit.items():
+            key = ("limit_event", label)
+            if key not in self._active:
+                self._active.add(key)
+                alarm = Alarm(
+                    self.t_h,
+                    "limit_event",
+                    label,
+                    None,
+                    None,
+                    None,
+                    None,
+                    f"{label}: the controller reported {event.split(':', 1)[-1].strip()} in the running "
+                    "cycle — a hard limit is passed; do not keep these settings",
+                )
+                self.history.alarms.append(alarm)
+                raised.append(alarm)
+        for key in [k for k in self._active if k[0] == "limit_event" and k[1] not in hit]:
+            self._active.discard(key)
         return raised
 
     # ----- re-optimisation ------------------------------------------------------------------------

@@ -223,3 +223,44 @@ def test_an_edited_export_is_refused_naming_its_field(tmp_path, edit, field):
     path.write_text(json.dumps(export))
     bad = _run_cli("monitor", "--task", "simple", "--settings", str(path), "--hours", "0.05")
     assert bad.returncode == 2 and field in bad.stderr and "Traceback" not in bad.stderr, bad.stderr
+
+
+def test_a_cycle_over_a_hard_limit_raises_a_limit_event_alarm():
+    """The monitor watched only temperatures: a task over J2's peak torque in every cycle ran 8 h
+    with "no alarm" (review, session 12). The controller's events now raise one alarm per motion."""
+    from thermopt_core.cell import load_task
+
+    poses = {"a": [-1.0, -1.2, -0.7, 0, -0.6, 0], "b": [1.0, -1.2, -0.7, 0, -0.6, 0]}
+    doc = {
+        "name": "over_peak",
+        "poses": poses,
+        "start": "a",
+        "cycle": [
+            {
+                "kind": "gripper",
+                "action": "grip",
+                "mass_kg": 20.0,
+                "declared_mass_kg": 2.0,
+                "duration_s": 0.3,
+            },
+            {
+                "kind": "motion",
+                "name": "carry",
+                "target": "b",
+                "descriptor": {"accel": 100, "vel": 100, "decel": 100},
+            },
+            {"kind": "gripper", "action": "release", "duration_s": 0.3},
+            {
+                "kind": "motion",
+                "name": "back",
+                "target": "a",
+                "descriptor": {"accel": 100, "vel": 100, "decel": 100},
+            },
+        ],
+    }
+    mon = build_monitor(load_task(doc), config=MonitorConfig(hours=0.2), seed=0)
+    mon.run()
+    limit = [a for a in mon.history.alarms if a.kind == "limit_event"]
+    assert limit and limit[0].point == "carry" and "hard limit" in limit[0].message
+    assert len(limit) == len({a.point for a in limit})  # once per motion while it goes on
+    assert json.loads(json.dumps(summarize(mon)["alarms"]))  # no NaN in what the API stores
