@@ -366,15 +366,18 @@ class CellProblem(ABC):
         self._allowance = a.copy()
 
     def measured_band(self, m: CycleMeasurement) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The identified model's stabilised temperature on a measured cycle (°C, (m,)): point
-        estimate, and the one-sided lower and upper bounds at the problem's confidence (the
+        """The identified model's stabilised temperature on a measured cycle (°C, (m,)): the
+        expected value, and the one-sided lower and upper bounds at the problem's confidence (the
         upper one is what the thermal constraint holds under T_max; the point twice when the
-        model has no uncertainty or the confidence is 0)."""
+        model has no uncertainty or the confidence is 0). The expected value is eq. 1 corrected by
+        its discrepancy term's bias where the bounds carry it (they are centred there: eq. 1's own
+        point read 58.7 °C under a band of [60.8, 61.9] on a review's task, truth 61.4)."""
         i2, v2 = measured_mean_squares(m, self._wait_means_s)
         point = self.thermal.predict(i2, v2)
         if self.confidence > 0 and getattr(self.thermal, "has_uncertainty", False):
             # The one-sided bounds at the confidence: the upper one is what the constraint holds.
             w = measured_mean_abs_velocity(m, self._wait_means_s)
+            point = np.asarray(self.thermal.predict_centre(i2, v2, w), dtype=float)
             upper = np.asarray(self.thermal.predict_upper(i2, v2, self.confidence, w), dtype=float)
             lower = np.asarray(self.thermal.predict_lower(i2, v2, self.confidence, w), dtype=float)
             return point, lower, upper

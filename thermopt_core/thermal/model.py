@@ -310,6 +310,24 @@ class ThermalModel:
             lower = np.minimum(lower, pred - k * self.rise_std(mean_sq_torque, mean_sq_velocity))
         return lower
 
+    def predict_centre(
+        self, mean_sq_torque: np.ndarray, mean_sq_velocity: np.ndarray, mean_abs_velocity: np.ndarray | None
+    ) -> np.ndarray:
+        """The expected stabilised temperature (°C, (m,)): eq. 1 corrected by its discrepancy term's
+        bias μ in the cycle's regime (mean |q̇| (n,)) — the centre of :meth:`predict_band`; eq. 1
+        itself without a discrepancy term or mean |q̇|."""
+        pred = self.predict(mean_sq_torque, mean_sq_velocity)
+        u = self.uncertainty
+        if u is None or u.discrepancy is None or mean_abs_velocity is None:
+            return pred
+        try:
+            mu = u.discrepancy_offset(
+                mean_sq_torque, mean_sq_velocity, mean_abs_velocity, np.zeros(self.n_points)
+            )
+        except UncertaintyError as exc:
+            raise ThermalModelError(str(exc)) from None
+        return pred + mu
+
     def predict_band(
         self,
         mean_sq_torque: np.ndarray,

@@ -194,3 +194,21 @@ def test_band_covers_the_truth_on_task_cycles_over_identification_seeds():
     assert len(held) >= 100
     assert np.mean(held) >= 0.95, np.mean(held)
     assert max(excess) <= 0.5, max(excess)
+
+
+def test_the_expected_value_is_the_bands_centre_inside_its_bounds():
+    """With the discrepancy term the band is centred on eq. 1 + μ; eq. 1's own point could lie
+    outside it (a review's answer: 58.7 °C under [60.8, 61.9], truth 61.4). predict_centre is the
+    centre: the mirror point of the one-sided bounds, inside them; eq. 1 without mean |q̇|."""
+    model = default_thermal_model()
+    rng = np.random.default_rng(11)
+    i2 = rng.uniform(100, 3000, (20, 6))
+    v2 = rng.uniform(0.01, 2.0, (20, 6))
+    w = np.sqrt(v2) * rng.uniform(0.4, 0.95, (20, 6))
+    centre = model.predict_centre(i2, v2, w)
+    upper = model.predict_upper(i2, v2, 0.95, w, band_only=True)
+    lower = model.predict_lower(i2, v2, 0.95, w)
+    np.testing.assert_allclose(centre, 0.5 * (lower + upper), rtol=1e-12)
+    assert np.all(lower <= centre) and np.all(centre <= upper)
+    assert np.max(np.abs(centre - model.predict(i2, v2))) > 0.05  # the bias moves it
+    np.testing.assert_array_equal(model.predict_centre(i2, v2, None), model.predict(i2, v2))
