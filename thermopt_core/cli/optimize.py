@@ -215,4 +215,14 @@ def run(args: argparse.Namespace) -> int:
             + " ".join(f"{x:6.1f}" for x in result.true_stabilized_temperature_c)
             + f"   (T_max {np.round(result.t_max_c, 1).tolist()})"
         )
+    own = result.true_stabilized_nominal_c
+    if own is not None:
+        over = np.asarray(own) - np.asarray(result.t_max_c)
+        if np.max(over) > 0:
+            # A gain far below 0 reads as a defect; it is the price of a task whose own cycle overheats.
+            i = int(np.argmax(over))
+            print(
+                f"  the task's own settings stabilise at {own[i]:.1f} °C at point {i + 1}, "
+                f"{over[i]:.1f} K over T_max: the answer is slower than them to stay inside"
+            )
     return 0
