@@ -67,6 +67,9 @@ class RunCheckpoints:
             "payloads": self.payloads.state(),
             "part_masses": {str(k): v for k, v in self.problem.part_masses.items()},
             "thermal_offset": arr(getattr(self.problem, "thermal_offset", None)),
+            "cooling_reference": None
+            if getattr(self.problem, "cooling_reference", None) is None
+            else self.problem.cooling_reference.model_dump(mode="json"),
             # The two-level resources' meaning (seconds over each motion's nominal residual).
             "resources": "nominal-relative" if hasattr(self.problem, "nominal_residuals") else None,
             "search": self._bridge.state() if isinstance(self._bridge, FactorSearch) else None,
@@ -121,6 +124,8 @@ class RunCheckpoints:
         problem.set_part_masses({int(k): float(v) for k, v in checkpoint.get("part_masses", {}).items()})
         if checkpoint.get("thermal_offset") is not None and hasattr(problem, "set_thermal_offset"):
             problem.set_thermal_offset(checkpoint["thermal_offset"])
+        if checkpoint.get("cooling_reference") is not None and hasattr(problem, "set_cooling_reference"):
+            problem.set_cooling_reference(CycleCommand.model_validate(checkpoint["cooling_reference"]))
         run = cls(cell, problem, cfg)
         run.warm = bool(checkpoint["warm"])
         run._x0_raw = None if checkpoint["x0_raw"] is None else np.asarray(checkpoint["x0_raw"], dtype=float)

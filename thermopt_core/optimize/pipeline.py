@@ -121,6 +121,7 @@ class TaskOptimisation:
             # What the nominal repeats measured over the model's thermal rows: the resources'
             # range reaches below the nominal's heat when that cycle measured over T_max.
             self.problem.set_thermal_offset(u.modifier.bias_c[: self.problem.thermal.n_points])
+            self.problem.set_cooling_reference(u.best_command)
         try:
             main = CellOptimisation(self.cell, self.problem, self.config, x0=self._x0)
             x_best = None

@@ -64,6 +64,7 @@ class TwoLevelResources(CellProblem):
         self._thermal_offset = np.zeros(thermal.n_points)
         # (m,) the points a negative resource cools: those over T_max in the cycle at p = 0.
         self._cooled = np.zeros(thermal.n_points)
+        self._cooling_reference: CycleCommand | None = None
         self.set_limit_margins(limit_margin)
         self.tables = ResourceTables(self, table_nodes)
 
@@ -100,6 +101,36 @@ class TwoLevelResources(CellProblem):
         if not np.array_equal(arr, self._thermal_offset):
             self._thermal_offset = arr
             self._bounds = None
+
+    @property
+    def cooling_reference(self) -> CycleCommand | None:
+        """The cycle measured inside T_max that bounds how far below p = 0 the range reaches."""
+        return self._cooling_reference
+
+    def set_cooling_reference(self, command: CycleCommand | None) -> None:
+        """A cycle measured inside every limit (the uniform stage's answer). Where the range
+        reaches below p = 0, motion i's reach is then twice what that cycle's motion i is cooler
+        than its nominal at the cooled points (at most 2E): its allocation lies inside the range,
+        and the range is not the tens of seconds 2E makes of a task whose own cycle is far over
+        T_max (a review's wrist task: −17.9 s per motion, two-level kept nothing of its own)."""
+        if command != self._cooling_reference:
+            self._cooling_reference = command
+            self._bounds = None
+
+    def _cooling_reach(self, excess: float) -> np.ndarray:
+        """(N,) how far below its lower end each motion's range reaches (s of budget)."""
+        reach = np.full(len(self.motions), 2.0 * excess)
+        if self._cooling_reference is None:
+            return reach
+        cooled = self._cooled > 0
+        try:
+            profiles = self.command_profiles(self._cooling_reference)
+        except InfeasibleBudgetError:
+            return reach
+        for k, profile in enumerate(profiles):
+            shift = float(np.max((self._residuals_s(profile) - self.nominal_residuals[k])[cooled]))
+            reach[k] = min(reach[k], max(-2.0 * shift, 1e-3))
+        return reach
 
     def _models_changed(self) -> None:
         super()._models_changed()
@@ -177,7 +208,8 @@ class TwoLevelResources(CellProblem):
         # −d) demand d ≥ d⁰ + |p| — every motion slower by |p| (on a generated 2-motion task every
         # two-level point was slower than the uniform answer).
         self._cooled = (over > 0).astype(float)
-        new = np.array([self._lowest_plannable(k, lo[k] - 2.0 * excess, lo[k]) for k in range(len(lo))])
+        reach = self._cooling_reach(excess)
+        new = np.array([self._lowest_plannable(k, lo[k] - reach[k], lo[k]) for k in range(len(lo))])
         self._bounds = (new, np.maximum(hi, new + 1e-3))
 
     def _plannable(self, k: int, p: float) -> bool:

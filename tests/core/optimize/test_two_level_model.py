@@ -243,6 +243,25 @@ def test_a_nominal_over_t_max_extends_the_range_below_the_nominals_heat():
     assert np.all(low < 0.0) and np.all(high > low)
     pred = problem.predict(low)
     assert pred.plannable and np.max(pred.constraints[:m] + offset) < 0.0  # the safe point is inside
+    # A cycle measured inside (the uniform stage's answer: here every descriptor × 0.6) bounds the
+    # reach: twice what its motions cooled at the cooled points, never more than the 2E above.
+    from thermopt_core.cell import CycleCommand
+    from thermopt_core.cell.task import Descriptor
+
+    slowed = CycleCommand.bang_zero_bang(
+        [
+            Descriptor(
+                accel=0.6 * m.motion.descriptor.accel,
+                vel=0.6 * m.motion.descriptor.vel,
+                decel=0.6 * m.motion.descriptor.decel,
+            )
+            for m in problem.motions
+        ]
+    )
+    problem.set_cooling_reference(slowed)
+    near, _ = problem.bounds()
+    assert np.all(near >= low - 1e-9) and np.all(near < 0.0) and np.any(near > low + 1e-3)
+    problem.set_cooling_reference(None)
     problem.set_thermal_offset(np.zeros(m))
     assert np.array_equal(problem.bounds()[0], lo)
     with pytest.raises(InvalidInput, match="thermal_offset"):
