@@ -60,6 +60,7 @@ class RunCheckpoints:
             "candidates": self._candidates,
             "event_log": self.event_log,
             "nominal_unsafe": self._nominal_unsafe,
+            "after_infeasible_at": self._after_infeasible_at,
             "fallback": self._fallback.model_dump(mode="json"),
             "ratcheted": sorted([k, i] for k, i in self._ratcheted),
             "limit_margins": arr(getattr(self.problem, "limit_margins", None)),
@@ -166,6 +167,8 @@ class RunCheckpoints:
         run.event_log = list(checkpoint["event_log"])
         # (absent in checkpoints before they existed: a safe nominal, nothing ratcheted)
         run._nominal_unsafe = bool(checkpoint.get("nominal_unsafe", False))
+        after = checkpoint.get("after_infeasible_at")
+        run._after_infeasible_at = None if after is None else int(after)
         if checkpoint.get("fallback") is not None:
             run._fallback = CycleCommand.model_validate(checkpoint["fallback"])
         run._ratcheted = {(str(k), int(i)) for k, i in checkpoint.get("ratcheted", [])}

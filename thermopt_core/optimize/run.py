@@ -128,6 +128,8 @@ class CellOptimisation(StartPhases, RunReporting, RunCheckpoints):
         self._fallback = CycleCommand.nominal()
         self._nominal_left = cfg.noise_repeats
         self._nominal_unsafe = False  # the task's own settings had a limit event
+        # The cycle at which this run continued from an earlier stage that found nothing feasible.
+        self._after_infeasible_at: int | None = None
         self._ratcheted: set[tuple[str, int]] = set()  # (command, constraint) pairs an event taught
         self.stop_status: OptimisationStatus | None = None  # why it stopped, before "infeasible"
         self._backoff: np.ndarray | None = None
@@ -181,6 +183,8 @@ class CellOptimisation(StartPhases, RunReporting, RunCheckpoints):
         self._ratcheted = set(other._ratcheted)
         self.payloads.restore(other.payloads.state())
         self.problem.set_part_masses(other.problem.part_masses)
+        if other.status is OptimisationStatus.INFEASIBLE:
+            self._after_infeasible_at = other.cycle
         if other._nominal_unsafe:
             # A refused candidate runs the other run's kept answer (inside every limit), not the
             # task's own settings, which passed one.
@@ -227,6 +231,18 @@ class CellOptimisation(StartPhases, RunReporting, RunCheckpoints):
                 OptimisationStatus.CONVERGED,
                 f"{self.screened} candidates refused by the screen and none kept: the earlier "
                 "stage's answer stands",
+            )
+        if (
+            self.best_x is None
+            and self._after_infeasible_at is not None
+            and self.cycle - self._after_infeasible_at >= window
+        ):
+            # The earlier stage found nothing inside every limit and neither did this one in a
+            # stagnation window: a review's two-level stage ran all 200 cycles over T_max after
+            # the uniform stage had stopped infeasible at 6.
+            return self._finish(
+                OptimisationStatus.INFEASIBLE,
+                f"no feasible cycle in the {window} cycles after the earlier stage found none",
             )
         if isinstance(self._bridge, FactorSearch):
             # The largest factor still kept can fall back (a repeat raised the allowance): the

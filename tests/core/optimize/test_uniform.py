@@ -487,3 +487,55 @@ def test_a_two_level_stage_on_a_nominal_over_t_max_runs_cooler_motions_of_its_ow
             == len(opt.main.times[key])
             >= opt.uniform.result().measured_at_best["n"]
         )
+
+
+@pytest.mark.slow
+def test_a_method_after_an_infeasible_baseline_stops_after_one_window():
+    """A 10 kg billet declared 3 kg heaved over the shoulder at T_max 48 °C: nothing is inside T_max.
+    The uniform stage stops infeasible after a few cycles; two-level ran on for all 200 cycles, every
+    one over the limit (review, session 12). It now stops after its stagnation window."""
+    from thermopt_core.cell import load_task
+
+    task = load_task(
+        {
+            "name": "heave10",
+            "poses": {
+                "floor": [-0.9, -1.9, 0.3, 0.2, -1.3, 0.0],
+                "over": [0.1, -0.2, -2.1, -0.3, -0.7, 1.0],
+                "chuck": [1.0, -1.1, -0.9, 0.0, -1.0, 0.5],
+            },
+            "start": "floor",
+            "cycle": [
+                {
+                    "kind": "gripper",
+                    "action": "grip",
+                    "mass_kg": 10.0,
+                    "declared_mass_kg": 3.0,
+                    "com_offset_m": 0.15,
+                    "duration_s": 0.3,
+                },
+                {
+                    "kind": "motion",
+                    "name": "heave",
+                    "target": "chuck",
+                    "path": "via",
+                    "via": ["over"],
+                    "descriptor": {"accel": 40, "vel": 50, "decel": 40},
+                },
+                {"kind": "gripper", "action": "release", "duration_s": 0.3},
+                {"kind": "plc_wait", "name": "machining", "mean_s": 12.0, "std_s": 2.0, "min_s": 8.0},
+                {
+                    "kind": "motion",
+                    "name": "return",
+                    "target": "floor",
+                    "descriptor": {"accel": 40, "vel": 50, "decel": 40},
+                },
+            ],
+        }
+    )
+    cell, problem = _setup(task, method="two-level", t_max=48.0, seed=0)
+    opt = make_optimisation("two-level", cell, problem, OptimisationConfig(max_cycles=200))
+    res = opt.run()
+    assert opt.uniform.status is OptimisationStatus.INFEASIBLE
+    assert res.status is OptimisationStatus.INFEASIBLE and res.cycles <= opt.uniform.cycle + 60
+    assert "after the earlier stage found none" in res.stop_reason
