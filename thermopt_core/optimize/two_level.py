@@ -190,7 +190,8 @@ class TwoLevelResources(CellProblem):
         """Where the cycle of every motion as hot as its nominal is already over T_max (a tight
         T_max, a hot PLC wait), the range reaches below p = 0 — motions cooler than their nominal —
         by twice that cycle's excess E = max_k c_k·t_c (s of budget: the resources sum into the
-        cycle's residual), down to what each spline can still meet. Without it every command of the
+        cycle's residual), or less where a cycle measured inside bounds it (:meth:`_cooling_reach`),
+        down to what each spline can still meet. Without it every command of the
         range was over T_max: a review's two-level stage was refused throughout and only the
         uniform answer stood. A cycle inside at p = 0 keeps the range [0, …] (and its tables)."""
         lo, hi = self._bounds
