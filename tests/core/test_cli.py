@@ -56,3 +56,24 @@ def test_a_file_the_system_refuses_names_the_file(monkeypatch, capsys):
     _failing_robot_command(monkeypatch, OSError(28, "No space left on device", "/data/out.json"))
     assert main(["robot"]) == 1
     assert "error: /data/out.json: No space left on device" in capsys.readouterr().err
+
+
+def test_a_reader_that_closes_the_pipe_ends_quietly():
+    # ``thermopt simulate ... | head -1`` once head has left: every write meets a closed pipe. No
+    # error message, and the exit status a process killed by SIGPIPE has.
+    import os
+
+    read_end, write_end = os.pipe()
+    os.close(read_end)
+    try:
+        proc = subprocess.run(
+            [sys.executable, "-m", "thermopt_core.cli", "simulate", "--task", "simple", "--cycles", "1"],
+            stdout=write_end,
+            stderr=subprocess.PIPE,
+            text=True,
+            timeout=120,
+        )
+    finally:
+        os.close(write_end)
+    assert proc.returncode == 141, proc.stderr
+    assert proc.stderr == ""

@@ -20,7 +20,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 from ..errors import InvalidInput, ThermoptError
 from ..path import JointPath, LinearPath, ViaPointPath, check_path_limits
 from ..profiles import MotionDescriptor
-from ..robot import JointLimitError, RobotModel
+from ..robot import JointLimitError, Payload, RobotModel
 
 __all__ = [
     "Task",
@@ -47,6 +47,7 @@ MAX_POSES = 200
 # overflowed the path's polynomials into an internal error).
 MAX_JOINT_RAD = 100.0
 MAX_VIA_POINTS = 32
+_HOLD_SAMPLES = 33  # gravity checked at these path points for a carried part
 MAX_SEGMENT_S = 600.0  # one pause, PLC wait (mean, spread, floor) or gripper action
 MAX_HOLDS_S = 900.0  # every non-motion segment of one cycle together, at its longest draw (225k samples)
 MAX_DESCRIPTION_CHARS = 4000
@@ -317,9 +318,48 @@ class Task(_Strict):
             q = target
         if not np.allclose(q, self.pose(self.start), atol=1e-9):
             problems.append(("cycle", "the cycle must end where it starts (add a motion back to 'start')"))
+        if robot is not None and not problems:
+            problems += self._unholdable(robot, out)
         if problems:
             raise TaskError(problems)
         return out
+
+    def _unholdable(self, robot: RobotModel, motions: list[ResolvedMotion]) -> list[tuple[str, str]]:
+        """Parts whose weight alone is over a joint's peak torque somewhere on a path carrying them.
+
+        No speed makes such a motion possible (report eq. 23 at q̇ = q̈ = 0), and the plant's copper
+        losses then run away instead of settling, so the task is refused naming the grip's field.
+        """
+        problems: list[tuple[str, str]] = []
+        seen: set[tuple[int, str]] = set()
+        lam = np.linspace(0.0, 1.0, _HOLD_SAMPLES)
+        for m in motions:
+            if m.grip_index is None:
+                continue
+            grip = self.cycle[m.grip_index]
+            assert isinstance(grip, Gripper)
+            checks = [("mass_kg", m.true_payload_kg)]
+            if grip.declared_mass_kg is not None:
+                checks.append(("declared_mass_kg", m.declared_payload_kg))
+            for field, kg in checks:
+                if kg <= 0 or (m.grip_index, field) in seen:
+                    continue
+                carrying = robot.with_payload(Payload.point_mass(kg, m.payload_com_m))
+                over = np.abs(carrying.gravity(m.path.sample(lam).q)) / robot.peak_torque
+                k, j = np.unravel_index(int(np.argmax(over)), over.shape)
+                if over[k, j] > 1.0:
+                    seen.add((m.grip_index, field))
+                    torque = over[k, j] * robot.peak_torque[j]
+                    problems.append(
+                        (
+                            f"cycle[{m.grip_index}].{field}",
+                            f"the robot cannot hold {kg:g} kg at {m.payload_com_m:g} m beyond the flange on "
+                            f"cycle[{m.index}] ('{m.label}'): {robot.joint_names[j]}'s gravity torque "
+                            f"{torque:.0f} N·m is over its {robot.peak_torque[j]:.0f} N·m peak at any speed; "
+                            "lower the mass or com_offset_m",
+                        )
+                    )
+        return problems
 
     def holds(self) -> list[Hold]:
         """Every non-motion segment of positive duration as the robot at rest: where it stands and

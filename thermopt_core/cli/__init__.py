@@ -2,7 +2,8 @@
 
 Bad input exits with status 2 and a one-line message naming the field and the reason. A file the
 system refuses (a full disk, no permission) exits 1 naming the file; anything else is a bug and exits
-1 with its type and message (``THERMOPT_DEBUG=1`` re-raises it with the traceback); Ctrl-C exits 130.
+1 with its type and message (``THERMOPT_DEBUG=1`` re-raises it with the traceback); Ctrl-C exits 130;
+a reader that closes the pipe (``| head``) ends it quietly with 141.
 """
 
 from __future__ import annotations
@@ -57,6 +58,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"thermopt {args.command}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # The reader left (``thermopt ... | head``): nothing is wrong and nobody is listening. Point
+        # stdout at /dev/null so the interpreter's last flush does not fail again, and exit as a
+        # process killed by SIGPIPE would.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 128 + 13
     except OSError as exc:
         if _debug():
             raise

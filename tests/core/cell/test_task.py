@@ -191,3 +191,46 @@ def test_a_plc_wait_expected_duration_is_the_mean_of_its_draws(wait):
     rng = np.random.default_rng(7)
     draws = np.array([cell._draw_wait(w, rng) for _ in range(200_000)])
     assert w.expected_s == pytest.approx(draws.mean(), abs=4 * draws.std() / np.sqrt(draws.size) + 1e-12)
+
+
+def _carrying(mass_kg, com_m, declared=None):
+    d = json.loads(json.dumps(builtin_task("pick_and_place_6kg").model_dump()))
+    grip = next(s for s in d["cycle"] if s.get("kind") == "gripper" and s["action"] == "grip")
+    grip.update(mass_kg=mass_kg, com_offset_m=com_m, declared_mass_kg=declared)
+    return d, d["cycle"].index(grip)
+
+
+def test_a_part_no_joint_can_hold_is_named_by_its_grip(rx90):
+    # 50 kg: J2's static torque alone is twice its peak, so no profile exists and the plant's copper
+    # losses run away; the task is refused at submission naming the grip's field, not by the solver.
+    d, g = _carrying(50.0, 0.05)
+    problems = _problems(d, rx90)
+    assert list(problems) == [f"cycle[{g}].mass_kg"]
+    message = problems[f"cycle[{g}].mass_kg"]
+    assert "cannot hold 50 kg" in message and "joint_2" in message
+    # the same check on an over-declared part names the declared mass instead
+    d, g = _carrying(6.0, 0.05, declared=50.0)
+    assert list(_problems(d, rx90)) == [f"cycle[{g}].declared_mass_kg"]
+
+
+def test_a_heavy_part_the_joints_can_hold_is_accepted(rx90):
+    d, _ = _carrying(12.0, 0.05)
+    load_task(d).resolve(rx90)  # the sheet's reduced-dynamics maximum
+    # the check is the peak torque itself: a part just under it is accepted, just over it refused
+    from thermopt_core.robot import Payload
+
+    task = load_task(d)
+    carried = [m for m in task.resolve(rx90) if m.grip_index is not None]
+    lam = np.linspace(0.0, 1.0, 33)
+
+    def worst(kg):
+        robot = rx90.with_payload(Payload.point_mass(kg, 0.05))
+        return max(np.max(np.abs(robot.gravity(m.path.sample(lam).q)) / rx90.peak_torque) for m in carried)
+
+    lo, hi = 12.0, 50.0
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if worst(mid) <= 1.0 else (lo, mid)
+    load_task(_carrying(lo * 0.999, 0.05)[0]).resolve(rx90)
+    with pytest.raises(TaskError):
+        load_task(_carrying(hi * 1.001, 0.05)[0]).resolve(rx90)
