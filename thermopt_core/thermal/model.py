@@ -301,11 +301,7 @@ class ThermalModel:
         k = self.quantile_factor(confidence)
         if u is None or u.discrepancy is None or mean_abs_velocity is None or not k.any():
             return 2.0 * pred - upper
-        try:
-            mu = u.discrepancy_offset(mean_sq_torque, mean_sq_velocity, mean_abs_velocity, 0.0 * k)
-        except UncertaintyError as exc:
-            raise ThermalModelError(str(exc)) from None
-        lower = 2.0 * (pred + mu) - upper
+        lower = 2.0 * self.predict_centre(mean_sq_torque, mean_sq_velocity, mean_abs_velocity) - upper
         if u.discrepancy_combine == "max":
             lower = np.minimum(lower, pred - k * self.rise_std(mean_sq_torque, mean_sq_velocity))
         return lower
