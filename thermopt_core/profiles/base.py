@@ -35,6 +35,11 @@ class TimeLaw(ABC):
     def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """λ, λ̇, λ̈ at times ``t`` (N,), clipped to [0, duration]; each (N,)."""
 
+    def least_interior_rate(self) -> float:
+        """The least λ̇ (1/s) inside the law's pieces, where samples on a grid could miss it; +inf
+        for a law without interior minima (λ̇ monotone between its own nodes)."""
+        return float("inf")
+
     def grid(self, dt: float) -> np.ndarray:
         """Uniform times from 0 to t_f inclusive with a step of at most ``dt`` (N,)."""
         n = max(1, int(np.ceil(self.duration / dt - 1e-9)))

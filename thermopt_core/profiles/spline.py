@@ -147,6 +147,11 @@ class SplineTimeLaw(TimeLaw):
         tau = (t - self.times[piece]) / self.h[piece]
         return time_law_values(self.knots, self.h, self.acc, piece, tau)
 
+    def least_interior_rate(self) -> float:
+        """The least of each piece's exact interior λ̇ minimum (:func:`lambda_dot_minima`; λ̈ is
+        linear on a piece), +inf when no piece has one."""
+        return float(np.min(lambda_dot_minima(self.knots, self.h)[1]))
+
     def end_rates(self) -> np.ndarray:
         """λ̇ at t = 0 and t = t_f exactly as :meth:`evaluate` computes it there (2,): zero by the
         end conditions, up to rounding."""

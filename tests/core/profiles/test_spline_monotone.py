@@ -8,6 +8,7 @@ import pytest
 from thermopt_core.errors import InvalidInput
 from thermopt_core.path import LinearPath
 from thermopt_core.profiles import SplineOptions, spline_optimum
+from thermopt_core.profiles.base import TimeLaw
 from thermopt_core.profiles.spline import SplineTimeLaw, lambda_dot_minima
 from thermopt_core.robot import JointLimitError, Payload, default_rx90
 from thermopt_core.thermal.defaults import default_thermal_model
@@ -124,3 +125,40 @@ def test_a_dip_the_dense_check_accepts_is_sampled_as_rest():
     heat = thermal.A @ (w @ g.torque**2) + thermal.B @ (w @ g.qd**2)
     budget = thermal.budget_rate * t_f
     assert np.max((heat - budget - WRIST_RESOURCE) / budget) <= 1e-7
+
+
+class _ConstantAccelerationLaw(TimeLaw):
+    """λ̈ constant between stations (the peers' law in benchmarks/_peers.py): no ``h``, no
+    interior λ̇ minima; the dense check must take it as it takes a spline law."""
+
+    def __init__(self, knots: np.ndarray, rate_sq: np.ndarray) -> None:
+        self.knots = knots
+        sd = np.sqrt(rate_sq)
+        self.times = np.concatenate([[0.0], np.cumsum(2 * np.diff(knots) / (sd[:-1] + sd[1:]))])
+        self._sd, self._acc = sd, np.diff(rate_sq) / (2 * np.diff(knots))
+
+    @property
+    def duration(self) -> float:
+        return float(self.times[-1])
+
+    def evaluate(self, t):
+        t = np.clip(np.asarray(t, dtype=float), 0.0, self.duration)
+        i = np.clip(np.searchsorted(self.times, t, side="right") - 1, 0, self._acc.size - 1)
+        tau = t - self.times[i]
+        lam = self.knots[i] + self._sd[i] * tau + 0.5 * self._acc[i] * tau * tau
+        return lam, self._sd[i] + self._acc[i] * tau, self._acc[i]
+
+
+def test_the_dense_check_takes_a_law_that_is_not_a_spline():
+    # 16465aa read ``law.h`` for the exact interior minima and broke the peers' benchmark
+    # (benchmarks/profiles.py --generated: AttributeError on toppra's station law).
+    from thermopt_core.profiles.spline_optimum.verify import dense_violation
+
+    robot, thermal = default_rx90(), default_thermal_model()
+    path = LinearPath(np.zeros(6), np.array([0.6, -0.4, 0.5, 0.0, 0.3, 0.0]))
+    s = np.linspace(0.0, 1.0, 41)
+    law = _ConstantAccelerationLaw(s, 4.0 * np.sin(np.pi * s) ** 2)
+    out = dense_violation(robot, path, thermal, np.full(thermal.n_points, 10.0), law, 1e-3)
+    assert set(out) == {"monotone", "velocity", "torque", "thermal"}
+    assert out["monotone"] <= 0.0  # λ̇ ≥ 0 everywhere: sd ≥ 0 at the stations, linear between
+    assert law.least_interior_rate() == np.inf

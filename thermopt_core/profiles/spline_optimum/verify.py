@@ -18,7 +18,7 @@ from ...path import JointPath
 from ...robot import RobotModel
 from ...thermal import ThermalModel
 from ..base import MONOTONE_TOL
-from ..spline import SplineTimeLaw, lambda_dot_minima
+from ..spline import SplineTimeLaw
 from .knots import joint_reversals, path_breaks
 
 __all__ = [
@@ -155,7 +155,7 @@ def dense_violation(
     # λ̇ ≥ 0 (the law never runs back along the path), as −min λ̇·t_f: on the limit times, at
     # the heat nodes and at each piece's exact interior minimum (a dip at a rest end can be
     # shorter than dt)
-    least = min(float(np.min(ld)), float(np.min(lambda_dot_minima(law.knots, law.h)[1])))
+    least = min(float(np.min(ld)), law.least_interior_rate())
     out["monotone"] = -least * t_f
     if velocity_limits:
         out["velocity"] = float(np.max(np.abs(qd) / robot.velocity_limit - 1))
