@@ -1,7 +1,7 @@
 """The gain ceiling of two-level over uniform on the thermally bound generated tasks.
 
     PYTHONPATH=. .venv/bin/python benchmarks/gain_ceiling.py [--task-seeds 1 4 5 7 11 13 16 17 18 19]
-        [--confidence 0] [--grid 9] [--catalogue] [--json FILE]
+        [--confidence 0] [--grid 9] [--catalogue] [--json FILE] [--hot-nominal]
     PYTHONPATH=. .venv/bin/python benchmarks/gain_ceiling.py --task-file TASK.json ... --t-max 80
 
 For each task (``generate_case(seed, max_motions=12)``, its ``t_max_c``) both methods are solved
@@ -34,6 +34,13 @@ noiseless cycle (motions on whole controller ticks) plus each PLC wait's expecta
 motion durations. Ceiling gain = 1 − two-level / uniform. The check columns are the answer's own
 cell cycle: thermal · peak torque · velocity margins (≤ 0 inside), the thermal bound − T_max, and
 the cell's limit events. ``benchmarks/gain_ceiling_check.py`` re-runs every answer on a fresh cell.
+
+``--hot-nominal``: the tasks are ``generate_case(seed, max_motions=12, bound="thermal",
+hot_nominal=True)``, the call of ``unseen_tasks.py --hot-nominal`` (T_max below the task's own
+cycle). ``TwoLevelResources.bounds`` then reaches below p = 0 by itself where the cycle at p = 0
+is over T_max (``_extend_below_nominal``; no thermal offset — full knowledge predicts what the
+noiseless cell measures — and no cooling reference: the 2E reach, the widest the library gives);
+the records carry each motion's range (``lower_bounds``, ``upper_bounds``).
 """
 
 from __future__ import annotations
@@ -340,6 +347,8 @@ def two_level_ceiling(
         "x": cm.x_of(u).tolist(),
         "u": u.tolist(),
         "at_lower_bound": at_lo,
+        "lower_bounds": cm.lo.tolist(),
+        "upper_bounds": cm.hi.tolist(),
         "at_upper_bound": at_hi,
         "t_c_interpolated_continuous": interpolated,
         **_cycle_fields(r),
@@ -360,11 +369,23 @@ def _file_case(path: Path, t_max_c: float) -> GeneratedCase:
     )
 
 
+def generated(seed: int, hot_nominal: bool = False) -> GeneratedCase:
+    """The generated task of a seed; ``hot_nominal``: as ``unseen_tasks.py --hot-nominal`` draws it."""
+    if hot_nominal:
+        return generate_case(seed, max_motions=12, bound="thermal", hot_nominal=True)
+    return generate_case(seed, max_motions=12)
+
+
 def ceiling(
-    seed: int, grid: int, catalogue: bool, confidence: float = 0.0, case: GeneratedCase | None = None
+    seed: int,
+    grid: int,
+    catalogue: bool,
+    confidence: float = 0.0,
+    case: GeneratedCase | None = None,
+    hot_nominal: bool = False,
 ) -> dict[str, Any]:
     wall0 = time.perf_counter()
-    case = case or generate_case(seed, max_motions=12)
+    case = case or generated(seed, hot_nominal)
     thermal = default_thermal_model().with_limits(t_max_c=case.t_max_c)
     out: dict[str, Any] = {
         "task": case.task.name,
@@ -372,6 +393,7 @@ def ceiling(
         "bound": case.bound,
         "t_max_c": case.t_max_c,
         "confidence": confidence,
+        "hot_nominal": hot_nominal,
     }
     out["uniform"] = uniform_ceiling(case, thermal, confidence)
     # The same with the velocity margin the two-level splines keep (limit_margin 1e-3): a factor
@@ -447,6 +469,12 @@ def main(argv: list[str] | None = None) -> int:
         help="hand-written task files instead of generated seeds (with --t-max)",
     )
     p.add_argument("--t-max", type=float, default=80.0, help="T_max (°C) of --task-file tasks")
+    p.add_argument(
+        "--hot-nominal",
+        action="store_true",
+        help="--task-seeds as unseen_tasks.py --hot-nominal draws them: T_max below the task's own cycle "
+        "(generate_case(seed, max_motions=12, bound='thermal', hot_nominal=True))",
+    )
     args = p.parse_args(argv)
     t0 = time.perf_counter()
     rows = []
@@ -456,11 +484,13 @@ def main(argv: list[str] | None = None) -> int:
         else [(seed, None) for seed in args.task_seeds]
     )
     for seed, case in jobs:
-        r = ceiling(seed, args.grid, args.catalogue, args.confidence, case)
+        r = ceiling(seed, args.grid, args.catalogue, args.confidence, case, args.hot_nominal)
         rows.append(r)
+        t = r["two_level"]
         print(
-            f"{r['task']}: uniform {r['uniform']['t_c']:.4f} s, two-level {r['two_level']['t_c']:.4f} s, "
-            f"gain {100 * r['gain']:+.2f} % ({r['wall_s']:.0f} s)",
+            f"{r['task']}: uniform {r['uniform']['t_c']:.4f} s, two-level {t['t_c']:.4f} s, "
+            f"gain {100 * r['gain']:+.2f} % ({r['wall_s']:.0f} s; two-level range from "
+            f"{min(t['lower_bounds']):+.3f} s)",
             flush=True,
         )
         if args.json:
