@@ -39,8 +39,11 @@ the cell's limit events. ``benchmarks/gain_ceiling_check.py`` re-runs every answ
 hot_nominal=True)``, the call of ``unseen_tasks.py --hot-nominal`` (T_max below the task's own
 cycle). ``TwoLevelResources.bounds`` then reaches below p = 0 by itself where the cycle at p = 0
 is over T_max (``_extend_below_nominal``; no thermal offset — full knowledge predicts what the
-noiseless cell measures — and no cooling reference: the 2E reach, the widest the library gives);
-the records carry each motion's range (``lower_bounds``, ``upper_bounds``).
+noiseless cell measures). Its reach there is 2E without a cooling reference (the widest the
+library gives, coarse tables) and twice what the uniform ceiling's answer cools each motion with
+it (the runs' reach, narrower, may bind): both are searched and the faster kept
+(``two_level_other`` the other); the records carry each motion's range (``lower_bounds``,
+``upper_bounds``).
 """
 
 from __future__ import annotations
@@ -315,13 +318,17 @@ def two_level_ceiling(
     planner_robot=None,
     starts: int = 5,
     rounds: int = 4,
+    cooling_reference: CycleCommand | None = None,
 ) -> dict[str, Any]:
-    """The two-level optimum under the report's definition (true robot plans unless given)."""
+    """The two-level optimum under the report's definition (true robot plans unless given);
+    ``cooling_reference``: the command bounding the range's reach below p = 0, as the runs'
+    uniform answer does (``TwoLevelResources.set_cooling_reference``; None: the 2E reach)."""
     wall0 = time.perf_counter()
     robots = _Robots()
     planner = robots.base if planner_robot is None else planner_robot
     problem = TwoLevelResources(case.task, planner, thermal, confidence=confidence)
     problem.set_part_masses(true_part_masses(case))
+    problem.set_cooling_reference(cooling_reference)
     fractions = 0.5 - 0.5 * np.cos(np.pi * np.arange(grid) / (grid - 1))
     BoundCycleModel.confidence = confidence
     cell = NoiselessCell(case, thermal, confidence, planner_robot=planner)
@@ -401,6 +408,18 @@ def ceiling(
     # readings make it).
     out["uniform_strict"] = uniform_ceiling(case, thermal, confidence, velocity_margin=1e-3)
     out["two_level"] = two_level_ceiling(case, thermal, grid, confidence)
+    if hot_nominal and min(out["two_level"]["lower_bounds"]) < 0:
+        # Below p = 0 the range is the 2E reach: wide, so the tables are coarse there. The runs'
+        # reach (twice what the uniform answer cools each motion) is narrower and may bind: both
+        # searched, the faster kept (the other as "two_level_other").
+        u_cmd = UniformFactor(case.task, default_rx90(), thermal, confidence=confidence).command(
+            np.array([out["uniform"]["ln_factor"]])
+        )
+        wide = out["two_level"]
+        narrow = two_level_ceiling(case, thermal, grid, confidence, cooling_reference=u_cmd)
+        wide["reach"], narrow["reach"] = "2E", "uniform"
+        best, other = (narrow, wide) if narrow["t_c"] < wide["t_c"] else (wide, narrow)
+        out["two_level"], out["two_level_other"] = best, other
     out["gain"] = 1 - out["two_level"]["t_c"] / out["uniform"]["t_c"]
     out["gain_strict"] = 1 - out["two_level"]["t_c"] / out["uniform_strict"]["t_c"]
     if catalogue:
@@ -487,10 +506,12 @@ def main(argv: list[str] | None = None) -> int:
         r = ceiling(seed, args.grid, args.catalogue, args.confidence, case, args.hot_nominal)
         rows.append(r)
         t = r["two_level"]
+        other = r.get("two_level_other")
+        also = f"; reach {other['reach']}: {other['t_c']:.4f} s" if other else ""
         print(
             f"{r['task']}: uniform {r['uniform']['t_c']:.4f} s, two-level {t['t_c']:.4f} s, "
             f"gain {100 * r['gain']:+.2f} % ({r['wall_s']:.0f} s; two-level range from "
-            f"{min(t['lower_bounds']):+.3f} s)",
+            f"{min(t['lower_bounds']):+.3f} s{', reach ' + t['reach'] if other else ''}{also})",
             flush=True,
         )
         if args.json:
