@@ -23,7 +23,13 @@ from thermopt_core.optimize.two_level import TwoLevelResources
 from thermopt_core.robot import default_rx90, simulated_hardware_rx90
 from thermopt_core.thermal.defaults import default_thermal_model
 
-SEEDS = {f"generated_{s}": s for s in range(40)}
+
+def case_of(record: dict):
+    """The generated task of a ``gain_ceiling.py`` record (``generated_N``, hot-nominal or not)."""
+    seed = int(record["task"].removeprefix("generated_"))
+    if record.get("hot_nominal"):
+        return generate_case(seed, max_motions=12, bound="thermal", hot_nominal=True)
+    return generate_case(seed, max_motions=12)
 
 
 def run(case, problem, cmd, planner):
@@ -44,7 +50,7 @@ def run(case, problem, cmd, planner):
 def main(path):
     rows = json.load(open(path))
     for r in rows:
-        case = generate_case(SEEDS[r["task"]], max_motions=12)
+        case = case_of(r)
         thermal = default_thermal_model().with_limits(t_max_c=case.t_max_c)
         conf = r["confidence"]
         tmax = float(np.max(thermal.t_max_c))
