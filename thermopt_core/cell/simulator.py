@@ -18,11 +18,11 @@ import numpy as np
 
 from ..robot import CONTROLLER_PERIOD_S, Payload, RobotModel, default_rx90, simulated_hardware_rx90
 from ..thermal import ThermalModel
-from ..thermal.plant import CycleLoad, ThermalPlant
+from ..thermal.plant import CycleLoad, PlantError, ThermalPlant
 from .ambient import AmbientProfile
 from .controller import MotionPlanner
 from .protocol import CycleCommand, CycleMeasurement, SegmentRecord, TemperatureReadings, TrueThermalState
-from .task import Gripper, Motion, Pause, PlcWait, Task
+from .task import Gripper, Motion, Pause, PlcWait, Task, TaskError
 
 __all__ = ["CellSettings", "ProductionSpan", "SimulatedCell"]
 
@@ -220,7 +220,16 @@ class SimulatedCell:
         st.clock_s += cycle_time
         current = self.plant.representative(st.plant_state).copy()
         st.max_transient = np.maximum(st.max_transient, current)
-        stabilised = self.plant.representative(self.plant.steady_state(load, t_amb_c=t_amb)).copy()
+        try:
+            steady = self.plant.steady_state(load, t_amb_c=t_amb)
+        except PlantError:
+            # The truth has no steady state: a motor whose losses outgrow its cooling. When a part
+            # the planner was told less of is the cause, the task's field says so.
+            problems = self._task.unholdable_true_parts(self.true_robot)
+            if problems:
+                raise TaskError(problems) from None
+            raise
+        stabilised = self.plant.representative(steady).copy()
         tau_meas, qd_meas = tau_true, qd_true
         if s.noise:
             sigma_tau = s.torque_noise_fraction * self.true_robot.peak_torque

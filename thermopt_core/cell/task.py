@@ -324,42 +324,46 @@ class Task(_Strict):
             raise TaskError(problems)
         return out
 
-    def _unholdable(self, robot: RobotModel, motions: list[ResolvedMotion]) -> list[tuple[str, str]]:
-        """Parts whose weight alone is over a joint's peak torque somewhere on a path carrying them.
-
-        No speed makes such a motion possible (report eq. 23 at q̇ = q̈ = 0), and the plant's copper
-        losses then run away instead of settling, so the task is refused naming the grip's field.
-        """
+    def _unholdable(
+        self, robot: RobotModel, motions: list[ResolvedMotion], true_mass: bool = False
+    ) -> list[tuple[str, str]]:
+        """Declared parts whose weight alone is over a joint's peak torque somewhere on a path
+        carrying them: no speed makes such a motion possible (report eq. 23 at q̇ = q̈ = 0), so the
+        task is refused naming the grip's field. Only what the planner is told is checked: an
+        under-declared part's true mass is the cell's to reveal (the optimiser identifies it and
+        stops with a reason when no speed can carry it). ``true_mass``: the parts' true masses on
+        ``robot`` instead (the simulated cell's truth, :meth:`unholdable_true_parts`)."""
         problems: list[tuple[str, str]] = []
-        seen: set[tuple[int, str]] = set()
+        seen: set[int] = set()
         lam = np.linspace(0.0, 1.0, _HOLD_SAMPLES)
         for m in motions:
-            if m.grip_index is None:
+            kg = m.true_payload_kg if true_mass else m.declared_payload_kg
+            if m.grip_index is None or kg <= 0 or m.grip_index in seen:
                 continue
             grip = self.cycle[m.grip_index]
             assert isinstance(grip, Gripper)
-            checks = [("mass_kg", m.true_payload_kg)]
-            if grip.declared_mass_kg is not None:
-                checks.append(("declared_mass_kg", m.declared_payload_kg))
-            for field, kg in checks:
-                if kg <= 0 or (m.grip_index, field) in seen:
-                    continue
-                carrying = robot.with_payload(Payload.point_mass(kg, m.payload_com_m))
-                over = np.abs(carrying.gravity(m.path.sample(lam).q)) / robot.peak_torque
-                k, j = np.unravel_index(int(np.argmax(over)), over.shape)
-                if over[k, j] > 1.0:
-                    seen.add((m.grip_index, field))
-                    torque = over[k, j] * robot.peak_torque[j]
-                    problems.append(
-                        (
-                            f"cycle[{m.grip_index}].{field}",
-                            f"the robot cannot hold {kg:g} kg at {m.payload_com_m:g} m beyond the flange on "
-                            f"cycle[{m.index}] ('{m.label}'): {robot.joint_names[j]}'s gravity torque "
-                            f"{torque:.0f} N·m is over its {robot.peak_torque[j]:.0f} N·m peak at any speed; "
-                            "lower the mass or com_offset_m",
-                        )
+            field = "mass_kg" if true_mass or grip.declared_mass_kg is None else "declared_mass_kg"
+            carrying = robot.with_payload(Payload.point_mass(kg, m.payload_com_m))
+            over = np.abs(carrying.gravity(m.path.sample(lam).q)) / robot.peak_torque
+            k, j = np.unravel_index(int(np.argmax(over)), over.shape)
+            if over[k, j] > 1.0:
+                seen.add(m.grip_index)
+                torque = over[k, j] * robot.peak_torque[j]
+                problems.append(
+                    (
+                        f"cycle[{m.grip_index}].{field}",
+                        f"the robot cannot hold {kg:g} kg at {m.payload_com_m:g} m beyond the flange on "
+                        f"cycle[{m.index}] ('{m.label}'): {robot.joint_names[j]}'s gravity torque "
+                        f"{torque:.0f} N·m is over its {robot.peak_torque[j]:.0f} N·m peak at any speed; "
+                        "lower the mass or com_offset_m",
                     )
+                )
         return problems
+
+    def unholdable_true_parts(self, true_robot: RobotModel) -> list[tuple[str, str]]:
+        """(field, reason) of every part whose *true* weight alone is over a joint's peak torque on
+        ``true_robot`` somewhere on a path carrying it: a simulated cell with no steady state."""
+        return self._unholdable(true_robot, self.resolve(), true_mass=True)
 
     def holds(self) -> list[Hold]:
         """Every non-motion segment of positive duration as the robot at rest: where it stands and

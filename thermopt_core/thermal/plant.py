@@ -518,13 +518,20 @@ class ThermalPlant:
         terms = self._terms(load)
         t_amb = np.asarray(t_amb_c, dtype=float)
         state = self.initial_state(t_amb_c)
-        for _ in range(max_iter):
-            new = t_amb_c + self._l_inv @ self._powers(terms, state, t_amb)
-            if np.max(np.abs(new - state)) < tol:
-                return new
-            state = new
+        with np.errstate(over="ignore", invalid="ignore"):
+            for _ in range(max_iter):
+                new = t_amb_c + self._l_inv @ self._powers(terms, state, t_amb)
+                if not np.all(np.isfinite(new)):
+                    break
+                if np.max(np.abs(new - state)) < tol:
+                    return new
+                state = new
+        # (the diverging iterates swing to either sign: the node farthest from ambient is the one)
+        far = np.abs(np.where(np.isfinite(state), state, np.inf) - np.max(t_amb))[: 2 * self.n]
+        hottest = int(np.argmax(far) % self.n)
         raise PlantError(
-            "steady state: no fixed point (thermal runaway of the temperature-dependent losses?)"
+            f"steady state: no fixed point — actuator {hottest + 1}'s losses grow with its temperature "
+            "faster than it sheds heat (thermal runaway: a torque no motor sustains)"
         )
 
     # ----- the exact linear model ---------------------------------------------------------------------

@@ -139,3 +139,49 @@ def test_identified_model_predicts_each_builtin_task_within_10_percent(name):
     # a joint holding still; the report's Figure 1 shows the same low-load non-linearity).
     rise_true, rise_pred = truth - model.t_amb_c, predicted - model.t_amb_c
     assert np.all(np.abs(rise_pred - rise_true) <= 0.12 * rise_true), (rise_pred, rise_true)
+
+
+def test_a_true_part_with_no_steady_state_is_named_by_its_field():
+    # 50 kg at 1 m declared as 2 kg (review session 14): the planner holds it, the true wrist does
+    # not (75 N·m of gravity on J5, peak 30), and the plant's copper losses run away. The cell
+    # names the grip's true mass instead of "no fixed point".
+
+    from thermopt_core.cell import TaskError, load_task
+    from thermopt_core.cell.protocol import CycleCommand
+
+    d = {
+        "name": "under_declared_50kg",
+        "poses": {"low": [-1.9, -1.2, -1.0, 0.0, -0.8, 0.0], "up": [0.0, -0.3, -1.9, 0.0, -0.9, 0.0]},
+        "start": "low",
+        "cycle": [
+            {
+                "kind": "gripper",
+                "action": "grip",
+                "mass_kg": 50.0,
+                "declared_mass_kg": 2.0,
+                "com_offset_m": 1.0,
+            },
+            {"kind": "motion", "name": "lift", "target": "up"},
+            {"kind": "gripper", "action": "release"},
+            {"kind": "motion", "name": "back", "target": "low"},
+        ],
+    }
+    grip = d["cycle"][0]
+    task = load_task(d)
+    cell = SimulatedCell(task, seed=0)
+    with pytest.raises(TaskError) as err:
+        cell.execute(CycleCommand.nominal())
+    ((field, message),) = err.value.problems
+    assert field == f"cycle[{d['cycle'].index(grip)}].mass_kg" and "cannot hold 50 kg" in message
+
+
+def test_a_plant_without_a_steady_state_names_the_actuator():
+    from thermopt_core.thermal import PlantError
+    from thermopt_core.thermal.defaults import default_plant
+
+    plant = default_plant(simulated_hardware_rx90())
+    t = np.linspace(0.0, 1.0, 251)
+    tau = np.zeros((t.size, 6))
+    tau[:, 4] = 400.0  # 13× the wrist's peak, held: its copper losses outgrow its cooling
+    with pytest.raises(PlantError, match="actuator 5"):
+        plant.steady_state(plant.load(t, tau, np.zeros_like(tau)))

@@ -211,6 +211,9 @@ def test_a_part_no_joint_can_hold_is_named_by_its_grip(rx90):
     # the same check on an over-declared part names the declared mass instead
     d, g = _carrying(6.0, 0.05, declared=50.0)
     assert list(_problems(d, rx90)) == [f"cycle[{g}].declared_mass_kg"]
+    # an under-declared one is the cell's to reveal: the planner does not know its true mass
+    d, _ = _carrying(50.0, 0.05, declared=2.0)
+    load_task(d).resolve(rx90)
 
 
 def test_a_heavy_part_the_joints_can_hold_is_accepted(rx90):

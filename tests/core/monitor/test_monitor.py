@@ -230,7 +230,9 @@ def test_a_cycle_over_a_hard_limit_raises_a_limit_event_alarm():
     with "no alarm" (review, session 12). The controller's events now raise one alarm per motion."""
     from thermopt_core.cell import load_task
 
-    poses = {"a": [-1.0, -1.2, -0.7, 0, -0.6, 0], "b": [1.0, -1.2, -0.7, 0, -0.6, 0]}
+    # J2 swung with a 12 kg part declared as 2 kg: its weight alone is inside J2's peak (a part no
+    # joint can hold is refused at submission), its swing at 100 % is not (391 N·m)
+    poses = {"a": [-1.0, -1.2, -0.7, 0, -0.6, 0], "b": [1.0, -0.3, -0.7, 0, -0.6, 0]}
     doc = {
         "name": "over_peak",
         "poses": poses,
@@ -239,7 +241,7 @@ def test_a_cycle_over_a_hard_limit_raises_a_limit_event_alarm():
             {
                 "kind": "gripper",
                 "action": "grip",
-                "mass_kg": 20.0,
+                "mass_kg": 12.0,
                 "declared_mass_kg": 2.0,
                 "duration_s": 0.3,
             },
