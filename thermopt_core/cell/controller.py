@@ -70,10 +70,13 @@ class MotionPlanner:
             if self.thermal is None:
                 raise InvalidInput("generator 'spline' needs the controller's thermal model")
             resource = None if command.resource_ks is None else np.asarray(command.resource_ks, dtype=float)
+            # The command's knots, nothing refined beyond them: the optimiser tabulates each motion
+            # on 17+ resources, and a limit-bound refinement costs 5–10 solves (docs/profiles-spline.md).
             options = SplineOptions(
                 knots=command.knots,
                 zero_end_acceleration=command.zero_end_acceleration,
                 limit_margin=command.limit_margin,
+                limit_bound_knots=0,
             )
             profile = spline_optimum(robot, motion.path, self.thermal, resource, options).profile
         self._cache[key] = profile

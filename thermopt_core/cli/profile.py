@@ -26,6 +26,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--generator", choices=("bzb", "analytic", "spline"), default="spline")
     p.add_argument("--knots", type=int, default=30, help="spline knots (default 30)")
+    p.add_argument(
+        "--limit-bound-knots",
+        type=int,
+        default=120,
+        help="spline: refine a limit-bound optimum, doubling the knots up to this (default 120; 0: off)",
+    )
     p.add_argument("--zero-end-acceleration", action="store_true", help="spline: λ̈ = 0 at both ends")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
@@ -41,6 +47,8 @@ def run(args: argparse.Namespace) -> int:
         )
     if not 3 <= args.knots <= 400:
         raise UsageError(f"--knots: between 3 and 400, got {args.knots}")
+    if not (args.limit_bound_knots == 0 or 3 <= args.limit_bound_knots <= 400):
+        raise UsageError(f"--limit-bound-knots: 0 (off) or between 3 and 400, got {args.limit_bound_knots}")
     motion = motions[args.motion]
     planner = robot.with_payload(Payload.point_mass(motion.declared_payload_kg, motion.payload_com_m))
     thermal = default_thermal_model()
@@ -62,7 +70,11 @@ def run(args: argparse.Namespace) -> int:
             planner,
             motion.path,
             thermal,
-            options=SplineOptions(knots=args.knots, zero_end_acceleration=args.zero_end_acceleration),
+            options=SplineOptions(
+                knots=args.knots,
+                zero_end_acceleration=args.zero_end_acceleration,
+                limit_bound_knots=args.limit_bound_knots,
+            ),
         )
         profile = res.profile
         extra |= {
@@ -71,6 +83,7 @@ def run(args: argparse.Namespace) -> int:
             "stretch": res.stretch,  # > 1 when time was stretched after the solver (status "repaired")
             "iterations": res.iterations,
             "knots": args.knots,
+            "knot_chain": res.info.get("knot_chain", [args.knots]),  # > 1 entry: limit-bound, refined
             "initial_duration_s": res.initial_duration,
         }
     solve_s = time.perf_counter() - t0

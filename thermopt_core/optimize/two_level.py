@@ -244,7 +244,8 @@ class TwoLevelResources(CellProblem):
                     self.planner.robot_for(m),
                     m.path,
                     None,
-                    options=SplineOptions(limit_margin=float(self._margins[k])),
+                    # at the commands' knots, as the controller runs them (cell/controller.py)
+                    options=SplineOptions(limit_margin=float(self._margins[k]), limit_bound_knots=0),
                 ).profile
             except InfeasibleBudgetError as exc:
                 if self._margins[k] <= 1e-3:

@@ -126,7 +126,7 @@ def test_six_dof_optimum_satisfies_every_constraint_densely(rx90, six_dof_path, 
 
 
 def test_first_iterate_is_feasible_and_slower(rx90, six_dof_path, casing_model):
-    res = spline_optimum(rx90, six_dof_path, casing_model)
+    res = spline_optimum(rx90, six_dof_path, casing_model, options=SplineOptions(limit_bound_knots=0))
     knots = res.profile.time_law.knots
     problem = SplineProblem(rx90, six_dof_path, casing_model, knots)
     assert res.initial_duration > res.duration

@@ -53,7 +53,7 @@ def _same_function(a: SplineTimeLaw, b: SplineTimeLaw, samples: int = 20001) -> 
 @pytest.mark.parametrize("index", [0, 4])
 def test_re_expressed_law_is_the_previous_function(motions, thermal, index):
     _, robot, path, p = motions[index]
-    res = spline_optimum(robot, path, thermal, p, SplineOptions(knots=8))
+    res = spline_optimum(robot, path, thermal, p, SplineOptions(limit_bound_knots=0, knots=8))
     law = res.profile.time_law
     for n in (9, 15, 40):
         knots = knot_placement(robot, path, n)[0]
@@ -68,7 +68,9 @@ def test_re_expressed_law_is_the_previous_function(motions, thermal, index):
 
 def test_re_expressed_rejects_knots_that_are_not_nested(motions, thermal):
     _, robot, path, p = motions[4]
-    law = spline_optimum(robot, path, thermal, p, SplineOptions(knots=8)).profile.time_law
+    law = spline_optimum(
+        robot, path, thermal, p, SplineOptions(limit_bound_knots=0, knots=8)
+    ).profile.time_law
     knots = knot_placement(robot, path, 15)[0]
     with pytest.raises(InvalidInput, match="not nested"):
         re_expressed(law, np.delete(knots, np.flatnonzero(np.isin(knots, law.knots))[3]))
@@ -109,7 +111,7 @@ def test_chained_duration_never_increases(motions, thermal, index, counts):
 
 def test_carried_check_points_are_the_same_instants(motions, thermal):
     _, robot, path, p = motions[4]
-    prev = spline_optimum(robot, path, thermal, p, SplineOptions(knots=8))
+    prev = spline_optimum(robot, path, thermal, p, SplineOptions(limit_bound_knots=0, knots=8))
     law, tau = prev.profile.time_law, prev.info["check_points"]
     assert tau.shape[0] == law.h.size and tau.shape[1] > 2  # check points were added where limits bind
     knots = knot_placement(robot, path, 12)[0]
@@ -141,9 +143,9 @@ def test_chain_with_carried_check_points_never_lengthens(motions, thermal, monke
 
 def test_a_kept_previous_law_is_reported_as_such(motions, thermal, monkeypatch):
     _, robot, path, p = motions[4]
-    prev = spline_optimum(robot, path, thermal, p, SplineOptions(knots=10))
+    prev = spline_optimum(robot, path, thermal, p, SplineOptions(limit_bound_knots=0, knots=10))
     monkeypatch.setattr(refine, "_acceptable", lambda *args: False)  # the refined solve "ends longer"
-    r = spline_refined(robot, path, thermal, p, SplineOptions(knots=14), prev)
+    r = spline_refined(robot, path, thermal, p, SplineOptions(limit_bound_knots=0, knots=14), prev)
     assert r.info["kept_previous"] and r.info["refined_from"] == 10
     assert r.info["attempt"]["duration"] > 0
     assert r.status is SolveStatus.SOLVER_STOPPED and r.profile.status == "solver_stopped"
@@ -155,17 +157,19 @@ def test_a_kept_previous_law_is_reported_as_such(motions, thermal, monkeypatch):
 
 def test_refinement_rejects_what_is_not_a_refinement(motions, thermal):
     _, robot, path, p = motions[4]
-    prev = spline_optimum(robot, path, thermal, p, SplineOptions(knots=12))
+    prev = spline_optimum(robot, path, thermal, p, SplineOptions(limit_bound_knots=0, knots=12))
     with pytest.raises(InvalidInput, match="more than the previous 12"):
-        spline_refined(robot, path, thermal, p, SplineOptions(knots=12), prev)
+        spline_refined(robot, path, thermal, p, SplineOptions(limit_bound_knots=0, knots=12), prev)
     with pytest.raises(InvalidInput, match="not nested"):
-        spline_refined(robot, motions[5][2], thermal, None, SplineOptions(knots=20), prev)
+        spline_refined(
+            robot, motions[5][2], thermal, None, SplineOptions(limit_bound_knots=0, knots=20), prev
+        )
     with pytest.raises(InvalidInput, match="strictly increasing"):
         spline_refinements(robot, path, thermal, p, [8, 8, 12])
     with pytest.raises(InvalidInput, match="SplineResult"):
-        spline_refined(robot, path, thermal, p, SplineOptions(knots=20), prev.profile)
+        spline_refined(robot, path, thermal, p, SplineOptions(limit_bound_knots=0, knots=20), prev.profile)
     with pytest.raises(InvalidInput, match="another thermal resource"):
-        spline_refined(robot, path, thermal, 0.9 * p, SplineOptions(knots=20), prev)
+        spline_refined(robot, path, thermal, 0.9 * p, SplineOptions(limit_bound_knots=0, knots=20), prev)
 
 
 def test_a_previous_law_over_this_problems_limits_is_never_returned(motions, thermal, monkeypatch):
@@ -174,11 +178,11 @@ def test_a_previous_law_over_this_problems_limits_is_never_returned(motions, the
     from thermopt_core.robot import Payload
 
     _, robot, path, p = motions[4]  # 3 kg, limit-bound
-    prev = spline_optimum(robot, path, thermal, p, SplineOptions(knots=10))
+    prev = spline_optimum(robot, path, thermal, p, SplineOptions(limit_bound_knots=0, knots=10))
     heavier = robot.with_payload(Payload(mass=12.0, com=(0.0, 0.0, 0.05)))
     monkeypatch.setattr(refine, "_acceptable", lambda *args: False)
     with pytest.raises(InvalidInput, match="previous: its law fails"):
-        spline_refined(heavier, path, thermal, p, SplineOptions(knots=14), prev)
+        spline_refined(heavier, path, thermal, p, SplineOptions(limit_bound_knots=0, knots=14), prev)
 
 
 @pytest.mark.slow
@@ -209,3 +213,38 @@ def test_chained_duration_never_increases_up_to_120_knots(rx90, thermal, seed):
     counts = [8, 15, 30, 60, 120]
     for _, robot, path, p in _generated(rx90, thermal, 8, seed):
         _check_chain(robot, path, thermal, p, counts, spline_refinements(robot, path, thermal, p, counts))
+
+
+def test_a_limit_bound_optimum_is_refined_by_default(motions, thermal):
+    # 03: through 2 via points, the thermal budget far from binding: time-optimal tracking of the
+    # limits, whose switches 30 knots cannot follow (benchmarks: 0.5–1.6 % above 120 knots on via)
+    label, robot, path, p = motions[3]
+    fixed = spline_optimum(robot, path, thermal, p, SplineOptions(limit_bound_knots=0))
+    res = spline_optimum(robot, path, thermal, p)
+    assert refine.limit_bound(fixed, thermal) and fixed.info["knot_chain"] == [30]
+    assert res.info["knot_chain"] == [30, 60, 120], label
+    assert res.status is SolveStatus.OPTIMAL and res.stretch == 1.0
+    assert res.duration < fixed.duration * (1 - 1e-3)  # measured −0.7 %
+    # the same chain as spline_refinements, step for step
+    chain = spline_refinements(robot, path, thermal, p, [30, 60, 120])
+    assert res.duration == chain[-1].duration
+    assert worst(verify(robot, path, thermal, res.profile.time_law, p)) <= 1e-6
+    # no thermal model at all: limit-bound by definition
+    assert spline_optimum(robot, path, None).info["knot_chain"] == [30, 60, 120]
+
+
+def test_a_thermally_bound_optimum_is_left_at_its_knots(motions, thermal):
+    label, robot, path, p = motions[0]
+    fixed = spline_optimum(robot, path, thermal, p, SplineOptions(limit_bound_knots=0))
+    res = spline_optimum(robot, path, thermal, p)
+    assert not refine.limit_bound(fixed, thermal), label
+    assert res.info["knot_chain"] == [30] and res.duration == fixed.duration
+    assert np.array_equal(res.profile.time_law.knots, fixed.profile.time_law.knots)
+
+
+def test_the_refinement_target_is_checked():
+    with pytest.raises(InvalidInput, match="limit_bound_knots"):
+        SplineOptions(limit_bound_knots=2)
+    with pytest.raises(InvalidInput, match="limit_bound_knots"):
+        SplineOptions(limit_bound_knots=True)
+    assert SplineOptions(knots=200).limit_bound_knots == 120  # ≤ knots: nothing to refine

@@ -124,7 +124,9 @@ def test_iteration_limit_is_reported():
 
 
 def test_spline_optimum_reports_the_iteration_limit(rx90, six_dof_path, casing_model):
-    res = spline_optimum(rx90, six_dof_path, casing_model, options=SplineOptions(max_iter=2))
+    res = spline_optimum(
+        rx90, six_dof_path, casing_model, options=SplineOptions(limit_bound_knots=0, max_iter=2)
+    )
     # stopped early; if time was then stretched the status says repaired, the solver's is kept
     assert res.info["solver_status"] == "iteration_limit"
     assert res.status is (SolveStatus.REPAIRED if res.stretch > 1 else SolveStatus.ITERATION_LIMIT)
@@ -136,7 +138,7 @@ def test_spline_optimum_reports_the_iteration_limit(rx90, six_dof_path, casing_m
 def test_more_equalities_than_free_directions_stop_with_a_status(rx90, six_dof_path, casing_model, solver):
     """3 knots with zero end accelerations: DAQP refuses the sub-problem and SciPy's SLSQP
     diverges; the result is the feasible start with a status saying so, no exception."""
-    opt = SplineOptions(knots=3, zero_end_acceleration=True, solver=solver)
+    opt = SplineOptions(limit_bound_knots=0, knots=3, zero_end_acceleration=True, solver=solver)
     res = spline_optimum(rx90, six_dof_path, casing_model, options=opt)
     assert res.status is SolveStatus.SOLVER_STOPPED and "SLSQP" in res.info["solver_message"]
     assert np.isfinite(res.duration) and res.duration <= res.initial_duration * 1.01
@@ -147,8 +149,15 @@ def test_two_hundred_knots_need_no_slsqp_fallback(rx90, six_dof_path, casing_mod
     """At 200 knots DAQP used to give up on a sub-problem (exit flag 4) with equal-time knots;
     with the nested knots the own SQP solves it, to SciPy's SLSQP optimum."""
     robot = rx90.with_payload(Payload.point_mass(6.0))
-    ours = spline_optimum(robot, six_dof_path, casing_model, options=SplineOptions(knots=200))
-    ref = spline_optimum(robot, six_dof_path, casing_model, options=SplineOptions(knots=200, solver="scipy"))
+    ours = spline_optimum(
+        robot, six_dof_path, casing_model, options=SplineOptions(limit_bound_knots=0, knots=200)
+    )
+    ref = spline_optimum(
+        robot,
+        six_dof_path,
+        casing_model,
+        options=SplineOptions(limit_bound_knots=0, knots=200, solver="scipy"),
+    )
     assert ours.info["slsqp_fallbacks"] == 0
     assert ours.status is SolveStatus.OPTIMAL
     assert ours.duration <= ref.duration * (1 + 1e-6)
@@ -169,9 +178,11 @@ def test_a_stopped_sqp_hands_over_to_slsqp(rx90, six_dof_path, casing_model, mon
         return (*out[:3], SolveStatus.SOLVER_STOPPED, "stopped (test)", out[5])
 
     monkeypatch.setattr(solve_mod, "_solve_own", stops_once)
-    ours = spline_optimum(rx90, six_dof_path, casing_model)
+    ours = spline_optimum(rx90, six_dof_path, casing_model, options=SplineOptions(limit_bound_knots=0))
     monkeypatch.undo()
-    ref = spline_optimum(rx90, six_dof_path, casing_model, options=SplineOptions(solver="scipy"))
+    ref = spline_optimum(
+        rx90, six_dof_path, casing_model, options=SplineOptions(limit_bound_knots=0, solver="scipy")
+    )
     assert ours.info["slsqp_fallbacks"] == 1 and calls["n"] >= 1
     assert ours.status is SolveStatus.OPTIMAL
     assert ours.duration == pytest.approx(ref.duration, rel=1e-5)
@@ -205,8 +216,10 @@ def test_own_sqp_matches_slsqp(rx90, six_dof_path, axis1_path, casing_model, cas
         thermal = None
     elif case == "axis1":
         path, thermal = axis1_path, single_axis_model()
-    ours = spline_optimum(robot, path, thermal, options=SplineOptions(**options))
-    ref = spline_optimum(robot, path, thermal, options=SplineOptions(solver="scipy", **options))
+    ours = spline_optimum(robot, path, thermal, options=SplineOptions(limit_bound_knots=0, **options))
+    ref = spline_optimum(
+        robot, path, thermal, options=SplineOptions(limit_bound_knots=0, solver="scipy", **options)
+    )
     assert ours.status is SolveStatus.OPTIMAL, ours.info
     # equal within 1e-6, or shorter (both are densely re-checked feasible)
     assert ours.duration <= ref.duration * (1 + 1e-6)
@@ -215,7 +228,7 @@ def test_own_sqp_matches_slsqp(rx90, six_dof_path, axis1_path, casing_model, cas
 
 
 def test_finite_difference_gauss_newton_matches_the_analytic_one(rx90, six_dof_path, casing_model):
-    opt = SplineOptions()
+    opt = SplineOptions(limit_bound_knots=0)
     problem, h0 = _setup(rx90, six_dof_path, casing_model, None, opt)
     h, _ = _stretch_until_feasible(problem, h0)
     rows = _initial_working_set(problem, problem._state(h))
@@ -233,7 +246,7 @@ def test_finite_difference_gauss_newton_matches_the_analytic_one(rx90, six_dof_p
 
 def test_working_set_grows_inside_the_sqp(rx90, six_dof_path, casing_model):
     knots, h0 = _initial_shape(rx90, six_dof_path, 30)
-    problem = SplineProblem(rx90, six_dof_path, casing_model, knots, None, SplineOptions())
+    problem = SplineProblem(rx90, six_dof_path, casing_model, knots, None, SplineOptions(limit_bound_knots=0))
     h, _ = _stretch_until_feasible(problem, h0)
     rows = np.zeros(problem._n_con, dtype=bool)
     rows[problem._blocks["thermal"]] = True  # thermal rows only: the limits must join
@@ -280,7 +293,7 @@ def test_zero_end_accelerations_on_a_generated_via_motion_need_no_slsqp_fallback
     casing_model = default_thermal_model()
     motion = random_motions(rx90, 40, 15151)[33]
     robot = motion.robot(rx90)
-    opt = SplineOptions(knots=30, zero_end_acceleration=True)
+    opt = SplineOptions(limit_bound_knots=0, knots=30, zero_end_acceleration=True)
     ours = spline_optimum(robot, motion.path, casing_model, None, opt)
     ref = spline_optimum(robot, motion.path, casing_model, None, dataclasses.replace(opt, solver="scipy"))
     assert ours.info["slsqp_fallbacks"] == 0

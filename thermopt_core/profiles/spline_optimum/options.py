@@ -44,6 +44,11 @@ class SplineOptions:
     """Settings of :func:`spline_optimum`."""
 
     knots: int = 30
+    # A limit-bound optimum (no thermal row binding: time-optimal path tracking) rides a limit with
+    # switches that 30 knots cannot follow (0.5–1.6 % above the 120-knot optimum on via paths): it
+    # is refined along the nested chain, doubling the knots up to this count, each solve started
+    # from the previous optimum (:mod:`.refine`; t_f never increases). 0 (or ≤ knots): off.
+    limit_bound_knots: int = 120
     quadrature: Literal["gauss", "trapezoid"] = "gauss"
     # Gauss–Legendre nodes per piece; None: 6 on a straight path (heat to ~1e-15 relative at 30
     # knots, ~2e-10 at 8), 8 on a via path (its m, c, g vary more: ~1e-13 at 30 knots, ~2e-9 at 8)
@@ -71,6 +76,7 @@ class SplineOptions:
     def __post_init__(self) -> None:
         counts = (
             "knots",
+            "limit_bound_knots",
             "max_iter",
             "adaptive_points",
             "adapt_rounds",
@@ -87,6 +93,10 @@ class SplineOptions:
                 raise InvalidInput(f"{name}: a number, got {value!r}")
         if not 3 <= self.knots <= 400:
             raise InvalidInput(f"knots: between 3 and 400, got {self.knots}")
+        if not (self.limit_bound_knots == 0 or 3 <= self.limit_bound_knots <= 400):
+            raise InvalidInput(
+                f"limit_bound_knots: 0 (off) or between 3 and 400, got {self.limit_bound_knots}"
+            )
         if self.max_iter < 1 or self.adapt_rounds < 0:
             raise InvalidInput(
                 f"max_iter: at least 1, adapt_rounds: at least 0, got {self.max_iter}, {self.adapt_rounds}"

@@ -38,9 +38,14 @@ def spline_optimum(
     """
     if options is not None and not isinstance(options, SplineOptions):
         raise InvalidInput(f"options: a SplineOptions, got {type(options).__name__}")
-    _check_inputs(robot, path, thermal, resource, options or SplineOptions())
+    opt = options or SplineOptions()
+    _check_inputs(robot, path, thermal, resource, opt)
+    # (the nested refinement builds on this module's solve: imported here, not at the top)
+    from .refine import refined_if_limit_bound
+
     with single_threaded_blas():
-        return _spline_optimum(robot, path, thermal, resource, options)
+        result = _spline_optimum(robot, path, thermal, resource, opt)
+        return refined_if_limit_bound(robot, path, thermal, resource, opt, result)
 
 
 def _check_inputs(robot, path, thermal, resource, opt: SplineOptions) -> None:
@@ -85,7 +90,9 @@ _setup_lock = threading.Lock()
 
 def _structure_key(opt: SplineOptions) -> SplineOptions:
     """``opt`` less the settings that do not change the problem's set-up."""
-    return dataclasses.replace(opt, solver="scipy", gradient="analytic", tol=0.0, max_iter=1, verify_dt=0.0)
+    return dataclasses.replace(
+        opt, solver="scipy", gradient="analytic", tol=0.0, max_iter=1, verify_dt=0.0, limit_bound_knots=0
+    )
 
 
 def _setup(robot, path, thermal, resource, opt: SplineOptions) -> tuple[SplineProblem, np.ndarray]:
