@@ -46,12 +46,13 @@ class GenRow:
     copp: float | None
     copp_worst: float | None
     copp_s: float
+    knots: int  # of the law returned: 30, or the end of the limit-bound refinement chain
 
 
 def measure_generated(m, base, thermal, viscous_constraint, work) -> GenRow:
     robot, path = m.robot(base), m.path
     p = thermal_resource(robot, m, thermal)
-    opt = SplineOptions(knots=30)
+    opt = SplineOptions(knots=30)  # the defaults: a limit-bound optimum refined to 120 knots
 
     def solve():
         return spline_optimum(robot, path, thermal, p, opt)
@@ -84,6 +85,7 @@ def measure_generated(m, base, thermal, viscous_constraint, work) -> GenRow:
         t_cop,
         w_cop,
         cop.seconds,
+        res.info["knot_chain"][-1],
     )
 
 
@@ -94,7 +96,7 @@ def _f(x, fmt: str) -> str:
 def print_generated(rows: list[GenRow]) -> None:
     print("\n### Generated motions: ours vs toppra-derated and COPP (issue 15)\n")
     print(
-        "| motion | via | thermal | ours t_f (s) | status | stretch − 1 | ours worst "
+        "| motion | via | thermal | ours t_f (s) | status (knots) | stretch − 1 | ours worst "
         "| cold / warm (ms; ×reference) "
         "| toppra-derated t_f (s) | worst | **toppra / ours** | COPP t_f (s) | worst | **COPP / ours** |"
     )
@@ -103,7 +105,8 @@ def print_generated(rows: list[GenRow]) -> None:
         rt = r.toppra / r.ours if r.toppra else None
         rc = r.copp / r.ours if r.copp else None
         print(
-            f"| {r.label} | {r.via} | {r.thermal} | {r.ours:.4f} | {r.status} | {r.stretch - 1:.1e} "
+            f"| {r.label} | {r.via} | {r.thermal} | {r.ours:.4f} | {r.status} ({r.knots}) "
+            f"| {r.stretch - 1:.1e} "
             f"| {r.ours_worst:+.1e} | {r.timing.cold * 1e3:.1f} / {r.timing.warm * 1e3:.1f} "
             f"(×{r.timing.cold_ratio:.2f} / ×{r.timing.warm_ratio:.2f}) | {_f(r.toppra, '.4f')} "
             f"| {_f(r.toppra_worst, '+.1e')} | **{_f(rt, '.4f')}** | {_f(r.copp, '.4f')} "
@@ -130,7 +133,7 @@ def print_generated(rows: list[GenRow]) -> None:
         f" Peers' wall time per motion (all bisection steps, {STATIONS} stations): toppra median "
         f"{_ms(rows, 'toppra_s', '.2f')} s, COPP median {_ms(rows, 'copp_s', '.2f')} s."
     )
-    print(summary("solve times, 30 knots", [r.timing for r in rows]))
+    print(summary("solve times, defaults (30 knots, limit-bound refined to 120)", [r.timing for r in rows]))
     for peer in ("toppra", "copp"):
         print(ratio_check(rows, peer))
 
@@ -184,12 +187,14 @@ def run_generated(base, thermal, viscous_constraint, count: int, seed: int) -> l
     return rows
 
 
-def time_ours(base, thermal, count: int, seed: int, repeat: int = 7) -> list[Timing]:
-    """Solve times only (no peers, no verifier) at 30 knots on the generated motions: cold (the
+def time_ours(base, thermal, count: int, seed: int, repeat: int = 7, refine: bool = False) -> list[Timing]:
+    """Solve times only (no peers, no verifier) at 30 knots on the generated motions (``refine``:
+    at the defaults, a limit-bound optimum refined to 120 knots): cold (the
     first call for fresh robot and path objects: knots, path coefficients, index arrays not yet
     cached) and warm (median of ``repeat`` further calls), each also as a ratio to the reference
     computation of :mod:`_timing` timed around it."""
     work = reference_workload(base)
+    opt = SplineOptions(knots=30, limit_bound_knots=120 if refine else 0)
     rows: list[tuple[int, Timing]] = []
     fallbacks = 0
     for m in random_motions(base, count, seed=seed):
@@ -197,7 +202,7 @@ def time_ours(base, thermal, count: int, seed: int, repeat: int = 7) -> list[Tim
         p = thermal_resource(robot, m, thermal)
 
         def solve(robot=robot, path=path, p=p):
-            return spline_optimum(robot, path, thermal, p)
+            return spline_optimum(robot, path, thermal, p, opt)
 
         timing, res = measure(solve, solve, work, repeat)
         fallbacks += res.info["slsqp_fallbacks"]

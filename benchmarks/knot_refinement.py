@@ -32,7 +32,7 @@ def t_last(robot, m, th, p, n: int) -> float:
     """Wall time of one independent solve at ``n`` knots (set-up included)."""
     solve_mod._setup_cache.clear()
     t0 = time.perf_counter()
-    spline_optimum(robot, m.path, th, p, SplineOptions(knots=n))
+    spline_optimum(robot, m.path, th, p, SplineOptions(knots=n, limit_bound_knots=0))
     return time.perf_counter() - t0
 
 
@@ -59,7 +59,8 @@ def main() -> None:
     for m, robot, p in motions:
         solve_mod._setup_cache.clear()
         t0 = time.perf_counter()
-        ind = [spline_optimum(robot, m.path, th, p, SplineOptions(knots=n)) for n in counts]
+        fixed = [SplineOptions(knots=n, limit_bound_knots=0) for n in counts]
+        ind = [spline_optimum(robot, m.path, th, p, o) for o in fixed]
         t_ind = time.perf_counter() - t0
         solve_mod._setup_cache.clear()
         t0 = time.perf_counter()

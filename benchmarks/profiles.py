@@ -281,10 +281,12 @@ def _timed(fn) -> tuple[object, float]:
 
 
 def measure(label, path, robot, thermal) -> Row:
-    fd_opt = SplineOptions(gradient="finite-difference")
+    # one 30-knot optimum, as the table's targets say (no limit-bound refinement)
+    fd_opt = SplineOptions(gradient="finite-difference", limit_bound_knots=0)
+    opt = SplineOptions(limit_bound_knots=0)
 
     def ours():
-        return spline_optimum(robot, path, thermal)
+        return spline_optimum(robot, path, thermal, options=opt)
 
     def ours_fd():
         return spline_optimum(robot, path, thermal, options=fd_opt)
@@ -298,7 +300,7 @@ def measure(label, path, robot, thermal) -> Row:
         blocks_fd.append(median_time(ours_fd, repeat=n_fd, warmup=0))
     t_ours, t_fd = statistics.median(blocks), statistics.median(blocks_fd)
     n_ours, n_fd = n_ours * ROUNDS, n_fd * ROUNDS
-    no_thermal = spline_optimum(robot, path, None)
+    no_thermal = spline_optimum(robot, path, None, options=opt)
 
     top = Toppra(robot, path)
     full = top.solve()
@@ -420,7 +422,8 @@ def _probe() -> None:
     robot = default_rx90()
     path = builtin_task("pick_and_place_9").resolve(robot)[0].path
     thermal = default_thermal_model()
-    print(median_time(lambda: spline_optimum(robot, path, thermal), repeat=10, warmup=1) * 1e3)
+    opt = SplineOptions(limit_bound_knots=0)
+    print(median_time(lambda: spline_optimum(robot, path, thermal, options=opt), repeat=10, warmup=1) * 1e3)
 
 
 def main() -> None:

@@ -44,7 +44,7 @@ def main(argv: list[str] | None = None) -> int:
             for scale in SCALES:
                 resource = None if motion.thermal == "inactive" and scale == 1.0 else own * scale
                 for zea in (False, True):
-                    options = SplineOptions(knots=args.knots, zero_end_acceleration=zea)
+                    options = SplineOptions(knots=args.knots, zero_end_acceleration=zea, limit_bound_knots=0)
                     try:
                         r = spline_optimum(robot, motion.path, thermal, resource, options)
                     except InfeasibleBudgetError:
