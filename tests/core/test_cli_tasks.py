@@ -40,6 +40,14 @@ def test_profile_analytic_refuses_multi_axis_motions():
     assert r.returncode == 2 and "one joint" in r.stderr and "Traceback" not in r.stderr
 
 
+def test_profile_reports_its_knot_chain_and_checks_the_refinement_target():
+    # simple's motion repeated alone is thermally bound: not refined, one count in the chain
+    out = json.loads(_run("profile", "--task", "simple", "--generator", "spline", "--json").stdout)
+    assert out["knot_chain"] == [30] and out["knots"] == 30
+    r = _run("profile", "--task", "simple", "--limit-bound-knots", "2")
+    assert r.returncode == 2 and "--limit-bound-knots" in r.stderr and "Traceback" not in r.stderr
+
+
 def test_profile_bad_motion_index():
     r = _run("profile", "--task", "simple", "--motion", "7")
     assert r.returncode == 2 and "--motion" in r.stderr
