@@ -196,3 +196,22 @@ def test_straight_path_has_no_reversal_knots(rx90):
     )
     assert joint_reversals(path).size == 0
     assert knot_placement(rx90, path, 30)[0].size == 30
+
+
+def test_a_profile_no_stretch_repairs_is_refused_not_stretched_without_end(rx90):
+    """A review's two-level bounds search (heavy_hold at T_max 49 °C): an 8 kg part whose heat grows
+    as the motion slows, a resource below it, the optimum 2.4e-10 over its budget on the dense check
+    and running back by 1e-5. The stretch's doubling steps took the motion to 10⁴ s of 1 ms samples
+    (24 GB); past ×1.5 it is no repair, and the budget is refused as unmet."""
+    from thermopt_core.profiles import InfeasibleBudgetError
+    from thermopt_core.robot import Payload
+
+    robot = rx90.with_payload(Payload.point_mass(8.0, 0.1))
+    thermal = default_thermal_model().with_limits(t_max_c=49.0)
+    path = LinearPath(
+        np.array([0.0, -1.3, -1.1, 0.0, -0.7, 0.0]), np.array([0.6, -0.2, -1.3, 0.0, -1.6, 0.0])
+    )
+    p = np.array([-3.7442746008149186, 14.609012196856117, -14.693877386884662])
+    p = np.concatenate([p, [-3.878868138686291, 8.094776371209, -0.44598661801987566]])
+    with pytest.raises(InfeasibleBudgetError, match="no stretch up to"):
+        spline_optimum(robot, path, thermal, p, SplineOptions(limit_bound_knots=0, limit_margin=0.036914))

@@ -222,15 +222,21 @@ def test_a_limit_bound_optimum_is_refined_by_default(motions, thermal):
     fixed = spline_optimum(robot, path, thermal, p, SplineOptions(limit_bound_knots=0))
     res = spline_optimum(robot, path, thermal, p)
     assert refine.limit_bound(fixed, thermal) and fixed.info["knot_chain"] == [30]
-    assert res.info["knot_chain"] == [30, 60, 120], label
+    assert res.info["knot_chain"] == [30, 120], label
     assert res.status is SolveStatus.OPTIMAL and res.stretch == 1.0
     assert res.duration < fixed.duration * (1 - 1e-3)  # measured −0.7 %
-    # the same chain as spline_refinements, step for step
-    chain = spline_refinements(robot, path, thermal, p, [30, 60, 120])
+    # the step of spline_refinements from the same optimum; its counts are both solves'
+    chain = spline_refinements(robot, path, thermal, p, [30, 120])
     assert res.duration == chain[-1].duration
+    assert res.iterations == chain[0].iterations + chain[1].iterations
+    assert res.initial_duration == fixed.initial_duration
+    # a step through 60 knots ends at the same vertex (to the SQP's tolerance)
+    assert res.duration == pytest.approx(
+        spline_refinements(robot, path, thermal, p, [30, 60, 120])[-1].duration, rel=1e-9
+    )
     assert worst(verify(robot, path, thermal, res.profile.time_law, p)) <= 1e-6
     # no thermal model at all: limit-bound by definition
-    assert spline_optimum(robot, path, None).info["knot_chain"] == [30, 60, 120]
+    assert spline_optimum(robot, path, None).info["knot_chain"] == [30, 120]
 
 
 def test_a_thermally_bound_optimum_is_left_at_its_knots(motions, thermal):

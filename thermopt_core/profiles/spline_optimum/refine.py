@@ -23,7 +23,7 @@ from ...robot import RobotModel
 from ...thermal import ThermalModel
 from ..base import Profile
 from ..spline import SplineTimeLaw, time_law_values
-from .options import SolveStatus, SplineOptions, SplineResult
+from .options import InfeasibleBudgetError, SolveStatus, SplineOptions, SplineResult
 from .solve import _check_inputs, _optimised, _setup, spline_optimum
 from .verify import DENSE_MONOTONE_TOL, _dense_ok, dense_violation
 
@@ -157,7 +157,7 @@ def _refined(robot, path, thermal, resource, opt, previous: SplineResult, carry:
     state0 = problem._state(h_start)
     try:
         result = _optimised(robot, path, thermal, problem, h_start, 1, state0)
-    except RuntimeError:  # no stretch passes the dense check
+    except (RuntimeError, InfeasibleBudgetError):  # no stretch passes the dense check
         result = None
     if result is not None and _acceptable(result, previous, opt):
         result.info.update(refined_from=n_previous, kept_previous=False)
@@ -284,24 +284,28 @@ def refined_if_limit_bound(
     options: SplineOptions,
     result: SplineResult,
 ) -> SplineResult:
-    """``result`` (at ``options.knots``) refined along the nested chain — the knots doubled up to
-    ``options.limit_bound_knots``, each solve from the previous optimum — when it is ``optimal``
-    and :func:`limit_bound`; each step is taken only if it is ``optimal`` and shorter, so the
-    duration never increases and the status stays ``optimal``. ``info["knot_chain"]``: the knot
-    counts solved (one entry: not refined). A time-optimal motion rides a limit with switches
-    that a spline on few knots cannot follow: on generated via-point motions the 30-knot optimum
-    is 0.5–1.6 % above the 120-knot one, straight ones 0.03–0.2 %."""
+    """``result`` (at ``options.knots``) refined to ``options.limit_bound_knots`` knots — one
+    nested step, :func:`spline_refined` from that optimum — when it is ``optimal`` and
+    :func:`limit_bound`; the step is taken only if it is ``optimal`` and no longer, so the duration
+    never increases and the status stays ``optimal``. ``info["knot_chain"]``: the knot counts
+    solved (one entry: not refined); ``iterations``, ``evaluations``, ``info["slsqp_fallbacks"]``
+    count both solves, ``initial_duration`` is the first one's start. A time-optimal motion rides a
+    limit with switches that a spline on few knots cannot follow: on generated via-point motions
+    the 30-knot optimum is 0.5–1.7 % above the 120-knot one, straight ones 0.03–0.3 % (a step
+    through 60 knots ends at the same t_f to 1e-11, 5–40 % slower)."""
     chain = [options.knots]
-    if options.limit_bound_knots > options.knots and result.status is SolveStatus.OPTIMAL:
-        if limit_bound(result, thermal):
-            n = options.knots
-            while n < options.limit_bound_knots:
-                n = min(2 * n, options.limit_bound_knots)
-                step = dataclasses.replace(options, knots=n, limit_bound_knots=0)
-                refined = _refined(robot, path, thermal, resource, step, result, False)
-                if refined.info.get("kept_previous") or refined.status is not SolveStatus.OPTIMAL:
-                    break
-                result = refined
-                chain.append(n)
+    target = options.limit_bound_knots
+    if target > options.knots and result.status is SolveStatus.OPTIMAL and limit_bound(result, thermal):
+        step = dataclasses.replace(options, knots=target, limit_bound_knots=0)
+        refined = _refined(robot, path, thermal, resource, step, result, False)
+        if not refined.info.get("kept_previous") and refined.status is SolveStatus.OPTIMAL:
+            refined.info["slsqp_fallbacks"] += result.info["slsqp_fallbacks"]
+            result = dataclasses.replace(
+                refined,
+                iterations=result.iterations + refined.iterations,
+                evaluations=result.evaluations + refined.evaluations,
+                initial_duration=result.initial_duration,
+            )
+            chain.append(target)
     result.info["knot_chain"] = chain
     return result

@@ -20,6 +20,7 @@ from ...thermal import ThermalModel
 from ..base import MONOTONE_TOL
 from ..spline import SplineTimeLaw
 from .knots import joint_reversals, path_breaks
+from .options import InfeasibleBudgetError
 
 __all__ = [
     "DENSE_LIMIT_TOL",
@@ -36,6 +37,8 @@ __all__ = [
 # feasibility tolerance is the same 1e-9) — relative to budget·t_f that is 1e-9 / t_f.
 DENSE_LIMIT_TOL = 1e-9
 DENSE_THERMAL_TOL = 1e-9
+# The largest uniform stretch of time the dense re-check applies as a repair (status "repaired").
+MAX_VERIFY_STRETCH = 1.5
 # −min λ̇·t_f: a law running back along the path by more than this is not a solution (below it,
 # Profile.sample reads the law as at rest)
 DENSE_MONOTONE_TOL = MONOTONE_TOL
@@ -203,7 +206,7 @@ def _verify_and_stretch(
     first = None
     stretch, step = 1.0, 1e-6
     lo = 1.0
-    for _ in range(60):
+    while True:
         law = SplineTimeLaw(knots, h * stretch)
         violation = check(law)
         first = violation if first is None else first
@@ -213,10 +216,14 @@ def _verify_and_stretch(
         need = 1.0 + max(violation.get("velocity", 0.0), 0.0)  # q̇ ∝ 1/k
         stretch = max(stretch * need, 1.0 + step)
         step *= 2
-    else:
-        raise RuntimeError(
-            f"the optimised profile violates its constraints on the dense check grid: {violation}"
-        )
+        if stretch > MAX_VERIFY_STRETCH:
+            # Not a repair any more: a heat that grows as the motion slows (a load held against
+            # gravity) fails at every stretch, and the doubling steps once ran a motion to 10⁴ s of
+            # 1 ms samples (24 GB, a review's two-level bounds search).
+            raise InfeasibleBudgetError(
+                "the optimised profile fails its dense re-check and no stretch up to "
+                f"×{MAX_VERIFY_STRETCH:g} repairs it: {first}"
+            )
     hi = stretch
     while hi > 1.0 and hi / lo - 1 > 1e-6 and lo > 1.0 - 1e-15:
         mid = (lo + hi) / 2
