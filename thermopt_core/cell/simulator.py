@@ -191,7 +191,14 @@ class SimulatedCell:
                 raise TypeError(type(seg).__name__)
             n = math.ceil(duration / dt - 1e-9)
             if n > 0:
-                hold = self._true_robot(true_kg, com).gravity(q)[0]
+                robot = self._true_robot(true_kg, com)
+                hold = robot.gravity(q)[0]
+                if np.any(np.abs(hold) > robot.peak_torque * (1 + 1e-9)):
+                    # holding still is a hard limit too: a part whose weight alone passes a peak
+                    j = int(np.argmax(np.abs(hold) / robot.peak_torque))
+                    events.append(
+                        f"{label}: joint_{j + 1} torque above its peak holding still ({abs(hold[j]):.1f} N·m)"
+                    )
                 chunks_q.append(np.tile(q, (n, 1)))
                 chunks_qd.append(np.zeros((n, q.size)))
                 chunks_qdd.append(np.zeros((n, q.size)))

@@ -336,26 +336,48 @@ class Task(_Strict):
         problems: list[tuple[str, str]] = []
         seen: set[int] = set()
         lam = np.linspace(0.0, 1.0, _HOLD_SAMPLES)
-        for m in motions:
-            kg = m.true_payload_kg if true_mass else m.declared_payload_kg
-            if m.grip_index is None or kg <= 0 or m.grip_index in seen:
+        # every motion carrying a part (its path sampled), every hold of one (where it stands)
+        places = [
+            (
+                m.grip_index,
+                m.true_payload_kg,
+                m.declared_payload_kg,
+                m.payload_com_m,
+                m.path.sample(lam).q,
+                f"cycle[{m.index}] ('{m.label}')",
+            )
+            for m in motions
+        ]
+        places += [
+            (
+                h.grip_index,
+                h.true_payload_kg,
+                h.declared_payload_kg,
+                h.payload_com_m,
+                h.q[None],
+                f"cycle[{h.cycle_index}] (at rest)",
+            )
+            for h in self.holds()
+        ]
+        for grip_index, true_kg, declared_kg, com, q, where in places:
+            kg = true_kg if true_mass else declared_kg
+            if grip_index is None or kg <= 0 or grip_index in seen:
                 continue
-            grip = self.cycle[m.grip_index]
+            grip = self.cycle[grip_index]
             assert isinstance(grip, Gripper)
             field = "mass_kg" if true_mass or grip.declared_mass_kg is None else "declared_mass_kg"
-            carrying = robot.with_payload(Payload.point_mass(kg, m.payload_com_m))
-            over = np.abs(carrying.gravity(m.path.sample(lam).q)) / robot.peak_torque
+            carrying = robot.with_payload(Payload.point_mass(kg, com))
+            over = np.abs(carrying.gravity(q)) / robot.peak_torque
             k, j = np.unravel_index(int(np.argmax(over)), over.shape)
             if over[k, j] > 1.0:
-                seen.add(m.grip_index)
+                seen.add(grip_index)
                 torque = over[k, j] * robot.peak_torque[j]
                 problems.append(
                     (
-                        f"cycle[{m.grip_index}].{field}",
-                        f"the robot cannot hold {kg:g} kg at {m.payload_com_m:g} m beyond the flange on "
-                        f"cycle[{m.index}] ('{m.label}'): {robot.joint_names[j]}'s gravity torque "
-                        f"{torque:.0f} N·m is over its {robot.peak_torque[j]:.0f} N·m peak at any speed; "
-                        "lower the mass or com_offset_m",
+                        f"cycle[{grip_index}].{field}",
+                        f"the robot cannot hold {kg:g} kg at {com:g} m beyond the flange on {where}: "
+                        f"{robot.joint_names[j]}'s gravity torque {torque:.0f} N·m is over its "
+                        f"{robot.peak_torque[j]:.0f} N·m peak at any speed; lower the mass or com_offset_m",
                     )
                 )
         return problems

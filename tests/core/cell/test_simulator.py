@@ -185,3 +185,21 @@ def test_a_plant_without_a_steady_state_names_the_actuator():
     tau[:, 4] = 400.0  # 13× the wrist's peak, held: its copper losses outgrow its cooling
     with pytest.raises(PlantError, match="actuator 5"):
         plant.steady_state(plant.load(t, tau, np.zeros_like(tau)))
+
+
+def test_holding_a_part_over_a_peak_is_a_limit_event():
+    # The part declared 3 kg, 16 kg in truth, held 10 s with the arm out: J2's gravity torque alone is
+    # 1.04× its peak while the robot stands still. The controller's events only watched motions.
+    from thermopt_core.cell.protocol import CycleCommand
+
+    from ..cell.test_task import _held_only
+
+    doc = _held_only(16.0, declared=3.0)
+    doc["cycle"][0]["com_offset_m"] = 0.0
+    m = SimulatedCell(load_task(doc), seed=0, settings=QUIET).execute(CycleCommand.nominal())
+    held = [e for e in m.events if "holding still" in e]
+    assert held and all("joint_2" in e for e in held), m.events
+    assert not any(
+        "holding still" in e
+        for e in SimulatedCell(load_task(_held_only(3.0)), seed=0).execute(CycleCommand.nominal()).events
+    )

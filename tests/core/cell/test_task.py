@@ -237,3 +237,28 @@ def test_a_heavy_part_the_joints_can_hold_is_accepted(rx90):
     load_task(_carrying(lo * 0.999, 0.05)[0]).resolve(rx90)
     with pytest.raises(TaskError):
         load_task(_carrying(hi * 1.001, 0.05)[0]).resolve(rx90)
+
+
+def _held_only(mass_kg, declared=None):
+    """A part gripped, held 10 s with the arm out, released: no motion carries it (review 15)."""
+    grip = {"kind": "gripper", "action": "grip", "mass_kg": mass_kg, "com_offset_m": 0.1, "duration_s": 0.2}
+    if declared is not None:
+        grip["declared_mass_kg"] = declared
+    return {
+        "name": "hold_only",
+        "poses": {"out": [0.0, -1.2, -0.2, 0.0, -0.3, 0.0], "in": [0.5, -0.3, -1.5, 0.0, -0.9, 0.0]},
+        "start": "out",
+        "cycle": [
+            grip,
+            {"kind": "pause", "duration_s": 10.0},
+            {"kind": "gripper", "action": "release", "duration_s": 0.2},
+            {"kind": "motion", "target": "in"},
+            {"kind": "motion", "target": "out"},
+        ],
+    }
+
+
+def test_a_part_held_but_never_carried_is_checked_where_it_is_held(rx90):
+    problems = _problems(_held_only(30.0), rx90)
+    assert list(problems) == ["cycle[0].mass_kg"] and "(at rest)" in problems["cycle[0].mass_kg"]
+    load_task(_held_only(3.0)).resolve(rx90)
