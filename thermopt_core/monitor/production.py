@@ -34,7 +34,7 @@ from scipy.stats import norm
 
 from ..cell import CycleCommand, SimulatedCell
 from ..errors import InvalidInput
-from ..thermal.model import ThermalModel, cycle_integrals
+from ..thermal.model import ThermalModel, ThermalModelError, cycle_integrals
 from ..thermal.transient import TransientModel
 from .estimator import StabilisedEstimate, StabilisedEstimator
 
@@ -346,16 +346,18 @@ class ProductionMonitor:
         return raised
 
     # ----- re-optimisation ------------------------------------------------------------------------
-    def corrected_model(self) -> ThermalModel:
-        """The steady-state model corrected by the learnt offset (γ + δ), at the forecast ambient and
-        T_max − margin: what a re-optimisation must respect."""
+    def corrected_model(self, horizon_h: float | None = None) -> ThermalModel:
+        """The steady-state model corrected by the learnt offset (γ + δ), at the ambient forecast
+        ``horizon_h`` ahead (default lookahead + cooldown: the new setting must hold until the next
+        automatic re-optimisation may come) and T_max − margin: what a re-optimisation must respect.
+        Raises :class:`ThermalModelError` when T_max − margin is not above that ambient + γ."""
         cfg = self.config
         est = self.last_estimate
         offset = np.zeros(self.thermal.n_points) if est is None else est.offset_k
         amb_now, amb_ahead = self.ambient_forecast()
-        # The new setting must hold until the next automatic re-optimisation may come.
         rate = (amb_ahead - amb_now) / max(cfg.lookahead_h, 1e-9) if cfg.lookahead_h > 0 else 0.0
-        amb_target = amb_now + rate * (cfg.lookahead_h + cfg.reoptimise_cooldown_h)
+        horizon = cfg.lookahead_h + cfg.reoptimise_cooldown_h if horizon_h is None else horizon_h
+        amb_target = amb_now + rate * horizon
         return replace(
             self.thermal,
             gamma=self.thermal.gamma + offset,
@@ -371,7 +373,21 @@ class ProductionMonitor:
         self.reoptimise_requested = False
         if self.problem_factory is None:
             raise InvalidInput("reoptimise: the monitor was built without a problem (no parameters to tune)")
-        corrected = self.corrected_model()
+        cfg = self.config
+        # A trend carried forward past the end of a ramp can put the target ambient where no cycle
+        # holds T_max (a review: 69 °C forecast, the ramp stopping at 45 °C): the shorter horizons
+        # then, and if even the ambient now leaves no budget, no re-optimisation at all.
+        corrected, why = None, ""
+        for horizon in (None, cfg.lookahead_h, 0.0):
+            try:
+                corrected = self.corrected_model(horizon)
+                break
+            except ThermalModelError as exc:
+                why = str(exc)
+        if corrected is None:
+            return self._gentlest(
+                f"no re-optimisation: T_max − margin leaves no budget at the ambient now ({why})"
+            )
         problem = self.problem_factory(corrected)
         before = self.cycle_time_s or math.nan
         opt = CellOptimisation(
@@ -401,6 +417,19 @@ class ProductionMonitor:
                 f"{stop_reason}; no feasible setting: the gentlest settings (every descriptor at its "
                 "floor) run until the operator re-optimises"
             )
+        return self._record(before, after, corrected, stop_reason, list(result.x_best))
+
+    def _gentlest(self, reason: str) -> _Reoptimisation:
+        """The gentlest bang-zero-bang settings run (every descriptor at its floor), recorded."""
+        from ..optimize.problems import BangZeroBangTuning
+
+        problem = self.problem_factory(self.thermal)  # the task and the planner's robot
+        before = self.cycle_time_s or math.nan
+        self.command = BangZeroBangTuning(problem.task, problem.planner.robot, self.thermal).slowest_command()
+        self.x = None
+        return self._record(before, math.nan, self.thermal, f"{reason}; the gentlest settings run", [])
+
+    def _record(self, before, after, corrected: ThermalModel, stop_reason: str, x: list) -> _Reoptimisation:
         rec = _Reoptimisation(
             t_h=self.t_h,
             cycle_time_before_s=before,
@@ -408,7 +437,7 @@ class ProductionMonitor:
             t_amb_c=float(corrected.t_amb_c[0]),
             offset_k=(corrected.gamma - self.thermal.gamma).tolist(),
             stop_reason=stop_reason,
-            x=list(result.x_best),
+            x=x,
         )
         self.history.reoptimisations.append(rec)
         # The optimisation's cycles carried no temperature readings: the filter is carried over their time.

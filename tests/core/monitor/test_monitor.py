@@ -266,3 +266,20 @@ def test_a_cycle_over_a_hard_limit_raises_a_limit_event_alarm():
     assert limit and limit[0].point == "carry" and "hard limit" in limit[0].message
     assert len(limit) == len({a.point for a in limit})  # once per motion while it goes on
     assert json.loads(json.dumps(summarize(mon)["alarms"]))  # no NaN in what the API stores
+
+
+def test_a_trend_carried_past_any_budget_does_not_end_the_run():
+    """`monitor --task simple --hours 3 --ambient-ramp 20 --ramp-start-h 1 --ramp-hours 1
+    --reoptimise` stopped with exit 2 at 1.7 h (review 15): the trend carried 1.5 h forward put the
+    target ambient at 69 °C, where T_max − margin is under T_amb + γ, and the model's error escaped
+    the re-optimisation. Shorter horizons are tried, and if none leaves a budget the gentlest
+    settings run."""
+    from thermopt_core.cell.ambient import AmbientRamp
+
+    ambient = AmbientProfile(ramps=(AmbientRamp(start_h=1.0, duration_h=1.0, delta_k=20.0),))
+    config = MonitorConfig(hours=3.0, reoptimise=True, reoptimise_cycles=6)
+    mon = build_monitor(builtin_task("simple"), ambient=ambient, config=config, seed=0)
+    mon.run()
+    first = mon.history.reoptimisations[0]
+    # the lookahead's forecast (the review's 69 °C was lookahead + cooldown)
+    assert first.t_amb_c < 55.0 and math.isfinite(first.cycle_time_after_s), first
