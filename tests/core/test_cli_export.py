@@ -54,3 +54,37 @@ def test_a_seed_outside_numpys_range_exits_2(bad):
     with pytest.raises(SystemExit) as exit_:
         main(["simulate", "--task", "simple", "--cycles", "1", "--seed", bad])
     assert exit_.value.code == 2
+
+
+def test_an_export_without_an_answer_lists_no_motions(tmp_path):
+    """A run with no answer exported the task's own settings as its motions (review 15: 1.2 K over
+    T_max, run by the monitor as if they were one)."""
+    import json
+    import subprocess
+    import sys
+
+    from tests.core.cell.test_task import _held_only
+
+    doc = _held_only(16.0, declared=3.0)  # held over J2's peak: no factor keeps every limit
+    doc["cycle"][0]["com_offset_m"] = 0.0
+    task = tmp_path / "held.json"
+    task.write_text(json.dumps(doc))
+    stem = tmp_path / "run"
+    args = [
+        "optimize",
+        "--task",
+        str(task),
+        "--method",
+        "uniform",
+        "--max-cycles",
+        "10",
+        "--export",
+        str(stem),
+    ]
+    r = subprocess.run(
+        [sys.executable, "-m", "thermopt_core.cli", *args], capture_output=True, text=True, timeout=300
+    )
+    assert r.returncode == 0, r.stderr
+    out = json.loads((tmp_path / "run.json").read_text())
+    assert out["result"]["status"] == "infeasible" and out["result"]["x_best"] == []
+    assert out["motions"] == []

@@ -180,6 +180,8 @@ def run(args: argparse.Namespace) -> int:
             f"  uniform derating: {result.uniform_cycle_time_s:.3f} s; gain over it {100 * g:.1f} %"
             + ("" if result.answer_source != "uniform" else " (its settings are the answer)")
         )
+    elif args.method != "uniform" and not (args.no_baseline or args.pure):
+        print("  uniform derating: no answer (no common factor kept every limit); no gain over it to state")
     print(
         f"  executed cycles over a limit: {result.violations} ({result.limit_events} with a torque or "
         f"velocity event); screened candidates: {result.screened}"
@@ -221,8 +223,14 @@ def run(args: argparse.Namespace) -> int:
         if np.max(over) > 0:
             # A gain far below 0 reads as a defect; it is the price of a task whose own cycle overheats.
             i = int(np.argmax(over))
+            if not math.isfinite(result.optimized_cycle_time_s):
+                why = "no answer stays inside"
+            elif result.optimized_cycle_time_s > result.nominal_cycle_time_s:
+                why = "the answer is slower than them to stay inside"
+            else:
+                why = "the answer is faster than them and stays inside"
             print(
                 f"  the task's own settings stabilise at {own[i]:.1f} °C at point {i + 1}, "
-                f"{over[i]:.1f} K over T_max: the answer is slower than them to stay inside"
+                f"{over[i]:.1f} K over T_max: {why}"
             )
     return 0

@@ -60,6 +60,13 @@ class SettingsExport:
         t_max = _finite_list(r["t_max_c"], "t_max_c")
         if not t_max:
             raise InvalidInput("settings: result.t_max_c is empty")
+        if not x and not command.motions:
+            # (an infeasible run: its export lists the task's own settings, which it could not keep)
+            raise InvalidInput(
+                f"settings: the export holds no answer (result.status {r.get('status')!r}, result.x_best "
+                "and result.command empty); nothing to run — re-optimise, or monitor the task's own "
+                "settings without --settings"
+            )
         if problem == "uniform" or r.get("answer_source") == "uniform" or not x:
             # The uniform derating's settings (alone, or standing as a method's answer): the
             # re-optimisation tunes them as bang-zero-bang descriptors, from the task's own.

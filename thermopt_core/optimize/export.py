@@ -80,6 +80,9 @@ def export_trajectory_csv(
 
 
 def export_result_json(problem: CellProblem, result: OptimisationResult) -> str:
-    """The result with per-motion descriptors, as one JSON document."""
-    doc = {"result": result.to_dict(), "motions": export_descriptors(problem, result)}
+    """The result with per-motion descriptors, as one JSON document; a run without an answer lists
+    no motions (its command is the task's own settings, which it could not keep inside the limits:
+    a review's export of an infeasible run listed them, 1.2 K over T_max, as if they were one)."""
+    motions = export_descriptors(problem, result) if result.x_best else []
+    doc = {"result": result.to_dict(), "motions": motions}
     return json.dumps(jsonable(doc), indent=2, allow_nan=False)  # an infeasible run's times: null

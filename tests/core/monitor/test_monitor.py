@@ -123,8 +123,8 @@ def test_monitor_refuses_the_settings_of_another_task(tmp_path):
         "result": {
             "task": "pick_and_place",
             "command": {"motions": []},
-            "x_best": [],
-            "problem": "bzb",
+            "x_best": [-0.2],  # a uniform answer: ln f
+            "problem": "uniform",
             "t_max_c": [80.0] * 6,
         }
     }
@@ -283,3 +283,14 @@ def test_a_trend_carried_past_any_budget_does_not_end_the_run():
     first = mon.history.reoptimisations[0]
     # the lookahead's forecast (the review's 69 °C was lookahead + cooldown)
     assert first.t_amb_c < 55.0 and math.isfinite(first.cycle_time_after_s), first
+
+
+def test_monitor_refuses_an_export_without_an_answer(tmp_path):
+    """An infeasible run's export listed the task's own settings (1.2 K over T_max in a review) and
+    the monitor ran them without a word; it now says there is nothing to run."""
+    export = {"result": {"command": {"motions": []}, "x_best": [], "problem": "bzb", "t_max_c": [80.0] * 6}}
+    export["result"]["status"] = "infeasible"
+    path = tmp_path / "none.json"
+    path.write_text(json.dumps(export))
+    bad = _run_cli("monitor", "--task", "simple", "--settings", str(path), "--hours", "1")
+    assert bad.returncode == 2 and "holds no answer" in bad.stderr and "'infeasible'" in bad.stderr
