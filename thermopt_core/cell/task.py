@@ -197,6 +197,15 @@ class Gripper(_Strict):
         """The mass the planner is told (the truth when nothing else is declared)."""
         return self.mass_kg if self.declared_mass_kg is None else self.declared_mass_kg
 
+    @model_validator(mode="after")
+    def _release_carries_nothing(self) -> Gripper:
+        if self.action == "release" and (self.mass_kg > 0 or self.declared_mass_kg is not None):
+            field = "mass_kg" if self.mass_kg > 0 else "declared_mass_kg"
+            raise ValueError(
+                f"{field} on a release: a release carries no part (remove it, or make it a grip)"
+            )
+        return self
+
 
 Segment = Annotated[Motion | Pause | PlcWait | Gripper, Field(discriminator="kind")]
 
@@ -237,11 +246,23 @@ class Task(_Strict):
                 problems.append((loc, f"unknown pose {ref!r} (known poses: {known})"))
 
         check(self.start, "start")
+        held: int | None = None
         for i, seg in enumerate(self.cycle):
             if isinstance(seg, Motion):
                 check(seg.target, f"cycle[{i}].target")
                 for k, v in enumerate(seg.via):
                     check(v, f"cycle[{i}].via[{k}]")
+            elif isinstance(seg, Gripper) and seg.action == "grip":
+                if held is not None:
+                    problems.append(
+                        (
+                            f"cycle[{i}]",
+                            f"a grip while the part gripped at cycle[{held}] is held; release it first",
+                        )
+                    )
+                held = i
+            elif isinstance(seg, Gripper):
+                held = None
         if not any(isinstance(s, Motion) for s in self.cycle):
             problems.append(("cycle", "a cycle needs at least one motion"))
         holds = sum(s.longest_s for s in self.cycle if not isinstance(s, Motion))
@@ -484,7 +505,11 @@ def load_task(data: str | dict[str, Any], source: str = "task") -> Task:
     """Parse and validate a task from JSON text or a dict; :class:`TaskError` names each bad field."""
     if isinstance(data, str):
         try:
-            data = json.loads(data)
+            data = json.loads(data, object_pairs_hook=_unique_keys)
+        except _DuplicateKey as exc:
+            raise TaskError(
+                [(source, f"the key {exc.args[0]!r} appears twice in one object (the last would win)")]
+            ) from None
         except json.JSONDecodeError as exc:
             raise TaskError([(source, f"not valid JSON: {exc.msg} at line {exc.lineno}")]) from None
         except RecursionError:
@@ -502,6 +527,20 @@ def load_task(data: str | dict[str, Any], source: str = "task") -> Task:
             else:
                 problems.append((loc, msg))
         raise TaskError(_union_problems(problems)) from None
+
+
+class _DuplicateKey(Exception):
+    pass
+
+
+def _unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    """A JSON object as a dict, refusing a key given twice (json.loads keeps the last silently)."""
+    out: dict[str, Any] = {}
+    for key, value in pairs:
+        if key in out:
+            raise _DuplicateKey(key)
+        out[key] = value
+    return out
 
 
 _POSE_LOC = re.compile(r"^(start|cycle\[\d+\]\.(target|via\[\d+\]))$")

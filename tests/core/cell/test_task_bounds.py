@@ -94,3 +94,29 @@ def test_task_error_is_a_thermopt_error_and_a_value_error():
         load_task({"name": ""})
     with pytest.raises(ValueError):
         load_task({"name": ""})
+
+
+def test_a_key_given_twice_is_refused_not_silently_overwritten():
+    text = json.dumps(_simple())
+    twice = text.replace('"name": "simple"', '"name": "simple", "name": "other"', 1)
+    assert twice != text
+    with pytest.raises(TaskError, match="'name' appears twice"):
+        load_task(twice)
+
+
+def test_a_second_grip_before_a_release_is_refused():
+    d = _simple()
+    grip = {"kind": "gripper", "action": "grip", "mass_kg": 1.0}
+    d["cycle"] = [grip, d["cycle"][0], dict(grip), *d["cycle"][1:]]
+    assert _fields(d) == ["cycle[2]"]
+
+
+@pytest.mark.parametrize("extra", [{"mass_kg": 2.0}, {"declared_mass_kg": 1.0}])
+def test_a_release_with_a_mass_is_refused(extra):
+    d = _simple()
+    d["cycle"].append({"kind": "gripper", "action": "release", **extra})
+    (field,) = _fields(d)
+    assert field.startswith(f"cycle[{len(d['cycle']) - 1}]")
+    # a release as dumped by the model itself (mass 0, no declaration) round-trips
+    d["cycle"][-1] = {"kind": "gripper", "action": "release", "mass_kg": 0.0, "declared_mass_kg": None}
+    load_task(d)
