@@ -16,10 +16,11 @@ def test_robot_json():
     assert info["payload_kg"] == 6.0 and len(info["joints"]) == 6
 
 
-def test_bad_payload_exits_2_naming_the_field():
-    r = _run("robot", "--payload-kg", "-3")
+@pytest.mark.parametrize("value", ["-3", "1e6", "nan"])
+def test_bad_payload_exits_2_naming_the_field(value):
+    r = _run("robot", "--payload-kg", value)
     assert r.returncode == 2
-    assert "payload.mass" in r.stderr and "Traceback" not in r.stderr
+    assert "--payload-kg" in r.stderr and "Traceback" not in r.stderr
 
 
 def test_unknown_command_exits_2():

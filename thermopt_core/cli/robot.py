@@ -19,6 +19,13 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..cell.task import MAX_PART_KG
+    from . import UsageError
+
+    if not 0.0 <= args.payload_kg <= MAX_PART_KG:  # (NaN fails both)
+        raise UsageError(
+            f"--payload-kg: between 0 and {MAX_PART_KG:g} kg (a task's heaviest part), got {args.payload_kg}"
+        )
     robot = RobotModel.load(args.urdf, Payload.point_mass(args.payload_kg))
     info = {
         "urdf": str(robot.urdf_path),
