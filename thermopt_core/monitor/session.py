@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from pydantic import ValidationError
 
 from ..cell import CellSettings, CycleCommand, SimulatedCell, Task
 from ..cell.ambient import AmbientProfile
@@ -53,8 +54,12 @@ class SettingsExport:
             )
         try:
             command = CycleCommand.model_validate(r["command"])
-        except Exception as exc:  # pydantic's ValidationError: named in the message
-            raise InvalidInput(f"settings: result.command invalid ({exc})") from None
+        except ValidationError as exc:  # one line per field, without pydantic's documentation URLs
+            where = "; ".join(
+                "result.command." + ".".join(str(p) for p in e["loc"]) + f": {e['msg']}"
+                for e in exc.errors(include_url=False)[:5]
+            )
+            raise InvalidInput(f"settings: {where}") from None
         problem = r["problem"]
         x = _finite_list(r["x_best"], "x_best")
         t_max = _finite_list(r["t_max_c"], "t_max_c")
