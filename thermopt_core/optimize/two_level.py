@@ -26,6 +26,15 @@ from .problems import CellProblem, MotionTerms, Prediction
 __all__ = ["TwoLevelResources", "ResourceTables", "MAX_LIMIT_MARGIN"]
 
 
+# How far below p = 0 a motion's range reaches, in multiples of what the uniform answer cooled it
+# (capped at twice the cycle's excess 2E). The full-knowledge ceilings of the hot-nominal generated
+# tasks 900/901/903/904 (`benchmarks/gain_ceiling.py --hot-nominal`, session 13) with 2 / 3 / 4:
+# 4.200 / 4.200 / 4.200, 11.172 / 11.176 / 11.188, 5.202 / 5.198 / —, 5.798 / 5.754 / 5.754 s; the
+# 2E range alone 4.200, 11.188, 5.194, 5.754 s (coarse tables near p = 0 on 901). At 2 two of
+# generated_904's three motions sat at their range's lower end.
+COOLING_REACH = 3.0
+
+
 class TwoLevelResources(CellProblem):
     """Report Table 1: one thermal resource p_i per motion, the controller solving sub-problem (6).
 
@@ -118,7 +127,9 @@ class TwoLevelResources(CellProblem):
             self._bounds = None
 
     def _cooling_reach(self, excess: float) -> np.ndarray:
-        """(N,) how far below its lower end each motion's range reaches (s of budget)."""
+        """(N,) how far below its lower end each motion's range reaches (s of budget): 2E, or
+        :data:`COOLING_REACH` times what the cooling reference (a cycle measured inside: the uniform
+        answer) cooled the motion at the cooled points, if less."""
         reach = np.full(len(self.motions), 2.0 * excess)
         if self._cooling_reference is None:
             return reach
@@ -129,7 +140,7 @@ class TwoLevelResources(CellProblem):
             return reach
         for k, profile in enumerate(profiles):
             shift = float(np.max((self._residuals_s(profile) - self.nominal_residuals[k])[cooled]))
-            reach[k] = min(reach[k], max(-2.0 * shift, 1e-3))
+            reach[k] = min(reach[k], max(-COOLING_REACH * shift, 1e-3))
         return reach
 
     def _models_changed(self) -> None:
