@@ -244,7 +244,7 @@ def test_a_nominal_over_t_max_extends_the_range_below_the_nominals_heat():
     pred = problem.predict(low)
     assert pred.plannable and np.max(pred.constraints[:m] + offset) < 0.0  # the safe point is inside
     # A cycle measured inside (the uniform stage's answer: here every descriptor × 0.6) bounds the
-    # reach: twice what its motions cooled at the cooled points, never more than the 2E above.
+    # reach: COOLING_REACH (3) times what its motions cooled at the cooled points, never more than 2E.
     from thermopt_core.cell import CycleCommand
     from thermopt_core.cell.task import Descriptor
 
