@@ -59,6 +59,11 @@ class MonitorConfig:
     reoptimise_cycles: int = 30
     reoptimise_cooldown_h: float = 1.0  # automatic re-optimisations at most this often
     reoptimise_margin_k: float = 1.0  # a re-optimised setting aims this far below T_max − margin
+    # With reoptimise: once the ambient forecast is this far below the ambient the running setting was
+    # re-optimised for (no over-limit alarm, the cooldown passed), it is re-optimised again, faster:
+    # a setting chosen for a ramp's forecast stayed slower than the task's own for the rest of a
+    # shift after the ramp ended (review 15). 0: never.
+    relax_k: float = 2.0
     hysteresis_k: float = 0.3
     confident_fraction: float = 0.6  # an estimate counts once its σ is below this share of the prior's
     alarm_confidence: float = 0.95  # how sure the readings must make an over-limit forecast (0.5: estimate)
@@ -73,6 +78,7 @@ class MonitorConfig:
             "trend_window_h": self.trend_window_h > 0,
             "sensor_noise_k": self.sensor_noise_k > 0,
             "reoptimise_cycles": self.reoptimise_cycles >= 6,
+            "relax_k": self.relax_k >= 0,
             "alarm_confidence": 0.5 <= self.alarm_confidence < 1,
         }
         for name, ok in checks.items():
@@ -177,6 +183,7 @@ class ProductionMonitor:
             rise0_k=None if cold else rise0,
         )
         self.history = _History()
+        self._relax_from: float | None = None  # the ambient a relaxing re-optimisation moves away from
         self._active: set[tuple[str, int | str]] = set()
         self._t_prev = cell.clock_s
         self._amb_prev = cell.ambient_at(cell.clock_s)
@@ -253,6 +260,11 @@ class ProductionMonitor:
         last = self.history.reoptimisations[-1].t_h if self.history.reoptimisations else -math.inf
         if cfg.reoptimise and over and self.t_h - last >= cfg.reoptimise_cooldown_h:
             self.reoptimise_requested = True
+        elif cfg.reoptimise and cfg.relax_k > 0 and self.history.reoptimisations and not over:
+            rec = self.history.reoptimisations[-1]
+            if self.t_h - last >= cfg.reoptimise_cooldown_h and rec.t_amb_c - amb_ahead >= cfg.relax_k:
+                self._relax_from = rec.t_amb_c
+                self.reoptimise_requested = True
         if self.reoptimise_requested and self.problem_factory is not None and not self.done:
             self.reoptimise()
         return raised
@@ -371,6 +383,7 @@ class ProductionMonitor:
         from ..optimize.run import CellOptimisation, OptimisationConfig
 
         self.reoptimise_requested = False
+        relaxed, self._relax_from = self._relax_from, None
         if self.problem_factory is None:
             raise InvalidInput("reoptimise: the monitor was built without a problem (no parameters to tune)")
         cfg = self.config
@@ -417,7 +430,14 @@ class ProductionMonitor:
                 f"{stop_reason}; no feasible setting: the gentlest settings (every descriptor at its "
                 "floor) run until the operator re-optimises"
             )
-        return self._record(before, after, corrected, stop_reason, list(result.x_best))
+        if relaxed is not None:
+            stop_reason = (
+                f"relaxed: the ambient forecast fell from the {relaxed:.1f} °C it ran for; {stop_reason}"
+            )
+        offset = corrected.gamma - self.thermal.gamma
+        return self._record(
+            before, after, float(corrected.t_amb_c[0]), offset, stop_reason, list(result.x_best)
+        )
 
     def _gentlest(self, reason: str) -> _Reoptimisation:
         """The gentlest bang-zero-bang settings run (every descriptor at its floor), recorded."""
@@ -427,15 +447,24 @@ class ProductionMonitor:
         before = self.cycle_time_s or math.nan
         self.command = BangZeroBangTuning(problem.task, problem.planner.robot, self.thermal).slowest_command()
         self.x = None
-        return self._record(before, math.nan, self.thermal, f"{reason}; the gentlest settings run", [])
+        # (recorded at the ambient now: a later fall of the ambient relaxes from there)
+        amb_now = self.ambient_forecast()[0]
+        return self._record(
+            before,
+            math.nan,
+            amb_now,
+            np.zeros(self.thermal.n_points),
+            f"{reason}; the gentlest settings run",
+            [],
+        )
 
-    def _record(self, before, after, corrected: ThermalModel, stop_reason: str, x: list) -> _Reoptimisation:
+    def _record(self, before, after, t_amb_c: float, offset_k, stop_reason: str, x: list) -> _Reoptimisation:
         rec = _Reoptimisation(
             t_h=self.t_h,
             cycle_time_before_s=before,
             cycle_time_after_s=after,
-            t_amb_c=float(corrected.t_amb_c[0]),
-            offset_k=(corrected.gamma - self.thermal.gamma).tolist(),
+            t_amb_c=float(t_amb_c),
+            offset_k=np.asarray(offset_k, dtype=float).tolist(),
             stop_reason=stop_reason,
             x=x,
         )

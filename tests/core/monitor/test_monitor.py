@@ -294,3 +294,22 @@ def test_monitor_refuses_an_export_without_an_answer(tmp_path):
     path.write_text(json.dumps(export))
     bad = _run_cli("monitor", "--task", "simple", "--settings", str(path), "--hours", "1")
     assert bad.returncode == 2 and "holds no answer" in bad.stderr and "'infeasible'" in bad.stderr
+
+
+def test_a_setting_chosen_for_a_forecast_is_relaxed_once_the_ambient_falls_back():
+    """Review 15: a re-optimisation at 1.78 h targeted the ramp's trend carried forward (48.9 °C);
+    the ramp stopped at 45 °C and the slower setting ran for the rest of the shift. Once the forecast
+    is ``relax_k`` under the ambient the running setting was chosen for, it is re-optimised again."""
+    from thermopt_core.cell.ambient import AmbientRamp
+
+    ambient = AmbientProfile(ramps=(AmbientRamp(start_h=1.0, duration_h=1.0, delta_k=20.0),))
+    config = MonitorConfig(hours=3.5, reoptimise=True, reoptimise_cycles=12)
+    mon = build_monitor(builtin_task("simple"), ambient=ambient, config=config, seed=0)
+    mon.run()
+    recs = mon.history.reoptimisations
+    relaxed = [(a, b) for a, b in zip(recs, recs[1:], strict=False) if b.stop_reason.startswith("relaxed")]
+    assert relaxed, [r.stop_reason for r in recs]
+    before, after = relaxed[0]
+    assert after.t_amb_c <= before.t_amb_c - config.relax_k
+    assert after.cycle_time_after_s < after.cycle_time_before_s  # faster than the setting it replaced
+    assert all(max(s.true_c) <= 80.0 for s in mon.history.samples if s.true_c)  # and never over T_max
