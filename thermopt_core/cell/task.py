@@ -356,6 +356,7 @@ class Task(_Strict):
         ``robot`` instead (the simulated cell's truth, :meth:`unholdable_true_parts`)."""
         problems: list[tuple[str, str]] = []
         seen: set[int] = set()
+        carrying: dict[tuple[float, float], RobotModel] = {}  # (kg, com) → the robot with that part
         lam = np.linspace(0.0, 1.0, _HOLD_SAMPLES)
         # every motion carrying a part (its path sampled), every hold of one (where it stands)
         places = [
@@ -387,8 +388,9 @@ class Task(_Strict):
             grip = self.cycle[grip_index]
             assert isinstance(grip, Gripper)
             field = "mass_kg" if true_mass or grip.declared_mass_kg is None else "declared_mass_kg"
-            carrying = robot.with_payload(Payload.point_mass(kg, com))
-            over = np.abs(carrying.gravity(q)) / robot.peak_torque
+            if (kg, com) not in carrying:
+                carrying[kg, com] = robot.with_payload(Payload.point_mass(kg, com))
+            over = np.abs(carrying[kg, com].gravity(q)) / robot.peak_torque
             k, j = np.unravel_index(int(np.argmax(over)), over.shape)
             if over[k, j] > 1.0:
                 seen.add(grip_index)
@@ -405,7 +407,8 @@ class Task(_Strict):
 
     def unholdable_true_parts(self, true_robot: RobotModel) -> list[tuple[str, str]]:
         """(field, reason) of every part whose *true* weight alone is over a joint's peak torque on
-        ``true_robot`` somewhere on a path carrying it: a simulated cell with no steady state."""
+        ``true_robot`` somewhere on a path carrying it or where it is held: a simulated cell with no
+        steady state."""
         return self._unholdable(true_robot, self.resolve(), true_mass=True)
 
     def holds(self) -> list[Hold]:

@@ -181,7 +181,10 @@ def run(args: argparse.Namespace) -> int:
             + ("" if result.answer_source != "uniform" else " (its settings are the answer)")
         )
     elif args.method != "uniform" and not (args.no_baseline or args.pure):
-        print("  uniform derating: no answer (no common factor kept every limit); no gain over it to state")
+        print(
+            "  uniform derating: no answer (no common factor kept T_max and every limit); "
+            "no gain over it to state"
+        )
     print(
         f"  executed cycles over a limit: {result.violations} ({result.limit_events} with a torque or "
         f"velocity event); screened candidates: {result.screened}"

@@ -30,7 +30,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--limit-bound-knots",
         type=int,
         default=120,
-        help="spline: refine a limit-bound optimum, doubling the knots up to this (default 120; 0: off)",
+        help="spline: re-solve a limit-bound optimum at this many knots (default 120; 0: off)",
     )
     p.add_argument("--zero-end-acceleration", action="store_true", help="spline: λ̈ = 0 at both ends")
     p.add_argument("--json", action="store_true", help="print one JSON object")

@@ -373,7 +373,6 @@ class CellProblem(ABC):
         its discrepancy term's bias where the bounds carry it (they are centred there: eq. 1's own
         point read 58.7 °C under a band of [60.8, 61.9] on a review's task, truth 61.4)."""
         i2, v2 = measured_mean_squares(m, self._wait_means_s)
-        point = self.thermal.predict(i2, v2)
         if self.confidence > 0 and getattr(self.thermal, "has_uncertainty", False):
             # The one-sided bounds at the confidence: the upper one is what the constraint holds.
             w = measured_mean_abs_velocity(m, self._wait_means_s)
@@ -381,6 +380,7 @@ class CellProblem(ABC):
             upper = np.asarray(self.thermal.predict_upper(i2, v2, self.confidence, w), dtype=float)
             lower = np.asarray(self.thermal.predict_lower(i2, v2, self.confidence, w), dtype=float)
             return point, lower, upper
+        point = self.thermal.predict(i2, v2)
         return point, point.copy(), point.copy()
 
     def measured(self, m: CycleMeasurement, command: CycleCommand) -> tuple[np.ndarray, np.ndarray]:

@@ -118,10 +118,11 @@ class TwoLevelResources(CellProblem):
 
     def set_cooling_reference(self, command: CycleCommand | None) -> None:
         """A cycle measured inside every limit (the uniform stage's answer). Where the range
-        reaches below p = 0, motion i's reach is then twice what that cycle's motion i is cooler
-        than its nominal at the cooled points (at most 2E): its allocation lies inside the range,
-        and the range is not the tens of seconds 2E makes of a task whose own cycle is far over
-        T_max (a review's wrist task: −17.9 s per motion, two-level kept nothing of its own)."""
+        reaches below p = 0, motion i's reach is then :data:`COOLING_REACH` times what that cycle's
+        motion i is cooler than its nominal at the cooled points (at most 2E): its allocation lies
+        inside the range, and the range is not the tens of seconds 2E makes of a task whose own
+        cycle is far over T_max (a review's wrist task: −17.9 s per motion, two-level kept nothing
+        of its own)."""
         if command != self._cooling_reference:
             self._cooling_reference = command
             self._bounds = None

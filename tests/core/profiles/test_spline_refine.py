@@ -224,7 +224,7 @@ def test_a_limit_bound_optimum_is_refined_by_default(motions, thermal):
     assert refine.limit_bound(fixed, thermal) and fixed.info["knot_chain"] == [30]
     assert res.info["knot_chain"] == [30, 120], label
     assert res.status is SolveStatus.OPTIMAL and res.stretch == 1.0
-    assert res.duration < fixed.duration * (1 - 1e-3)  # measured −0.7 %
+    assert res.duration < fixed.duration * (1 - 1e-3)  # measured −0.44 %
     # the step of spline_refinements from the same optimum; its counts are both solves'
     chain = spline_refinements(robot, path, thermal, p, [30, 120])
     assert res.duration == chain[-1].duration

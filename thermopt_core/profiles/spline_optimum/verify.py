@@ -186,7 +186,8 @@ def _verify_and_stretch(
     robot, path, thermal, resource, knots, h, opt, split_lam=None
 ) -> tuple[np.ndarray, float, dict]:
     """Re-check the result densely; if it fails, the smallest uniform stretch k ≥ 1 (to 1e-6
-    relative, by bisection after doubling steps from 1e-6) that passes. Returns k·h, k and the
+    relative, by bisection after doubling steps from 1e-6) that passes, up to
+    :data:`MAX_VERIFY_STRETCH` (beyond it :class:`InfeasibleBudgetError`). Returns k·h, k and the
     violation of the unstretched result. ``split_lam``: :func:`split_lambdas` of ``path``."""
     split_lam = split_lambdas(path) if split_lam is None else split_lam
 
