@@ -143,6 +143,19 @@ class PlcWait(_Strict):
     min_s: Seconds = 0.0
     distribution: Literal["normal", "uniform"] = "normal"
 
+    @model_validator(mode="after")
+    def _floor_inside_draws(self) -> PlcWait:
+        # A floor may cut into the distribution (a wait of "about 0.1 s, at least 0.3 s"), but
+        # one above every draw makes each wait min_s exactly: mean_s and min_s swapped, most likely.
+        top = self.mean_s + (6.0 * self.std_s if self.distribution == "normal" else self.std_s)
+        if self.min_s > self.mean_s and self.min_s >= top:
+            raise ValueError(
+                f"min_s ({self.min_s:g} s) is above every draw of mean_s {self.mean_s:g} s ± std_s "
+                f"{self.std_s:g} s ({self.distribution}): each wait would be min_s exactly; give "
+                "mean_s at least min_s (were the two swapped?)"
+            )
+        return self
+
     @property
     def longest_s(self) -> float:
         """The longest draw counted at submission: mean + 6σ (normal) or mean + σ (uniform)."""
@@ -262,7 +275,24 @@ class Task(_Strict):
                     )
                 held = i
             elif isinstance(seg, Gripper):
+                if held is None:
+                    problems.append(
+                        (
+                            f"cycle[{i}]",
+                            "a release with no part held (nothing gripped before it in the cycle)",
+                        )
+                    )
                 held = None
+        if held is not None:
+            # Every cycle starts empty-handed: a part still held at its end would be carried,
+            # unmodelled, through the next cycle's first motions.
+            problems.append(
+                (
+                    f"cycle[{held}]",
+                    "the part gripped here is still held at the end of the cycle; release it "
+                    "before the cycle closes (each cycle starts with nothing gripped)",
+                )
+            )
         if not any(isinstance(s, Motion) for s in self.cycle):
             problems.append(("cycle", "a cycle needs at least one motion"))
         holds = sum(s.longest_s for s in self.cycle if not isinstance(s, Motion))
@@ -490,8 +520,13 @@ class ResolvedMotion:
 
 def _loc(err: dict[str, Any]) -> str:
     out = ""
-    for part in err["loc"]:
-        if isinstance(part, int):
+    loc = err["loc"]
+    for k, part in enumerate(loc):
+        if part == "[key]":
+            continue  # pydantic's marker after a mapping key that is itself wrong
+        if isinstance(part, str) and k + 1 < len(loc) and loc[k + 1] == "[key]":
+            out += f"[{json.dumps(part, ensure_ascii=False)}] (the name)"
+        elif isinstance(part, int):
             out += f"[{part}]"
         elif part in ("motion", "pause", "plc_wait", "gripper"):
             continue  # the discriminator tag pydantic adds to union members

@@ -207,10 +207,26 @@ class OptimisationResult:
             return None
         return [t - s for t, s in zip(self.t_max_c, self.true_stabilized_temperature_c, strict=True)]
 
+    @property
+    def status_message(self) -> str:
+        """The status in words, saying whose settings are the answer when the method's own
+        stage kept nothing faster than the uniform derating (its status is how that stage ended)."""
+        if self.answer_source != "uniform" or self.problem == "uniform":
+            return self.status.message
+        stage = {
+            "converged": "the method's search converged (or stopped improving)",
+            "budget": "the cycle budget ran out",
+            "cancelled": "cancelled",
+        }.get(self.status.value, self.status.message)
+        return (
+            f"{stage} without a feasible answer faster than the uniform derating: the uniform "
+            "derating's settings are the answer"
+        )
+
     def to_dict(self) -> dict[str, Any]:
         d = {k: v for k, v in self.__dict__.items() if k != "command"}
         d["status"] = self.status.value
-        d["status_message"] = self.status.message
+        d["status_message"] = self.status_message
         d["gain"] = self.gain
         d["gain_over_uniform"] = self.gain_over_uniform
         d["true_margin_k"] = self.true_margin_k

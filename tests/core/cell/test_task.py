@@ -179,7 +179,7 @@ def test_holds_carry_true_and_declared_payloads():
         {"mean_s": 0.1, "std_s": 0.3, "min_s": 0.3},
         {"mean_s": 0.1, "std_s": 0.4, "min_s": 0.0, "distribution": "uniform"},
         {"mean_s": 0.5, "std_s": 0.2, "min_s": 0.55, "distribution": "uniform"},
-        {"mean_s": 0.5, "std_s": 0.0, "min_s": 0.7},
+        {"mean_s": 0.7, "std_s": 0.0, "min_s": 0.5},
     ],
 )
 def test_a_plc_wait_expected_duration_is_the_mean_of_its_draws(wait):

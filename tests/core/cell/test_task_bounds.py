@@ -107,14 +107,65 @@ def test_a_key_given_twice_is_refused_not_silently_overwritten():
 def test_a_second_grip_before_a_release_is_refused():
     d = _simple()
     grip = {"kind": "gripper", "action": "grip", "mass_kg": 1.0}
-    d["cycle"] = [grip, d["cycle"][0], dict(grip), *d["cycle"][1:]]
+    release = {"kind": "gripper", "action": "release"}
+    d["cycle"] = [grip, d["cycle"][0], dict(grip), *d["cycle"][1:], release]
     assert _fields(d) == ["cycle[2]"]
+
+
+def test_a_release_with_nothing_held_is_refused():
+    d = _simple()
+    d["cycle"] = [{"kind": "gripper", "action": "release"}, *d["cycle"]]
+    assert _fields(d) == ["cycle[0]"]
+    with pytest.raises(TaskError, match="no part held"):
+        load_task(d)
+
+
+def test_a_part_still_held_when_the_cycle_closes_is_refused():
+    """Each cycle starts empty-handed, so a grip never released would carry its part unmodelled."""
+    d = _simple()
+    d["cycle"] = [*d["cycle"][:1], {"kind": "gripper", "action": "grip", "mass_kg": 2.0}, *d["cycle"][1:]]
+    assert _fields(d) == ["cycle[1]"]
+    with pytest.raises(TaskError, match="still held at the end of the cycle"):
+        load_task(d)
+    d["cycle"].append({"kind": "gripper", "action": "release"})
+    load_task(d)
+
+
+@pytest.mark.parametrize(
+    "wait, refused",
+    [
+        ({"mean_s": 1.0, "std_s": 0.2, "min_s": 3.0}, True),  # every draw below the floor
+        ({"mean_s": 0.5, "std_s": 0.0, "min_s": 0.7}, True),
+        ({"mean_s": 0.5, "std_s": 0.2, "min_s": 0.7, "distribution": "uniform"}, True),
+        ({"mean_s": 0.1, "std_s": 0.3, "min_s": 0.3}, False),  # the floor cuts into the draws
+        ({"mean_s": 0.5, "std_s": 0.2, "min_s": 0.55, "distribution": "uniform"}, False),
+    ],
+)
+def test_a_plc_floor_above_every_draw_is_refused(wait, refused):
+    d = _simple()
+    d["cycle"].append({"kind": "plc_wait", **wait})
+    if refused:
+        assert _fields(d) == [f"cycle[{len(d['cycle']) - 1}]"]
+        with pytest.raises(TaskError, match="min_s .* above every draw"):
+            load_task(d)
+    else:
+        load_task(d)
+
+
+def test_an_empty_pose_name_is_named_as_a_name():
+    d = _simple()
+    d["poses"][""] = d["poses"][next(iter(d["poses"]))]
+    with pytest.raises(TaskError, match=r'poses\[""\] \(the name\)'):
+        load_task(d)
 
 
 @pytest.mark.parametrize("extra", [{"mass_kg": 2.0}, {"declared_mass_kg": 1.0}])
 def test_a_release_with_a_mass_is_refused(extra):
     d = _simple()
-    d["cycle"].append({"kind": "gripper", "action": "release", **extra})
+    d["cycle"] += [
+        {"kind": "gripper", "action": "grip", "mass_kg": 1.0},
+        {"kind": "gripper", "action": "release", **extra},
+    ]
     (field,) = _fields(d)
     assert field.startswith(f"cycle[{len(d['cycle']) - 1}]")
     # a release as dumped by the model itself (mass 0, no declaration) round-trips

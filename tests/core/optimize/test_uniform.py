@@ -539,3 +539,23 @@ def test_a_method_after_an_infeasible_baseline_stops_after_one_window():
     assert opt.uniform.status is OptimisationStatus.INFEASIBLE
     assert res.status is OptimisationStatus.INFEASIBLE and res.cycles <= opt.uniform.cycle + 60
     assert "after the earlier stage found none" in res.stop_reason
+
+
+@pytest.mark.parametrize("status", ["converged", "budget", "cancelled"])
+def test_the_status_message_says_when_the_uniform_answer_stands(status):
+    """Review 15: a two-level run whose own stage kept nothing said "the solver converged … with a
+    feasible answer", the answer being the uniform derating's."""
+    from thermopt_core.optimize.results import OptimisationResult
+
+    def result(problem, source):
+        return OptimisationResult(
+            problem=problem, task="t", x_best=[], command=None, nominal_cycle_time_s=2.0,
+            optimized_cycle_time_s=1.9, cycles=60, violations=0, screened=3, max_true_transient_c=None,
+            true_stabilized_temperature_c=None, t_max_c=[80.0], stop_reason="", labels=[],
+            status=OptimisationStatus(status), answer_source=source,
+        )  # fmt: skip
+
+    stands = result("two-level", "uniform").status_message
+    assert "uniform derating's settings are the answer" in stands and "with a feasible answer" not in stands
+    own = result("two-level", "two-level").status_message
+    assert own == OptimisationStatus(status).message == result("uniform", "uniform").status_message
