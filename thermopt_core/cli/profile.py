@@ -84,6 +84,8 @@ def run(args: argparse.Namespace) -> int:
             "iterations": res.iterations,
             "knots": args.knots,
             "knot_chain": res.info.get("knot_chain", [args.knots]),  # > 1 entry: limit-bound, refined
+            # Gauss nodes per piece of the heat integral; > 1 entry: refined where it fell short
+            "gauss_chain": res.info.get("gauss_chain"),
             "initial_duration_s": res.initial_duration,
         }
     solve_s = time.perf_counter() - t0

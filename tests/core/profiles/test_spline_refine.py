@@ -254,3 +254,24 @@ def test_the_refinement_target_is_checked():
     with pytest.raises(InvalidInput, match="limit_bound_knots"):
         SplineOptions(limit_bound_knots=True)
     assert SplineOptions(knots=200).limit_bound_knots == 120  # ≤ knots: nothing to refine
+
+
+def test_a_heat_quadrature_short_of_the_exact_heat_is_refined_not_stretched(rx90, thermal):
+    """A slow, thermally bound motion through 7 via points (20 s): 8 Gauss nodes per piece put the
+    heat 8e-10 of budget·t_f below the exact one, and the dense re-check stretched the optimum
+    (status ``repaired``, session 14's probe of 5-12 via points). The solve at 16 nodes per piece
+    from that stretched law is the answer: ``optimal``, unstretched, no longer, and inside every
+    limit by the independent verifier."""
+    m = random_motions(rx90, 16, seed=777, via_fraction=1.0, max_via=12)[0]
+    robot = m.robot(rx90)
+    path, p = m.path, thermal_resource(robot, m, thermal)
+    assert m.n_via == 7
+    coarse = spline_optimum(robot, path, thermal, p, SplineOptions(gauss_points=8))
+    assert coarse.status is SolveStatus.REPAIRED and refine.quadrature_short(coarse)
+    assert coarse.info["gauss_chain"] == [8]  # a node count the caller chose is kept
+    res = spline_optimum(robot, path, thermal, p)
+    assert res.status is SolveStatus.OPTIMAL and res.stretch == 1.0
+    assert res.info["gauss_chain"] == [8, 16] and res.info["gauss_points"] == 16
+    assert res.duration <= coarse.duration
+    assert res.iterations > coarse.iterations  # both solves counted
+    assert worst(verify(robot, path, thermal, res.profile.time_law, p)) <= 1e-9

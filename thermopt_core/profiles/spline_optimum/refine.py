@@ -25,13 +25,15 @@ from ..base import Profile
 from ..spline import SplineTimeLaw, time_law_values
 from .options import InfeasibleBudgetError, SolveStatus, SplineOptions, SplineResult
 from .solve import _check_inputs, _optimised, _setup, spline_optimum
-from .verify import DENSE_MONOTONE_TOL, _dense_ok, dense_violation
+from .start import _FEASIBILITY_TOL, _stretched
+from .verify import DENSE_LIMIT_TOL, DENSE_MONOTONE_TOL, DENSE_THERMAL_TOL, _dense_ok, dense_violation
 
 __all__ = [
     "carried_points",
     "limit_bound",
     "re_expressed",
     "refined_if_limit_bound",
+    "refined_if_quadrature_short",
     "spline_refined",
     "spline_refinements",
 ]
@@ -308,4 +310,77 @@ def refined_if_limit_bound(
             )
             chain.append(target)
     result.info["knot_chain"] = chain
+    return result
+
+
+# The Gauss nodes per piece of the finer heat quadratures tried in turn (SplineOptions allows 32).
+_FINER_GAUSS = (16, 32)
+
+
+def quadrature_short(result: SplineResult) -> bool:
+    """Whether ``result`` was stretched only because its heat fell short of the exact one: the
+    solver ended ``optimal`` (no feasibility restore of its own), and the dense re-check of the
+    unstretched law found the velocity, torque and λ̇ ≥ 0 rows inside but the exact heat above the
+    budget. The problem's Gauss rule on each piece is then the inexact part (pieces of a long,
+    slow motion through many via points: 8 nodes left the heat 1e-10 … 1e-9 of budget·t_f low)."""
+    check = result.info.get("dense_check")
+    if check is None or result.status is not SolveStatus.REPAIRED or result.info.get("restored"):
+        return False
+    if result.info.get("solver_status") != SolveStatus.OPTIMAL.value or "thermal" not in check:
+        return False
+    limits_inside = all(check.get(k, 0.0) <= DENSE_LIMIT_TOL for k in ("velocity", "torque"))
+    return (
+        limits_inside
+        and check.get("monotone", 0.0) <= DENSE_MONOTONE_TOL
+        and check["thermal"] * result.duration > DENSE_THERMAL_TOL
+    )
+
+
+def refined_if_quadrature_short(
+    robot: RobotModel,
+    path: JointPath,
+    thermal: ThermalModel | None,
+    resource: np.ndarray | None,
+    options: SplineOptions,
+    result: SplineResult,
+) -> SplineResult:
+    """``result`` re-solved with a finer heat quadrature (:data:`_FINER_GAUSS` nodes per piece, in
+    turn) when :func:`quadrature_short`: the SQP starts from the stretched law (which passes the
+    exact check), and its result is taken if no longer (its status says whether it passes the dense
+    re-check unstretched: ``optimal``; a result still short goes on to the next count).
+    ``info["gauss_chain"]``: the node counts solved (one entry: not
+    refined); counts as in :func:`refined_if_limit_bound`. Only with the automatic node count
+    (``options.gauss_points`` None) and the Gauss quadrature."""
+    chain = [result.info.get("gauss_points")]
+    if thermal is None or options.gauss_points is not None or options.quadrature != "gauss":
+        result.info["gauss_chain"] = chain
+        return result
+    first = result
+    for nodes in _FINER_GAUSS:
+        if not quadrature_short(result) or nodes <= (chain[-1] or 0):
+            break
+        step = dataclasses.replace(options, gauss_points=nodes, limit_bound_knots=0)
+        problem, _ = _setup(robot, path, thermal, resource, step)
+        h = np.asarray(result.profile.time_law.h, dtype=float)
+        state, evals = problem._state(h), 1
+        try:
+            if not np.all(state.con >= -_FEASIBILITY_TOL):
+                h, state, more = _stretched(problem, state)
+                evals += more
+            attempt = _optimised(robot, path, thermal, problem, h, evals, state)
+        except (RuntimeError, InfeasibleBudgetError):  # no stretch passes: keep what passed
+            break
+        chain.append(nodes)
+        if attempt.duration > result.duration:
+            break
+        attempt.info["slsqp_fallbacks"] += result.info["slsqp_fallbacks"]
+        result = dataclasses.replace(
+            attempt,
+            iterations=result.iterations + attempt.iterations,
+            evaluations=result.evaluations + attempt.evaluations,
+            initial_duration=first.initial_duration,
+        )
+        if attempt.status is SolveStatus.OPTIMAL:
+            break
+    result.info["gauss_chain"] = chain
     return result

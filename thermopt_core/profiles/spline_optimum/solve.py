@@ -41,10 +41,11 @@ def spline_optimum(
     opt = options or SplineOptions()
     _check_inputs(robot, path, thermal, resource, opt)
     # (the nested refinement builds on this module's solve: imported here, not at the top)
-    from .refine import refined_if_limit_bound
+    from .refine import refined_if_limit_bound, refined_if_quadrature_short
 
     with single_threaded_blas():
         result = _spline_optimum(robot, path, thermal, resource, opt)
+        result = refined_if_quadrature_short(robot, path, thermal, resource, opt, result)
         return refined_if_limit_bound(robot, path, thermal, resource, opt, result)
 
 
@@ -326,5 +327,6 @@ def _optimised(robot, path, thermal, problem: SplineProblem, h_init, n_evals: in
             "check_point_moves": totals["adapted"],  # re-solves with check points moved to the limits
             "dense_check": first_check,  # the dense re-check of the unstretched result
             "check_points": problem.inner_tau,  # (n − 1, k) τ of the final limit points (refine.py)
+            "gauss_points": problem.gauss_points,  # Gauss nodes per piece of the heat integral
         },
     )
