@@ -171,10 +171,12 @@ def _min(x):
     return f"{min(x):.4f}" if x else "—"
 
 
-def run_generated(base, thermal, viscous_constraint, count: int, seed: int) -> list[GenRow]:
+def run_generated(
+    base, thermal, viscous_constraint, count: int, seed: int, via_fraction: float = 0.4, max_via: int = 4
+) -> list[GenRow]:
     rows = []
     work = reference_workload(base)
-    for m in random_motions(base, count, seed=seed):
+    for m in random_motions(base, count, seed=seed, via_fraction=via_fraction, max_via=max_via):
         rows.append(measure_generated(m, base, thermal, viscous_constraint, work))
         r = rows[-1]
         print(
@@ -187,7 +189,16 @@ def run_generated(base, thermal, viscous_constraint, count: int, seed: int) -> l
     return rows
 
 
-def time_ours(base, thermal, count: int, seed: int, repeat: int = 7, refine: bool = False) -> list[Timing]:
+def time_ours(
+    base,
+    thermal,
+    count: int,
+    seed: int,
+    repeat: int = 7,
+    refine: bool = False,
+    via_fraction: float = 0.4,
+    max_via: int = 4,
+) -> list[Timing]:
     """Solve times only (no peers, no verifier) at 30 knots on the generated motions (``refine``:
     at the defaults, a limit-bound optimum refined to 120 knots): cold (the
     first call for fresh robot and path objects: knots, path coefficients, index arrays not yet
@@ -197,7 +208,7 @@ def time_ours(base, thermal, count: int, seed: int, repeat: int = 7, refine: boo
     opt = SplineOptions(knots=30, limit_bound_knots=120 if refine else 0)
     rows: list[tuple[int, Timing]] = []
     fallbacks = 0
-    for m in random_motions(base, count, seed=seed):
+    for m in random_motions(base, count, seed=seed, via_fraction=via_fraction, max_via=max_via):
         robot, path = m.robot(base), m.path
         p = thermal_resource(robot, m, thermal)
 

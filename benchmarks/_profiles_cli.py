@@ -51,7 +51,23 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         help="time the fixed reference computation of benchmarks/_timing.py alone (median of 20, ms)",
     )
     mode.add_argument("--blas-probe", action="store_true", help=argparse.SUPPRESS)  # internal
+    parser.add_argument(
+        "--max-via",
+        type=int,
+        default=4,
+        help="with --generated[-timing]: via-point motions through 2…MAX_VIA via points (default 4)",
+    )
+    parser.add_argument(
+        "--via-fraction",
+        type=float,
+        default=0.4,
+        help="with --generated[-timing]: the share of via-point motions (default 0.4)",
+    )
     args = parser.parse_args(argv)
+    if args.max_via < 2:
+        parser.error(f"--max-via: at least 2, got {args.max_via}")
+    if not 0.0 <= args.via_fraction <= 1.0:
+        parser.error(f"--via-fraction: between 0 and 1, got {args.via_fraction}")
     for flag in ("generated", "generated_timing"):
         values = getattr(args, flag)
         if values is not None:

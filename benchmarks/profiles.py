@@ -19,6 +19,7 @@ x = ṡ² and a few fixed-point passes; see its docstring.
 
     .venv/bin/python benchmarks/profiles.py    # with OPENBLAS_NUM_THREADS=1 unless it is set
     .venv/bin/python benchmarks/profiles.py --generated [N [SEED]]   # issue 15, see _generated.py
+        [--max-via K --via-fraction F]   # via-point motions through 2…K via points (default 4, 0.4)
     .venv/bin/python benchmarks/profiles.py --generated-timing [N [SEED]]   # our solve times alone
     .venv/bin/python benchmarks/profiles.py --reference   # the reference computation alone
     .venv/bin/python benchmarks/profiles.py --help
@@ -445,7 +446,14 @@ def main() -> None:
 
         count, seed = args.generated_timing
         print(f"machine: {machine()} ({datetime.date.today().isoformat()}); {load()}")
-        time_ours(default_rx90(), default_thermal_model(), count, seed)
+        time_ours(
+            default_rx90(),
+            default_thermal_model(),
+            count,
+            seed,
+            via_fraction=args.via_fraction,
+            max_via=args.max_via,
+        )
         print(f"at the end: {load()}")
         return
     if args.generated is not None:  # issue 15: generated motions, toppra-derated and COPP
@@ -454,8 +462,19 @@ def main() -> None:
 
         count, seed = args.generated
         print(f"machine: {machine()} ({datetime.date.today().isoformat()}); {load()}")
-        print(f"{count} motions, seed {seed}; toppra {version('toppra')}, copp-py {version('copp-py')}")
-        run_generated(default_rx90(), default_thermal_model(), ViscousTorqueConstraint, count, seed)
+        print(
+            f"{count} motions, seed {seed} (via share {args.via_fraction:g}, 2…{args.max_via} via points); "
+            f"toppra {version('toppra')}, copp-py {version('copp-py')}"
+        )
+        run_generated(
+            default_rx90(),
+            default_thermal_model(),
+            ViscousTorqueConstraint,
+            count,
+            seed,
+            via_fraction=args.via_fraction,
+            max_via=args.max_via,
+        )
         print(f"at the end: {load()}")
         return
     run_builtin()
