@@ -502,8 +502,17 @@ def main(argv: list[str] | None = None) -> int:
         if args.task_file
         else [(seed, None) for seed in args.task_seeds]
     )
+    failed: list[str] = []
     for seed, case in jobs:
-        r = ceiling(seed, args.grid, args.catalogue, args.confidence, case, args.hot_nominal)
+        try:
+            r = ceiling(seed, args.grid, args.catalogue, args.confidence, case, args.hot_nominal)
+        except RuntimeError as exc:
+            # (a task with no feasible uniform factor or no feasible two-level point: recorded and
+            # skipped, so that one such task does not end a batch)
+            name = case.task.name if case is not None else f"generated_{seed}"
+            failed.append(f"{name}: no ceiling ({exc})")
+            print(failed[-1], flush=True)
+            continue
         rows.append(r)
         t = r["two_level"]
         other = r.get("two_level_other")
@@ -518,6 +527,8 @@ def main(argv: list[str] | None = None) -> int:
             args.json.write_text(json.dumps(rows, indent=1, default=float))
     print()
     print(render(rows, args.catalogue))
+    for line in failed:
+        print(line)
     print(
         f"\n{len(rows)} tasks, grid {args.grid}, confidence {args.confidence:g}, "
         f"{time.perf_counter() - t0:.0f} s wall"
