@@ -259,7 +259,7 @@ def test_the_refinement_target_is_checked():
 def test_a_heat_quadrature_short_of_the_exact_heat_is_refined_not_stretched(rx90, thermal):
     """A slow, thermally bound motion through 7 via points (20 s): 8 Gauss nodes per piece put the
     heat 8e-10 of budget·t_f below the exact one, and the dense re-check stretched the optimum
-    (status ``repaired``, session 14's probe of 5-12 via points). The solve at 16 nodes per piece
+    (status ``repaired``, session 14's probe of 2-12 via points). The solve at 16 nodes per piece
     from that stretched law is the answer: ``optimal``, unstretched, no longer, and inside every
     limit by the independent verifier."""
     m = random_motions(rx90, 16, seed=777, via_fraction=1.0, max_via=12)[0]
