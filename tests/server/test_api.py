@@ -271,8 +271,44 @@ def test_dataset_import_identification_and_model_export(client: TestClient):
     assert imported.status_code == 201 and imported.json()["version"] == 1
     np.testing.assert_array_equal(imported.json()["model"]["A"], model["model"]["A"])
     _problem(
-        client.post("/api/v1/thermal-models", json={"name": "b", "model": {"A": [[1]]}}), 422, "body.model"
+        client.post("/api/v1/thermal-models", json={"name": "b", "model": {"A": [[1]]}}),
+        422,
+        "body.model.schema",
     )
+
+
+def _edited_model(edit) -> dict:
+    from thermopt_core.thermal.defaults import default_thermal_model
+
+    d = json.loads(json.dumps(default_thermal_model().to_dict()))
+    edit(d)
+    return d
+
+
+@pytest.mark.parametrize(
+    "edit, field",
+    [
+        (lambda d: d["A"]["value"][0].__setitem__(0, -1.0), "body.model.A[0][0]"),
+        (lambda d: d["B"]["value"][2].__setitem__(3, -0.5), "body.model.B[2][3]"),
+        (lambda d: d["A"]["value"][0].__setitem__(0, 1e300), "body.model.A"),
+        (lambda d: d["gamma"]["value"].__setitem__(1, -100.0), "body.model.gamma[1]"),
+        (lambda d: d["t_amb"]["value"].__setitem__(0, -300.0), "body.model.t_amb[0]"),
+        (lambda d: d["t_max"]["value"].__setitem__(0, 1e6), "body.model.t_max[0]"),
+        (lambda d: d["point_names"].__setitem__(1, d["point_names"][0]), "body.model.point_names"),
+        (lambda d: d.__setitem__("n_joints", 7), "body.model.n_joints"),
+        (lambda d: d.__setitem__("n_joints", True), "body.model.n_joints"),
+        (lambda d: d["A"].__setitem__("unit", "K/W"), "body.model.A"),
+        (lambda d: d.__setitem__("comment", "x"), "body.model.comment"),
+    ],
+)
+def test_an_imported_model_no_motor_could_have_is_refused_by_field(client: TestClient, edit, field):
+    """Review 16: A = −1, T_amb = −300 °C, T_max = 1e6 °C, A = 1e300 … were stored (201), and the
+    newest model is every job's default: a bzb job then called its answer feasible at 119 °C true
+    against T_max 72 (J1 predicted at −7620 °C)."""
+    before = len(client.get("/api/v1/thermal-models").json())
+    r = client.post("/api/v1/thermal-models", json={"name": "attack", "model": _edited_model(edit)})
+    _problem(r, 422, field)
+    assert len(client.get("/api/v1/thermal-models").json()) == before  # nothing stored
 
 
 def test_simulated_identification_job_adds_a_model_version(client: TestClient):

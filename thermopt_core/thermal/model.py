@@ -33,6 +33,9 @@ __all__ = [
 ]
 
 SCHEMA = "thermopt.thermal_model/1"
+# The units of the model file's quantities (to_dict writes them; from_dict refuses others).
+_UNITS = {"A": "K/(N·m)^2", "B": "K/(rad/s)^2", "gamma": "K", "t_amb": "°C", "t_max": "°C"}
+_MODEL_KEYS = frozenset({"schema", "point_names", "n_joints", "provenance", "uncertainty", *_UNITS})
 # How far (K) a limit may lie above the hottest temperature the identification's runs reached at
 # any point before the model is refused for it: eq. 1 misses the copper resistance's rise with
 # temperature, so far above its runs it under-predicts (docs/thermal.md §7).
@@ -387,11 +390,11 @@ class ThermalModel:
             "schema": SCHEMA,
             "point_names": list(self.point_names),
             "n_joints": self.n_joints,
-            "A": {"unit": "K/(N·m)^2", "value": self.A.tolist()},
-            "B": {"unit": "K/(rad/s)^2", "value": self.B.tolist()},
-            "gamma": {"unit": "K", "value": self.gamma.tolist()},
-            "t_amb": {"unit": "°C", "value": self.t_amb_c.tolist()},
-            "t_max": {"unit": "°C", "value": self.t_max_c.tolist()},
+            "A": {"unit": _UNITS["A"], "value": self.A.tolist()},
+            "B": {"unit": _UNITS["B"], "value": self.B.tolist()},
+            "gamma": {"unit": _UNITS["gamma"], "value": self.gamma.tolist()},
+            "t_amb": {"unit": _UNITS["t_amb"], "value": self.t_amb_c.tolist()},
+            "t_max": {"unit": _UNITS["t_max"], "value": self.t_max_c.tolist()},
             "provenance": self.provenance,
         } | ({} if self.uncertainty is None else {"uncertainty": self.uncertainty.to_dict()})
 
@@ -406,11 +409,31 @@ class ThermalModel:
         if d.get("schema") != SCHEMA:
             raise ThermalModelError(f"schema: expected {SCHEMA!r}, got {d.get('schema')!r}")
 
+        unknown = sorted(set(d) - _MODEL_KEYS)
+        if unknown:
+            raise ThermalModelError(
+                f"{unknown[0]}: not a field of a thermal model (fields: {', '.join(sorted(_MODEL_KEYS))})"
+            )
+
         def value(key: str) -> Any:
             if key not in d:
                 raise ThermalModelError(f"{key}: missing")
             item = d[key]
-            return item["value"] if isinstance(item, dict) and "value" in item else item
+            if not isinstance(item, dict):
+                return item
+            extra = sorted(set(item) - {"unit", "value"})
+            if extra or "value" not in item:
+                raise ThermalModelError(
+                    f"{key}: expected {{'unit': …, 'value': …}}, got the keys {sorted(item)}"
+                )
+            if "unit" in item and item["unit"] != _UNITS[key]:
+                # a value in other units is not converted: refused, naming the unit expected
+                raise ThermalModelError(f"{key}.unit: expected {_UNITS[key]!r}, got {item['unit']!r}")
+            return item["value"]
+
+        n_joints = d.get("n_joints")
+        if n_joints is not None and (isinstance(n_joints, bool) or not isinstance(n_joints, int)):
+            raise ThermalModelError(f"n_joints: expected a whole number, got {n_joints!r}")
 
         names, provenance = d.get("point_names", ()), d.get("provenance", {})
         if not isinstance(names, list | tuple) or not all(isinstance(n, str) for n in names):
@@ -422,7 +445,7 @@ class ThermalModel:
         except UncertaintyError as exc:
             raise ThermalModelError(str(exc)) from None
         try:
-            return cls(
+            model = cls(
                 A=value("A"),
                 B=value("B"),
                 gamma=value("gamma"),
@@ -436,6 +459,9 @@ class ThermalModel:
             raise
         except (TypeError, ValueError) as exc:  # numpy refusing a value that is not a number array
             raise ThermalModelError(f"model: a value is not a number array ({exc})") from None
+        if n_joints is not None and n_joints != model.n_joints:
+            raise ThermalModelError(f"n_joints: {n_joints}, but A and B have {model.n_joints} columns")
+        return model
 
     @classmethod
     def from_json(cls, text: str) -> ThermalModel:

@@ -12,8 +12,10 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import Response, StreamingResponse
 
 from thermopt_core.errors import ThermoptError
+from thermopt_core.robot import default_rx90
 from thermopt_core.thermal import ThermalModel
 from thermopt_core.thermal.identification import ThermalDataset, check_identifiable
+from thermopt_core.thermal.plausibility import model_problems
 
 from ...schemas.thermal_models import (
     DatasetCreate,
@@ -72,9 +74,19 @@ def _model(body: ThermalModelImport) -> ThermalModel:
     try:
         model = ThermalModel.from_dict(body.model)
     except ThermoptError as exc:
-        raise ApiError(422, f"body.model: {exc}", [("body.model", str(exc))]) from None
+        field = str(exc).split(":", 1)[0].split(".", 1)[0]
+        loc = f"body.model.{field}" if field.replace("_", "").isalnum() else "body.model"
+        raise ApiError(422, f"body.model: {exc}", [(loc, str(exc))]) from None
     if model.n_joints != 6:
         raise ApiError(422, "body.model: the Rx90 has 6 joints", [("body.model.A", "needs 6 columns")])
+    robot = default_rx90()  # the planner's robot (every job plans with it)
+    problems = model_problems(model, robot.peak_torque, robot.velocity_limit)
+    if problems:
+        raise ApiError(
+            422,
+            "body.model: not a motor's thermal model: " + "; ".join(f"{f}: {m}" for f, m in problems),
+            [(f"body.model.{f}", m) for f, m in problems],
+        )
     return model
 
 

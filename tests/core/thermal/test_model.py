@@ -1,3 +1,6 @@
+import json
+import re
+
 import numpy as np
 import pytest
 
@@ -79,3 +82,37 @@ def test_from_dict_refuses_other_schema(model):
     d = model.to_dict() | {"schema": "other/9"}
     with pytest.raises(ThermalModelError, match="schema"):
         ThermalModel.from_dict(d)
+
+
+def test_a_model_file_in_other_units_or_with_unknown_fields_is_refused_by_name():
+    from thermopt_core.thermal.defaults import default_thermal_model
+
+    base = default_thermal_model().to_dict()
+    for edit, field in (
+        (lambda d: d["B"].__setitem__("unit", "K/(deg/s)^2"), "B.unit"),
+        (lambda d: d.__setitem__("extra", 1), "extra"),
+        (lambda d: d.__setitem__("n_joints", 5), "n_joints"),
+        (lambda d: d.__setitem__("n_joints", 6.0), "n_joints"),
+        (lambda d: d["gamma"].__setitem__("stderr", [0.1] * 6), "gamma"),
+    ):
+        d = json.loads(json.dumps(base))
+        edit(d)
+        with pytest.raises(ThermalModelError, match=rf"^{re.escape(field)}"):
+            ThermalModel.from_dict(d)
+
+
+def test_model_problems_names_what_no_motor_could_have():
+    from thermopt_core.robot import default_rx90
+    from thermopt_core.thermal.defaults import default_thermal_model
+    from thermopt_core.thermal.plausibility import model_problems
+
+    m = default_thermal_model()
+    robot = default_rx90()
+    assert model_problems(m, robot.peak_torque, robot.velocity_limit) == []
+    A = m.A.copy()
+    A[3, 3] = -0.1
+    bad = ThermalModel(A=A, B=m.B, gamma=-m.gamma, t_amb_c=m.t_amb_c, t_max_c=m.t_max_c + 2 * m.gamma)
+    fields = [f for f, _ in model_problems(bad)]
+    assert fields == ["A[3][3]", "gamma[5]"]  # the most negative γ is named
+    huge = ThermalModel(A=m.A * 1e9, B=m.B, gamma=m.gamma, t_amb_c=m.t_amb_c, t_max_c=m.t_max_c)
+    assert [f for f, _ in model_problems(huge, robot.peak_torque, robot.velocity_limit)] == ["A"]
