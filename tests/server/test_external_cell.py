@@ -115,6 +115,20 @@ def test_measurements_are_validated(live_server: LiveServer):
         refused([good[0] | {"end_s": 0.45}, *good[1:]])  # overlaps the pause
         refused([*good[:3], good[3] | {"end_s": 2.0}])  # past the samples
         refused([good[0] | {"start_s": 0.1, "end_s": 0.2}, *good[1:]])  # a motion between samples
+        # Values no robot records (review 16: each was stored, one became the job's "answer" at 0.131 s,
+        # one failed the job with a pydantic error 19 cycles later)
+        for bad, field in (
+            ({"cycle_time_s": 3.0}, "body.cycle_time_s"),  # the samples span 1 s
+            ({"torque_nm": [[1.0] * 6, [1e30] * 6, [1.0] * 6]}, "body.torque_nm"),
+            ({"torque_nm": [[1.0] * 6, [1.0, 4000.0, 1.0, 1.0, 1.0, 1.0], [1.0] * 6]}, "body.torque_nm"),
+            ({"torque_nm": [[0.0] * 6] * 3}, "body.torque_nm"),
+            ({"qd_rad_s": [[0.0] * 6, [1e6] * 6, [0.0] * 6]}, "body.qd_rad_s"),
+            ({"q_rad": [[0.0] * 6, [50.0] * 6, [0.0] * 6]}, "body.q_rad"),
+            ({"motion_durations_s": [0.4]}, "body.motion_durations_s"),  # simple has 2 motions
+            ({"motion_durations_s": [-0.1, 0.4]}, "body.motion_durations_s"),
+        ):
+            r = c.post(f"{base}/measurements", json=ok | bad)
+            assert r.status_code == 422 and r.json()["errors"][0]["field"] == field, (bad, r.text)
         r = c.post(f"{base}/measurements", json=ok | {"t_s": [100.0, 100.5, 101.0]})
         assert r.status_code == 422 and r.json()["errors"][0]["field"] == "body.t_s"  # not from the start
         r = c.post(f"{base}/measurements", json=ok | {"cycle_index": 7})

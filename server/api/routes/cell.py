@@ -6,10 +6,12 @@ import bisect
 import json
 from typing import Any
 
+import numpy as np
 from fastapi import APIRouter, status
 from fastapi.responses import JSONResponse, Response
 
 from thermopt_core.cell import Gripper, Motion, Pause, PlcWait, Task, load_task
+from thermopt_core.robot import default_rx90
 
 from ...schemas.jobs import CellCycleRequest, CellMeasurement
 from ...store import jobs as store
@@ -77,6 +79,88 @@ def _check_segments(body: CellMeasurement, task: Task) -> None:
             )
 
 
+# A measured torque or joint speed beyond this multiple of the robot's peak torque or velocity
+# limit is no drive's: a unit slip or a sensor fault (a drive limits its current near the peak).
+_PHYSICAL_FACTOR = 5.0
+# How far (rad) a measured joint position may lie outside the joint's range (encoder offsets).
+_RANGE_SLACK_RAD = 0.05
+
+
+def _first_beyond(rows: list[list[float]], limit: np.ndarray) -> tuple[int, int] | None:
+    """(sample, joint) of the first |value| above ``limit`` (6,), or None."""
+    arr = np.abs(np.asarray(rows, dtype=float))
+    bad = np.argwhere(arr > limit)
+    return None if bad.size == 0 else (int(bad[0][0]), int(bad[0][1]))
+
+
+def _check_physics(body: CellMeasurement, task: Task) -> None:
+    """Values no robot records: a cycle time its samples contradict, torques or speeds many times
+    the robot's peaks, positions outside the joint ranges, a cycle without any torque, motion
+    durations that are not the task's motions. Refused by field (422) before anything is stored:
+    one such cycle among the noise repeats would make every later judgement of the job wrong."""
+    robot = default_rx90()
+    t = body.t_s
+    period = float(np.median(np.diff(t)))
+    tol = max(2.0 * period, 1e-3 * body.cycle_time_s)
+    if abs(body.cycle_time_s - t[-1]) > tol:
+        raise ApiError(
+            422,
+            f"cycle_time_s: {body.cycle_time_s:g} s, but the samples span {t[-1]:g} s (t_s[-1]); the cycle "
+            f"time is its samples' span, to two sample periods ({tol:.3g} s)",
+            [("body.cycle_time_s", "contradicts the samples' span")],
+        )
+    names = robot.joint_names
+    for field, rows, limit, what, unit in (
+        ("torque_nm", body.torque_nm, robot.peak_torque, "peak torque", "N·m"),
+        ("qd_rad_s", body.qd_rad_s, robot.velocity_limit, "velocity limit", "rad/s"),
+    ):
+        hit = _first_beyond(rows, _PHYSICAL_FACTOR * limit)
+        if hit is not None:
+            i, j = hit
+            raise ApiError(
+                422,
+                f"{field}[{i}][{j}]: {rows[i][j]:g} {unit}, more than {_PHYSICAL_FACTOR:g}× {names[j]}'s "
+                f"{what} ({limit[j]:g} {unit}): a unit slip or a sensor fault",
+                [(f"body.{field}", f"beyond {_PHYSICAL_FACTOR:g}× the {what}")],
+            )
+    if not np.any(np.asarray(body.torque_nm, dtype=float)):
+        raise ApiError(
+            422,
+            "torque_nm: every sample of every joint is 0 N·m; a robot holding itself against gravity "
+            "is never at 0 (a sensor not recording?)",
+            [("body.torque_nm", "all zero")],
+        )
+    if body.q_rad is not None:
+        q = np.asarray(body.q_rad, dtype=float)
+        lo = robot.model.lowerPositionLimit - _RANGE_SLACK_RAD
+        hi = robot.model.upperPositionLimit + _RANGE_SLACK_RAD
+        bad = np.argwhere((q < lo) | (q > hi))
+        if bad.size:
+            i, j = (int(v) for v in bad[0])
+            raise ApiError(
+                422,
+                f"q_rad[{i}][{j}]: {q[i, j]:g} rad, outside {names[j]}'s range "
+                f"[{lo[j] + _RANGE_SLACK_RAD:.4f}, {hi[j] - _RANGE_SLACK_RAD:.4f}] rad",
+                [("body.q_rad", "outside the joint ranges")],
+            )
+    if body.motion_durations_s is not None:
+        d = body.motion_durations_s
+        n = len(task.motions)
+        if len(d) != n:
+            raise ApiError(
+                422,
+                f"motion_durations_s: {len(d)} values; the task {task.name!r} has {n} motions",
+                [("body.motion_durations_s", f"needs {n} values")],
+            )
+        if any(x < 0 for x in d) or sum(d) > body.cycle_time_s + tol:
+            raise ApiError(
+                422,
+                f"motion_durations_s: each ≥ 0 s and together at most the cycle time "
+                f"({body.cycle_time_s:g} s); got {d}",
+                [("body.motion_durations_s", "negative, or longer than the cycle")],
+            )
+
+
 @router.get(
     "/next-cycle",
     responses={200: {"model": CellCycleRequest}, 204: {"description": "no cycle is waiting for the cell"}},
@@ -119,8 +203,10 @@ def _record_measurement(db, job_id: int, body: CellMeasurement) -> JSONResponse:
             f"job {job_id} is {job['status']}; it takes no more measurements",
             [("job_id", job["status"])],
         )
+    task = load_task(job["spec"]["task"])
+    _check_physics(body, task)
     if body.segments is not None:
-        _check_segments(body, load_task(job["spec"]["task"]))
+        _check_segments(body, task)
     data = json.dumps(body.model_dump(mode="json", exclude={"cycle_index"}))
     with write_transaction(db):
         (st,) = db.execute("SELECT status FROM jobs WHERE id = ?", [job_id]).fetchone()
