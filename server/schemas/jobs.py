@@ -8,6 +8,7 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from thermopt_core.optimize.results import MethodName, PenaltyName, SolverName
+from thermopt_core.thermal.model import TEMPERATURE_RANGE_C
 
 from .common import RowId
 
@@ -26,7 +27,9 @@ __all__ = [
 # The names come from the core (one home): thermopt_core.optimize.results.
 Penalty = PenaltyName
 Solver = SolverName
-Temperature = Annotated[float, Field(gt=-50, lt=250, allow_inf_nan=False)]
+Temperature = Annotated[
+    float, Field(gt=TEMPERATURE_RANGE_C[0], lt=TEMPERATURE_RANGE_C[1], allow_inf_nan=False)
+]
 
 
 class OptimisationCreate(BaseModel):

@@ -10,7 +10,14 @@ import sqlite_utils
 from .errors import NotFound, Superseded
 from .transactions import utc_now, write_transaction
 
-__all__ = ["add_thermal_model", "get_thermal_model", "list_thermal_models", "latest_thermal_model"]
+__all__ = [
+    "DEFAULT_MIN_R2",
+    "add_thermal_model",
+    "get_thermal_model",
+    "latest_thermal_model",
+    "list_thermal_models",
+    "poor_fit",
+]
 
 
 def _row(r: dict[str, Any], full: bool) -> dict[str, Any]:
@@ -90,9 +97,39 @@ def get_thermal_model(db: sqlite_utils.Database, model_id: int) -> dict[str, Any
     return _row(rows[0], True)
 
 
+# A model becomes the jobs' default only if its identification explains at least this share of
+# the rises' variance at every point (R²): a campaign with an outlier run (review 16: 900 °C in one
+# run, R² 0.10 at J2) is stored, but a job must name it to use it.
+DEFAULT_MIN_R2 = 0.9
+
+
+def poor_fit(report: dict[str, Any] | None) -> str | None:
+    """Why a model's identification ``report`` keeps it from being the default, or None."""
+    if not report or report.get("r2") is None:
+        return None  # imported (checked for plausibility) or the shipped one
+    r2 = [float("nan") if v is None else float(v) for v in report["r2"]]
+    worst = min(range(len(r2)), key=lambda i: r2[i] if r2[i] == r2[i] else -1.0)
+    if r2[worst] >= DEFAULT_MIN_R2:
+        return None
+    points = report.get("points") or [f"point {i + 1}" for i in range(len(r2))]
+    return f"R² {r2[worst]:.3g} at {points[worst]} (below {DEFAULT_MIN_R2:g})"
+
+
 def latest_thermal_model(db: sqlite_utils.Database) -> dict[str, Any]:
-    """The newest model stored (the one a job uses unless it names another)."""
-    rows = list(db["thermal_models"].rows_where(select=_FULL, order_by="id desc", limit=1))
-    if not rows:
+    """The newest model whose fit is not poor (:func:`poor_fit`): the one a job uses unless it names
+    another."""
+    skipped = []
+    for r in db["thermal_models"].rows_where(select=_FULL, order_by="id desc"):
+        row = _row(r, True)
+        why = poor_fit(row["report"])
+        if why is None:
+            return row
+        skipped.append(f"{row['id']} ({why})")
+    if not skipped:
         raise NotFound("no thermal model stored; identify or import one first", field="thermal_model_id")
-    return _row(rows[0], True)
+    raise NotFound(
+        "no stored thermal model fits well enough to be the default: "
+        + ", ".join(skipped)
+        + "; name one with thermal_model_id, or identify from better data",
+        field="thermal_model_id",
+    )

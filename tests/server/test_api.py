@@ -311,6 +311,39 @@ def test_an_imported_model_no_motor_could_have_is_refused_by_field(client: TestC
     assert len(client.get("/api/v1/thermal-models").json()) == before  # nothing stored
 
 
+def test_a_model_identified_from_an_outlier_is_stored_but_not_the_default(client: TestClient):
+    """Review 16: one run read 900 °C at J2 (R² 0.10 there) and the model became every job's
+    default; the next job burnt 40 cycles to `infeasible`. Now the default is the newest model whose
+    fit explains ≥ 90 % of every point's variance; a job may still name the poor one."""
+    from dataclasses import replace
+
+    ds = run_experiments(ExperimentSettings(n_runs=20, seed=3)).dataset
+    t = ds.t_meas_c.copy()
+    t[4, 1] = 240.0  # a plausible reading, but an outlier
+    r = client.post(
+        "/api/v1/datasets",
+        json={"name": "outlier", "format": "csv", "content": replace(ds, t_meas_c=t).to_csv()},
+    )
+    assert r.status_code == 201, r.text
+    job = client.post(
+        "/api/v1/jobs", json={"kind": "identification", "source": "dataset", "dataset_id": r.json()["id"]}
+    ).json()
+    done = wait_for_job(client, job["id"])
+    assert done["status"] == "succeeded", done
+    poor = done["result"]["thermal_model_id"]
+    assert client.get(f"/api/v1/thermal-models/{poor}").json()["report"]["r2"][1] < 0.9
+    opt = {"kind": "optimisation", "task_id": 1, "max_cycles": 6}
+    posted = client.post("/api/v1/jobs", json=opt)
+    assert posted.status_code == 202, posted.text
+    default = client.get(f"/api/v1/jobs/{posted.json()['id']}").json()
+    assert default["spec"]["thermal_model_id"] not in (None, poor), default["spec"]
+    named = client.post("/api/v1/jobs", json=opt | {"thermal_model_id": poor}).json()
+    named = client.get(f"/api/v1/jobs/{named['id']}").json()
+    assert named["spec"]["thermal_model_id"] == poor
+    for j in (default, named):
+        client.post(f"/api/v1/jobs/{j['id']}/cancel")
+
+
 def test_simulated_identification_job_adds_a_model_version(client: TestClient):
     r = client.post("/api/v1/jobs", json={"kind": "identification", "runs": 20, "seed": 11, "t_max_c": 75})
     assert r.status_code == 202

@@ -99,6 +99,11 @@ class SolverBridge:
             if self.error is not None:
                 raise self.error
             raise SolverFinished(self.stop_reason or "solver finished")
+        if not np.all(np.isfinite(x)):
+            # (a solver fed an absurd measured value can step to NaN: the run must end with its
+            # best point and a reason, not fail building a command from it)
+            self.stop_reason = f"the solver asked for a point that is not finite ({np.asarray(x).tolist()})"
+            raise SolverFinished(self.stop_reason)
         return x
 
     def tell(self, f: float, c: np.ndarray, feasible: bool = False, screened: bool = False) -> None:

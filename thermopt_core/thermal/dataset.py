@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ThermoptError
+from .model import TEMPERATURE_RANGE_C
 
 __all__ = ["DATASET_SCHEMA", "IdentificationError", "ThermalDataset"]
 
@@ -47,6 +48,17 @@ def _check_finite_and_signs(run: np.ndarray, arr: dict[str, np.ndarray]) -> None
         bad_rows |= ~np.isfinite(a).all(axis=1) | ((a < 0).any(axis=1) if mean_square else False)
     bad_rows |= arr["duration_s"] <= 0
     if not bad_rows.any():
+        # Temperatures a factory's motors and air can have (a 5000 °C reading is a sensor fault or
+        # a unit slip: an identification from it is no model; review 16).
+        lo, hi = TEMPERATURE_RANGE_C
+        for name, a in (("t_amb_c", arr["t_amb_c"][:, None]), ("T", arr["t_meas_c"])):
+            out = np.argwhere((a <= lo) | (a >= hi))
+            if out.size:
+                r, j = (int(v) for v in out[0])
+                col = name if name == "t_amb_c" else f"T_{j + 1}"
+                raise IdentificationError(
+                    f"run {run[r]}: {col} is {a[r, j]:g} °C, outside ({lo:g}, {hi:g}) °C (a sensor fault?)"
+                )
         return
     r = int(np.argmax(bad_rows))
     for name, a, mean_square in columns:

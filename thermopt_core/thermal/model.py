@@ -30,9 +30,13 @@ __all__ = [
     "RX90_CASINGS",
     "EXTRAPOLATION_MARGIN_K",
     "COPPER_TEMPERATURE_COEFFICIENT",
+    "TEMPERATURE_RANGE_C",
 ]
 
 SCHEMA = "thermopt.thermal_model/1"
+# Temperatures (°C) a factory's air, motors and limits can have, open interval: a job's T_max,
+# an imported model's T_amb and T_max, a dataset's readings (outside: a sensor fault, a unit slip).
+TEMPERATURE_RANGE_C = (-50.0, 250.0)
 # The units of the model file's quantities (to_dict writes them; from_dict refuses others).
 _UNITS = {"A": "K/(N·m)^2", "B": "K/(rad/s)^2", "gamma": "K", "t_amb": "°C", "t_max": "°C"}
 _MODEL_KEYS = frozenset({"schema", "point_names", "n_joints", "provenance", "uncertainty", *_UNITS})

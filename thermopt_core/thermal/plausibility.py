@@ -12,12 +12,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .model import ThermalModel
+from .model import TEMPERATURE_RANGE_C, ThermalModel
 
-__all__ = ["MAX_RISE_K", "TEMPERATURE_RANGE_C", "model_problems"]
-
-# The bounds of a job's T_max (server schemas) and of any temperature a model may state, °C.
-TEMPERATURE_RANGE_C = (-50.0, 250.0)
+__all__ = ["MAX_RISE_K", "model_problems"]
 # The largest stabilised rise (K) a point may predict with every joint at its peak torque and
 # velocity limit, continuously: a motor's insulation fails far below it.
 MAX_RISE_K = 10_000.0

@@ -117,3 +117,21 @@ def test_a_start_on_the_bounds_gets_a_full_size_first_design():
     assert np.all(np.ptp(design, axis=0) >= 0.1 * 10.0 - 1e-9)
     assert np.all(np.array(seen) >= lower) and np.all(np.array(seen) <= upper)
     np.testing.assert_allclose(res.x_final, [9.0, 8.0, 7.0], atol=1e-4)
+
+
+def test_a_non_finite_point_from_the_solver_ends_the_run_with_a_reason():
+    """Review 16: an external cell's torque of 1e30 N·m led NEWUOA to NaN, and the job failed 19
+    cycles later building a descriptor from it (a pydantic error, no result). The bridge now ends
+    the solver's run there, its best point standing."""
+    import threading
+
+    import numpy as np
+
+    from thermopt_core.optimize.bridge import SolverBridge, SolverFinished
+
+    bridge = SolverBridge(np.zeros(2), -np.ones(2), np.ones(2), strategy=None, inner=None)
+    bridge._thread = threading.Thread(target=lambda: None)  # as if started: ask() reads the queue
+    bridge._requests.put(np.array([0.1, np.nan]))
+    with pytest.raises(SolverFinished, match="not finite"):
+        bridge.ask()
+    assert "not finite" in bridge.stop_reason

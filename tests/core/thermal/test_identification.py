@@ -133,6 +133,17 @@ def test_nan_and_negative_entries_name_run_and_column():
         _dataset(mean_sq_velocity=v2)
 
 
+def test_temperatures_no_factory_has_are_refused_by_run_and_column():
+    """Review 16: a campaign with T = 5000 °C or T_amb = −300 °C was stored and failed only in the
+    identification job."""
+    t = np.full((8, 6), 50.0)
+    t[3, 1] = 5000.0
+    with pytest.raises(IdentificationError, match="run 4: T_2 is 5000 °C, outside"):
+        _dataset(t_meas_c=t)
+    with pytest.raises(IdentificationError, match="run 1: t_amb_c is -300 °C, outside"):
+        _dataset(t_amb_c=np.r_[-300.0, np.full(7, 20.0)])
+
+
 def test_a_measured_temperature_below_ambient_is_refused():
     t = np.full((8, 6), 50.0)
     t[4, 0] = 10.0
