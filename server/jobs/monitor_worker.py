@@ -44,16 +44,21 @@ def _spec_monitor(spec: dict[str, Any]):
 def run_monitor(job) -> None:
     """Run the job to its end (a restart begins again from cold: production is not checkpointed)."""
     mon = _spec_monitor(job.spec)
-    job.event(
-        "meta",
-        {
-            "task": mon.cell.task.name,
-            "point_names": list(mon.thermal.point_names),
-            "t_max_c": mon.thermal.t_max_c.tolist(),
-            "hours": mon.config.hours,
-            "time_constants_h": (mon.transient.tau_s / 3600).tolist(),
-        },
-    )
+    meta = {
+        "task": mon.cell.task.name,
+        "point_names": list(mon.thermal.point_names),
+        "t_max_c": mon.thermal.t_max_c.tolist(),
+        "hours": mon.config.hours,
+        "time_constants_h": (mon.transient.tau_s / 3600).tolist(),
+    }
+    if job.has_meta():
+        # An earlier attempt's samples stay in the history; say where this run's begin (t = 0 h).
+        meta["restart"] = {
+            "attempt": job.attempt,
+            "note": "the server restarted: this attempt runs the production again from t = 0 h; the "
+            "samples before this event are the earlier attempt's",
+        }
+    job.event("meta", meta)
     seen_request = 0
     steps = 0
     while not mon.done:

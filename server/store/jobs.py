@@ -117,10 +117,19 @@ def _hold(db: sqlite_utils.Database, job_id: int, attempt: int | None) -> dict[s
 def append_event(
     db: sqlite_utils.Database, job_id: int, kind: str, data: dict[str, Any], attempt: int | None = None
 ) -> int:
-    """Append one event (``attempt``: only if the caller still holds the job); returns its seq."""
+    """Append one event (``attempt``: only if the caller still holds the job); returns its seq.
+    An event that states a ``progress`` (0–1: an identification's phases, a monitor's hours) sets
+    the job's progress with it, in the same transaction; optimisations set theirs per cycle."""
     with write_transaction(db):
         _hold(db, job_id, attempt)
-        return _append(db, job_id, kind, data)
+        seq = _append(db, job_id, kind, data)
+        progress = data.get("progress") if isinstance(data, dict) else None
+        if isinstance(progress, int | float) and not isinstance(progress, bool) and 0 <= progress <= 1:
+            db.execute(
+                "UPDATE jobs SET progress = ?, updated_at = ? WHERE id = ?",
+                [float(progress), utc_now(), job_id],
+            )
+        return seq
 
 
 def create_job(
@@ -307,8 +316,8 @@ def recover_interrupted(db: sqlite_utils.Database) -> list[int]:
     """At start-up: jobs left running by a previous server go back to the queue to resume."""
     out = []
     with write_transaction(db):
-        rows = db.execute("SELECT id, attempt, cycles FROM jobs WHERE status = 'running'").fetchall()
-        for job_id, attempt, cycles in rows:
+        rows = db.execute("SELECT id, attempt, cycles, kind FROM jobs WHERE status = 'running'").fetchall()
+        for job_id, attempt, cycles, kind in rows:
             db.execute(
                 "UPDATE jobs SET status = 'queued', worker_pid = NULL, updated_at = ? WHERE id = ?",
                 [utc_now(), job_id],
@@ -320,7 +329,11 @@ def recover_interrupted(db: sqlite_utils.Database) -> list[int]:
                 {
                     "status": "queued",
                     "reason": f"the server restarted during attempt {attempt}; "
-                    f"resuming after {cycles} cycles",
+                    + (
+                        "a monitor job keeps no checkpoint: it starts again from the beginning"
+                        if kind == "monitor"
+                        else f"resuming after {cycles} cycles"
+                    ),
                     "attempt": attempt,
                 },
             )

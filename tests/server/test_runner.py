@@ -57,3 +57,32 @@ def test_a_store_locked_for_longer_than_the_busy_timeout(tmp_path):
         assert done["status"] == "succeeded" and done["cycles"] == 20  # the worker waited, then went on
         cycles = [e["data"]["cycle"] for e in history(client, job["id"], kind="cycle")]
         assert cycles == list(range(20))
+
+
+def test_a_stated_progress_is_the_jobs_and_a_monitor_restart_says_it_begins_again(tmp_path):
+    """Review 16: monitor and identification jobs showed progress 0.0 for the whole run, and a
+    monitor job interrupted by a restart said "resuming after 0 cycles" while it began again from
+    t = 0 h."""
+    import json
+
+    from server.store import jobs as jobstore
+    from server.store import migrate
+
+    db = open_database(tmp_path / "store.sqlite", create=True)
+    migrate(db)
+    ids = {}
+    for kind in ("monitor", "identification"):
+        ids[kind], _ = jobstore.create_job(db, kind, {"kind": kind}, kind)
+        db.execute("UPDATE jobs SET status = 'running', attempt = 1 WHERE id = ?", [ids[kind]])
+    jobstore.append_event(db, ids["identification"], "progress", {"phase": "campaign done", "progress": 0.8})
+    jobstore.append_event(db, ids["monitor"], "monitor", {"t_h": 0.5, "progress": 0.25})
+    jobstore.append_event(db, ids["monitor"], "alarm", {"progress": "not a number"})  # ignored
+    progress = dict(db.execute("SELECT id, progress FROM jobs").fetchall())
+    assert progress[ids["identification"]] == 0.8 and progress[ids["monitor"]] == 0.25
+    assert sorted(jobstore.recover_interrupted(db)) == sorted(ids.values())
+    reasons = {
+        job_id: json.loads(data)["reason"]
+        for job_id, data in db.execute("SELECT job_id, data FROM events WHERE kind = 'status'").fetchall()
+    }
+    assert "starts again from the beginning" in reasons[ids["monitor"]]
+    assert "resuming after" in reasons[ids["identification"]]
