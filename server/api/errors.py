@@ -10,7 +10,15 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from ..store.errors import Conflict, NotFound, StoreError, StoreFull, StoreUnavailable, store_fault
+from ..store.errors import (
+    Conflict,
+    NotFound,
+    PreconditionFailed,
+    StoreError,
+    StoreFull,
+    StoreUnavailable,
+    store_fault,
+)
 from .logs import RateLimitedLog
 
 __all__ = ["ApiError", "RETRY_AFTER_S", "install_error_handlers", "problem"]
@@ -25,6 +33,7 @@ _TITLES = {
     404: "Not Found",
     405: "Method Not Allowed",
     409: "Conflict",
+    412: "Precondition Failed",
     403: "Forbidden",
     413: "Content Too Large",
     415: "Unsupported Media Type",
@@ -156,5 +165,8 @@ def _store_problem(request: Request, exc: StoreError) -> JSONResponse:
         _faults.error(str(exc), "%s %s: %s", request.method, request.url.path, exc)
         headers = {"Retry-After": str(RETRY_AFTER_S)} if status == 503 else None
         return problem(status, str(exc), request, [("store", str(exc))], headers)
+    if isinstance(exc, PreconditionFailed):  # with the current ETag, so a client can re-read and retry
+        headers = {"ETag": exc.etag} if exc.etag else None
+        return problem(412, str(exc), request, [(exc.field, str(exc))] if exc.field else None, headers)
     status = 404 if isinstance(exc, NotFound) else 409 if isinstance(exc, Conflict) else 500
     return problem(status, str(exc), request, [(exc.field, str(exc))] if exc.field else None)

@@ -7,6 +7,7 @@ import errno
 __all__ = [
     "Conflict",
     "NotFound",
+    "PreconditionFailed",
     "StoreError",
     "StoreFull",
     "StoreUnavailable",
@@ -31,6 +32,14 @@ class NotFound(StoreError):
 
 class Conflict(StoreError):
     """The request contradicts what is stored (a duplicate name, a read-only row, a finished job)."""
+
+
+class PreconditionFailed(StoreError):
+    """A conditional write (``If-Match``) whose precondition no longer holds: the row changed since."""
+
+    def __init__(self, message: str, field: str | None = None, etag: str | None = None) -> None:
+        super().__init__(message, field)
+        self.etag = etag
 
 
 class Superseded(StoreError):

@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
-from typing import Any
+import re
+from typing import Annotated, Any
 
-from fastapi import APIRouter, Body, Request, status
+from fastapi import APIRouter, Body, Header, Request, status
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import Response
 
@@ -14,7 +15,7 @@ from thermopt_core.optimize.problems import BangZeroBangTuning
 from thermopt_core.robot import default_rx90
 from thermopt_core.thermal.defaults import default_thermal_model
 
-from ...schemas.common import FieldProblem
+from ...schemas.common import FieldProblem, Problem
 from ...schemas.tasks import TaskPublic, TaskValidation
 from ...store import tasks as store
 from ..deps import PathId, StoreDep, WriteAuth
@@ -58,9 +59,39 @@ def _public(r: dict[str, Any]) -> TaskPublic:
 
 def _valid(definition: Any) -> dict[str, Any]:
     task, problems = check_task(definition)
-    if task is None:
+    if task is not None and task.name != task.name.strip():
+        # names are compared without it (store.name_key): "simple " would be "simple" to a reader
+        problems = [("body.name", f"{task.name!r} starts or ends with whitespace; a task name cannot")]
+    if problems:
         raise ApiError(422, "; ".join(f"{f}: {m}" for f, m in problems), problems)
     return task.model_dump(mode="json")
+
+
+_ENTITY_TAG = re.compile(r'^(\*|(W/)?"[\x21\x23-\x7e]*")$')
+IfMatch = Annotated[
+    str | None,
+    Header(
+        max_length=1000,
+        description='write only if the task\'s ETag (its revision, e.g. "3") is one of these; '
+        "otherwise 412. Without it the last writer wins.",
+    ),
+]
+
+
+def _if_match(value: str | None) -> list[str] | None:
+    """The entity tags of an ``If-Match`` header (RFC 9110 §13.1.1), or a 422 naming the header."""
+    if value is None:
+        return None
+    tags = [t.strip() for t in value.split(",") if t.strip()]
+    if not tags or not all(_ENTITY_TAG.match(t) for t in tags):
+        message = f'expected * or quoted entity tags such as "3" (a task\'s ETag), got {value!r}'
+        raise ApiError(422, f"header.If-Match: {message}", [("header.If-Match", message)])
+    return tags
+
+
+def _with_etag(response: Response, row: dict[str, Any]) -> TaskPublic:
+    response.headers["ETag"] = store.etag(row["revision"])
+    return _public(row)
 
 
 @router.get("")
@@ -81,31 +112,64 @@ def validate_wrong_method(request: Request) -> Response:
     )
 
 
-@router.get("/{task_id}")
-async def get_task(task_id: PathId, store_: StoreDep) -> TaskPublic:
-    return await store_.run(lambda db: _public(store.get_task(db, task_id)))
+_ETAG_HEADER = {
+    "ETag": {"description": 'the task\'s revision as an entity tag, e.g. "3"', "schema": {"type": "string"}}
+}
 
 
-@router.post("", status_code=status.HTTP_201_CREATED, dependencies=[WriteAuth])
-async def create_task(store_: StoreDep, definition: dict[str, Any] = TaskBody) -> TaskPublic:
+@router.get("/{task_id}", responses={200: {"headers": _ETAG_HEADER}})
+async def get_task(task_id: PathId, store_: StoreDep, response: Response) -> TaskPublic:
+    return await store_.run(lambda db: _with_etag(response, store.get_task(db, task_id)))
+
+
+@router.post(
+    "",
+    status_code=status.HTTP_201_CREATED,
+    dependencies=[WriteAuth],
+    responses={201: {"headers": _ETAG_HEADER}},
+)
+async def create_task(
+    store_: StoreDep, response: Response, definition: dict[str, Any] = TaskBody
+) -> TaskPublic:
     valid = await run_in_threadpool(_valid, definition)
 
     def write(db) -> TaskPublic:
-        return _public(store.get_task(db, store.create_task(db, valid)))
+        return _with_etag(response, store.get_task(db, store.create_task(db, valid)))
 
     return await store_.run(write)
 
 
-@router.put("/{task_id}", dependencies=[WriteAuth])
-async def update_task(task_id: PathId, store_: StoreDep, definition: dict[str, Any] = TaskBody) -> TaskPublic:
-    await store_.run(store.get_task, task_id)  # an unknown id is a 404 before the body's 422
+@router.put(
+    "/{task_id}",
+    dependencies=[WriteAuth],
+    responses={
+        200: {"headers": _ETAG_HEADER},
+        412: {
+            "model": Problem,
+            "content": {"application/problem+json": {}},
+            "description": "If-Match names another revision than the task's (ETag has the current one)",
+        },
+    },
+)
+async def update_task(
+    task_id: PathId,
+    store_: StoreDep,
+    response: Response,
+    if_match: IfMatch = None,
+    definition: dict[str, Any] = TaskBody,
+) -> TaskPublic:
+    """Replace the task's definition; its revision goes up by one.
+
+    With ``If-Match`` (the ``ETag`` of a GET), a task changed since is not overwritten: 412.
+    """
+    tags = _if_match(if_match)
+    current = await store_.run(store.get_task, task_id)  # an unknown id is a 404 before the body's 422
+    if not current["builtin"]:  # (a built-in task is a 409 whatever the revision)
+        store.check_revision(current, tags)  # a stale If-Match fails before the validation's work
     valid = await run_in_threadpool(_valid, definition)
 
-    def write(db) -> TaskPublic:
-        store.update_task(db, task_id, valid)
-        return _public(store.get_task(db, task_id))
-
-    return await store_.run(write)
+    # the write, its precondition and the read-back in one transaction: the answer is this write's
+    return await store_.run(lambda db: _with_etag(response, store.update_task(db, task_id, valid, tags)))
 
 
 @router.delete("/{task_id}", status_code=status.HTTP_204_NO_CONTENT, dependencies=[WriteAuth])
