@@ -15,6 +15,7 @@ from typing import Annotated, Any, TypeVar
 
 import sqlite_utils
 from fastapi import Depends, Path, Query, Request
+from pydantic import BeforeValidator
 
 from ..jobs import JobRunner
 from ..schemas.common import MAX_ID
@@ -40,8 +41,17 @@ __all__ = [
 
 STREAM_POLL_S = 0.25  # how often an event stream looks for new rows
 
+
+def _decimal_id(value: Any) -> Any:
+    """A path id as written: digits only. Pydantic's int would also read ``1.0``, ``1 `` or ``+1``
+    as 1, so ``/tasks/1%20`` would reach task 1."""
+    if isinstance(value, str) and not (value.isascii() and value.isdigit()):
+        raise ValueError("expected an id of decimal digits only (no sign, point, exponent or space)")
+    return value
+
+
 # Ids in paths and log positions in queries: bounded like SQLite's 64-bit integers.
-PathId = Annotated[int, Path(ge=1, le=MAX_ID)]
+PathId = Annotated[int, BeforeValidator(_decimal_id), Path(ge=1, le=MAX_ID)]
 Position = Annotated[int, Query(ge=0, le=MAX_ID, description="return events after this position")]
 
 
@@ -184,17 +194,20 @@ def pooled_db(request: Request) -> Iterator[sqlite_utils.Database]:
 
 
 def last_event_position(last_event_id: str | None) -> int | None:
-    """The ``Last-Event-ID`` header as a log position (None when absent), or a 422 naming it."""
+    """The ``Last-Event-ID`` header as a log position (None when absent), or a 422 naming it.
+
+    Checked like ``?after=``: decimal digits only (no sign, no ``_``, no spaces), 0 to 2^53 - 1.
+    """
     if last_event_id is None:
         return None
-    try:
-        return min(max(int(last_event_id), 0), MAX_ID)
-    except ValueError:
-        raise ApiError(
-            422,
-            f"header.Last-Event-ID: expected an event id (integer), got {last_event_id!r}",
-            [("header.Last-Event-ID", "expected an integer")],
-        ) from None
+    field = "header.Last-Event-ID"
+    if not last_event_id.isascii() or not last_event_id.isdigit():
+        message = "expected an event id (a non-negative decimal integer)"
+        raise ApiError(422, f"{field}: {message}, got {last_event_id[:40]!r}", [(field, message)])
+    if len(last_event_id) > 16 or int(last_event_id) > MAX_ID:
+        message = f"an event id is at most {MAX_ID} (2^53 - 1)"
+        raise ApiError(422, f"{field}: {message}, got {last_event_id[:40]!r}", [(field, message)])
+    return int(last_event_id)
 
 
 async def get_db(request: Request) -> AsyncIterator[sqlite_utils.Database]:

@@ -10,6 +10,7 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
+from ..schemas.common import NO_CONTROL
 from ..store.errors import (
     Conflict,
     NotFound,
@@ -20,6 +21,7 @@ from ..store.errors import (
     store_fault,
 )
 from .logs import RateLimitedLog
+from .strict_json import BodyProblem
 
 __all__ = ["ApiError", "RETRY_AFTER_S", "install_error_handlers", "problem"]
 
@@ -107,6 +109,11 @@ def install_error_handlers(app: FastAPI) -> None:
         errors: list[tuple[str, str]] = []
         for e in exc.errors():
             msg = str(e.get("msg", "invalid")).removeprefix("Value error, ")
+            if (
+                e.get("type") == "string_pattern_mismatch"
+                and (e.get("ctx") or {}).get("pattern") == NO_CONTROL
+            ):
+                msg = "control characters (NUL, newline, tab, escape, DEL) are not allowed"
             loc = _loc(tuple(e.get("loc", ())))
             # model validators report "field: reason"; put the field where a client looks for it
             if ": " in msg and e.get("type") == "value_error":
@@ -127,6 +134,8 @@ def install_error_handlers(app: FastAPI) -> None:
 
     @app.exception_handler(StarletteHTTPException)
     async def _http(request: Request, exc: StarletteHTTPException) -> JSONResponse:
+        if isinstance(exc, BodyProblem):  # a duplicate key, an integer too long to read
+            return problem(exc.status_code, exc.detail, request, exc.errors)
         if exc.status_code == 400 and isinstance(exc.__cause__, RecursionError):
             # FastAPI's JSON decoding gives up on deep nesting; that is invalid input, not a bad request
             message = "JSON nested too deeply"

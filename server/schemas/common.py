@@ -6,12 +6,13 @@ from typing import Annotated, Generic, TypeVar
 
 from pydantic import BaseModel, Field
 
-__all__ = ["FieldProblem", "MAX_ID", "Problem", "Page", "RowId"]
+__all__ = ["FieldProblem", "MAX_ID", "NO_CONTROL", "Problem", "Page", "RowId"]
 
 # Ids and log positions: at most 2^53 - 1, the largest integer every JSON parser holds exactly (a
 # schema's 2^63 - 1 reads back as 2^63 in a double, beyond SQLite's 64-bit integers). No store
 # comes near either.
 MAX_ID = 2**53 - 1
+NO_CONTROL = r"^[^\x00-\x1f\x7f]*$"  # the pattern of labels and names: no control characters
 RowId = Annotated[int, Field(ge=1, le=MAX_ID)]
 
 T = TypeVar("T")

@@ -9,7 +9,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from thermopt_core.optimize.results import MethodName, PenaltyName, SolverName
 
-from .common import RowId
+from .common import NO_CONTROL, RowId
 
 __all__ = [
     "CellCycleRequest",
@@ -27,6 +27,12 @@ __all__ = [
 Penalty = PenaltyName
 Solver = SolverName
 Temperature = Annotated[float, Field(gt=-50, lt=250, allow_inf_nan=False)]
+# A job's label is shown, logged and exported: printable text like a task name, no control
+# characters (NUL, newline, escape).
+Label = Annotated[
+    str | None,
+    Field(None, max_length=120, pattern=NO_CONTROL, description="no control characters"),
+]
 
 
 class OptimisationCreate(BaseModel):
@@ -80,7 +86,7 @@ class OptimisationCreate(BaseModel):
     )
     pace_s: float = Field(0.0, ge=0, le=60, description="least wall time per simulated cycle (demos)")
     external_timeout_s: float = Field(600.0, gt=0, le=86400, description="wait for an external measurement")
-    label: str | None = Field(None, max_length=120)
+    label: Label = None
 
 
 class IdentificationCreate(BaseModel):
@@ -95,7 +101,7 @@ class IdentificationCreate(BaseModel):
     runs: int = Field(100, ge=13, le=2000, description="simulated runs (6 h each)")
     seed: int = Field(2006, ge=0, le=2**31 - 1)
     t_max_c: Temperature = 80.0
-    label: str | None = Field(None, max_length=120)
+    label: Label = None
 
     @model_validator(mode="after")
     def _dataset_given(self) -> IdentificationCreate:
@@ -134,7 +140,7 @@ class MonitorCreate(BaseModel):
     reoptimise: bool = Field(False, description="re-optimise automatically on alarm")
     seed: int = Field(0, ge=0, le=2**31 - 1)
     pace_s: float = Field(0.0, ge=0, le=60, description="least wall time per minute of production (demos)")
-    label: str | None = Field(None, max_length=120)
+    label: Label = None
 
 
 JobCreate = Annotated[OptimisationCreate | IdentificationCreate | MonitorCreate, Field(discriminator="kind")]

@@ -25,7 +25,9 @@ def test_monitor_job_raises_alarms_and_reports(client: TestClient):
     assert {"alarms", "true_cross_t_h", "stabilized_estimate_error_k_at_1h"} <= set(result)
     assert result["alarm_confidence"] == 0.95
     # A finished job takes no request; an optimisation is no monitor.
-    assert client.post(f"/api/v1/jobs/{job_id}/reoptimise").status_code == 409
+    done = client.post(f"/api/v1/jobs/{job_id}/reoptimise")
+    assert done.status_code == 409
+    assert done.json()["detail"].startswith(f"job {job_id} has ended (succeeded); only a queued or running")
 
 
 def test_monitor_job_bad_input_is_422_by_field(client: TestClient):

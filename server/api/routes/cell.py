@@ -16,8 +16,9 @@ from ...store import jobs as store
 from ...store.transactions import utc_now, write_transaction
 from ..deps import PathId, StoreDep, WriteAuth
 from ..errors import ApiError
+from ..strict_json import StrictJsonRoute
 
-router = APIRouter(prefix="/jobs/{job_id}/cell", tags=["external cell"])
+router = APIRouter(prefix="/jobs/{job_id}/cell", tags=["external cell"], route_class=StrictJsonRoute)
 
 
 def _external_job(db, job_id: PathId) -> dict[str, Any]:

@@ -13,8 +13,9 @@ from ...schemas.common import MAX_ID
 from ...store import jobs as store
 from ...store.errors import StoreError
 from ..deps import STREAM_POLL_S, StoreDep, last_event_position
+from ..strict_json import StrictJsonRoute
 
-router = APIRouter(tags=["events"])
+router = APIRouter(tags=["events"], route_class=StrictJsonRoute)
 
 
 def stream_start(

@@ -20,8 +20,9 @@ from fastapi import APIRouter, Request
 
 from ...store.database import open_database
 from ..deps import RunnerDep
+from ..strict_json import StrictJsonRoute
 
-router = APIRouter(tags=["health"])
+router = APIRouter(tags=["health"], route_class=StrictJsonRoute)
 
 PROBE_WAIT_S = 0.05  # the longest /health waits for its probe
 PROBE_FRESH_S = 0.5  # a probe answered this recently stands in for a new one

@@ -34,9 +34,10 @@ from ...store import thermal_models as mstore
 from ...store.errors import Conflict, NotFound, StoreError
 from ..deps import STREAM_POLL_S, PathId, RunnerDep, StoreDep, WriteAuth, last_event_position
 from ..errors import ApiError
+from ..strict_json import StrictJsonRoute
 from .tasks import check_task
 
-router = APIRouter(prefix="/jobs", tags=["jobs"])
+router = APIRouter(prefix="/jobs", tags=["jobs"], route_class=StrictJsonRoute)
 
 RESOLVED_KEYS = ("task", "thermal_model")  # copies a job keeps of what it runs on; not echoed back
 

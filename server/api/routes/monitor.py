@@ -14,9 +14,10 @@ from ...store import thermal_models as mstore
 from ...store.errors import NotFound
 from ..deps import DbDep, PathId, WriteAuth
 from ..errors import ApiError
+from ..strict_json import StrictJsonRoute
 from .jobs import resolve_optimisation
 
-router = APIRouter(tags=["jobs"])
+router = APIRouter(tags=["jobs"], route_class=StrictJsonRoute)
 
 
 def _unprocessable(field: str, message: str) -> ApiError:
@@ -66,17 +67,19 @@ def resolve_monitor(db, body: MonitorCreate) -> tuple[dict[str, Any], str]:
     return spec, label
 
 
-def _monitor_job(db, job_id: int) -> dict[str, Any]:
+def _monitor_job(db, job_id: int, what: str) -> dict[str, Any]:
+    """The job, or a 409 saying that only monitor jobs have ``what``."""
     job = store.get_job(db, job_id)
     if job["kind"] != "monitor":
-        raise ApiError(409, f"job {job_id} is an {job['kind']} job, not a monitor", [("job_id", job["kind"])])
+        message = f"job {job_id} is an {job['kind']} job; only monitor jobs {what}"
+        raise ApiError(409, message, [("job_id", message)])
     return job
 
 
 @router.get("/jobs/{job_id}/alarms")
 def get_job_alarms(job_id: PathId, db: DbDep) -> dict[str, Any]:
     """The alarms a monitor job raised so far, oldest first."""
-    _monitor_job(db, job_id)
+    _monitor_job(db, job_id, "raise alarms")
     rows = store.events_after(db, job_id, 0, limit=10000, kind="alarm")
     return {"job_id": job_id, "alarms": [json.loads(r["data"]) for r in rows]}
 
@@ -84,9 +87,13 @@ def get_job_alarms(job_id: PathId, db: DbDep) -> dict[str, Any]:
 @router.post("/jobs/{job_id}/reoptimise", status_code=status.HTTP_202_ACCEPTED, dependencies=[WriteAuth])
 def request_reoptimisation(job_id: PathId, db: DbDep) -> dict[str, Any]:
     """Ask a running monitor job to re-optimise with its corrected model (warm start), at its next step."""
-    job = _monitor_job(db, job_id)
+    job = _monitor_job(db, job_id, "can be re-optimised (POST /jobs/{id}/reoptimise)")
     if job["status"] in store.TERMINAL:
-        raise ApiError(409, f"job {job_id} is {job['status']}", [("job_id", job["status"])])
+        message = (
+            f"job {job_id} has ended ({job['status']}); only a queued or running monitor job can be"
+            " re-optimised: start a new monitor job (POST /jobs, kind monitor)"
+        )
+        raise ApiError(409, message, [("job_id", message)])
     seq = store.append_event(db, job_id, "request", {"action": "reoptimise"})
     return {"job_id": job_id, "requested": "reoptimise", "seq": seq}
 

@@ -8,8 +8,9 @@ from fastapi.responses import Response
 from ...schemas.robots import RobotPublic
 from ...store import robots as store
 from ..deps import StoreDep
+from ..strict_json import StrictJsonRoute
 
-router = APIRouter(prefix="/robots", tags=["robots"])
+router = APIRouter(prefix="/robots", tags=["robots"], route_class=StrictJsonRoute)
 
 
 def _public(r: dict) -> RobotPublic:

@@ -20,8 +20,9 @@ from ...schemas.tasks import TaskPublic, TaskValidation
 from ...store import tasks as store
 from ..deps import PathId, StoreDep, WriteAuth
 from ..errors import ApiError, problem
+from ..strict_json import StrictJsonRoute
 
-router = APIRouter(prefix="/tasks", tags=["tasks"])
+router = APIRouter(prefix="/tasks", tags=["tasks"], route_class=StrictJsonRoute)
 
 TaskBody = Body(
     description="a task: name, poses, start and the cycle of motions, pauses, PLC waits and gripper actions",

@@ -27,8 +27,9 @@ from ...store import robots as rstore
 from ...store import thermal_models as store
 from ..deps import PathId, StoreDep, WriteAuth
 from ..errors import ApiError
+from ..strict_json import StrictJsonRoute
 
-router = APIRouter(tags=["thermal models"])
+router = APIRouter(tags=["thermal models"], route_class=StrictJsonRoute)
 
 # A large download is paced (256 kiB, then this pause: ~20 MB/s per stream) so that a few of them
 # leave the event loop and the 2 cores to the API: /health stays under 100 ms (BENCHMARKS.md).

@@ -13,8 +13,9 @@ from ...store import jobs as store
 from ...store.errors import NotFound
 from ..deps import StoreDep, WriteAuth
 from ..errors import ApiError
+from ..strict_json import StrictJsonRoute
 
-router = APIRouter(prefix="/viewer", tags=["viewer"])
+router = APIRouter(prefix="/viewer", tags=["viewer"], route_class=StrictJsonRoute)
 
 
 class ReplayRequest(BaseModel):
