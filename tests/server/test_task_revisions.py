@@ -31,27 +31,32 @@ def _create(client: TestClient) -> dict:
     return r.json()
 
 
+def _parallel_puts(client: TestClient, task_id: int, n: int, tag: str) -> list[tuple[int, int, str, str]]:
+    """``n`` PUTs released together; each answer's (revision, writer, description, ETag)."""
+    out: list[tuple[int, int, str, str]] = []
+    barrier = threading.Barrier(n)
+
+    def put(i: int) -> None:
+        barrier.wait()
+        r = client.put(f"/api/v1/tasks/{task_id}", json=TASK | {"description": f"{tag} writer {i}"})
+        assert r.status_code == 200, r.text
+        body = r.json()
+        out.append((body["revision"], i, body["definition"]["description"], r.headers["etag"]))
+
+    threads = [threading.Thread(target=put, args=(i,)) for i in range(n)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    return out
+
+
 def test_parallel_puts_each_answer_their_own_write(client: TestClient) -> None:
     """review 16 #7 (review/put_race.py): the write and its read-back are one transaction."""
     task_id = _create(client)["id"]
     n, rounds = 12, 3
     for round_ in range(rounds):
-        out: list[tuple[int, int, str, str]] = []
-        barrier = threading.Barrier(n)
-
-        def put(i: int) -> None:
-            description = f"round {round_} writer {i}"
-            barrier.wait()
-            r = client.put(f"/api/v1/tasks/{task_id}", json=TASK | {"description": description})
-            assert r.status_code == 200, r.text
-            body = r.json()
-            out.append((body["revision"], i, body["definition"]["description"], r.headers["etag"]))
-
-        threads = [threading.Thread(target=put, args=(i,)) for i in range(n)]
-        for t in threads:
-            t.start()
-        for t in threads:
-            t.join()
+        out = _parallel_puts(client, task_id, n, f"round {round_}")
         assert len(out) == n
         for revision, i, description, etag in out:
             assert description == f"round {round_} writer {i}"
@@ -90,10 +95,11 @@ def test_if_match_makes_a_put_conditional(client: TestClient) -> None:
 def test_if_match_order_of_answers(client: TestClient) -> None:
     """An unknown id is still a 404, a built-in task still a 409, and a stale tag beats a bad body."""
     _problem(client.put("/api/v1/tasks/999", json=TASK, headers={"If-Match": '"1"'}), 404, "task_id")
-    _problem(client.put("/api/v1/tasks/1", json=TASK | {"name": "x"}, headers={"If-Match": '"9"'}), 409, "task_id")
+    stale = {"If-Match": '"9"'}
+    _problem(client.put("/api/v1/tasks/1", json=TASK | {"name": "x"}, headers=stale), 409, "task_id")
     task_id = _create(client)["id"]
     bad = TASK | {"cycle": [{"kind": "motion", "target": "nowhere"}]}
-    _problem(client.put(f"/api/v1/tasks/{task_id}", json=bad, headers={"If-Match": '"9"'}), 412, "header.If-Match")
+    _problem(client.put(f"/api/v1/tasks/{task_id}", json=bad, headers=stale), 412, "header.If-Match")
     assert client.put(f"/api/v1/tasks/{task_id}", json=bad, headers={"If-Match": '"1"'}).status_code == 422
 
 
