@@ -10,8 +10,18 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from ..store.errors import Conflict, NotFound, StoreError, StoreFull, StoreUnavailable, store_fault
+from ..schemas.common import NO_CONTROL
+from ..store.errors import (
+    Conflict,
+    NotFound,
+    PreconditionFailed,
+    StoreError,
+    StoreFull,
+    StoreUnavailable,
+    store_fault,
+)
 from .logs import RateLimitedLog
+from .strict_json import BodyProblem
 
 __all__ = ["ApiError", "RETRY_AFTER_S", "install_error_handlers", "problem"]
 
@@ -25,6 +35,7 @@ _TITLES = {
     404: "Not Found",
     405: "Method Not Allowed",
     409: "Conflict",
+    412: "Precondition Failed",
     403: "Forbidden",
     413: "Content Too Large",
     415: "Unsupported Media Type",
@@ -98,6 +109,11 @@ def install_error_handlers(app: FastAPI) -> None:
         errors: list[tuple[str, str]] = []
         for e in exc.errors():
             msg = str(e.get("msg", "invalid")).removeprefix("Value error, ")
+            if (
+                e.get("type") == "string_pattern_mismatch"
+                and (e.get("ctx") or {}).get("pattern") == NO_CONTROL
+            ):
+                msg = "control characters (NUL, newline, tab, escape, DEL) are not allowed"
             loc = _loc(tuple(e.get("loc", ())))
             # model validators report "field: reason"; put the field where a client looks for it
             if ": " in msg and e.get("type") == "value_error":
@@ -118,6 +134,8 @@ def install_error_handlers(app: FastAPI) -> None:
 
     @app.exception_handler(StarletteHTTPException)
     async def _http(request: Request, exc: StarletteHTTPException) -> JSONResponse:
+        if isinstance(exc, BodyProblem):  # a duplicate key, an integer too long to read
+            return problem(exc.status_code, exc.detail, request, exc.errors)
         if exc.status_code == 400 and isinstance(exc.__cause__, RecursionError):
             # FastAPI's JSON decoding gives up on deep nesting; that is invalid input, not a bad request
             message = "JSON nested too deeply"
@@ -156,5 +174,8 @@ def _store_problem(request: Request, exc: StoreError) -> JSONResponse:
         _faults.error(str(exc), "%s %s: %s", request.method, request.url.path, exc)
         headers = {"Retry-After": str(RETRY_AFTER_S)} if status == 503 else None
         return problem(status, str(exc), request, [("store", str(exc))], headers)
+    if isinstance(exc, PreconditionFailed):  # with the current ETag, so a client can re-read and retry
+        headers = {"ETag": exc.etag} if exc.etag else None
+        return problem(412, str(exc), request, [(exc.field, str(exc))] if exc.field else None, headers)
     status = 404 if isinstance(exc, NotFound) else 409 if isinstance(exc, Conflict) else 500
     return problem(status, str(exc), request, [(exc.field, str(exc))] if exc.field else None)
