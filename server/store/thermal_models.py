@@ -103,15 +103,22 @@ def get_thermal_model(db: sqlite_utils.Database, model_id: int) -> dict[str, Any
 DEFAULT_MIN_R2 = 0.9
 
 
-def poor_fit(report: dict[str, Any] | None) -> str | None:
-    """Why a model's identification ``report`` keeps it from being the default, or None."""
-    if not report or report.get("r2") is None:
-        return None  # imported (checked for plausibility) or the shipped one
-    r2 = [float("nan") if v is None else float(v) for v in report["r2"]]
+def poor_fit(report: dict[str, Any] | None, provenance: dict[str, Any] | None = None) -> str | None:
+    """Why a model's identification ``report``, or the fit R² its ``provenance`` carries (an
+    identified model's file has it: an export re-imported elsewhere keeps it), keeps it from being
+    the default, or None."""
+    values = (report or {}).get("r2")
+    if values is None:
+        values = (provenance or {}).get("fit_r2")
+    if not isinstance(values, list) or not values:
+        return None  # imported without a fit record (checked for plausibility), or the shipped one
+    r2 = [
+        float(v) if isinstance(v, int | float) and not isinstance(v, bool) else float("nan") for v in values
+    ]
     worst = min(range(len(r2)), key=lambda i: r2[i] if r2[i] == r2[i] else -1.0)
     if r2[worst] >= DEFAULT_MIN_R2:
         return None
-    points = report.get("points") or [f"point {i + 1}" for i in range(len(r2))]
+    points = (report or {}).get("points") or [f"point {i + 1}" for i in range(len(r2))]
     return f"R² {r2[worst]:.3g} at {points[worst]} (below {DEFAULT_MIN_R2:g})"
 
 
@@ -121,7 +128,7 @@ def latest_thermal_model(db: sqlite_utils.Database) -> dict[str, Any]:
     skipped = []
     for r in db["thermal_models"].rows_where(select=_FULL, order_by="id desc"):
         row = _row(r, True)
-        why = poor_fit(row["report"])
+        why = poor_fit(row["report"], row["model"].get("provenance"))
         if why is None:
             return row
         skipped.append(f"{row['id']} ({why})")

@@ -299,6 +299,11 @@ def _edited_model(edit) -> dict:
         (lambda d: d.__setitem__("n_joints", True), "body.model.n_joints"),
         (lambda d: d["A"].__setitem__("unit", "K/W"), "body.model.A"),
         (lambda d: d.__setitem__("comment", "x"), "body.model.comment"),
+        # review 16b: a 400-digit integer was a 500 (OverflowError); strings and booleans were converted
+        (lambda d: d["A"]["value"][0].__setitem__(0, int("9" * 400)), "body.model.A[0][0]"),
+        (lambda d: d["gamma"]["value"].__setitem__(0, True), "body.model.gamma[0]"),
+        (lambda d: d["t_max"]["value"].__setitem__(0, "80"), "body.model.t_max[0]"),
+        (lambda d: d["A"]["value"][0].pop(), "body.model.A"),
     ],
 )
 def test_an_imported_model_no_motor_could_have_is_refused_by_field(client: TestClient, edit, field):
@@ -332,11 +337,16 @@ def test_a_model_identified_from_an_outlier_is_stored_but_not_the_default(client
     assert done["status"] == "succeeded", done
     poor = done["result"]["thermal_model_id"]
     assert client.get(f"/api/v1/thermal-models/{poor}").json()["report"]["r2"][1] < 0.9
+    # Its export carries the fit's R² (provenance): imported again, it is still nobody's default.
+    exported = client.get(f"/api/v1/thermal-models/{poor}/export").json()
+    assert exported["provenance"]["fit_r2"][1] < 0.9
+    again = client.post("/api/v1/thermal-models", json={"name": "laundered", "model": exported})
+    assert again.status_code == 201, again.text
     opt = {"kind": "optimisation", "task_id": 1, "max_cycles": 6}
     posted = client.post("/api/v1/jobs", json=opt)
     assert posted.status_code == 202, posted.text
     default = client.get(f"/api/v1/jobs/{posted.json()['id']}").json()
-    assert default["spec"]["thermal_model_id"] not in (None, poor), default["spec"]
+    assert default["spec"]["thermal_model_id"] not in (None, poor, again.json()["id"]), default["spec"]
     named = client.post("/api/v1/jobs", json=opt | {"thermal_model_id": poor}).json()
     named = client.get(f"/api/v1/jobs/{named['id']}").json()
     assert named["spec"]["thermal_model_id"] == poor

@@ -17,6 +17,7 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from .._json import DuplicateKeyError, strict_loads
 from ..errors import InvalidInput, ThermoptError
 from ..path import JointPath, LinearPath, ViaPointPath, check_path_limits
 from ..profiles import MotionDescriptor
@@ -543,11 +544,9 @@ def load_task(data: str | dict[str, Any], source: str = "task") -> Task:
     """Parse and validate a task from JSON text or a dict; :class:`TaskError` names each bad field."""
     if isinstance(data, str):
         try:
-            data = json.loads(data, object_pairs_hook=_unique_keys)
-        except _DuplicateKey as exc:
-            raise TaskError(
-                [(source, f"the key {exc.args[0]!r} appears twice in one object (the last would win)")]
-            ) from None
+            data = strict_loads(data)
+        except DuplicateKeyError as exc:
+            raise TaskError([(source, str(exc))]) from None
         except json.JSONDecodeError as exc:
             raise TaskError([(source, f"not valid JSON: {exc.msg} at line {exc.lineno}")]) from None
         except RecursionError:
@@ -565,20 +564,6 @@ def load_task(data: str | dict[str, Any], source: str = "task") -> Task:
             else:
                 problems.append((loc, msg))
         raise TaskError(_union_problems(problems)) from None
-
-
-class _DuplicateKey(Exception):
-    pass
-
-
-def _unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
-    """A JSON object as a dict, refusing a key given twice (json.loads keeps the last silently)."""
-    out: dict[str, Any] = {}
-    for key, value in pairs:
-        if key in out:
-            raise _DuplicateKey(key)
-        out[key] = value
-    return out
 
 
 _POSE_LOC = re.compile(r"^(start|cycle\[\d+\]\.(target|via\[\d+\]))$")

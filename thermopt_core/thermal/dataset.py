@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from .._json import DuplicateKeyError, strict_loads
 from ..errors import ThermoptError
 from .model import TEMPERATURE_RANGE_C
 
@@ -339,12 +340,21 @@ class ThermalDataset:
     @classmethod
     def from_json(cls, text: str) -> ThermalDataset:
         try:
-            data = json.loads(text)
+            data = strict_loads(text)
+        except DuplicateKeyError as exc:
+            raise IdentificationError(f"dataset: {exc}") from None
         except json.JSONDecodeError as exc:
             raise IdentificationError(f"dataset: not valid JSON ({exc})") from exc
         except RecursionError:
             raise IdentificationError("dataset: JSON nested too deeply to be a dataset") from None
-        return cls.from_dict(data)
+        except ValueError as exc:  # Python's limit on the digits of an integer
+            raise IdentificationError(f"dataset: {exc}") from None
+        try:
+            return cls.from_dict(data)
+        except IdentificationError:
+            raise
+        except (OverflowError, TypeError, ValueError) as exc:  # a value no float can hold, a string
+            raise IdentificationError(f"dataset: a value is not a number ({exc})") from None
 
     def write(self, path: str | Path) -> Path:
         """Write as ``.csv`` or ``.json`` (by the file's extension)."""

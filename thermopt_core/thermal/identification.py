@@ -428,6 +428,8 @@ def identify(
         "method": "per-point non-negative least squares of eq. (1) on the casing's joints",
         # how far the runs went: a limit far above them would extrapolate the model
         "identified_max_c": np.round(t_amb_c + np.max(dataset.rise, axis=0), 2).tolist(),
+        # the fit's R² per point, carried by the model file: a poor fit stays visible on its export
+        "fit_r2": [round(float(f.r2), 6) if math.isfinite(f.r2) else None for f in fits],
     } | (provenance or {})
     model = ThermalModel(
         A,

@@ -85,6 +85,28 @@ def cycle_integrals(
     return _trapezoid(torque**2, t), _trapezoid(velocity**2, t), float(t[-1] - t[0])
 
 
+def _numbers(key: str, value: Any) -> np.ndarray:
+    """A model file's number, or nested lists of numbers, as a float array: an entry that is not a
+    JSON number (a string, a boolean), one too large for a float, or ragged rows is named by its
+    place (``A[0][1]``), not converted."""
+
+    def walk(v: Any, at: str) -> Any:
+        if isinstance(v, list | tuple):
+            return [walk(x, f"{at}[{i}]") for i, x in enumerate(v)]
+        if isinstance(v, bool) or not isinstance(v, int | float):
+            raise ThermalModelError(f"{at}: expected a number, got {str(v)[:40]!r}")
+        try:
+            return float(v)
+        except OverflowError:
+            raise ThermalModelError(f"{at}: a number too large for a float") from None
+
+    nested = walk(value, key)
+    try:
+        return np.asarray(nested, dtype=float)
+    except ValueError:  # ragged nested lists
+        raise ThermalModelError(f"{key}: rows of different lengths") from None
+
+
 def _vector(name: str, value: Any, m: int) -> np.ndarray:
     arr = np.asarray(value, dtype=float)
     if arr.ndim == 0:
@@ -450,11 +472,11 @@ class ThermalModel:
             raise ThermalModelError(str(exc)) from None
         try:
             model = cls(
-                A=value("A"),
-                B=value("B"),
-                gamma=value("gamma"),
-                t_amb_c=value("t_amb"),
-                t_max_c=value("t_max"),
+                A=_numbers("A", value("A")),
+                B=_numbers("B", value("B")),
+                gamma=_numbers("gamma", value("gamma")),
+                t_amb_c=_numbers("t_amb", value("t_amb")),
+                t_max_c=_numbers("t_max", value("t_max")),
                 point_names=tuple(names),
                 provenance=dict(provenance),
                 uncertainty=unc,

@@ -48,7 +48,7 @@ def model_problems(
         out = np.flatnonzero((arr <= lo) | (arr >= hi))
         if out.size:
             i = int(out[0])
-            problems.append((f"{name}[{i}]", f"{arr[i]:g} °C is outside ({lo:g}, {hi:g}) °C"))
+            problems.append((f"{name}[{i}]", f"{arr[i]:.10g} °C is outside ({lo:g}, {hi:g}) °C"))
     if len(set(model.point_names)) != len(model.point_names):
         problems.append(("point_names", "two points have the same name"))
     if peak_torque is not None and velocity_limit is not None:

@@ -107,7 +107,8 @@ def _check_physics(body: CellMeasurement, task: Task) -> None:
         raise ApiError(
             422,
             f"cycle_time_s: {body.cycle_time_s:g} s, but the samples span {t[-1]:g} s (t_s[-1]); the cycle "
-            f"time is its samples' span, to two sample periods ({tol:.3g} s)",
+            f"time is its samples' span, to two sample periods or 0.1 % of the cycle, whichever is more "
+            f"({tol:.3g} s here)",
             [("body.cycle_time_s", "contradicts the samples' span")],
         )
     names = robot.joint_names

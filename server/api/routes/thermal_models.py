@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import re
 from collections.abc import AsyncIterator
 from typing import Any
 
@@ -74,9 +75,11 @@ async def export_thermal_model(thermal_model_id: PathId, store_: StoreDep) -> Re
 def _model(body: ThermalModelImport) -> ThermalModel:
     try:
         model = ThermalModel.from_dict(body.model)
+    except (OverflowError, TypeError) as exc:  # pragma: no cover - from_dict names its numbers' faults
+        raise ApiError(422, f"body.model: not a thermal model ({exc})", [("body.model", str(exc))]) from None
     except ThermoptError as exc:
-        field = str(exc).split(":", 1)[0].split(".", 1)[0]
-        loc = f"body.model.{field}" if field.replace("_", "").isalnum() else "body.model"
+        named = re.match(r"^([A-Za-z_]+(?:\[\d+\])*)[.:]", str(exc))  # "A[0][1]: …", "B.unit: …"
+        loc = f"body.model.{named.group(1)}" if named else "body.model"
         raise ApiError(422, f"body.model: {exc}", [(loc, str(exc))]) from None
     if model.n_joints != 6:
         raise ApiError(422, "body.model: the Rx90 has 6 joints", [("body.model.A", "needs 6 columns")])

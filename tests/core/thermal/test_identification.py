@@ -144,6 +144,19 @@ def test_temperatures_no_factory_has_are_refused_by_run_and_column():
         _dataset(t_amb_c=np.r_[-300.0, np.full(7, 20.0)])
 
 
+def test_a_json_dataset_with_a_key_twice_or_a_number_no_float_holds_is_refused():
+    """Review 16b: a run with "T" twice was stored (the last won); a 400-digit duration was a 500."""
+    import json
+
+    d = json.loads(_dataset().to_json())
+    d["runs"][0]["duration_s"] = int("9" * 400)
+    with pytest.raises(IdentificationError, match="not a number"):
+        ThermalDataset.from_json(json.dumps(d))
+    text = _dataset().to_json().replace('"T":', '"T": [1], "T":', 1)
+    with pytest.raises(IdentificationError, match="'T' appears twice"):
+        ThermalDataset.from_json(text)
+
+
 def test_a_measured_temperature_below_ambient_is_refused():
     t = np.full((8, 6), 50.0)
     t[4, 0] = 10.0
