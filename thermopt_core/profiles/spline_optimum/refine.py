@@ -265,6 +265,18 @@ def spline_refinements(
     return out
 
 
+def _counting_both(first: SplineResult, later: SplineResult) -> SplineResult:
+    """``later``, a re-solve started from ``first``, with the counts of both solves (iterations,
+    evaluations, SLSQP fallbacks) and the first one's initial duration."""
+    later.info["slsqp_fallbacks"] += first.info["slsqp_fallbacks"]
+    return dataclasses.replace(
+        later,
+        iterations=first.iterations + later.iterations,
+        evaluations=first.evaluations + later.evaluations,
+        initial_duration=first.initial_duration,
+    )
+
+
 # An optimum is limit-bound when every thermal row is at least this share of its budget·t_f inside.
 _THERMAL_INACTIVE = 1e-4
 
@@ -301,13 +313,7 @@ def refined_if_limit_bound(
         step = dataclasses.replace(options, knots=target, limit_bound_knots=0)
         refined = _refined(robot, path, thermal, resource, step, result, False)
         if not refined.info.get("kept_previous") and refined.status is SolveStatus.OPTIMAL:
-            refined.info["slsqp_fallbacks"] += result.info["slsqp_fallbacks"]
-            result = dataclasses.replace(
-                refined,
-                iterations=result.iterations + refined.iterations,
-                evaluations=result.evaluations + refined.evaluations,
-                initial_duration=result.initial_duration,
-            )
+            result = _counting_both(result, refined)
             chain.append(target)
     result.info["knot_chain"] = chain
     return result
@@ -355,7 +361,6 @@ def refined_if_quadrature_short(
     if thermal is None or options.gauss_points is not None or options.quadrature != "gauss":
         result.info["gauss_chain"] = chain
         return result
-    first = result
     for nodes in _FINER_GAUSS:
         if not quadrature_short(result) or nodes <= (chain[-1] or 0):
             break
@@ -373,13 +378,7 @@ def refined_if_quadrature_short(
         chain.append(nodes)
         if attempt.duration > result.duration:
             break
-        attempt.info["slsqp_fallbacks"] += result.info["slsqp_fallbacks"]
-        result = dataclasses.replace(
-            attempt,
-            iterations=result.iterations + attempt.iterations,
-            evaluations=result.evaluations + attempt.evaluations,
-            initial_duration=first.initial_duration,
-        )
+        result = _counting_both(result, attempt)
         if attempt.status is SolveStatus.OPTIMAL:
             break
     result.info["gauss_chain"] = chain
