@@ -56,7 +56,8 @@ class OptimisationStatus(StrEnum):
             "converged": "the solver converged (or stopped improving) with a feasible answer",
             "budget": "the cycle budget ran out; the best feasible answer so far stands",
             "cancelled": "cancelled; the best feasible answer so far stands",
-            "infeasible": "no executed cycle was inside every limit: no answer (the task's own settings "
+            "infeasible": "no executed cycle was inside every limit by its noise allowance (the scatter "
+            "the repeats measured, plus what limit events taught): no answer (the task's own settings "
             "stand only if they ran without a limit event)",
             "running": "still running",
         }[self.value]
