@@ -210,7 +210,7 @@ class CellSegment(BaseModel):
     model_config = ConfigDict(extra="forbid", strict=True)  # true is not 1, "4" is not 4
 
     kind: Literal["motion", "pause", "plc_wait", "gripper"]
-    label: str = Field("", max_length=120)
+    label: str = Field("", max_length=120, pattern=NO_CONTROL, description="no control characters")
     start_s: float = Field(ge=0, lt=3600, allow_inf_nan=False)
     end_s: float = Field(ge=0, lt=3600, allow_inf_nan=False)
     motion_index: int | None = Field(None, ge=0, le=10_000, description="for motions: its index in the task")

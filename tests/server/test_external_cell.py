@@ -110,6 +110,7 @@ def test_measurements_are_validated(live_server: LiveServer):
             assert r.json()["errors"][0]["field"].startswith(field), r.json()
 
         refused([good[0] | {"end_s": -1.0}])  # ends before it starts
+        refused([good[0] | {"label": "pick\x00"}, *good[1:]])  # a control character in a label
         refused(good[:1])  # the task's other segments missing
         refused([good[2], good[1], good[0], good[3]])  # out of the task's order
         refused([good[0] | {"end_s": 0.45}, *good[1:]])  # overlaps the pause
