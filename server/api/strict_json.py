@@ -9,7 +9,6 @@ for HTTP exceptions answers :class:`BodyProblem` as a 422 naming the key or the 
 
 from __future__ import annotations
 
-import json
 import sys
 from collections.abc import Callable, Coroutine
 from typing import Any
@@ -17,6 +16,8 @@ from typing import Any
 from fastapi import Request, Response
 from fastapi.routing import APIRoute
 from starlette.exceptions import HTTPException
+
+from thermopt_core._json import DuplicateKeyError, strict_loads
 
 __all__ = ["BodyProblem", "StrictJsonRequest", "StrictJsonRoute", "loads"]
 
@@ -27,36 +28,6 @@ class BodyProblem(HTTPException):
     def __init__(self, message: str, field: str = "body") -> None:
         super().__init__(422, f"{field}: {message}")
         self.errors = [(field, message)]
-
-
-class _Duplicated(dict):
-    """An object that had ``key`` twice (the error is raised once the path to it is known)."""
-
-    key: str
-
-
-def _object(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for key, value in pairs:
-        if key in out:
-            dup = _Duplicated(pairs)
-            dup.key = key
-            return dup
-        out[key] = value
-    return out
-
-
-def _find_duplicate(value: Any, path: str) -> tuple[str, str] | None:
-    """The path of the first key given twice (``body.cycle[2].name``) and the key, else None."""
-    if isinstance(value, _Duplicated):
-        return f"{path}.{value.key}", value.key
-    items = value.items() if isinstance(value, dict) else enumerate(value) if isinstance(value, list) else ()
-    for k, v in items:
-        if isinstance(v, dict | list):
-            found = _find_duplicate(v, f"{path}[{k}]" if isinstance(k, int) else f"{path}.{k}")
-            if found is not None:
-                return found
-    return None
 
 
 def _integer(text: str) -> int:
@@ -71,21 +42,12 @@ def _integer(text: str) -> int:
 
 def loads(body: bytes | str) -> Any:
     """``json.loads`` refusing duplicate keys and over-long integers (:class:`BodyProblem`)."""
-    seen: list[bool] = []
-
-    def hook(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
-        out = _object(pairs)
-        if isinstance(out, _Duplicated):
-            seen.append(True)
-        return out
-
-    value = json.loads(body, object_pairs_hook=hook, parse_int=_integer)
-    if seen:
-        field, key = _find_duplicate(value, "body") or ("body", "?")
+    try:
+        return strict_loads(body, root="body", parse_int=_integer)
+    except DuplicateKeyError as exc:
         raise BodyProblem(
-            f"the key {key!r} appears twice in one object (which one is meant?); give it once", field
-        )
-    return value
+            f"the key {exc.key!r} appears twice in one object (which one is meant?); give it once", exc.path
+        ) from None
 
 
 class StrictJsonRequest(Request):

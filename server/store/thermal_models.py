@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from typing import Any
 
 import sqlite_utils
@@ -103,23 +104,25 @@ def get_thermal_model(db: sqlite_utils.Database, model_id: int) -> dict[str, Any
 DEFAULT_MIN_R2 = 0.9
 
 
-def poor_fit(report: dict[str, Any] | None, provenance: dict[str, Any] | None = None) -> str | None:
-    """Why a model's identification ``report``, or the fit R² its ``provenance`` carries (an
-    identified model's file has it: an export re-imported elsewhere keeps it), keeps it from being
-    the default, or None."""
+def poor_fit(report: dict[str, Any] | None, model: dict[str, Any]) -> str | None:
+    """Why a model (its JSON ``model``) keeps from being the default, or None: the R² per point of its
+    identification ``report``, or the ``fit_r2`` its provenance carries (an identified model's file
+    has it: an export re-imported elsewhere keeps it), below :data:`DEFAULT_MIN_R2` somewhere."""
     values = (report or {}).get("r2")
     if values is None:
-        values = (provenance or {}).get("fit_r2")
+        values = model.get("provenance", {}).get("fit_r2")
     if not isinstance(values, list) or not values:
         return None  # imported without a fit record (checked for plausibility), or the shipped one
+    # a missing or non-numeric R² counts as the worst
     r2 = [
-        float(v) if isinstance(v, int | float) and not isinstance(v, bool) else float("nan") for v in values
+        v if isinstance(v, int | float) and not isinstance(v, bool) and v == v else -math.inf for v in values
     ]
-    worst = min(range(len(r2)), key=lambda i: r2[i] if r2[i] == r2[i] else -1.0)
+    worst = min(range(len(r2)), key=r2.__getitem__)
     if r2[worst] >= DEFAULT_MIN_R2:
         return None
-    points = (report or {}).get("points") or [f"point {i + 1}" for i in range(len(r2))]
-    return f"R² {r2[worst]:.3g} at {points[worst]} (below {DEFAULT_MIN_R2:g})"
+    names = model.get("point_names") or []
+    point = names[worst] if worst < len(names) else f"point {worst + 1}"
+    return f"R² {r2[worst]:.3g} at {point} (below {DEFAULT_MIN_R2:g})"
 
 
 def latest_thermal_model(db: sqlite_utils.Database) -> dict[str, Any]:
@@ -128,7 +131,7 @@ def latest_thermal_model(db: sqlite_utils.Database) -> dict[str, Any]:
     skipped = []
     for r in db["thermal_models"].rows_where(select=_FULL, order_by="id desc"):
         row = _row(r, True)
-        why = poor_fit(row["report"], row["model"].get("provenance"))
+        why = poor_fit(row["report"], row["model"])
         if why is None:
             return row
         skipped.append(f"{row['id']} ({why})")

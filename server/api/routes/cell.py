@@ -87,10 +87,9 @@ _PHYSICAL_FACTOR = 5.0
 _RANGE_SLACK_RAD = 0.05
 
 
-def _first_beyond(rows: list[list[float]], limit: np.ndarray) -> tuple[int, int] | None:
-    """(sample, joint) of the first |value| above ``limit`` (6,), or None."""
-    arr = np.abs(np.asarray(rows, dtype=float))
-    bad = np.argwhere(arr > limit)
+def _first_beyond(arr: np.ndarray, limit: np.ndarray) -> tuple[int, int] | None:
+    """(sample, joint) of the first |value| of ``arr`` (N, 6) above ``limit`` (6,), or None."""
+    bad = np.argwhere(np.abs(arr) > limit)
     return None if bad.size == 0 else (int(bad[0][0]), int(bad[0][1]))
 
 
@@ -112,20 +111,21 @@ def _check_physics(body: CellMeasurement, task: Task) -> None:
             [("body.cycle_time_s", "contradicts the samples' span")],
         )
     names = robot.joint_names
+    torque = np.asarray(body.torque_nm, dtype=float)
     for field, rows, limit, what, unit in (
-        ("torque_nm", body.torque_nm, robot.peak_torque, "peak torque", "N·m"),
-        ("qd_rad_s", body.qd_rad_s, robot.velocity_limit, "velocity limit", "rad/s"),
+        ("torque_nm", torque, robot.peak_torque, "peak torque", "N·m"),
+        ("qd_rad_s", np.asarray(body.qd_rad_s, dtype=float), robot.velocity_limit, "velocity limit", "rad/s"),
     ):
         hit = _first_beyond(rows, _PHYSICAL_FACTOR * limit)
         if hit is not None:
             i, j = hit
             raise ApiError(
                 422,
-                f"{field}[{i}][{j}]: {rows[i][j]:g} {unit}, more than {_PHYSICAL_FACTOR:g}× {names[j]}'s "
+                f"{field}[{i}][{j}]: {rows[i, j]:g} {unit}, more than {_PHYSICAL_FACTOR:g}× {names[j]}'s "
                 f"{what} ({limit[j]:g} {unit}): a unit slip or a sensor fault",
                 [(f"body.{field}", f"beyond {_PHYSICAL_FACTOR:g}× the {what}")],
             )
-    if not np.any(np.asarray(body.torque_nm, dtype=float)):
+    if not np.any(torque):
         raise ApiError(
             422,
             "torque_nm: every sample of every joint is 0 N·m; a robot holding itself against gravity "
