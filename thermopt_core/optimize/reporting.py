@@ -49,10 +49,27 @@ class RunReporting:
             phase=phase,
             noise_allowance=self.problem.noise_allowance().tolist(),
             problem=self.problem.name,
+            noise_outliers=self._noise_outliers(),
         )
         self.reports.append(report)
         self.cycle += 1
         return report
+
+    def _noise_outliers(self) -> list[dict]:
+        """The noise estimate's exclusions (:meth:`~.noise.NoiseEstimate.outliers`), by constraint name."""
+        names = self.problem.constraint_names
+        return [
+            {
+                "cycle": o["cycle"],
+                "constraint": names[o["constraint"]] if o["constraint"] < len(names) else o["constraint"],
+                "nominal": o["command"] == self.nominal_key,
+                "value": o["value"],
+                "others_mean": o["others_mean"],
+                "t": o["t"],
+                "critical": o["critical"],
+            }
+            for o in self.noise.outliers()
+        ]
 
     @property
     def expected_best_s(self) -> float | None:
@@ -101,6 +118,7 @@ class RunReporting:
             if self.nominal_truth is None
             else self.nominal_truth.stabilised_c.tolist(),
             noise_allowance=problem.noise_allowance().tolist(),
+            noise_outliers=self._noise_outliers(),
             constraint_names=problem.constraint_names,
             answer_source=problem.name,
             best_cycle=self.best_at_cycle,

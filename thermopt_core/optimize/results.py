@@ -135,6 +135,9 @@ class CycleReport:
     phase: str = ""  # nominal, backoff, start, solver
     noise_allowance: list[float] | None = None  # after this cycle, each constraint's (see .noise)
     problem: str = ""  # whose candidate x is: "uniform" in a pipeline's baseline stage, or the method
+    # After this cycle, the cycles left out of the noise allowance as outliers of their group
+    # (one dict each: cycle, constraint name, value, the others' mean, t, critical; see .noise).
+    noise_outliers: list[dict[str, Any]] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
         return dict(self.__dict__)
@@ -179,6 +182,8 @@ class OptimisationResult:
     predicted_upper_c: list[float] | None = None
     true_stabilized_nominal_c: list[float] | None = None
     noise_allowance: list[float] = field(default_factory=list)
+    # Cycles left out of the allowances (and of their command's mean) as outliers (:mod:`.noise`).
+    noise_outliers: list[dict[str, Any]] = field(default_factory=list)
     constraint_names: list[str] = field(default_factory=list)
     uniform_cycle_time_s: float | None = None  # the one-factor derating of the same task
     best_cycle: int | None = None  # the cycle that measured the answer

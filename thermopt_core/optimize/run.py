@@ -363,9 +363,16 @@ class CellOptimisation(StartPhases, RunReporting, RunCheckpoints):
         if self.best_command is None or self.best_key not in self.noise.groups:
             return
         pred = self.problem.predict_command(self.best_command)
-        c = np.mean(np.asarray(self.noise.groups[self.best_key]), axis=0)
+        # (a cycle the noise estimate leaves out as an outlier is not in the means: :mod:`.noise`)
+        c = self.noise.mean(self.best_key)
         joint = self._joint_groups.get(self.best_key)
-        measured_joint = None if not joint else np.mean(np.asarray(joint, dtype=float), axis=0)
+        measured_joint = None
+        if joint:
+            joint_a = np.asarray(joint, dtype=float)
+            clean = self.noise.clean_rows(self.best_key)
+            if clean.size == len(joint_a) and clean.any() and not clean.all():
+                joint_a = joint_a[clean]
+            measured_joint = np.mean(joint_a, axis=0)
         self.modifier.anchor(
             pred.cycle_time_s, pred.constraints, self.best_f, c, pred.joint_ratios, measured_joint
         )
@@ -417,7 +424,7 @@ class CellOptimisation(StartPhases, RunReporting, RunCheckpoints):
         # The solver's objective: the cycle without its random waits, each at its declared mean.
         f = det + float(np.sum(self.waits.declared))
         self.waits.observe(m)
-        self.noise.add(key, c)
+        self.noise.add(key, c, self.cycle)
         self.times.setdefault(key, []).append(m.cycle_time_s)
         self._det_times.setdefault(key, []).append(det_quantised)
         events = list(m.events)
@@ -529,13 +536,19 @@ class CellOptimisation(StartPhases, RunReporting, RunCheckpoints):
         cycles inside every limit by the noise allowance of a mean, z·σ_up/√n: the true value
         (the plant's stabilised temperature, the arm's true peak torque) is then inside with
         the allowance's confidence, and repeats strengthen the evidence instead of testing
-        their luck."""
+        their luck.
+
+        A cycle the noise estimate left out as an outlier (:mod:`.noise`) is not in the mean, but
+        it counts against its command: one that read above the others and not inside the limit
+        by the allowance means the command is not kept."""
         if any(self._events_at.get(key, [True])):
             return False
-        group = np.asarray(self.noise.groups[key])
-        c = np.mean(group, axis=0)
-        allowance = self.problem.noise_allowance() - self.event_extra
-        return bool(np.all(c + allowance / math.sqrt(group.shape[0]) + self.event_extra <= 0))
+        total = self.problem.noise_allowance()
+        if np.any(self.noise.unsafe_outlier(key, total)):
+            return False
+        c, n = self.noise.mean(key), self.noise.count(key)
+        allowance = total - self.event_extra
+        return bool(np.all(c + allowance / np.sqrt(np.maximum(n, 1)) + self.event_extra <= 0))
 
     def _rescan(self) -> None:
         """The best point: the fastest candidate kept under the allowance as it now stands (it

@@ -18,6 +18,7 @@ import numpy as np
 
 from ..cell import CycleCommand
 from ..cell.protocol import MAX_LIMIT_MARGIN
+from .modifier import ModifierAdaptation
 from .results import CycleReport
 
 __all__ = ["StartPhases"]
@@ -40,8 +41,35 @@ class StartPhases:
         self.log.append({"nominal": True, "f": run["f"], "c": run["c"].tolist()})
         report = self._report(self.nominal_x, "candidate", run, run["f"], run["c"], False, "nominal")
         if self._nominal_left == 0:
+            self._relearn_without_outliers()
             self._end_of_nominal()
         return report
+
+    def _relearn_without_outliers(self) -> None:
+        """The modifier learnt during the nominal repeats (a running mean of every cycle), again
+        from the repeats the noise estimate did not leave out (:mod:`.noise`): one cycle that read
+        ×4.5 its torques would otherwise put a factor of ~2 on every prediction. Not after a limit
+        event there (the event's floors stand; the task's own settings are then never run again)."""
+        key = self.nominal_key
+        clean = self.noise.clean_rows(key)
+        if clean.all() or not clean.any() or any(self._events_at.get(key, [])):
+            return
+        problem = self.problem
+        pred = problem.predict_command(CycleCommand.nominal())
+        group = np.asarray(self.noise.groups[key], dtype=float)
+        joint = self._joint_groups.get(key) or []
+        self.modifier = ModifierAdaptation(problem.n_constraints, self.modifier.ratio)
+        for row in np.flatnonzero(clean):
+            measured_joint = np.asarray(joint[row], dtype=float) if row < len(joint) else None
+            self.modifier.update(
+                pred.cycle_time_s,
+                pred.constraints,
+                self._nominal_f,
+                group[row],
+                False,
+                pred.joint_ratios if measured_joint is not None else None,
+                measured_joint,
+            )
 
     def _end_of_nominal(self) -> None:
         """Allowances from the repeats; the two-level splines' margins; the start."""
@@ -105,7 +133,7 @@ class StartPhases:
         pred = problem.predict_command(CycleCommand.nominal())
         if not group or not pred.plannable:
             return np.zeros(vl.stop - vl.start)
-        measured = np.mean(np.asarray(group, dtype=float), axis=0)[vl]
+        measured = self.noise.mean(self.nominal_key)[vl]  # (without an outlier repeat: .noise)
         return np.maximum(measured - pred.constraints[vl], 0.0)
 
     def _refinement_cycle(self) -> CycleReport:
