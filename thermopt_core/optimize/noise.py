@@ -152,18 +152,21 @@ def robust_scatter(groups: list[np.ndarray], alpha: float = DEFAULT_OUTLIER_ALPH
                     continue
                 # The rest: every other group as it stands (without its own outliers).
                 ss_rest, dof_rest = ss_tot - parts[k][0], dof_tot - parts[k][1]
-                total = g.sum(axis=0)
-                mean_others = (total - g) / (n - 1)  # (n, m): the mean without member i
-                # Sum of squares of the others about their mean: SS_g − n/(n−1)·(x_i − x̄)².
-                full_ss = ((g - g.mean(axis=0)) ** 2).sum(axis=0)
-                ss_others = full_ss - n / (n - 1) * (g - g.mean(axis=0)) ** 2
+                # (n, m): the mean of the others and their sum of squares about it, without member
+                # i (directly: the update formula loses the others' scatter under a wild x_i).
+                mean_others = np.empty_like(g)
+                ss_others = np.empty_like(g)
+                for i in range(n):
+                    others = np.delete(g, i, axis=0)
+                    mean_others[i] = others.mean(axis=0)
+                    ss_others[i] = ((others - mean_others[i]) ** 2).sum(axis=0)
                 nu = (n - 2) + dof_rest  # (m,)
                 s2 = (np.maximum(ss_others, 0.0) + ss_rest) / np.maximum(nu, 1)
                 with np.errstate(divide="ignore", invalid="ignore"):
                     t = (g - mean_others) / np.sqrt(s2 * (1.0 + 1.0 / (n - 1)))
-                # Where the others do not scatter at all there is no scale to judge by.
-                resolution = 1e-12 * np.maximum(np.abs(g).max(axis=0), 1.0)
-                t = np.where(np.sqrt(s2) > resolution, t, 0.0)
+                # Where the others do not scatter at all (beyond the rounding of equal readings)
+                # there is no scale to judge by.
+                t = np.where(np.sqrt(s2) > 1e-9 * np.abs(g).max(axis=0), t, 0.0)
                 i = np.argmax(np.abs(t), axis=0)  # (m,) the farthest member
                 t_max = np.abs(t[i, np.arange(m)])
                 crit = stats.t.ppf(1.0 - alpha / (2.0 * n), np.maximum(nu, 1))

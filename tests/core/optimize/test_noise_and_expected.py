@@ -42,7 +42,7 @@ def test_noise_estimate_covers_a_known_scatter_and_round_trips():
         for _ in range(8):
             est.add(key, centre + rng.normal(0, [0.01, 0.001, 0.1]))
     sigma, dof = est.scatter()
-    assert dof == 21
+    np.testing.assert_array_equal(dof, [21, 21, 21])  # per constraint (no outlier here)
     np.testing.assert_allclose(sigma, [0.01, 0.001, 0.1], rtol=0.35)
     again = NoiseEstimate.from_dict(est.to_dict())
     np.testing.assert_array_equal(again.allowance(), est.allowance())
