@@ -54,8 +54,15 @@ def main():
     opt = make_optimisation(method, cell, problem, OptimisationConfig(max_cycles=cycles))
     res = opt.run()
     for r in opt.reports:
-        print(r.cycle, r.phase, r.executed, "viol" if r.violation else "-", f"{r.cycle_time_s:.3f}",
-              "allow", np.round(r.noise_allowance, 4).tolist())
+        print(
+            r.cycle,
+            r.phase,
+            r.executed,
+            "viol" if r.violation else "-",
+            f"{r.cycle_time_s:.3f}",
+            "allow",
+            np.round(r.noise_allowance, 4).tolist(),
+        )
     d = res.to_dict()
     print("gain", round(res.gain, 4), "status", d["status"], "|", d["status_message"], "|", res.stop_reason)
     print("violations", res.violations, "outliers", d.get("noise_outliers"))
