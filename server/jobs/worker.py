@@ -272,7 +272,8 @@ def run_optimisation(job: JobSink) -> None:
                 "constraint_names": problem.constraint_names,
                 # Estimated from the cell's own repeats (the first noise_repeats nominal cycles,
                 # then every repeated command); each cycle's event carries the values then.
-                "noise_allowance": "from the cell's repeated cycles; see each cycle's noise_allowance",
+                "noise_allowance": "from the cell's repeated cycles; see each cycle's noise_allowance "
+                "(a cycle that is an outlier of its repeats is left out: see noise_outliers)",
                 "noise_repeats": config.noise_repeats,
                 # The task's parts are identified from the nominal cycles' torques; the result's
                 # payloads give each one's declared and identified mass and whether it was used.
