@@ -57,8 +57,9 @@ class OptimisationStatus(StrEnum):
             "budget": "the cycle budget ran out; the best feasible answer so far stands",
             "cancelled": "cancelled; the best feasible answer so far stands",
             "infeasible": "no executed cycle was inside every limit by its noise allowance (the scatter "
-            "the repeats measured, plus what limit events taught): no answer (the task's own settings "
-            "stand only if they ran without a limit event)",
+            "the repeats measured, a cycle they show to be an outlier left out, plus what limit events "
+            "taught; a command whose outlier read over a limit counts as over it): no answer (the "
+            "task's own settings stand only if they ran without a limit event)",
             "running": "still running",
         }[self.value]
 
