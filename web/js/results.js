@@ -189,6 +189,7 @@ function allowances(r) {
   const a = r.noise_allowance || [];
   if (!a.length) return null;
   const names = r.constraint_names || [];
+  const outliers = r.noise_outliers || [];
   return h(
     "details#result-noise",
     {},
@@ -198,6 +199,14 @@ function allowances(r) {
       {},
       h("tbody", {}, a.map((v, i) => h("tr", {}, h("th", { scope: "row" }, names[i] ?? `g${i + 1}`), h("td.num", {}, num(v, 4))))),
     ),
+    outliers.length
+      ? h(
+          "p#result-noise-outliers.small",
+          {},
+          "Left out as outliers of their repeats (still counted as measured): ",
+          outliers.map((o) => `cycle ${o.cycle ?? "?"} ${o.constraint} (${num(o.value, 3)}, the others ${num(o.others_mean, 3)})`).join("; "),
+        )
+      : null,
   );
 }
 
