@@ -252,3 +252,34 @@ def test_one_wild_nominal_repeat_costs_neither_the_gain_nor_feasibility(thermal,
 def test_an_honest_run_leaves_nothing_out(honest):
     opt, res = honest
     assert res.noise_outliers == [] and all(r.noise_outliers == [] for r in opt.reports)
+
+
+@pytest.mark.slow
+def test_a_run_resumed_after_the_wild_repeat_continues_bit_identically(thermal):
+    """The checkpoint falls between the wild nominal repeat and the end of the repeats (where the
+    modifier is relearnt without it): the resumed run asks, runs and allows the same."""
+    from thermopt_core.optimize.problems import BangZeroBangTuning
+    from thermopt_core.optimize.run import CellOptimisation
+
+    task = builtin_task("simple")
+
+    def make(n=0):
+        cell = _OneBadCycle(SimulatedCell(task, thermal_model=thermal, seed=4), 2, 4.5, "plain")
+        cell.n = n
+        return cell, BangZeroBangTuning(task, default_rx90(), thermal)
+
+    cell, problem = make()
+    a = CellOptimisation(cell, problem, OptimisationConfig(max_cycles=40))
+    for _ in range(3):
+        a.step()
+    assert a._nominal_left == 1
+    cp = json.loads(json.dumps(a.checkpoint()))
+    after_a = [a.step() for _ in range(8)]
+    cell_b, problem_b = make(3)
+    b = CellOptimisation.resume(cell_b, problem_b, cp)
+    after_b = [b.step() for _ in range(8)]
+    for ra, rb in zip(after_a, after_b, strict=True):
+        assert ra.x == rb.x and ra.constraints == rb.constraints and ra.noise_allowance == rb.noise_allowance
+        assert ra.noise_outliers == rb.noise_outliers
+    assert after_b[-1].noise_outliers and {o["cycle"] for o in after_b[-1].noise_outliers} == {2}
+    assert a.modifier.state() == b.modifier.state()
