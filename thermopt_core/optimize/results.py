@@ -57,8 +57,9 @@ class OptimisationStatus(StrEnum):
             "budget": "the cycle budget ran out; the best feasible answer so far stands",
             "cancelled": "cancelled; the best feasible answer so far stands",
             "infeasible": "no executed cycle was inside every limit by its noise allowance (the scatter "
-            "the repeats measured, plus what limit events taught): no answer (the task's own settings "
-            "stand only if they ran without a limit event)",
+            "the repeats measured, a cycle they show to be an outlier left out, plus what limit events "
+            "taught; a command whose outlier read over a limit counts as over it): no answer (the "
+            "task's own settings stand only if they ran without a limit event)",
             "running": "still running",
         }[self.value]
 
@@ -135,6 +136,9 @@ class CycleReport:
     phase: str = ""  # nominal, backoff, start, solver
     noise_allowance: list[float] | None = None  # after this cycle, each constraint's (see .noise)
     problem: str = ""  # whose candidate x is: "uniform" in a pipeline's baseline stage, or the method
+    # After this cycle, the cycles left out of the noise allowance as outliers of their group
+    # (one dict each: cycle, constraint name, value, the others' mean, t, critical; see .noise).
+    noise_outliers: list[dict[str, Any]] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
         return dict(self.__dict__)
@@ -179,6 +183,8 @@ class OptimisationResult:
     predicted_upper_c: list[float] | None = None
     true_stabilized_nominal_c: list[float] | None = None
     noise_allowance: list[float] = field(default_factory=list)
+    # Cycles left out of the allowances (and of their command's mean) as outliers (:mod:`.noise`).
+    noise_outliers: list[dict[str, Any]] = field(default_factory=list)
     constraint_names: list[str] = field(default_factory=list)
     uniform_cycle_time_s: float | None = None  # the one-factor derating of the same task
     best_cycle: int | None = None  # the cycle that measured the answer
