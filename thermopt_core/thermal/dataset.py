@@ -27,7 +27,59 @@ DATASET_SCHEMA = "thermopt.thermal_dataset/1"
 
 
 class IdentificationError(ThermoptError, ValueError):
-    """Bad identification data or an unidentifiable design; the message names the problem."""
+    """Bad identification data or an unidentifiable design; the message names the problem.
+
+    ``path`` is the place in a JSON dataset the error is about (``runs[3].duration_s``), when it is
+    one value; the message then starts with it.
+    """
+
+    def __init__(self, message: str = "", path: str | None = None) -> None:
+        super().__init__(message)
+        self.path = path
+
+
+# ----- JSON values, read strictly -----------------------------------------------------------------------
+def _kind(value: Any) -> str:
+    """What a JSON value is, for a message: ``a string ('21600')``, ``a boolean (true)``, ``null``."""
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return f"a boolean ({str(value).lower()})"
+    if isinstance(value, str):
+        return f"a string ({value[:40]!r})"
+    if isinstance(value, dict):
+        return "an object"
+    if isinstance(value, list):
+        return "a list"
+    if isinstance(value, int | float):
+        return f"a number ({value:g})" if isinstance(value, float) else f"a number ({str(value)[:40]})"
+    return type(value).__name__
+
+
+def _number(value: Any, path: str) -> float:
+    """A JSON number as a finite float; a string, a boolean, null or a non-finite is refused by ``path``.
+
+    ``"21600"`` is not 21600 and ``true`` is not 1: a file that writes numbers as strings has lost
+    track of its columns somewhere, and reading it anyway would hide that.
+    """
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise IdentificationError(f"{path}: expected a number, got {_kind(value)}", path)
+    try:
+        x = float(value)
+    except OverflowError:  # an integer of more than ~308 digits
+        raise IdentificationError(
+            f"{path}: an integer of {len(str(abs(value)))} digits is too large for a number", path
+        ) from None
+    if not math.isfinite(x):  # json.loads reads NaN, Infinity and -Infinity
+        raise IdentificationError(f"{path}: expected a finite number, got {_describe_bad(x)}", path)
+    return x
+
+
+def _numbers(value: Any, path: str) -> list[float]:
+    """A JSON list of numbers (each as :func:`_number`)."""
+    if not isinstance(value, list):
+        raise IdentificationError(f"{path}: expected a list of numbers, got {_kind(value)}", path)
+    return [_number(x, f"{path}[{j}]") for j, x in enumerate(value)]
 
 
 # ----- dataset -----------------------------------------------------------------------------------------
@@ -299,29 +351,44 @@ class ThermalDataset:
         runs = d.get("runs")
         if not isinstance(runs, list) or not runs:
             raise IdentificationError("runs: expected a non-empty list of run objects")
-        cols: dict[str, list[Any]] = {k: [] for k in ("run", "duration_s", "t_amb_c", "I", "V", "T")}
+        scalars, vectors = ("run", "duration_s", "t_amb_c"), ("I", "V", "T")
+        cols: dict[str, list[Any]] = {k: [] for k in scalars + vectors}
         for r, item in enumerate(runs):
             if not isinstance(item, dict):
-                raise IdentificationError(f"runs[{r}]: expected an object")
+                raise IdentificationError(f"runs[{r}]: expected an object, got {_kind(item)}", f"runs[{r}]")
             for key in cols:
                 if key not in item:
                     if key == "run":
-                        cols[key].append(r + 1)
+                        cols[key].append(float(r + 1))
                         continue
                     raise IdentificationError(f"run {item.get('run', r + 1)}: {key} missing")
-                cols[key].append(item[key])
+                where = f"runs[{r}].{key}"
+                cols[key].append(_number(item[key], where) if key in scalars else _numbers(item[key], where))
         has_w = [isinstance(item, dict) and "W" in item for item in runs]
         if any(has_w) and not all(has_w):
             first = has_w.index(False) + 1
             raise IdentificationError(f"run {first}: W missing (give W in every run or none)")
+        w_rows = [_numbers(item["W"], f"runs[{r}].W") for r, item in enumerate(runs)] if all(has_w) else None
         try:
             arrays = {k: np.array(v, dtype=float) for k, v in cols.items()}
-            w_arr = np.array([item["W"] for item in runs], dtype=float) if all(has_w) else None
-        except (TypeError, ValueError) as exc:
-            lengths = {k: sorted({len(x) for x in v}) for k, v in cols.items() if k in ("I", "V", "T")}
+            w_arr = None if w_rows is None else np.array(w_rows, dtype=float)
+        except ValueError as exc:  # rows of differing lengths
+            lengths = {k: sorted({len(x) for x in v}) for k, v in cols.items() if k in vectors}
             raise IdentificationError(
                 f"shapes: runs have differing I/V/T lengths {lengths} ({exc})"
             ) from None
+        names = d.get("point_names", [])
+        if not isinstance(names, list):
+            raise IdentificationError(
+                f"point_names: expected a list of strings, got {_kind(names)}", "point_names"
+            )
+        for i, name in enumerate(names):
+            if not isinstance(name, str):
+                where = f"point_names[{i}]"
+                raise IdentificationError(f"{where}: expected a string, got {_kind(name)}", where)
+        metadata = d.get("metadata", {})
+        if not isinstance(metadata, dict):
+            raise IdentificationError(f"metadata: expected an object, got {_kind(metadata)}", "metadata")
         return cls(
             mean_sq_torque=arrays["I"],
             mean_sq_velocity=arrays["V"],
@@ -329,8 +396,8 @@ class ThermalDataset:
             t_meas_c=arrays["T"],
             duration_s=arrays["duration_s"],
             run=arrays["run"],
-            point_names=tuple(d.get("point_names", ())),
-            metadata=dict(d.get("metadata", {})),
+            point_names=tuple(names),
+            metadata=dict(metadata),
             mean_abs_velocity=w_arr,
         )
 
@@ -342,7 +409,7 @@ class ThermalDataset:
         try:
             data = strict_loads(text)
         except DuplicateKeyError as exc:
-            raise IdentificationError(f"dataset: {exc}") from None
+            raise IdentificationError(f"{exc.path}: {exc}", exc.path) from None
         except json.JSONDecodeError as exc:
             raise IdentificationError(f"dataset: not valid JSON ({exc})") from exc
         except RecursionError:

@@ -146,6 +146,10 @@ def _dataset(body: DatasetCreate) -> ThermalDataset:
             )
         check_identifiable(ds)  # a dataset no identification can use is refused now, not in a job
     except ThermoptError as exc:
+        path = getattr(exc, "path", None)  # the place in a JSON dataset: "runs[3].duration_s"
+        if path:
+            field, message = f"body.content.{path}", str(exc).removeprefix(f"{path}: ")
+            raise ApiError(422, f"{field}: {message}", [(field, message)]) from None
         raise ApiError(422, f"body.content: {exc}", [("body.content", str(exc))]) from None
     return ds
 

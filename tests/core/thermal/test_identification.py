@@ -150,7 +150,7 @@ def test_a_json_dataset_with_a_key_twice_or_a_number_no_float_holds_is_refused()
 
     d = json.loads(_dataset().to_json())
     d["runs"][0]["duration_s"] = int("9" * 400)
-    with pytest.raises(IdentificationError, match="not a number"):
+    with pytest.raises(IdentificationError, match=r"runs\[0\]\.duration_s: an integer of 400 digits"):
         ThermalDataset.from_json(json.dumps(d))
     text = _dataset().to_json().replace('"T":', '"T": [1], "T":', 1)
     with pytest.raises(IdentificationError, match="'T' appears twice"):
