@@ -43,10 +43,15 @@ STREAM_POLL_S = 0.25  # how often an event stream looks for new rows
 
 
 def _decimal_id(value: Any) -> Any:
-    """A path id as written: digits only. Pydantic's int would also read ``1.0``, ``1 `` or ``+1``
-    as 1, so ``/tasks/1%20`` would reach task 1."""
+    """A path id as written: digits only, with no leading zero. Pydantic's int would also read
+    ``1.0``, ``1 ``, ``+1`` or ``01`` as 1, so ``/tasks/1%20`` or ``/tasks/01`` would reach task 1:
+    one resource has one URL (ids start at 1, so no id is ``0`` either; ``Path(ge=1)`` says so)."""
     if isinstance(value, str) and not (value.isascii() and value.isdigit()):
         raise ValueError("expected an id of decimal digits only (no sign, point, exponent or space)")
+    if isinstance(value, str) and len(value) > 1 and value.startswith("0"):
+        plain = value.lstrip("0")
+        hint = f" (write {plain})" if plain and len(plain) <= 20 else ""
+        raise ValueError(f"expected an id with no leading zero{hint}")
     return value
 
 

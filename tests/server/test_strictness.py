@@ -45,6 +45,27 @@ def test_path_ids_are_digits_only(client: TestClient, raw: str) -> None:
     _problem(client.get(f"/api/v1/thermal-models/{raw}"), 422, "path.thermal_model_id")
 
 
+@pytest.mark.parametrize("raw", ["01", "007", "00", "0001"])
+def test_path_ids_with_a_leading_zero_are_refused(client: TestClient, raw: str) -> None:
+    """``/tasks/01`` used to reach task 1: one resource, one URL."""
+    for r, field in (
+        (client.get(f"/api/v1/tasks/{raw}"), "path.task_id"),
+        (client.put(f"/api/v1/tasks/{raw}", json={}), "path.task_id"),
+        (client.delete(f"/api/v1/tasks/{raw}"), "path.task_id"),
+        (client.get(f"/api/v1/jobs/{raw}"), "path.job_id"),
+        (client.post(f"/api/v1/jobs/{raw}/cancel"), "path.job_id"),
+        (client.get(f"/api/v1/thermal-models/{raw}"), "path.thermal_model_id"),
+        (client.get(f"/api/v1/datasets/{raw}"), "path.dataset_id"),
+    ):
+        body = _problem(r, 422, field)
+        message = next(e["message"] for e in body["errors"] if e["field"] == field)
+        assert "leading zero" in message, body
+    assert client.get("/api/v1/tasks/1").status_code == 200  # task 1 itself is untouched
+    assert client.get("/api/v1/tasks/10").status_code == 404  # a zero inside is a digit like any other
+    hint = _problem(client.get("/api/v1/tasks/01"), 422, "path.task_id")["errors"][0]["message"]
+    assert hint == "expected an id with no leading zero (write 1)"
+
+
 def test_plain_ids_still_work(client: TestClient) -> None:
     assert client.get("/api/v1/tasks/1").status_code == 200
     assert client.get("/api/v1/thermal-models/1").status_code == 200
