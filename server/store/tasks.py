@@ -92,15 +92,20 @@ def _editable(db: sqlite_utils.Database, task_id: int) -> dict[str, Any]:
     return row
 
 
-def check_revision(row: dict[str, Any], if_match: list[str] | None) -> None:
+def check_revision(row: dict[str, Any], if_match: list[str] | None, deleting: bool = False) -> None:
     """PreconditionFailed unless the task's ETag is one of ``if_match`` (None: no condition; ``*``: any)."""
     if if_match is None or "*" in if_match or etag(row["revision"]) in if_match:
         return
     current = etag(row["revision"])
+    then = (
+        "check it is still the task to delete, and retry with"
+        if deleting
+        else "re-apply your change and retry with"
+    )
     raise PreconditionFailed(
-        f"task {row['id']} is at revision {row['revision']} (ETag {current}), not {', '.join(if_match)}"
-        f" (If-Match): it changed since you read it; GET it, re-apply your change and retry with"
-        f" If-Match: {current}",
+        f"Task {row['id']} is at revision {row['revision']} (ETag {current}), not {', '.join(if_match)}"
+        f" (If-Match): it changed since you read it, so it was not {'deleted' if deleting else 'changed'};"
+        f" GET it, {then} If-Match: {current}.",
         field="header.If-Match",
         etag=current,
     )
@@ -130,8 +135,11 @@ def update_task(
         raise Conflict(f"a task named {definition['name']!r} exists; {advice}", field="name") from None
 
 
-def delete_task(db: sqlite_utils.Database, task_id: int) -> None:
-    """Jobs keep the copy of the task they ran, so deleting a task loses no job's history."""
+def delete_task(db: sqlite_utils.Database, task_id: int, if_match: list[str] | None = None) -> None:
+    """Jobs keep the copy of the task they ran, so deleting a task loses no job's history.
+
+    ``if_match`` as in :func:`update_task`: a task changed since the client read it is not deleted.
+    """
     with write_transaction(db):
-        _editable(db, task_id)
+        check_revision(_editable(db, task_id), if_match, deleting=True)
         db.execute("DELETE FROM tasks WHERE id = ?", [task_id])

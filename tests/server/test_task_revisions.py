@@ -109,3 +109,40 @@ def test_openapi_documents_etag_and_if_match(client: TestClient) -> None:
     assert any(p["name"] == "if-match" and p["in"] == "header" for p in put["parameters"])
     assert "412" in put["responses"] and "ETag" in put["responses"]["200"]["headers"]
     assert "ETag" in spec["paths"]["/api/v1/tasks/{task_id}"]["get"]["responses"]["200"]["headers"]
+
+
+def test_if_match_makes_a_delete_conditional(client: TestClient) -> None:
+    """Issue 14: DELETE honours If-Match like PUT (a task changed since it was read is not deleted)."""
+    task_id = _create(client)["id"]
+    url = f"/api/v1/tasks/{task_id}"
+    assert client.put(url, json=TASK | {"description": "changed"}).json()["revision"] == 2
+    stale = client.delete(url, headers={"If-Match": '"1"'})
+    body = _problem(stale, 412, "header.If-Match")
+    assert stale.headers["etag"] == '"2"' and body["title"] == "Precondition Failed"
+    message = body["errors"][0]["message"]
+    assert message == body["detail"] and message[0].isupper() and message.endswith("."), message
+    assert "revision 2" in message and "not deleted" in message and 'If-Match: "2".' in message, message
+    _problem(client.delete(url, headers={"If-Match": 'W/"2"'}), 412, "header.If-Match")  # strong comparison
+    for bad in ("2", "", '"2', "abc"):  # not an entity tag: a 422 naming it, not an unconditional delete
+        _problem(client.delete(url, headers={"If-Match": bad}), 422, "header.If-Match")
+    assert client.get(url).status_code == 200  # still there
+    assert client.delete(url, headers={"If-Match": '"7", "2"'}).status_code == 204
+    assert client.get(url).status_code == 404
+
+
+def test_delete_without_if_match_or_with_a_star_still_deletes(client: TestClient) -> None:
+    first, second = (
+        _create(client)["id"],
+        client.post("/api/v1/tasks", json=TASK | {"name": "b"}).json()["id"],
+    )
+    assert client.delete(f"/api/v1/tasks/{first}").status_code == 204
+    assert client.delete(f"/api/v1/tasks/{second}", headers={"If-Match": "*"}).status_code == 204
+    # an unknown id is still a 404 and a built-in task a 409, whatever the tag
+    _problem(client.delete(f"/api/v1/tasks/{first}", headers={"If-Match": '"1"'}), 404, "task_id")
+    _problem(client.delete("/api/v1/tasks/1", headers={"If-Match": '"9"'}), 409, "task_id")
+
+
+def test_openapi_documents_if_match_on_delete(client: TestClient) -> None:
+    delete = client.get("/openapi.json").json()["paths"]["/api/v1/tasks/{task_id}"]["delete"]
+    assert any(p["name"] == "if-match" and p["in"] == "header" for p in delete["parameters"])
+    assert "412" in delete["responses"]

@@ -116,6 +116,11 @@ def validate_wrong_method(request: Request) -> Response:
 _ETAG_HEADER = {
     "ETag": {"description": 'the task\'s revision as an entity tag, e.g. "3"', "schema": {"type": "string"}}
 }
+_STALE = {
+    "model": Problem,
+    "content": {"application/problem+json": {}},
+    "description": "If-Match names another revision than the task's (ETag has the current one)",
+}
 
 
 @router.get("/{task_id}", responses={200: {"headers": _ETAG_HEADER}})
@@ -143,14 +148,7 @@ async def create_task(
 @router.put(
     "/{task_id}",
     dependencies=[WriteAuth],
-    responses={
-        200: {"headers": _ETAG_HEADER},
-        412: {
-            "model": Problem,
-            "content": {"application/problem+json": {}},
-            "description": "If-Match names another revision than the task's (ETag has the current one)",
-        },
-    },
+    responses={200: {"headers": _ETAG_HEADER}, 412: _STALE},
 )
 async def update_task(
     task_id: PathId,
@@ -173,9 +171,20 @@ async def update_task(
     return await store_.run(lambda db: _with_etag(response, store.update_task(db, task_id, valid, tags)))
 
 
-@router.delete("/{task_id}", status_code=status.HTTP_204_NO_CONTENT, dependencies=[WriteAuth])
-async def delete_task(task_id: PathId, store_: StoreDep) -> Response:
-    await store_.run(store.delete_task, task_id)
+@router.delete(
+    "/{task_id}",
+    status_code=status.HTTP_204_NO_CONTENT,
+    dependencies=[WriteAuth],
+    responses={412: _STALE},
+)
+async def delete_task(task_id: PathId, store_: StoreDep, if_match: IfMatch = None) -> Response:
+    """Delete the task (the jobs that ran it keep their copy).
+
+    With ``If-Match`` (the ``ETag`` of a GET), a task changed since is not deleted: 412.
+    """
+    tags = _if_match(if_match)
+    # the precondition and the delete in one transaction: no PUT can come between them
+    await store_.run(store.delete_task, task_id, tags)
     return Response(status_code=204)
 
 
