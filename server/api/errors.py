@@ -11,6 +11,7 @@ from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from ..schemas.common import NO_CONTROL
+from ..schemas.jobs import JOB_KINDS
 from ..store.errors import (
     Conflict,
     NotFound,
@@ -83,8 +84,10 @@ def _loc(loc: tuple) -> str:
     for part in loc:
         if isinstance(part, int):
             out += f"[{part}]"
-        elif part in ("optimisation", "identification") and out == "body":
-            continue  # the discriminator tag of the job union
+        elif part in JOB_KINDS and out == "body":
+            # the discriminator tag of the job union (pydantic's ("body", "monitor", "hours")): the
+            # client wrote {"kind": "monitor", "hours": 0}, so the field is body.hours
+            continue
         elif isinstance(part, str) and (
             part.startswith(("list[", "constrained-", "function-"))
             or part

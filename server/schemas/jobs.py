@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Literal, get_args
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
@@ -18,6 +18,7 @@ __all__ = [
     "EventPublic",
     "HistoryPage",
     "IdentificationCreate",
+    "JOB_KINDS",
     "JobCreate",
     "JobPublic",
     "MonitorCreate",
@@ -147,6 +148,13 @@ class MonitorCreate(BaseModel):
 
 
 JobCreate = Annotated[OptimisationCreate | IdentificationCreate | MonitorCreate, Field(discriminator="kind")]
+# The job kinds (JobCreate's discriminator tags): pydantic puts the tag in an error's location
+# (body.monitor.hours), where the client wrote no such key; the error handler leaves it out.
+JOB_KINDS = frozenset(
+    tag
+    for m in (OptimisationCreate, IdentificationCreate, MonitorCreate)
+    for tag in get_args(m.model_fields["kind"].annotation)
+)
 
 
 class WorkerDeath(BaseModel):

@@ -32,16 +32,16 @@ def test_monitor_job_raises_alarms_and_reports(client: TestClient):
 
 def test_monitor_job_bad_input_is_422_by_field(client: TestClient):
     for extra, field in (
-        ({"hours": 0}, "body.monitor.hours"),
-        ({"ramp_hours": 0}, "body.monitor.ramp_hours"),
+        ({"hours": 0}, "body.hours"),
+        ({"ramp_hours": 0}, "body.ramp_hours"),
         ({"task_id": 99}, "body.task_id"),
         ({"optimisation_job_id": 99}, "body.optimisation_job_id"),
         ({"t_max_c": 30.0}, "body.t_max_c"),
-        ({"alarm_confidence": 1.0}, "body.monitor.alarm_confidence"),
+        ({"alarm_confidence": 1.0}, "body.alarm_confidence"),
     ):
         r = client.post("/api/v1/jobs", json={"kind": "monitor", "task_id": 1} | extra)
         assert r.status_code == 422, r.text
-        assert any(e["field"].endswith(field.split(".")[-1]) for e in r.json()["errors"]), r.json()
+        assert [e["field"] for e in r.json()["errors"]] == [field], r.json()
 
 
 def test_warmup_of_an_optimisation_job(client: TestClient):

@@ -77,10 +77,35 @@ def test_plain_ids_still_work(client: TestClient) -> None:
 @pytest.mark.parametrize("label", ["a\x00b", "two\nlines", "tab\there", "esc\x1b[31m", "del\x7f"])
 def test_job_labels_refuse_control_characters(client: TestClient, kind: str, label: str) -> None:
     body = {"kind": kind, "label": label} | ({} if kind == "identification" else {"task_id": 1})
-    field = "body.monitor.label" if kind == "monitor" else "body.label"  # as for every monitor field
-    problem = _problem(client.post("/api/v1/jobs", json=body), 422, field)
+    problem = _problem(client.post("/api/v1/jobs", json=body), 422, "body.label")
     assert "control characters" in problem["detail"]
     assert client.get("/api/v1/jobs").json()["total"] == 0
+
+
+@pytest.mark.parametrize(
+    ("kind", "extra", "field"),
+    [
+        ("optimisation", {"task_id": 1, "max_cycles": 2}, "body.max_cycles"),
+        ("optimisation", {"task_id": 1, "confidence": 0.2}, "body.confidence"),  # a model validator's
+        ("optimisation", {"task_id": 1, "solver": "guess"}, "body.solver"),
+        ("identification", {"runs": 1}, "body.runs"),
+        ("identification", {"source": "dataset"}, "body.dataset_id"),
+        ("monitor", {"task_id": 1, "hours": 0}, "body.hours"),
+        ("monitor", {"task_id": 1, "alarm_confidence": 1.0}, "body.alarm_confidence"),
+        ("monitor", {"task_id": 1, "colour": "red"}, "body.colour"),
+        ("monitor", {}, "body.task_id"),
+    ],
+)
+def test_job_errors_name_the_field_as_the_client_wrote_it(
+    client: TestClient, kind: str, extra: dict, field: str
+) -> None:
+    """Issue 14: monitor fields were reported as body.monitor.hours (pydantic's union tag); every
+    kind's field is now body.<field>, as in the request, with no kind in between."""
+    body = _problem(client.post("/api/v1/jobs", json={"kind": kind} | extra), 422)
+    fields = [e["field"] for e in body["errors"]]
+    assert fields == [field], body
+    assert body["detail"].startswith(f"{field}: "), body
+    assert not any(f".{k}" in body["detail"] for k in ("optimisation", "identification", "monitor")), body
 
 
 def test_a_printable_label_is_kept(client: TestClient) -> None:
