@@ -24,6 +24,7 @@ from ...schemas.thermal_models import (
     ThermalModelDetail,
     ThermalModelImport,
     ThermalModelPublic,
+    provenance_problem,
 )
 from ...store import datasets as dstore
 from ...store import robots as rstore
@@ -73,6 +74,10 @@ async def export_thermal_model(thermal_model_id: PathId, store_: StoreDep) -> Re
 
 
 def _model(body: ThermalModelImport) -> ThermalModel:
+    too_large = provenance_problem(body.model.get("provenance"))
+    if too_large is not None:
+        field = "body.model.provenance"
+        raise ApiError(422, f"{field}: {too_large}", [(field, too_large)])
     try:
         model = ThermalModel.from_dict(body.model)
     except (OverflowError, TypeError) as exc:  # pragma: no cover - from_dict names its numbers' faults
