@@ -7,7 +7,7 @@ from typing import Annotated, Any, Literal, get_args
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from thermopt_core.optimize.results import MethodName, PenaltyName, SolverName
+from thermopt_core.optimize.results import MethodName, OptimisationStatus, PenaltyName, SolverName
 from thermopt_core.thermal.model import TEMPERATURE_RANGE_C
 
 from .common import NO_CONTROL, RowId
@@ -20,6 +20,7 @@ __all__ = [
     "IdentificationCreate",
     "JOB_KINDS",
     "JobCreate",
+    "JobOutcome",
     "JobPublic",
     "MonitorCreate",
     "OptimisationCreate",
@@ -163,10 +164,30 @@ class WorkerDeath(BaseModel):
     at: str
 
 
+class JobOutcome(BaseModel):
+    """What a finished job came to, beside how it ran (its ``status``): an optimisation that found no
+    feasible cycle ran to its end (``succeeded``) with the outcome ``infeasible``, no answer."""
+
+    value: str = Field(
+        description="optimisation: the result's status ("
+        + ", ".join(s.value for s in OptimisationStatus)
+        + "); identification: identified; monitor: monitored; else failed, cancelled or interrupted"
+    )
+    answer: bool = Field(
+        description="there is an answer to use: feasible settings, a stored model, a monitored run"
+    )
+    message: str = Field(description="the outcome in a few words")
+
+
 class JobPublic(BaseModel):
     id: int
     kind: str
-    status: Literal["queued", "running", "succeeded", "failed", "cancelled", "interrupted"]
+    status: Literal["queued", "running", "succeeded", "failed", "cancelled", "interrupted"] = Field(
+        description="how the job ran; what it came to is its outcome (succeeded can be infeasible)"
+    )
+    outcome: JobOutcome | None = Field(
+        None, description="what the finished job came to (null while queued or running)"
+    )
     label: str
     spec: dict[str, Any] = Field(description="the request, without the resolved task and model copies")
     created_at: str

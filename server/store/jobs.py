@@ -15,6 +15,7 @@ from typing import Any
 import sqlite_utils
 
 from .errors import Conflict, NotFound, Superseded
+from .outcome import outcome_of, public_outcome
 from .transactions import utc_now, write_transaction
 
 __all__ = [
@@ -48,12 +49,14 @@ def _job(r: dict[str, Any]) -> dict[str, Any]:
     out["spec"] = json.loads(r["spec"])
     out["result"] = None if r["result"] is None else json.loads(r["result"])
     out["cancel_requested"] = bool(r["cancel_requested"])
+    out["outcome"] = public_outcome(out)
     return out
 
 
 _COLUMNS = (
     "id, kind, status, {spec} AS spec, label, created_at, started_at, finished_at, updated_at, attempt, "
-    "cancel_requested, idempotency_key, request_hash, progress, cycles, error, {result} AS result, worker_pid"
+    "cancel_requested, idempotency_key, request_hash, progress, cycles, error, {result} AS result, "
+    "worker_pid, outcome"
 )
 # What clients see of a spec: the request, without the copies of the task and model the job runs on.
 _PUBLIC_SPEC = "json_remove(spec, '$.task', '$.thermal_model')"
@@ -106,12 +109,12 @@ def _append(db: sqlite_utils.Database, job_id: int, kind: str, data: dict[str, A
 
 
 def _hold(db: sqlite_utils.Database, job_id: int, attempt: int | None) -> dict[str, Any]:
-    row = db.execute("SELECT status, attempt FROM jobs WHERE id = ?", [job_id]).fetchone()
+    row = db.execute("SELECT status, attempt, kind FROM jobs WHERE id = ?", [job_id]).fetchone()
     if row is None:
         raise NotFound(f"job {job_id} not found", field="job_id")
     if attempt is not None and row[1] != attempt:
         raise Superseded(f"job {job_id} is at attempt {row[1]}, this worker holds attempt {attempt}")
-    return {"status": row[0], "attempt": row[1]}
+    return {"status": row[0], "attempt": row[1], "kind": row[2]}
 
 
 def append_event(
@@ -264,17 +267,36 @@ def finish_job(
         now = utc_now()
         for name, value in (artifacts or {}).items():
             _put_artifact(db, job_id, name, value, now)
+        if result is None:  # an earlier attempt's result stands (COALESCE below)
+            row = db.execute("SELECT result FROM jobs WHERE id = ?", [job_id]).fetchone()
+            kept = None if row is None or row[0] is None else json.loads(row[0])
+        outcome = outcome_of(held["kind"], status, result if result is not None else kept, error, reason)
         db.execute(
             "UPDATE jobs SET status = ?, finished_at = ?, updated_at = ?, result = COALESCE(?, result),"
-            " error = ?, worker_pid = NULL, progress = CASE WHEN ? = 'succeeded' THEN 1.0 ELSE progress END"
-            " WHERE id = ?",
-            [status, now, now, None if result is None else json.dumps(result), error, status, job_id],
+            " error = ?, worker_pid = NULL, progress = CASE WHEN ? = 'succeeded' THEN 1.0 ELSE progress END,"
+            " outcome = ? WHERE id = ?",
+            [
+                status,
+                now,
+                now,
+                None if result is None else json.dumps(result),
+                error,
+                status,
+                json.dumps(outcome),
+                job_id,
+            ],
         )
         return _append(
             db,
             job_id,
             "status",
-            {"status": status, "reason": reason, "attempt": held["attempt"], "error": error},
+            {
+                "status": status,
+                "reason": reason,
+                "attempt": held["attempt"],
+                "error": error,
+                "outcome": outcome,
+            },
         )
 
 
@@ -286,10 +308,11 @@ def request_cancel(db: sqlite_utils.Database, job_id: int) -> dict[str, Any]:
             raise Conflict(f"job {job_id} is already {held['status']}; nothing to cancel", field="job_id")
         now = utc_now()
         if held["status"] == "queued":
+            outcome = outcome_of(held["kind"], "cancelled", None, reason="cancelled before it started")
             db.execute(
-                "UPDATE jobs SET status = 'cancelled', cancel_requested = 1, finished_at = ?, updated_at = ?"
-                " WHERE id = ?",
-                [now, now, job_id],
+                "UPDATE jobs SET status = 'cancelled', cancel_requested = 1, finished_at = ?, updated_at = ?,"
+                " outcome = ? WHERE id = ?",
+                [now, now, json.dumps(outcome), job_id],
             )
             _append(
                 db,
@@ -300,6 +323,7 @@ def request_cancel(db: sqlite_utils.Database, job_id: int) -> dict[str, Any]:
                     "reason": "cancelled before it started",
                     "attempt": held["attempt"],
                     "error": None,
+                    "outcome": outcome,
                 },
             )
         else:
@@ -359,7 +383,7 @@ def requeue_after_death(
     at death ``max_deaths + 1``. The cause is kept in the status event; the new status (None if the
     job had moved on)."""
     with write_transaction(db):
-        row = db.execute("SELECT status, attempt, cycles FROM jobs WHERE id = ?", [job_id]).fetchone()
+        row = db.execute("SELECT status, attempt, cycles, kind FROM jobs WHERE id = ?", [job_id]).fetchone()
         if row is None or row[0] != "running" or row[1] != attempt:
             return None
         deaths = len(worker_deaths(db, job_id)) + 1
@@ -377,10 +401,11 @@ def requeue_after_death(
         else:
             causes = "; ".join(d["cause"] for d in worker_deaths(db, job_id)) + f"; {cause}"
             reason = f"its worker died {deaths} times, more than the {max_deaths} resumed ({causes})"
+            outcome = outcome_of(row[3], "failed", None, reason)
             db.execute(
                 "UPDATE jobs SET status = 'failed', finished_at = ?, updated_at = ?, error = ?,"
-                " worker_pid = NULL WHERE id = ?",
-                [now, now, reason, job_id],
+                " worker_pid = NULL, outcome = ? WHERE id = ?",
+                [now, now, reason, json.dumps(outcome), job_id],
             )
             status = "failed"
         _append(
@@ -388,7 +413,7 @@ def requeue_after_death(
             job_id,
             "status",
             {"status": status, "reason": reason, "attempt": attempt, "worker_death": cause}
-            | ({"error": reason} if status == "failed" else {}),
+            | ({"error": reason, "outcome": outcome} if status == "failed" else {}),
         )
         return status
 

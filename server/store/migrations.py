@@ -117,6 +117,24 @@ def m001_initial(db: sqlite_utils.Database) -> None:
     )
 
 
+@MIGRATIONS()
+def m002_job_outcome(db: sqlite_utils.Database) -> None:
+    """``jobs.outcome``: what a finished job came to (``server/store/outcome.py``), kept at its end so
+    lists need not read results; the jobs finished before it get theirs from their result now."""
+    import json
+
+    from .outcome import outcome_of
+
+    db["jobs"].add_column("outcome", str)
+    rows = db.execute(
+        "SELECT id, kind, status, result, error FROM jobs WHERE status IN"
+        " ('succeeded', 'failed', 'cancelled', 'interrupted')"
+    ).fetchall()
+    for job_id, kind, status, result, error in rows:
+        outcome = outcome_of(kind, status, None if result is None else json.loads(result), error)
+        db.execute("UPDATE jobs SET outcome = ? WHERE id = ?", [json.dumps(outcome), job_id])
+
+
 def migrate(db: sqlite_utils.Database) -> list[str]:
     """Apply the pending migrations; returns their names."""
     pending = [m.name for m in MIGRATIONS.pending(db)]
