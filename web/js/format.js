@@ -70,8 +70,25 @@ export function h(spec, attrs = {}, ...children) {
   return el;
 }
 
-export function statusBadge(status) {
-  return h(`span.badge.status-${status}`, { "data-status": status }, status);
+/**
+ * A job's status badge. With the job's ``outcome`` (issue 14) a finished job without an answer (an
+ * optimisation whose result is infeasible) reads "finished — no feasible answer" in the no-answer
+ * colour, not a green success; ``data-status`` stays the job's status, ``data-outcome`` is the
+ * outcome's value, and the title its message.
+ */
+export function statusBadge(status, outcome = null) {
+  const noAnswer = status === "succeeded" && outcome?.answer === false;
+  const attrs = { "data-status": status };
+  if (outcome) {
+    attrs["data-outcome"] = outcome.value;
+    attrs.title = outcome.message;
+  }
+  return h(`span.badge.status-${noAnswer ? "no-answer" : status}`, attrs, noAnswer ? outcome.message : status);
+}
+
+/** The status and outcome of a job as one key: a view redraws its badge when this changes. */
+export function statusKey(job) {
+  return `${job.status}/${job.outcome?.value ?? ""}`;
 }
 
 export const TERMINAL = new Set(["succeeded", "failed", "cancelled", "interrupted"]);

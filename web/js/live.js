@@ -183,14 +183,14 @@ export class LiveJob {
     this.job = job;
     this.el.title.textContent = `Job #${job.id} · ${job.label}`;
     this.el.recentWrap.hidden = job.kind !== "optimisation";
-    this.setStatus(job.status, null);
+    this.setStatus(job.status, null, job.outcome);
     if (job.cancel_requested && !TERMINAL.has(job.status)) this.el.reason.textContent = "cancel requested…";
     if (job.error) say(this.el.msg, job.error, "error");
   }
 
-  setStatus(status, data) {
+  setStatus(status, data, outcome = data?.outcome ?? null) {
     this.status = status;
-    this.el.status.replaceChildren(statusBadge(status));
+    this.el.status.replaceChildren(statusBadge(status, outcome));
     if (data) {
       const parts = [data.reason, data.attempt > 1 ? `attempt ${data.attempt}` : null].filter(Boolean);
       this.el.reason.textContent = parts.join(" · ");
@@ -239,7 +239,7 @@ export class LiveJob {
       const job = await api.get(`/jobs/${this.jobId}`);
       if (this.closed) return;
       this.job = job;
-      this.setStatus(job.status, null);
+      this.setStatus(job.status, null, job.outcome);
       this.showResult(job);
       if (job.kind === "optimisation" && !this.cycles.length) {
         this.el.msg.append(h("p.msg.msg-info", {}, "No cycle ran before the job ended."));
@@ -270,7 +270,7 @@ export class LiveJob {
       const job = await api.post(`/jobs/${this.jobId}/cancel`);
       this.job = job;
       this.el.reason.textContent = TERMINAL.has(job.status) ? "cancelled" : "cancel requested…";
-      if (TERMINAL.has(job.status)) this.setStatus(job.status, null);
+      if (TERMINAL.has(job.status)) this.setStatus(job.status, null, job.outcome);
     } catch (err) {
       this.el.cancel.disabled = false;
       say(this.el.msg, `Cancel refused: ${err.message}`, "error");

@@ -277,7 +277,7 @@ export function mount(root, routeInfo) {
         { href: `#/jobs/${j.id}`, "aria-current": j.id === selected ? "true" : null, dataset: { jobId: j.id } },
         h("span.job-id", {}, `#${j.id}`),
         h("span.job-label", {}, j.label),
-        statusBadge(j.status),
+        statusBadge(j.status, j.outcome),
         h("span.job-progress.small.muted", {}, j.kind === "optimisation" ? `${j.cycles} cyc · ${percent(j.progress, 0)}` : j.kind),
       );
       return h("li", {}, a);

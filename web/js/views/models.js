@@ -341,7 +341,7 @@ export function mount(root, routeInfo) {
           {},
           h("a", { href: `#/jobs/${j.id}` }, `Job #${j.id}`),
           " ",
-          statusBadge(j.status),
+          statusBadge(j.status, j.outcome),
           ` ${percent(j.progress, 0)}`,
           j.error ? ` — ${j.error}` : "",
         ),

@@ -2,7 +2,19 @@
 // and temperature margin.
 
 import { api } from "../api.js";
-import { celsius, h, num, payloadText, percent, say, seconds, statusBadge, TERMINAL, when } from "../format.js";
+import {
+  celsius,
+  h,
+  num,
+  payloadText,
+  percent,
+  say,
+  seconds,
+  statusBadge,
+  statusKey,
+  TERMINAL,
+  when,
+} from "../format.js";
 import { jobSummary } from "../summaries.js";
 
 const POLL_MS = 2500;
@@ -236,9 +248,9 @@ export function mount(root) {
     }
     for (const job of state.jobs) {
       const row = rowFor(job);
-      if (row.status !== job.status) {
-        row.status = job.status;
-        row.cells.status.replaceChildren(statusBadge(job.status));
+      if (row.status !== statusKey(job)) {
+        row.status = statusKey(job);
+        row.cells.status.replaceChildren(statusBadge(job.status, job.outcome));
       }
       setText(row.cells.cycles, job.kind === "optimisation" ? String(job.cycles) : "—");
       if (!TERMINAL.has(job.status)) {

@@ -103,11 +103,12 @@ export function mount(root, routeInfo) {
         return;
       }
       if (jobId === null) {
-        jobId = (items.find((j) => j.status === "succeeded") || items[0]).id;
+        // the newest job with an answer (an infeasible one succeeded without any: issue 14)
+        jobId = (items.find((j) => j.status === "succeeded" && j.outcome?.answer !== false) || items[0]).id;
         history.replaceState(null, "", `#/trajectory/${jobId}`);
       }
       picker.replaceChildren(
-        ...items.map((j) => h("option", { value: j.id, selected: j.id === jobId }, `#${j.id} ${j.label} (${j.status})`)),
+        ...items.map((j) => h("option", { value: j.id, selected: j.id === jobId }, `#${j.id} ${j.label} (${j.outcome?.answer === false ? j.outcome.value : j.status})`)),
       );
       if (!items.some((j) => j.id === jobId)) {
         picker.prepend(h("option", { value: jobId, selected: true }, `#${jobId}`));
@@ -166,7 +167,7 @@ export function mount(root, routeInfo) {
         "div.traj-summary.panel",
         {},
         h("span.strong", {}, `Job #${job.id} `),
-        statusBadge(job.status),
+        statusBadge(job.status, job.outcome),
         h(
           "dl.inline-stats",
           {},
