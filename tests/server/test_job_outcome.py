@@ -121,3 +121,23 @@ def test_jobs_finished_before_the_outcome_existed_get_theirs(tmp_path) -> None:
         assert jobstore.get_job(db, 1)["outcome"]["value"] == "infeasible"
     finally:
         db.close()
+
+
+def test_a_job_failed_by_its_workers_deaths_has_a_failed_outcome(tmp_path) -> None:
+    db = open_database(tmp_path / "t.db", create=True)
+    try:
+        migrate(db)
+        job_id, _ = jobstore.create_job(db, "optimisation", {"cell": "simulated"}, "x")
+        for attempt in range(1, 5):
+            jobstore.claim_job(db, job_id)
+            assert jobstore.get_job(db, job_id)["outcome"] is None  # running or queued again
+            jobstore.requeue_after_death(db, job_id, attempt, f"cause {attempt}", max_deaths=3)
+        job = jobstore.get_job(db, job_id)
+        assert job["status"] == "failed" and job["outcome"]["value"] == "failed"
+        assert job["outcome"]["answer"] is False and job["outcome"]["message"].startswith(
+            "its worker died 4 times"
+        )
+        last = jobstore.events_after(db, job_id, 0, limit=100, kind="status")[-1]
+        assert json.loads(last["data"])["outcome"] == job["outcome"]
+    finally:
+        db.close()
