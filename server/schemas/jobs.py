@@ -120,7 +120,7 @@ class IdentificationCreate(BaseModel):
 class MonitorCreate(BaseModel):
     """Follow hours of a cell's production under thermal supervision (alarms, re-optimisation), issue 17."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True)  # true is not 1, "4" is not 4 (as the others)
 
     kind: Literal["monitor"]
     task_id: RowId = Field(description="a stored task (GET /api/v1/tasks)")

@@ -83,6 +83,24 @@ def test_job_labels_refuse_control_characters(client: TestClient, kind: str, lab
 
 
 @pytest.mark.parametrize(
+    ("extra", "field"),
+    [
+        ({"task_id": "1"}, "body.task_id"),
+        ({"hours": "8"}, "body.hours"),
+        ({"hours": True}, "body.hours"),
+        ({"reoptimise": 1}, "body.reoptimise"),
+    ],
+)
+def test_monitor_jobs_are_read_as_strictly_as_the_other_kinds(
+    client: TestClient, extra: dict, field: str
+) -> None:
+    """A monitor job took "1" for task 1 and true for 1 h; the other kinds' schemas were strict already."""
+    body = _problem(client.post("/api/v1/jobs", json={"kind": "monitor", "task_id": 1} | extra), 422, field)
+    assert [e["field"] for e in body["errors"]] == [field], body
+    assert client.get("/api/v1/jobs").json()["total"] == 0
+
+
+@pytest.mark.parametrize(
     ("kind", "extra", "field"),
     [
         ("optimisation", {"task_id": 1, "max_cycles": 2}, "body.max_cycles"),
