@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import math
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Literal, get_args
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from thermopt_core.optimize.results import MethodName, PenaltyName, SolverName
+from thermopt_core.optimize.results import MethodName, OptimisationStatus, PenaltyName, SolverName
 from thermopt_core.thermal.model import TEMPERATURE_RANGE_C
 
 from .common import NO_CONTROL, RowId
@@ -18,7 +18,9 @@ __all__ = [
     "EventPublic",
     "HistoryPage",
     "IdentificationCreate",
+    "JOB_KINDS",
     "JobCreate",
+    "JobOutcome",
     "JobPublic",
     "MonitorCreate",
     "OptimisationCreate",
@@ -118,7 +120,7 @@ class IdentificationCreate(BaseModel):
 class MonitorCreate(BaseModel):
     """Follow hours of a cell's production under thermal supervision (alarms, re-optimisation), issue 17."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True)  # true is not 1, "4" is not 4 (as the others)
 
     kind: Literal["monitor"]
     task_id: RowId = Field(description="a stored task (GET /api/v1/tasks)")
@@ -147,6 +149,13 @@ class MonitorCreate(BaseModel):
 
 
 JobCreate = Annotated[OptimisationCreate | IdentificationCreate | MonitorCreate, Field(discriminator="kind")]
+# The job kinds (JobCreate's discriminator tags): pydantic puts the tag in an error's location
+# (body.monitor.hours), where the client wrote no such key; the error handler leaves it out.
+JOB_KINDS = frozenset(
+    tag
+    for m in (OptimisationCreate, IdentificationCreate, MonitorCreate)
+    for tag in get_args(m.model_fields["kind"].annotation)
+)
 
 
 class WorkerDeath(BaseModel):
@@ -155,10 +164,30 @@ class WorkerDeath(BaseModel):
     at: str
 
 
+class JobOutcome(BaseModel):
+    """What a finished job came to, beside how it ran (its ``status``): an optimisation that found no
+    feasible cycle ran to its end (``succeeded``) with the outcome ``infeasible``, no answer."""
+
+    value: str = Field(
+        description="optimisation: the result's status ("
+        + ", ".join(s.value for s in OptimisationStatus)
+        + "); identification: identified; monitor: monitored; else failed, cancelled or interrupted"
+    )
+    answer: bool = Field(
+        description="there is an answer to use: feasible settings, a stored model, a monitored run"
+    )
+    message: str = Field(description="the outcome in a few words")
+
+
 class JobPublic(BaseModel):
     id: int
     kind: str
-    status: Literal["queued", "running", "succeeded", "failed", "cancelled", "interrupted"]
+    status: Literal["queued", "running", "succeeded", "failed", "cancelled", "interrupted"] = Field(
+        description="how the job ran; what it came to is its outcome (succeeded can be infeasible)"
+    )
+    outcome: JobOutcome | None = Field(
+        None, description="what the finished job came to (null while queued or running)"
+    )
     label: str
     spec: dict[str, Any] = Field(description="the request, without the resolved task and model copies")
     created_at: str

@@ -45,6 +45,27 @@ def test_path_ids_are_digits_only(client: TestClient, raw: str) -> None:
     _problem(client.get(f"/api/v1/thermal-models/{raw}"), 422, "path.thermal_model_id")
 
 
+@pytest.mark.parametrize("raw", ["01", "007", "00", "0001"])
+def test_path_ids_with_a_leading_zero_are_refused(client: TestClient, raw: str) -> None:
+    """``/tasks/01`` used to reach task 1: one resource, one URL."""
+    for r, field in (
+        (client.get(f"/api/v1/tasks/{raw}"), "path.task_id"),
+        (client.put(f"/api/v1/tasks/{raw}", json={}), "path.task_id"),
+        (client.delete(f"/api/v1/tasks/{raw}"), "path.task_id"),
+        (client.get(f"/api/v1/jobs/{raw}"), "path.job_id"),
+        (client.post(f"/api/v1/jobs/{raw}/cancel"), "path.job_id"),
+        (client.get(f"/api/v1/thermal-models/{raw}"), "path.thermal_model_id"),
+        (client.get(f"/api/v1/datasets/{raw}"), "path.dataset_id"),
+    ):
+        body = _problem(r, 422, field)
+        message = next(e["message"] for e in body["errors"] if e["field"] == field)
+        assert "leading zero" in message, body
+    assert client.get("/api/v1/tasks/1").status_code == 200  # task 1 itself is untouched
+    assert client.get("/api/v1/tasks/10").status_code == 404  # a zero inside is a digit like any other
+    hint = _problem(client.get("/api/v1/tasks/01"), 422, "path.task_id")["errors"][0]["message"]
+    assert hint == "expected an id with no leading zero (write 1)"
+
+
 def test_plain_ids_still_work(client: TestClient) -> None:
     assert client.get("/api/v1/tasks/1").status_code == 200
     assert client.get("/api/v1/thermal-models/1").status_code == 200
@@ -56,10 +77,53 @@ def test_plain_ids_still_work(client: TestClient) -> None:
 @pytest.mark.parametrize("label", ["a\x00b", "two\nlines", "tab\there", "esc\x1b[31m", "del\x7f"])
 def test_job_labels_refuse_control_characters(client: TestClient, kind: str, label: str) -> None:
     body = {"kind": kind, "label": label} | ({} if kind == "identification" else {"task_id": 1})
-    field = "body.monitor.label" if kind == "monitor" else "body.label"  # as for every monitor field
-    problem = _problem(client.post("/api/v1/jobs", json=body), 422, field)
+    problem = _problem(client.post("/api/v1/jobs", json=body), 422, "body.label")
     assert "control characters" in problem["detail"]
     assert client.get("/api/v1/jobs").json()["total"] == 0
+
+
+@pytest.mark.parametrize(
+    ("extra", "field"),
+    [
+        ({"task_id": "1"}, "body.task_id"),
+        ({"hours": "8"}, "body.hours"),
+        ({"hours": True}, "body.hours"),
+        ({"reoptimise": 1}, "body.reoptimise"),
+    ],
+)
+def test_monitor_jobs_are_read_as_strictly_as_the_other_kinds(
+    client: TestClient, extra: dict, field: str
+) -> None:
+    """A monitor job took "1" for task 1 and true for 1 h; the other kinds' schemas were strict already."""
+    body = _problem(client.post("/api/v1/jobs", json={"kind": "monitor", "task_id": 1} | extra), 422, field)
+    assert [e["field"] for e in body["errors"]] == [field], body
+    assert client.get("/api/v1/jobs").json()["total"] == 0
+
+
+@pytest.mark.parametrize(
+    ("kind", "extra", "field"),
+    [
+        ("optimisation", {"task_id": 1, "max_cycles": 2}, "body.max_cycles"),
+        ("optimisation", {"task_id": 1, "confidence": 0.2}, "body.confidence"),  # a model validator's
+        ("optimisation", {"task_id": 1, "solver": "guess"}, "body.solver"),
+        ("identification", {"runs": 1}, "body.runs"),
+        ("identification", {"source": "dataset"}, "body.dataset_id"),
+        ("monitor", {"task_id": 1, "hours": 0}, "body.hours"),
+        ("monitor", {"task_id": 1, "alarm_confidence": 1.0}, "body.alarm_confidence"),
+        ("monitor", {"task_id": 1, "colour": "red"}, "body.colour"),
+        ("monitor", {}, "body.task_id"),
+    ],
+)
+def test_job_errors_name_the_field_as_the_client_wrote_it(
+    client: TestClient, kind: str, extra: dict, field: str
+) -> None:
+    """Issue 14: monitor fields were reported as body.monitor.hours (pydantic's union tag); every
+    kind's field is now body.<field>, as in the request, with no kind in between."""
+    body = _problem(client.post("/api/v1/jobs", json={"kind": kind} | extra), 422)
+    fields = [e["field"] for e in body["errors"]]
+    assert fields == [field], body
+    assert body["detail"].startswith(f"{field}: "), body
+    assert not any(f".{k}" in body["detail"] for k in ("optimisation", "identification", "monitor")), body
 
 
 def test_a_printable_label_is_kept(client: TestClient) -> None:

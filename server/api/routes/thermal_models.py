@@ -24,6 +24,7 @@ from ...schemas.thermal_models import (
     ThermalModelDetail,
     ThermalModelImport,
     ThermalModelPublic,
+    provenance_problem,
 )
 from ...store import datasets as dstore
 from ...store import robots as rstore
@@ -73,6 +74,10 @@ async def export_thermal_model(thermal_model_id: PathId, store_: StoreDep) -> Re
 
 
 def _model(body: ThermalModelImport) -> ThermalModel:
+    too_large = provenance_problem(body.model.get("provenance"))
+    if too_large is not None:
+        field = "body.model.provenance"
+        raise ApiError(422, f"{field}: {too_large}", [(field, too_large)])
     try:
         model = ThermalModel.from_dict(body.model)
     except (OverflowError, TypeError) as exc:  # pragma: no cover - from_dict names its numbers' faults
@@ -146,6 +151,10 @@ def _dataset(body: DatasetCreate) -> ThermalDataset:
             )
         check_identifiable(ds)  # a dataset no identification can use is refused now, not in a job
     except ThermoptError as exc:
+        path = getattr(exc, "path", None)  # the place in a JSON dataset: "runs[3].duration_s"
+        if path:
+            field, message = f"body.content.{path}", str(exc).removeprefix(f"{path}: ")
+            raise ApiError(422, f"{field}: {message}", [(field, message)]) from None
         raise ApiError(422, f"body.content: {exc}", [("body.content", str(exc))]) from None
     return ds
 
