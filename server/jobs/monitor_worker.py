@@ -58,6 +58,9 @@ def run_monitor(job) -> None:
             "note": "the server restarted: this attempt runs the production again from t = 0 h; the "
             "samples before this event are the earlier attempt's",
         }
+        # (an event stating a progress sets the job's: the earlier attempt's would stand until the
+        # first sample of this one)
+        meta["progress"] = 0.0
     job.event("meta", meta)
     seen_request = 0
     steps = 0

@@ -86,3 +86,53 @@ def test_a_stated_progress_is_the_jobs_and_a_monitor_restart_says_it_begins_agai
     }
     assert "starts again from the beginning" in reasons[ids["monitor"]]
     assert "resuming after" in reasons[ids["identification"]]
+
+
+def test_a_restarted_monitor_job_says_its_progress_begins_again():
+    """Review 16b: right after a restart a monitor job still showed the earlier attempt's progress
+    (0.405) until its first sample; the restart's meta event now states progress 0."""
+    from pathlib import Path
+
+    from server.jobs.monitor_worker import run_monitor
+    from thermopt_core.thermal.defaults import default_thermal_model
+
+    task = (Path(__file__).resolve().parents[2] / "thermopt_core/cell/tasks/simple.json").read_text()
+
+    class Restarted:
+        spec = {
+            "task": task,
+            "thermal_model": default_thermal_model().to_dict(),
+            "hours": 1.0,
+            "ambient_c": 25.0,
+            "margin_k": 0.5,
+            "reoptimise": False,
+            "seed": 0,
+        }
+        attempt = 2
+        events: list = []
+
+        def has_meta(self):
+            return True
+
+        def event(self, kind, data):
+            self.events.append((kind, data))
+
+        def orphaned(self):  # stop right after the meta event
+            return True
+
+    job = Restarted()
+    run_monitor(job)
+    ((kind, meta),) = job.events
+    assert kind == "meta" and meta["restart"]["attempt"] == 2 and meta["progress"] == 0.0
+
+    class FirstAttempt(Restarted):
+        attempt = 1
+        events: list = []
+
+        def has_meta(self):
+            return False
+
+    first = FirstAttempt()
+    run_monitor(first)
+    ((_, meta),) = first.events
+    assert "restart" not in meta and "progress" not in meta
