@@ -52,6 +52,7 @@ class RunCheckpoints:
             "modifier": self.modifier.state(),
             "noise": self.noise.to_dict(),
             "waits": self.waits.state(),
+            "hold_rates": self.problem.hold_rates.state(),
             "times": self.times,
             "det_times": self._det_times,
             "events_at": self._events_at,
@@ -158,6 +159,8 @@ class RunCheckpoints:
         run.modifier.restore(checkpoint["modifier"])
         run.noise = NoiseEstimate.from_dict(checkpoint["noise"])
         run.waits.restore(checkpoint["waits"])
+        # (absent in checkpoints before it existed: nothing learnt of the holds)
+        problem.hold_rates.restore(checkpoint.get("hold_rates"))
         run.times = {k: list(v) for k, v in checkpoint["times"].items()}
         run._det_times = {k: list(v) for k, v in checkpoint["det_times"].items()}
         run._events_at = {k: list(v) for k, v in checkpoint["events_at"].items()}

@@ -35,6 +35,7 @@ from ..profiles import HARDWARE_MAX_PERCENT, InfeasibleBudgetError, Profile
 from ..robot import CONTROLLER_PERIOD_S, RobotModel
 from ..thermal import ThermalModel
 from ..thermal.model import cycle_integrals
+from .wait_holds import HoldRates, sample_window
 
 __all__ = [
     "CellProblem",
@@ -105,27 +106,46 @@ def thermal_upper(
 
 
 def measured_mean_abs_velocity(
-    m: CycleMeasurement, wait_means_s: Sequence[float] | None = None
+    m: CycleMeasurement,
+    wait_means_s: Sequence[float] | None = None,
+    stand_ins: Sequence[np.ndarray | None] | None = None,
 ) -> np.ndarray:
     """mean |q̇_j| (n,) rad/s of a measured cycle with every PLC wait at its mean (the robot is still
-    during a wait: its time only dilutes the mean; :func:`measured_mean_squares`)."""
+    during a wait: its time only dilutes the mean; :func:`measured_mean_squares`, ``stand_ins``
+    there)."""
     t = np.asarray(m.t, dtype=float)
     qd = np.abs(np.asarray(m.qd, dtype=float))
     w = 0.5 * ((qd[1:] + qd[:-1]) * np.diff(t)[:, None]).sum(axis=0)
     tc = float(t[-1] - t[0])
     waits = [seg for seg in m.segments if seg.kind == "plc_wait"]
     if wait_means_s and m.segments and len(waits) == len(wait_means_s):
-        for seg, mean in zip(waits, wait_means_s, strict=True):
-            i0, i1 = _window(t, seg.start_s, seg.end_s)
-            rows = slice(i0, i1) if i1 > i0 else slice(max(i0 - 1, 0), max(i0, 1))
+        for k, (seg, mean) in enumerate(zip(waits, wait_means_s, strict=True)):
+            rate = _wait_rates(m, seg, k, stand_ins)[2]
             extra = mean - (seg.end_s - seg.start_s)
-            w = w + np.mean(qd[rows], axis=0) * extra
+            w = w + rate * extra
             tc += extra
     return w / tc
 
 
+def _wait_rates(m: CycleMeasurement, seg, k: int, stand_ins) -> np.ndarray:
+    """(3, n) the rates of Γ², q̇², |q̇| while the robot holds still through wait k (segment
+    ``seg``): its own samples; for a wait drawn as zero ticks, ``stand_ins[k]`` if given
+    (:mod:`.wait_holds`), else the sample before it."""
+    i0, i1 = sample_window(m.t, seg.start_s, seg.end_s)
+    if i1 <= i0:
+        if stand_ins is not None and stand_ins[k] is not None:
+            return np.asarray(stand_ins[k], dtype=float)
+        # (the last sample of the motion that brought the robot there: still braking, a poor
+        # stand-in that callers with a memory of the hold replace)
+        i0, i1 = max(i0 - 1, 0), max(i0, 1)
+    torque, qd = np.asarray(m.torque[i0:i1], dtype=float), np.asarray(m.qd[i0:i1], dtype=float)
+    return np.stack([np.mean(torque**2, axis=0), np.mean(qd**2, axis=0), np.mean(np.abs(qd), axis=0)])
+
+
 def measured_mean_squares(
-    m: CycleMeasurement, wait_means_s: Sequence[float] | None = None
+    m: CycleMeasurement,
+    wait_means_s: Sequence[float] | None = None,
+    stand_ins: Sequence[np.ndarray | None] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """mean(Γ²), mean(q̇²) (each (n,)) of a measured cycle with every PLC wait at its mean.
 
@@ -134,7 +154,9 @@ def measured_mean_squares(
     time constants average the waits of hundreds of cycles, so the stabilised temperature the
     limit is about is the mean cycle's, while a single cycle's jitter (a long wait cools, a
     short one heats) is noise of up to 0.02 of the budget on ``load_unload``. Without waits, or
-    without the segments' timing, the cycle as measured.
+    without the segments' timing, the cycle as measured. ``stand_ins``: per wait, the hold's
+    rates (3, n) of Γ², q̇², |q̇| for a cycle where it was drawn as zero ticks and has no samples
+    of its own (:mod:`.wait_holds`; None: the sample before it).
     """
     waits = [seg for seg in m.segments if seg.kind == "plc_wait"]
     i2, v2, tc = cycle_integrals(m.t, m.torque, m.qd)
@@ -143,14 +165,12 @@ def measured_mean_squares(
             raise InvalidInput(
                 f"segments: the measurement has {len(waits)} PLC waits, the task {len(wait_means_s)}"
             )
-        for seg, mean in zip(waits, wait_means_s, strict=True):
-            i0, i1 = _window(m.t, seg.start_s, seg.end_s)
-            # The robot holds still: the wait's samples give its rates of Γ² and q̇². A wait
-            # drawn as zero ticks has none: the sample before it (the pose held) stands in.
-            rows = slice(i0, i1) if i1 > i0 else slice(max(i0 - 1, 0), max(i0, 1))
+        for k, (seg, mean) in enumerate(zip(waits, wait_means_s, strict=True)):
+            # The robot holds still: the wait's samples give its rates of Γ² and q̇².
+            rates = _wait_rates(m, seg, k, stand_ins)
             extra = mean - (seg.end_s - seg.start_s)
-            i2 = i2 + np.mean(m.torque[rows] ** 2, axis=0) * extra
-            v2 = v2 + np.mean(m.qd[rows] ** 2, axis=0) * extra
+            i2 = i2 + rates[0] * extra
+            v2 = v2 + rates[1] * extra
             tc += extra
     return i2 / tc, v2 / tc
 
@@ -160,19 +180,16 @@ def measured_constraints(
     m: CycleMeasurement,
     wait_means_s: Sequence[float] | None = None,
     confidence: float = 0.0,
+    stand_ins: Sequence[np.ndarray | None] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Eq. (7) from measured traces (:func:`measured_mean_squares`), normalised by t_c and the
-    budgets, on the upper bound at ``confidence`` (:func:`thermal_upper`); and the point-estimate
-    stabilised T (°C)."""
-    i2, v2 = measured_mean_squares(m, wait_means_s)
+    """Eq. (7) from measured traces (:func:`measured_mean_squares`, ``stand_ins`` there),
+    normalised by t_c and the budgets, on the upper bound at ``confidence``
+    (:func:`thermal_upper`); and the point-estimate stabilised T (°C)."""
+    i2, v2 = measured_mean_squares(m, wait_means_s, stand_ins)
     temperature = thermal.predict(i2, v2)
-    upper = thermal_upper(thermal, i2, v2, confidence, measured_mean_abs_velocity(m, wait_means_s))
+    w = measured_mean_abs_velocity(m, wait_means_s, stand_ins)
+    upper = thermal_upper(thermal, i2, v2, confidence, w)
     return (upper - thermal.t_max_c) / thermal.budget_rate, temperature
-
-
-def _window(t: np.ndarray, start_s: float, end_s: float) -> tuple[int, int]:
-    """Indices [i0, i1) of the samples with start_s ≤ t < end_s (1 ns slack for rounding)."""
-    return int(np.searchsorted(t, start_s - 1e-9)), int(np.searchsorted(t, end_s - 1e-9))
 
 
 def motion_peak_torques(m: CycleMeasurement, peak_torque: np.ndarray, n_motions: int) -> np.ndarray:
@@ -214,7 +231,7 @@ def motion_joint_peaks(
     for seg in m.segments:
         if seg.kind != "motion" or seg.motion_index is None:
             continue
-        i0, i1 = _window(m.t, seg.start_s, seg.end_s)
+        i0, i1 = sample_window(m.t, seg.start_s, seg.end_s)
         i1 = min(max(i1, i0 + 1), smooth.shape[0])  # a motion shorter than a tick: its first sample
         out[seg.motion_index] = np.maximum(out[seg.motion_index], np.max(smooth[i0:i1], axis=0))
     missing = np.isinf(out[:, 0])
@@ -252,6 +269,9 @@ class CellProblem(ABC):
         self.motions = task.resolve(planner_robot)
         # The PLC waits' means (the task's declaration), for the mean cycle's temperature.
         self._wait_means_s = [w.expected_s for w in task.cycle if isinstance(w, PlcWait)]
+        # What the motors carry through each wait, learnt from the cycles it lasted a tick or more.
+        self.hold_rates = HoldRates(len(self._wait_means_s), planner_robot.n_joints)
+        self._wait_gravity: list[np.ndarray] | None = None
         self._allowance = np.zeros(self.n_constraints)
         self._holds: tuple[np.ndarray, float] | None = None
         self._part_masses: dict[int, float] = {}
@@ -279,6 +299,31 @@ class CellProblem(ABC):
     def _models_changed(self) -> None:
         """Drop what was computed from the planner's models (a subclass's caches)."""
         self._holds = None
+        self._wait_gravity = None
+
+    def wait_stand_ins(self) -> list[np.ndarray]:
+        """Per PLC wait, the rates (3, n) of Γ², q̇², |q̇| through it for a cycle where it was drawn
+        as zero ticks (:mod:`.wait_holds`): measured in the cycles it lasted a tick or more, else
+        the planner's gravity torque at the pose with the part (declared, or identified)."""
+        if self._wait_gravity is None:
+            holds = {h.cycle_index: h for h in self.task.holds()}
+            n = self.planner.robot.n_joints
+            self._wait_gravity = []
+            for i, seg in enumerate(self.task.cycle):
+                if not isinstance(seg, PlcWait):
+                    continue
+                rates = np.zeros((3, n))
+                hold = holds.get(i)
+                if hold is not None:  # (a wait of no expected duration adds nothing either way)
+                    mass = self._part_masses.get(hold.grip_index, hold.declared_payload_kg)
+                    robot = self.planner.robot_for_payload(mass, hold.payload_com_m)
+                    rates[0] = robot.gravity(hold.q)[0] ** 2
+                self._wait_gravity.append(rates)
+        out = []
+        for k, gravity in enumerate(self._wait_gravity):
+            measured = self.hold_rates.rates(k)
+            out.append(gravity if measured is None else measured)
+        return out
 
     def payload_of(self, k: int) -> float | None:
         """The part mass (kg) the command of motion k tells the controller, None: the declared one."""
@@ -372,10 +417,11 @@ class CellProblem(ABC):
         model has no uncertainty or the confidence is 0). The expected value is eq. 1 corrected by
         its discrepancy term's bias where the bounds carry it (they are centred there: eq. 1's own
         point read 58.7 °C under a band of [60.8, 61.9] on a review's task, truth 61.4)."""
-        i2, v2 = measured_mean_squares(m, self._wait_means_s)
+        stand_ins = self.wait_stand_ins()
+        i2, v2 = measured_mean_squares(m, self._wait_means_s, stand_ins)
         if self.confidence > 0 and getattr(self.thermal, "has_uncertainty", False):
             # The one-sided bounds at the confidence: the upper one is what the constraint holds.
-            w = measured_mean_abs_velocity(m, self._wait_means_s)
+            w = measured_mean_abs_velocity(m, self._wait_means_s, stand_ins)
             point = np.asarray(self.thermal.predict_centre(i2, v2, w), dtype=float)
             upper = np.asarray(self.thermal.predict_upper(i2, v2, self.confidence, w), dtype=float)
             lower = np.asarray(self.thermal.predict_lower(i2, v2, self.confidence, w), dtype=float)
@@ -387,7 +433,9 @@ class CellProblem(ABC):
         """Constraints of an executed cycle (thermal, then the motions' limits), all measured,
         and the identified model's stabilised temperature on the measured traces (°C, point
         estimate)."""
-        c, temperature = measured_constraints(self.thermal, m, self._wait_means_s, self.confidence)
+        c, temperature = measured_constraints(
+            self.thermal, m, self._wait_means_s, self.confidence, self.wait_stand_ins()
+        )
         return np.concatenate([c, self.measured_extra(m)]), temperature
 
     @property

@@ -168,6 +168,7 @@ class CellOptimisation(StartPhases, RunReporting, RunCheckpoints):
         self.reports = list(other.reports)
         self.noise = NoiseEstimate.from_dict(other.noise.to_dict())
         self.waits.restore(other.waits.state())
+        self.problem.hold_rates.restore(other.problem.hold_rates.state())
         self.times = {k: list(v) for k, v in other.times.items()}
         self._det_times = {k: list(v) for k, v in other._det_times.items()}
         self._events_at = {k: list(v) for k, v in other._events_at.items()}
@@ -416,6 +417,9 @@ class CellOptimisation(StartPhases, RunReporting, RunCheckpoints):
             # prediction (the modifier's, the screen's, the start's) then carries the true mass.
             self.payloads.add(m, problem.command_profiles(command))
             problem.set_part_masses(self.payloads.adopted())
+        # (before it is measured: a wait this cycle drew as zero ticks takes the hold's rates from
+        # the cycles it lasted, :mod:`.wait_holds`)
+        problem.hold_rates.observe(m)
         c, temperature = problem.measured(m, command)
         joint = problem.measured_joint_ratios(m)
         profiles = problem.command_profiles(command)
