@@ -65,8 +65,12 @@ class SettingsExport:
         t_max = _finite_list(r["t_max_c"], "t_max_c")
         if not t_max:
             raise InvalidInput("settings: result.t_max_c is empty")
-        if not x and not command.motions:
-            # (an infeasible run: its export lists the task's own settings, which it could not keep)
+        # An answer is a cycle measured inside every limit (``best_cycle``). Without one (an
+        # infeasible run) the export lists the task's own settings, which it could not keep; with
+        # one they can be the answer itself (a uniform derating that kept factor 1, standing as a
+        # method's answer: review 17's export was refused by the monitor).
+        has_answer = r.get("best_cycle") is not None and r.get("status") != "infeasible"
+        if not x and not command.motions and not has_answer:
             raise InvalidInput(
                 f"settings: the export holds no answer (result.status {r.get('status')!r}, result.x_best "
                 "and result.command empty); nothing to run — re-optimise, or monitor the task's own "

@@ -11,6 +11,7 @@ import pytest
 
 from thermopt_core.cell import CycleCommand, builtin_task
 from thermopt_core.cell.ambient import AmbientProfile
+from thermopt_core.errors import InvalidInput
 from thermopt_core.monitor import MonitorConfig, build_monitor, summarize
 from thermopt_core.thermal.defaults import default_thermal_model
 
@@ -294,6 +295,22 @@ def test_monitor_refuses_an_export_without_an_answer(tmp_path):
     path.write_text(json.dumps(export))
     bad = _run_cli("monitor", "--task", "simple", "--settings", str(path), "--hours", "1")
     assert bad.returncode == 2 and "holds no answer" in bad.stderr and "'infeasible'" in bad.stderr
+
+
+def test_monitor_takes_an_answer_that_is_the_tasks_own_settings():
+    """Review 17: a two-level run whose answer is the uniform derating at factor 1 (the task's own
+    settings, measured inside every limit) exported an empty command and x_best, and the monitor
+    refused it as "no answer"."""
+    from thermopt_core.monitor import SettingsExport
+
+    result = {"command": {"motions": []}, "x_best": [], "problem": "two-level", "t_max_c": [80.0] * 6}
+    result |= {"status": "budget", "best_cycle": 7, "answer_source": "uniform"}
+    settings = SettingsExport.from_dict({"result": result})
+    assert not settings.command.motions
+    assert settings.problem == "bzb" and settings.x is None  # re-optimised from the task's own
+    for status, best in (("infeasible", 7), ("budget", None)):
+        with pytest.raises(InvalidInput, match="holds no answer"):
+            SettingsExport.from_dict({"result": result | {"status": status, "best_cycle": best}})
 
 
 def test_a_setting_chosen_for_a_forecast_is_relaxed_once_the_ambient_falls_back():
