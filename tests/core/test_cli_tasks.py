@@ -48,6 +48,19 @@ def test_profile_reports_its_knot_chain_and_checks_the_refinement_target():
     assert r.returncode == 2 and "--limit-bound-knots" in r.stderr and "Traceback" not in r.stderr
 
 
+def test_profile_says_it_plans_with_the_declared_payload():
+    """Review 17: on a part declared 1 kg and truly 8 kg the profile reported `optimal`, torque
+    ratio 0.906, without saying it planned with the 1 kg (the true part: 1.32× the J2 peak).
+    pick_and_place_6kg's transfer carries a 6 kg part declared as none."""
+    out = _run("profile", "--task", "pick_and_place_6kg", "--motion", "1", "--generator", "bzb")
+    assert out.returncode == 0, out.stderr
+    assert "planned with the declared payload: 0 kg" in out.stdout and "the part is 6 kg" in out.stdout
+    data = json.loads(_run("profile", "--task", "pick_and_place_6kg", "--motion", "1", "--json").stdout)
+    assert data["payload_kg"] == 0.0 and data["true_payload_kg"] == 6.0
+    plain = _run("profile", "--task", "pick_and_place_6kg", "--motion", "0", "--generator", "bzb")
+    assert "planned with the declared payload: 0 kg" in plain.stdout and "note:" not in plain.stdout
+
+
 def test_profile_bad_motion_index():
     r = _run("profile", "--task", "simple", "--motion", "7")
     assert r.returncode == 2 and "--motion" in r.stderr

@@ -91,6 +91,18 @@ def test_path_outside_limits_is_refused_naming_the_joint(rx90):
     check_path_limits(rx90, LinearPath(np.zeros(6), np.full(6, 0.5)))
 
 
+def test_a_pose_a_hair_outside_its_range_states_by_how_much(rx90):
+    """Review 17: a pose 0.01° over joint 5's limit read "reaches 2.0946 rad (120.0°), outside its
+    range [..., 120.0°]", the excess lost to rounding."""
+    q = np.zeros(6)
+    q[4] = rx90.upper[4] + math.radians(0.01)
+    with pytest.raises(JointLimitError, match=r"0\.000175 rad \(0\.01°\) outside its range"):
+        rx90.check_configuration(q)
+    q[4] = rx90.lower[4] - 0.5
+    with pytest.raises(JointLimitError, match=r"0\.5 rad \(28\.6°\) outside"):
+        rx90.check_configuration(q)
+
+
 def test_duplicate_via_points_are_refused():
     with pytest.raises(ValueError, match="coincide"):
         ViaPointPath(np.zeros((2, 6)))

@@ -102,6 +102,10 @@ def run(args: argparse.Namespace) -> int:
         "peak_velocity_ratio": float(np.max(np.abs(s.qd) / robot.velocity_limit)),
         "peak_torque_ratio": float(np.max(np.abs(s.torque) / robot.peak_torque)),
         "solve_time_s": solve_s,
+        # The planner's model carries the declared part; a different true one (the task's gripper
+        # says so) is what the cell's torques show, and what `thermopt optimize` identifies.
+        "payload_kg": motion.declared_payload_kg,
+        "true_payload_kg": motion.true_payload_kg,
         **extra,
     }
     if args.json:
@@ -115,6 +119,13 @@ def run(args: argparse.Namespace) -> int:
     print("  predicted  " + " ".join(f"{x:9.2f}" for x in predicted) + "  °C (the motion repeated alone)")
     print("  T_max      " + " ".join(f"{x:9.2f}" for x in thermal.t_max_c) + "  °C")
     print(f"  peak |q̇|/limit {out['peak_velocity_ratio']:.3f}, peak |Γ|/limit {out['peak_torque_ratio']:.3f}")
+    print(f"  planned with the declared payload: {motion.declared_payload_kg:g} kg")
+    if abs(motion.true_payload_kg - motion.declared_payload_kg) > 1e-9:
+        print(
+            f"  note: the task's gripper says the part is {motion.true_payload_kg:g} kg; a cell carrying "
+            "it sees other torques and temperatures than these (`thermopt optimize` identifies the "
+            "part from the cell's torques and plans with it)"
+        )
     for k, v in extra.items():
         print(f"  {k}: {v}")
     return 0

@@ -195,6 +195,7 @@ class TaskOptimisation:
                 r.measured_at_best = self.main._summary(self.main.times[key])
             r.x_best = []
             r.answer_source = "uniform"
+            r.method_ran = self.main is not None
             if r.status is OptimisationStatus.INFEASIBLE:
                 # The method kept nothing of its own, but the baseline's answer is feasible: the
                 # status is how the method's own stage ended (its budget, its solver, a cancel).
@@ -204,6 +205,11 @@ class TaskOptimisation:
                 r.stop_reason = (
                     f"{r.stop_reason}; {self.problem.name} could not start ({self.refused}): "
                     "the uniform answer stands"
+                )
+            elif self.main is None and self._at_hardware_maxima():
+                r.stop_reason = (
+                    f"{r.stop_reason}; {self.problem.name} did not run: the uniform answer has every "
+                    "descriptor at its hardware maximum, and no bang-zero-bang setting is faster"
                 )
             elif self.main is None:
                 r.stop_reason = (

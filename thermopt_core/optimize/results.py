@@ -191,6 +191,9 @@ class OptimisationResult:
     # The first cycle after which the best expected cycle time was within 0.5 % of the answer's.
     cycles_to_converge: int | None = None
     answer_source: str = ""  # which method's settings the answer is (the uniform fallback)
+    # False: the method's own stage never ran a cycle (the uniform answer left it nothing to do, or
+    # it could not plan the task); the stop reason says why.
+    method_ran: bool = True
     # The task's parts: declared and identified mass (kg), its standard error, whether the planner
     # used the identified one (:class:`~.payload.PartPayload`).
     payloads: list[dict[str, Any]] = field(default_factory=list)
@@ -220,6 +223,11 @@ class OptimisationResult:
         stage kept nothing faster than the uniform derating (its status is how that stage ended)."""
         if self.answer_source != "uniform" or self.problem == "uniform":
             return self.status.message
+        if not self.method_ran:
+            return (
+                f"the {self.problem} stage did not run (the stop reason says why): the uniform "
+                "derating's settings are the answer"
+            )
         stage = {
             "converged": "the method's search converged (or stopped improving)",
             "budget": "the cycle budget ran out",

@@ -162,8 +162,11 @@ class RobotModel:
             qmin, qmax = q[:, j].min(), q[:, j].max()
             if qmin < lo - tol or qmax > hi + tol:
                 bad = qmin if qmin < lo - tol else qmax
+                # (the excess stated on its own: at 4 decimals a pose 0.001° over reads as the limit)
+                excess = (lo - bad) if bad < lo else (bad - hi)
                 raise JointLimitError(
-                    f"{what}: {name} reaches {bad:.4f} rad ({np.degrees(bad):.1f}°), outside its range "
+                    f"{what}: {name} reaches {bad:.4f} rad ({np.degrees(bad):.1f}°), "
+                    f"{excess:.3g} rad ({np.degrees(excess):.3g}°) outside its range "
                     f"[{lo:.4f}, {hi:.4f}] rad ([{np.degrees(lo):.1f}°, {np.degrees(hi):.1f}°])"
                 )
 

@@ -559,3 +559,38 @@ def test_the_status_message_says_when_the_uniform_answer_stands(status):
     assert "uniform derating's settings are the answer" in stands and "with a feasible answer" not in stands
     own = result("two-level", "two-level").status_message
     assert own == OptimisationStatus(status).message == result("uniform", "uniform").status_message
+
+
+def test_a_bzb_stage_with_nothing_to_do_says_it_did_not_run():
+    """Review 17: on a task whose uniform answer has every descriptor at its hardware maximum the
+    bzb stage never runs, yet the result said "the method's search converged … without a feasible
+    answer faster than the uniform derating"; it now says the stage did not run, and why."""
+    from thermopt_core.cell import load_task
+
+    loop = {
+        "name": "one_loop",
+        "poses": {
+            "home": [-0.8, -0.90, -1.30, 0.0, -0.90, 0.0],
+            "v1": [-0.3, -0.60, -1.60, 0.3, -1.00, 0.5],
+            "v2": [0.3, -0.80, -1.20, 0.0, -0.80, 1.0],
+            "v3": [0.8, -0.50, -1.70, -0.3, -1.10, 0.5],
+        },
+        "start": "home",
+        "cycle": [
+            {
+                "kind": "motion",
+                "name": "loop",
+                "target": "home",
+                "path": "via",
+                "via": ["v1", "v2", "v3"],
+                "descriptor": {"accel": 30, "vel": 40, "decel": 30},
+            }
+        ],
+    }
+    task = load_task(json.dumps(loop))
+    thermal = default_thermal_model()
+    problem = make_problem("bzb", task, default_rx90(), thermal)
+    res = make_optimisation("bzb", SimulatedCell(task, thermal_model=thermal, seed=1), problem).run()
+    assert res.answer_source == "uniform" and not res.method_ran and res.x_best == []
+    assert "hardware maximum" in res.stop_reason and "bzb did not run" in res.stop_reason
+    assert res.status_message.startswith("the bzb stage did not run")
