@@ -74,6 +74,8 @@ class HoldRates:
             return
         sums = np.asarray(state["sums"], dtype=float)
         counts = np.asarray(state["counts"], dtype=int)
+        if sums.size == 0 and self._sums.size == 0:  # (a task without waits: JSON keeps no shape)
+            sums = sums.reshape(self._sums.shape)
         if sums.shape != self._sums.shape or counts.shape != self._counts.shape:
             raise ValueError(f"hold rates: shape {sums.shape} does not fit this task's {self._sums.shape}")
         self._sums, self._counts = sums, counts

@@ -1,6 +1,8 @@
 """A PLC wait drawn as zero ticks (review 17): its hold is counted at the hold's own rates, learnt
 from the cycles it lasted, not at the braking sample of the motion before it."""
 
+import json
+
 import numpy as np
 import pytest
 
@@ -64,6 +66,8 @@ def test_hold_rates_learn_the_waits_samples_and_round_trip(cycles):
     np.testing.assert_array_equal(again.rates(0), rates.rates(0))
     again.restore(None)  # a checkpoint from before: nothing learnt
     assert again.rates(0) is None
+    none = HoldRates(0, 6)  # a task without waits, through JSON
+    none.restore(json.loads(json.dumps(none.state())))
     with pytest.raises(ValueError, match="does not fit"):
         HoldRates(2, 6).restore(rates.state())
 
