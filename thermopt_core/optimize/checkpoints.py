@@ -53,6 +53,8 @@ class RunCheckpoints:
             "noise": self.noise.to_dict(),
             "waits": self.waits.state(),
             "hold_rates": self.problem.hold_rates.state(),
+            "provisional": self._provisional,
+            "nominal_extended": self._nominal_extended,
             "times": self.times,
             "det_times": self._det_times,
             "events_at": self._events_at,
@@ -161,6 +163,8 @@ class RunCheckpoints:
         run.waits.restore(checkpoint["waits"])
         # (absent in checkpoints before it existed: nothing learnt of the holds)
         problem.hold_rates.restore(checkpoint.get("hold_rates"))
+        run._provisional = [[int(i), dict(p)] for i, p in checkpoint.get("provisional", [])]
+        run._nominal_extended = int(checkpoint.get("nominal_extended", 0))
         run.times = {k: list(v) for k, v in checkpoint["times"].items()}
         run._det_times = {k: list(v) for k, v in checkpoint["det_times"].items()}
         run._events_at = {k: list(v) for k, v in checkpoint["events_at"].items()}

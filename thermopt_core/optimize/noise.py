@@ -216,6 +216,12 @@ class NoiseEstimate:
     _cache: RobustScatter | None = field(default=None, init=False, repr=False, compare=False)
     _cache_keys: list[str] = field(default_factory=list, init=False, repr=False, compare=False)
 
+    def replace(self, key: str, index: int, constraints: np.ndarray) -> None:
+        """Measured constraints of the ``index``-th cycle of ``key`` judged again (a zero-tick PLC
+        wait whose hold was measured later: :mod:`.wait_holds`)."""
+        self.groups[key][index] = np.asarray(constraints, dtype=float).tolist()
+        self._cache = None
+
     def add(self, key: str, constraints: np.ndarray, cycle: int | None = None) -> None:
         self.groups.setdefault(key, []).append(np.asarray(constraints, dtype=float).tolist())
         self.cycles.setdefault(key, [None] * (len(self.groups[key]) - 1)).append(cycle)

@@ -25,6 +25,7 @@ import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -409,6 +410,49 @@ class CellProblem(ABC):
         if a.shape != (self.n_constraints,) or not np.all(np.isfinite(a)) or np.any(a < 0):
             raise InvalidInput(f"allowance: need {self.n_constraints} finite values >= 0, got {a!r}")
         self._allowance = a.copy()
+
+    def provisional_thermal(self, m: CycleMeasurement) -> dict[str, Any] | None:
+        """What judging ``m``'s thermal rows again needs, when one of its PLC waits was drawn as zero
+        ticks before that wait's hold was ever measured (its stand-in is then the planner's gravity
+        with the declared part, which a part carried only there cannot correct: a review's 15 kg
+        part declared 1 kg read 23.6 K under the truth): the cycle's mean Γ², q̇², |q̇| without those
+        waits' stand-ins, and each one's share of the cycle (its expected duration / t_c). None
+        when every wait of ``m`` was measured or its hold is known. :meth:`thermal_from_provisional`."""
+        waits = [seg for seg in m.segments if seg.kind == "plc_wait"]
+        if not self._wait_means_s or len(waits) != len(self._wait_means_s):
+            return None
+        unknown = []
+        for k, seg in enumerate(waits):
+            i0, i1 = sample_window(m.t, seg.start_s, seg.end_s)
+            if i1 <= i0 and self.hold_rates.rates(k) is None and self._wait_means_s[k] > 0:
+                unknown.append(k)
+        if not unknown:
+            return None
+        stand_ins = self.wait_stand_ins()
+        for k in unknown:
+            stand_ins[k] = np.zeros_like(stand_ins[k])
+        i2, v2 = measured_mean_squares(m, self._wait_means_s, stand_ins)
+        w = measured_mean_abs_velocity(m, self._wait_means_s, stand_ins)
+        t = np.asarray(m.t, dtype=float)
+        tc = float(t[-1] - t[0]) + sum(
+            mean - (seg.end_s - seg.start_s) for seg, mean in zip(waits, self._wait_means_s, strict=True)
+        )
+        share = {str(k): (self._wait_means_s[k] - (waits[k].end_s - waits[k].start_s)) / tc for k in unknown}
+        return {"i2": i2.tolist(), "v2": v2.tolist(), "w": w.tolist(), "share": share}
+
+    def thermal_from_provisional(self, parts: dict[str, Any]) -> np.ndarray | None:
+        """The thermal rows (m,) of a :meth:`provisional_thermal` cycle with the holds as now known;
+        None while one of its waits' holds is still unmeasured."""
+        i2, v2, w = (np.asarray(parts[k], dtype=float).copy() for k in ("i2", "v2", "w"))
+        for k, share in parts["share"].items():
+            rates = self.hold_rates.rates(int(k))
+            if rates is None:
+                return None
+            i2 += rates[0] * share
+            v2 += rates[1] * share
+            w += rates[2] * share
+        upper = thermal_upper(self.thermal, i2, v2, self.confidence, w)
+        return (upper - self.thermal.t_max_c) / self.thermal.budget_rate
 
     def measured_band(self, m: CycleMeasurement) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The identified model's stabilised temperature on a measured cycle (°C, (m,)): the

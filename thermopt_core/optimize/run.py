@@ -128,6 +128,11 @@ class CellOptimisation(StartPhases, RunReporting, RunCheckpoints):
         self._fallback = CycleCommand.nominal()
         self._nominal_left = cfg.noise_repeats
         self._nominal_unsafe = False  # the task's own settings had a limit event
+        # Nominal repeats whose thermal rows wait for a hold to be measured (:mod:`.wait_holds`):
+        # [index in the nominal's group, CellProblem.provisional_thermal], and the repeats added
+        # for them.
+        self._provisional: list[list] = []
+        self._nominal_extended = 0
         # The cycle at which this run continued from an earlier stage that found nothing feasible.
         self._after_infeasible_at: int | None = None
         self._ratcheted: set[tuple[str, int]] = set()  # (command, constraint) pairs an event taught
@@ -421,6 +426,10 @@ class CellOptimisation(StartPhases, RunReporting, RunCheckpoints):
         # the cycles it lasted, :mod:`.wait_holds`)
         problem.hold_rates.observe(m)
         c, temperature = problem.measured(m, command)
+        if key == self.nominal_key and self._nominal_left > 0:
+            parts = problem.provisional_thermal(m)
+            if parts is not None:
+                self._provisional.append([len(self.noise.groups.get(key, [])), parts])
         joint = problem.measured_joint_ratios(m)
         profiles = problem.command_profiles(command)
         det_quantised = deterministic_time_s(m)

@@ -40,19 +40,48 @@ class StartPhases:
             self._fallback = self.problem.slowest_command()
         self.log.append({"nominal": True, "f": run["f"], "c": run["c"].tolist()})
         report = self._report(self.nominal_x, "candidate", run, run["f"], run["c"], False, "nominal")
+        if self._nominal_left == 0 and self._still_provisional() and not self._nominal_unsafe:
+            if self._nominal_extended < self.config.noise_repeats:
+                # A PLC wait drew zero ticks in every repeat so far: its hold (and a part carried
+                # only there) is unmeasured; one more repeat, until it lasts a tick.
+                self._nominal_left, self._nominal_extended = 1, self._nominal_extended + 1
         if self._nominal_left == 0:
-            self._relearn_without_outliers()
+            rejudged = self._rejudge_provisional()
+            self._relearn_without_outliers(force=rejudged)
             self._end_of_nominal()
         return report
 
-    def _relearn_without_outliers(self) -> None:
+    def _still_provisional(self) -> bool:
+        """Some nominal repeat waits for a hold no cycle has measured yet."""
+        return any(self.problem.thermal_from_provisional(p) is None for _, p in self._provisional)
+
+    def _rejudge_provisional(self) -> bool:
+        """The nominal repeats that drew a PLC wait as zero ticks before its hold was measured,
+        their thermal rows judged again with the hold as the later repeats measured it
+        (:mod:`.wait_holds`); True if any was. Those still unmeasured keep the planner's gravity."""
+        key, n_th, done = self.nominal_key, self.problem.thermal.n_points, False
+        for index, parts in self._provisional:
+            thermal = self.problem.thermal_from_provisional(parts)
+            if thermal is None:
+                continue
+            row = np.asarray(self.noise.groups[key][index], dtype=float)
+            row[:n_th] = thermal
+            self.noise.replace(key, index, row)
+            done = True
+        self._provisional = []
+        if done:
+            self._refresh_allowance()
+            self._rescan()
+        return done
+
+    def _relearn_without_outliers(self, force: bool = False) -> None:
         """The modifier learnt during the nominal repeats (a running mean of every cycle), again
         from the repeats the noise estimate did not leave out (:mod:`.noise`): one cycle that read
         ×4.5 its torques would otherwise put a factor of ~2 on every prediction. Not after a limit
         event there (the event's floors stand; the task's own settings are then never run again)."""
         key = self.nominal_key
         clean = self.noise.clean_rows(key)
-        if clean.all() or not clean.any() or any(self._events_at.get(key, [])):
+        if (clean.all() and not force) or not clean.any() or any(self._events_at.get(key, [])):
             return
         problem = self.problem
         pred = problem.predict_command(CycleCommand.nominal())

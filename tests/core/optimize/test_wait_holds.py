@@ -112,3 +112,58 @@ def test_the_optimisation_learns_the_holds_and_checkpoints_them(cycles):
     )
     np.testing.assert_array_equal(resumed.problem.hold_rates.rates(0), problem.hold_rates.rates(0))
     assert state["counts"][0] > 0
+
+
+# Review 17b: a 15 kg part declared 1 kg, held only through a wait of 1.0 ± 2.5 s (34 % zero draws),
+# with J5 carrying it; cell seed 16 draws the wait as zero ticks in all four nominal repeats.
+WAIT_ONLY_PART = {
+    "name": "underdeclared_wait_only_wrist",
+    "poses": {"low": [0.0, -1.25, -1.05, 0.0, 0.0, 0.0], "up": [0.4, -0.35, -1.25, 0.0, 0.0, 0.0]},
+    "start": "low",
+    "cycle": [
+        {
+            "kind": "motion",
+            "name": "lift",
+            "target": "up",
+            "descriptor": {"accel": 30, "vel": 40, "decel": 30},
+        },
+        {
+            "kind": "gripper",
+            "action": "grip",
+            "mass_kg": 15.0,
+            "declared_mass_kg": 1.0,
+            "com_offset_m": 0.06,
+            "duration_s": 0.0,
+        },
+        {"kind": "plc_wait", "name": "held", "mean_s": 1.0, "std_s": 2.5, "distribution": "normal"},
+        {"kind": "gripper", "action": "release", "duration_s": 0.0},
+        {
+            "kind": "motion",
+            "name": "lower",
+            "target": "low",
+            "descriptor": {"accel": 30, "vel": 40, "decel": 30},
+        },
+    ],
+}
+
+
+def test_nominal_repeats_whose_wait_drew_zero_are_judged_again_once_the_hold_is_measured():
+    """Review 17b: with every nominal repeat drawing the wait as zero ticks, the part (carried only
+    there) was never measured, the repeats counted it at its declared 1 kg, and the uniform answer
+    (the task's own settings) stabilised 0.57 K over T_max under a band 23.6 K below the truth. The
+    nominal now repeats until the wait lasts a tick, and its earlier repeats are judged again."""
+    task = load_task(json.dumps(WAIT_ONLY_PART))
+    thermal = default_thermal_model().with_limits(t_max_c=70.0)
+    cell = SimulatedCell(task, thermal_model=thermal, seed=16)
+    problem = UniformFactor(task, default_rx90(), thermal)
+    run = CellOptimisation(cell, problem, OptimisationConfig(max_cycles=16))
+    res = run.run()
+    nominal = [r for r in run.reports if r.phase == "nominal"]
+    assert len(nominal) > 4  # extended: the first four drew zero ticks
+    group = np.asarray(run.noise.groups[run.nominal_key])
+    j5 = thermal.point_names.index("J5 motor") if "J5 motor" in thermal.point_names else 4
+    assert np.ptp(group[:, j5]) < 0.05  # one hold for every repeat (it was 0.5 of the budget apart)
+    assert res.best_cycle is not None
+    truth = np.asarray(res.true_stabilized_temperature_c)
+    assert np.all(truth <= thermal.t_max_c)
+    assert np.all(np.asarray(res.predicted_upper_c) >= truth - 0.05)
