@@ -72,10 +72,13 @@ def play_cell(
                 continue
             req = r.json()
             if cell is None:
-                # The cell's controller has its own models; here, the demo's default ones.
+                # The cell's controller plans spline commands with the job's thermal model and T_max
+                # (their resources are seconds of budget over those limits; review 17b: with a
+                # t_max_c override the newest stored model's T_max 80 ran other splines).
                 task = load_task(req["task"])
-                model = client.get("/api/v1/thermal-models").json()[0]["model"]
-                cell = SimulatedCell(task, thermal_model=ThermalModel.from_dict(model), seed=seed)
+                cell = SimulatedCell(
+                    task, thermal_model=ThermalModel.from_dict(req["thermal_model"]), seed=seed
+                )
             command = CycleCommand(motions=tuple(MotionCommand(**m) for m in req["motions"]))
             m = cell.execute(command)
             post = client.post(

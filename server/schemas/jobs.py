@@ -230,6 +230,10 @@ class CellCycleRequest(BaseModel):
     cycle_index: int
     task: dict[str, Any]
     motions: list[dict[str, Any]]
+    thermal_model: dict[str, Any] = Field(
+        description="the job's thermal model with its T_max: a spline command's resource_ks are seconds "
+        "of budget over this model's limits, so the cell's controller plans its splines with it"
+    )
     requested_at: str
 
 

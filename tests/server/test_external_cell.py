@@ -7,14 +7,21 @@ import subprocess
 import sys
 import time
 
+import pytest
+
 from .conftest import LiveServer, history, wait_for_job
 
 CYCLES = 20
 
 
-def test_external_cell_job_converges_like_the_simulated_one(live_server: LiveServer):
+@pytest.mark.parametrize(
+    "extra",
+    [{}, {"method": "two-level", "t_max_c": 60.0}],
+    ids=["bzb", "two-level-tmax"],  # (review 17b: spline resources planned on another T_max)
+)
+def test_external_cell_job_converges_like_the_simulated_one(live_server: LiveServer, extra):
     with live_server.client() as c:
-        common = {"kind": "optimisation", "task_id": 1, "max_cycles": CYCLES, "seed": 3}
+        common = {"kind": "optimisation", "task_id": 1, "max_cycles": CYCLES, "seed": 3} | extra
         ext = c.post("/api/v1/jobs", json=common | {"cell": "external"}).json()
         assert ext["links"]["next_cycle"].endswith("/cell/next-cycle")
         sim = c.post("/api/v1/jobs", json=common).json()

@@ -76,14 +76,19 @@ def task_cycles(
         x = np.clip(bzb.nominal() * np.exp(rng.uniform(np.log(0.5), np.log(2.5), lo.size)), lo, hi)
         commands.append((f"bzb random {r}", bzb.command(x)))
     waits = [w.expected_s for w in task.cycle if isinstance(w, PlcWait)]
-    out = []
+    ran = []
     for label, command in commands:
         try:
             m = cell.execute(command)
         except Exception:  # noqa: BLE001 - a command the planner refuses is not a cycle to check
             continue
-        i2, v2 = measured_mean_squares(m, waits)
-        w = measured_mean_abs_velocity(m, waits)
+        uniform.hold_rates.observe(m)  # (a wait drawn as zero ticks takes the hold the others measured)
+        ran.append((label, command, m))
+    out = []
+    stand_ins = uniform.wait_stand_ins()
+    for label, command, m in ran:
+        i2, v2 = measured_mean_squares(m, waits, stand_ins)
+        w = measured_mean_abs_velocity(m, waits, stand_ins)
         out.append(TaskCycle(label, i2, v2, w, cell.expected_truth(command).stabilised_c))
     return out
 

@@ -12,6 +12,7 @@ from fastapi.responses import JSONResponse, Response
 
 from thermopt_core.cell import Gripper, Motion, Pause, PlcWait, Task, load_task
 from thermopt_core.robot import default_rx90
+from thermopt_core.thermal.model import ThermalModel
 
 from ...schemas.jobs import CellCycleRequest, CellMeasurement
 from ...store import jobs as store
@@ -181,11 +182,16 @@ def _next_cycle(db, job_id: int) -> Response:
     ).fetchone()
     if row is None or job["status"] in store.TERMINAL:
         return Response(status_code=204, headers={"X-Job-Status": job["status"]})
+    spec = job["spec"]
+    thermal = ThermalModel.from_dict(spec["thermal_model"])
+    if spec.get("t_max_c") is not None:  # (what the job's worker optimises against)
+        thermal = thermal.with_limits(t_max_c=spec["t_max_c"])
     body = CellCycleRequest(
         job_id=job_id,
         cycle_index=row[0],
-        task=job["spec"]["task"],
+        task=spec["task"],
         motions=json.loads(row[1])["motions"],
+        thermal_model=thermal.to_dict(),
         requested_at=row[2],
     )
     return JSONResponse(body.model_dump(mode="json"), headers={"X-Job-Status": job["status"]})
