@@ -73,7 +73,7 @@ from thermopt_core.cell.generate import GeneratedCase, generate_case  # noqa: E4
 from thermopt_core.cell.task import PlcWait  # noqa: E402
 from thermopt_core.optimize.expected import ExpectedWaits, deterministic_time_s  # noqa: E402
 from thermopt_core.optimize.factor_search import UniformFactor  # noqa: E402
-from thermopt_core.optimize.problems import (  # noqa: E402
+from thermopt_core.optimize.measured import (  # noqa: E402
     measured_constraints,
     motion_joint_peaks,
     thermal_upper,

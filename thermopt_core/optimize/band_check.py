@@ -20,7 +20,8 @@ from ..cell.task import PlcWait
 from ..robot import default_rx90
 from ..thermal import ThermalModel
 from .factor_search import UniformFactor
-from .problems import BangZeroBangTuning, measured_mean_abs_velocity, measured_mean_squares
+from .measured import measured_mean_abs_velocity, measured_mean_squares
+from .problems import BangZeroBangTuning
 
 __all__ = ["TaskCycle", "BandRow", "task_cycles", "band_rows"]
 

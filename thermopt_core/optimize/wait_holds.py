@@ -1,7 +1,7 @@
 """What the motors carry while the robot holds still through a PLC wait, for a wait drawn as zero
 controller ticks.
 
-A measured cycle is counted with each PLC wait at its expected duration (:func:`.problems.
+A measured cycle is counted with each PLC wait at its expected duration (:func:`.measured.
 measured_mean_squares`): the wait's own samples give the hold's rates of Γ², q̇² and |q̇|, scaled
 to the expected duration. A wait drawn as zero ticks has no samples. The sample before it is the
 last one of the motion that brought the robot there, still braking: on a review's task it read

@@ -8,7 +8,8 @@ import pytest
 from thermopt_core.cell import SimulatedCell, builtin_task
 from thermopt_core.cell.protocol import MAX_LIMIT_MARGIN
 from thermopt_core.optimize.export import export_descriptors, export_trajectory_csv
-from thermopt_core.optimize.problems import BangZeroBangTuning, measured_constraints
+from thermopt_core.optimize.measured import measured_constraints
+from thermopt_core.optimize.problems import BangZeroBangTuning
 from thermopt_core.optimize.run import CellOptimisation, OptimisationConfig
 from thermopt_core.optimize.two_level import TwoLevelResources
 from thermopt_core.robot import default_rx90
@@ -289,7 +290,7 @@ def test_peak_torque_constraints_are_per_motion_and_measured_in_each_window(ther
     """One constraint per motion: the model's and the measurement's agree motion by motion on a
     noiseless cell with the planner's own robot, and each reads only its motion's samples."""
     from thermopt_core.cell import CellSettings
-    from thermopt_core.optimize.problems import motion_peak_torques
+    from thermopt_core.optimize.measured import motion_peak_torques
 
     task = builtin_task("pick_and_place")
     robot = default_rx90()
@@ -347,7 +348,7 @@ def test_a_measurement_without_segments_falls_back_to_the_whole_cycle(thermal):
     peak torque and the PLC waits count as measured."""
     from dataclasses import replace
 
-    from thermopt_core.optimize.problems import motion_peak_torques
+    from thermopt_core.optimize.measured import motion_peak_torques
 
     task = builtin_task("load_unload")
     problem = BangZeroBangTuning(task, default_rx90(), thermal)

@@ -8,7 +8,7 @@ import pytest
 
 from thermopt_core.cell import CycleCommand, SimulatedCell, load_task
 from thermopt_core.optimize.factor_search import UniformFactor
-from thermopt_core.optimize.problems import measured_mean_squares
+from thermopt_core.optimize.measured import measured_mean_squares
 from thermopt_core.optimize.results import OptimisationConfig
 from thermopt_core.optimize.run import CellOptimisation
 from thermopt_core.optimize.wait_holds import HoldRates, sample_window

@@ -11,7 +11,7 @@ from thermopt_core.cell import SimulatedCell
 from thermopt_core.cell.generate import generate_case
 from thermopt_core.cell.task import load_task
 from thermopt_core.optimize.band_check import band_rows, task_cycles
-from thermopt_core.optimize.problems import measured_mean_abs_velocity, measured_mean_squares
+from thermopt_core.optimize.measured import measured_mean_abs_velocity, measured_mean_squares
 from thermopt_core.thermal import ThermalModel, ThermalModelError
 from thermopt_core.thermal.dataset import IdentificationError, ThermalDataset
 from thermopt_core.thermal.defaults import default_thermal_model
