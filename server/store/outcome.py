@@ -59,7 +59,10 @@ def _optimisation(result: dict[str, Any]) -> dict[str, Any]:
     if status is OptimisationStatus.CANCELLED and result.get("best_cycle") is None:
         answer, message = False, "cancelled before any feasible cycle: no answer"
     if answer and result.get("answer_source") == "uniform" and result.get("problem") != "uniform":
-        message += " (the uniform derating's settings: the method found nothing faster)"
+        if result.get("method_ran") is False:  # (the method's stage had nothing to do: the stop reason)
+            message += " (the uniform derating's settings: the method's own stage did not run)"
+        else:
+            message += " (the uniform derating's settings: the method found nothing faster)"
     return {"value": status.value, "answer": answer, "message": message}
 
 

@@ -45,6 +45,18 @@ def test_outcomes_of_the_other_kinds_and_ends() -> None:
     }
     poor = outcome_of("identification", "succeeded", good | {"r2": [0.99, 0.168, 0.97, None, 0.95, 0.96]})
     assert "no job takes this model by default" in poor["message"] and "point 4" in poor["message"]
+    idle = outcome_of(
+        "optimisation",
+        "succeeded",
+        {
+            "status": "converged",
+            "best_cycle": 4,
+            "answer_source": "uniform",
+            "problem": "bzb",
+            "method_ran": False,
+        },
+    )
+    assert idle["answer"] and "did not run" in idle["message"]  # (review 17: nothing left for bzb)
     monitored = outcome_of("monitor", "succeeded", {"hours": 8.0, "alarms": [{}, {}]})
     assert monitored == {"value": "monitored", "answer": True, "message": "8 h monitored, 2 alarms"}
     assert outcome_of("monitor", "cancelled", {"hours": 8.0, "alarms": []})["value"] == "cancelled"
