@@ -157,9 +157,7 @@ class CellProblem(ABC):
                 rates = np.zeros((3, n))
                 hold = holds.get(i)
                 if hold is not None:  # (a wait of no expected duration adds nothing either way)
-                    mass = self._part_masses.get(hold.grip_index, hold.declared_payload_kg)
-                    robot = self.planner.robot_for_payload(mass, hold.payload_com_m)
-                    rates[0] = robot.gravity(hold.q)[0] ** 2
+                    rates[0] = self._hold_gravity(hold) ** 2
                 self._wait_gravity.append(rates)
         out = []
         for k, gravity in enumerate(self._wait_gravity):
@@ -401,13 +399,16 @@ class CellProblem(ABC):
             sq = np.zeros(self.thermal.n_joints)
             total = 0.0
             for hold in self.task.holds():
-                mass = self._part_masses.get(hold.grip_index, hold.declared_payload_kg)
-                robot = self.planner.robot_for_payload(mass, hold.payload_com_m)
-                g = robot.gravity(hold.q)[0]
-                sq = sq + g**2 * hold.duration_s
+                sq = sq + self._hold_gravity(hold) ** 2 * hold.duration_s
                 total += hold.duration_s
             self._holds = (sq, total)
         return self._holds
+
+    def _hold_gravity(self, hold) -> np.ndarray:
+        """(n,) the planner's gravity torque of a hold: its pose with the part it carries (declared,
+        or identified: :meth:`set_part_masses`)."""
+        mass = self._part_masses.get(hold.grip_index, hold.declared_payload_kg)
+        return self.planner.robot_for_payload(mass, hold.payload_com_m).gravity(hold.q)[0]
 
     def assemble(self, terms: Sequence[MotionTerms]) -> Prediction:
         """Eq. (7) and the motions' limits of the cycle made of these motions and the task's holds."""
