@@ -52,7 +52,7 @@ class GenRow:
 def measure_generated(m, base, thermal, viscous_constraint, work) -> GenRow:
     robot, path = m.robot(base), m.path
     p = thermal_resource(robot, m, thermal)
-    opt = SplineOptions(knots=30)  # the defaults: a limit-bound optimum refined to 120 knots
+    opt = SplineOptions(knots=30)  # the defaults: the optimum refined to 120 knots (kept where faster)
 
     def solve():
         return spline_optimum(robot, path, thermal, p, opt)
@@ -133,7 +133,7 @@ def print_generated(rows: list[GenRow]) -> None:
         f" Peers' wall time per motion (all bisection steps, {STATIONS} stations): toppra median "
         f"{_ms(rows, 'toppra_s', '.2f')} s, COPP median {_ms(rows, 'copp_s', '.2f')} s."
     )
-    print(summary("solve times, defaults (30 knots, limit-bound refined to 120)", [r.timing for r in rows]))
+    print(summary("solve times, defaults (30 knots, refined to 120 where faster)", [r.timing for r in rows]))
     for peer in ("toppra", "copp"):
         print(ratio_check(rows, peer))
 
@@ -200,7 +200,7 @@ def time_ours(
     max_via: int = 4,
 ) -> list[Timing]:
     """Solve times only (no peers, no verifier) at 30 knots on the generated motions (``refine``:
-    at the defaults, a limit-bound optimum refined to 120 knots): cold (the
+    at the defaults, the optimum refined to 120 knots): cold (the
     first call for fresh robot and path objects: knots, path coefficients, index arrays not yet
     cached) and warm (median of ``repeat`` further calls), each also as a ratio to the reference
     computation of :mod:`_timing` timed around it."""

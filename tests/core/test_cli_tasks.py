@@ -41,9 +41,12 @@ def test_profile_analytic_refuses_multi_axis_motions():
 
 
 def test_profile_reports_its_knot_chain_and_checks_the_refinement_target():
-    # simple's motion repeated alone is thermally bound: not refined, one count in the chain
+    # simple's motion repeated alone is thermally bound: refined too (session 16), the chain says so
     out = json.loads(_run("profile", "--task", "simple", "--generator", "spline", "--json").stdout)
-    assert out["knot_chain"] == [30] and out["knots"] == 30
+    assert out["knot_chain"] == [30, 120] and out["knots"] == 30
+    fixed = _run("profile", "--task", "simple", "--generator", "spline", "--limit-bound-knots", "0", "--json")
+    fixed = json.loads(fixed.stdout)
+    assert fixed["knot_chain"] == [30] and fixed["knots"] == 30 and out["duration_s"] <= fixed["duration_s"]
     r = _run("profile", "--task", "simple", "--limit-bound-knots", "2")
     assert r.returncode == 2 and "--limit-bound-knots" in r.stderr and "Traceback" not in r.stderr
 

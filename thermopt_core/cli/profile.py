@@ -30,7 +30,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--limit-bound-knots",
         type=int,
         default=120,
-        help="spline: re-solve a limit-bound optimum at this many knots (default 120; 0: off)",
+        help="spline: re-solve the optimum at this many knots, kept where faster (default 120; 0: off)",
     )
     p.add_argument("--zero-end-acceleration", action="store_true", help="spline: λ̈ = 0 at both ends")
     p.add_argument("--json", action="store_true", help="print one JSON object")
@@ -83,7 +83,7 @@ def run(args: argparse.Namespace) -> int:
             "stretch": res.stretch,  # > 1 when time was stretched after the solver (status "repaired")
             "iterations": res.iterations,
             "knots": args.knots,
-            "knot_chain": res.info.get("knot_chain", [args.knots]),  # > 1 entry: limit-bound, refined
+            "knot_chain": res.info.get("knot_chain", [args.knots]),  # > 1 entry: refined (kept where faster)
             # Gauss nodes per piece of the heat integral; > 1 entry: refined where it fell short
             "gauss_chain": res.info.get("gauss_chain"),
             "initial_duration_s": res.initial_duration,

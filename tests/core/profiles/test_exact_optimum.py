@@ -200,10 +200,14 @@ def test_straight_path_has_no_reversal_knots(rx90):
 
 def test_a_profile_no_stretch_repairs_is_refused_not_stretched_without_end(rx90):
     """A review's two-level bounds search (heavy_hold at T_max 49 °C): an 8 kg part whose heat grows
-    as the motion slows, a resource below it, the optimum 2.4e-10 over its budget on the dense check
-    and running back by 1e-5. The stretch's doubling steps took the motion to 10⁴ s of 1 ms samples
-    (24 GB); past ×1.5 it is no repair, and the budget is refused as unmet."""
+    as the motion slows, a resource below it. The optimum used to run back by 1e-5 at its start
+    (λ̈(0) < 0), 2.4e-10 over its budget on the dense check, and the stretch's doubling steps took
+    the motion to 10⁴ s of 1 ms samples (24 GB). With the end row that keeps λ̈(0) ≥ 0 (review 18p)
+    it is solved, exact by the independent verifier; a law over this budget at every stretch is
+    still refused past ×1.5, not stretched without end."""
+    from tests.core.profiles.independent import verify, worst
     from thermopt_core.profiles import InfeasibleBudgetError
+    from thermopt_core.profiles.spline_optimum.verify import _verify_and_stretch
     from thermopt_core.robot import Payload
 
     robot = rx90.with_payload(Payload.point_mass(8.0, 0.1))
@@ -213,5 +217,52 @@ def test_a_profile_no_stretch_repairs_is_refused_not_stretched_without_end(rx90)
     )
     p = np.array([-3.7442746008149186, 14.609012196856117, -14.693877386884662])
     p = np.concatenate([p, [-3.878868138686291, 8.094776371209, -0.44598661801987566]])
+    opt = SplineOptions(limit_bound_knots=0, limit_margin=0.036914)
+    res = spline_optimum(robot, path, thermal, p, opt)
+    law = res.profile.time_law
+    assert res.status.value == "optimal" and res.stretch == 1.0
+    assert worst(verify(robot, path, thermal, law, p)) <= 1e-9
     with pytest.raises(InfeasibleBudgetError, match="no stretch up to"):
-        spline_optimum(robot, path, thermal, p, SplineOptions(limit_bound_knots=0, limit_margin=0.036914))
+        _verify_and_stretch(robot, path, thermal, p - 0.5, law.knots, np.asarray(law.h), opt)
+
+
+def _cooling_straight(payload_kg: float, dq: np.ndarray):
+    from thermopt_core.robot import Payload, default_rx90
+
+    robot = default_rx90(Payload.point_mass(payload_kg))
+    q0 = np.array([0.3, -0.5, 0.8, 0.2, 0.4, 0.1])
+    q1 = q0 + dq
+    q1[4] = min(q1[4], robot.upper[4] - 1e-6)
+    return robot, LinearPath(q0, q1)
+
+
+def test_a_cooling_motion_that_crawls_never_runs_back(thermal):
+    """Review 18p: an 11 kg part, J5 to its limit, a resource 10× the budget of the limit-bound
+    motion below zero (the optimum crawls to use up time). λ̇ dipped to −5.5e-8 s⁻¹ between the
+    check points, inside the old 1e-6 tolerance, so the status said `optimal` while an evaluator
+    taking F_s·sign(q̇) from the law found the heat 5.4e-3 of the budget over. Now every dip below 0
+    gets a row at its exact minimum (an end piece's at its end), and the law moves forward
+    everywhere: λ̇ ≥ 0 at every piece's exact minimum, λ̈(0) ≥ 0, λ̈(t_f) ≤ 0."""
+    robot, path = _cooling_straight(11.0, np.array([0.6, 0.0, 0.0, 0.0, 2.0, 0.0]))
+    t_lb = spline_optimum(robot, path, None, None, SplineOptions(limit_bound_knots=0)).duration
+    p = -10 * thermal.budget_rate * t_lb
+    res = spline_optimum(robot, path, thermal, p, SplineOptions(limit_bound_knots=0))
+    law = res.profile.time_law
+    assert res.status is SolveStatus.OPTIMAL and res.duration > 5 * t_lb
+    assert law.least_interior_rate() >= 0 and law.acc[0] >= 0 and law.acc[-1] <= 0
+    assert res.info["dense_check"]["monotone"] <= 1e-12
+    assert worst(verify(robot, path, thermal, law, p)) <= 1e-9
+
+
+def test_a_law_that_runs_back_is_never_called_feasible(thermal):
+    """Review 18p: a law stopped at the iteration limit whose λ̇ dips below 0 between check points
+    (here: no check-point moves, a 0 kg motion with a resource of −3000 K·s) kept the status
+    `iteration_limit` ("the profile is feasible, maybe not optimal") at 8 iterations, and at 7
+    became `repaired` (stretched); the downgrade applied to `optimal` only."""
+    robot, path = _cooling_straight(0.0, np.array([0.5, 0.4, -0.3, 0.2, 0.3, 0.1]))
+    for extra in ({"max_iter": 7}, {"max_iter": 8}, {}):
+        opt = SplineOptions(limit_bound_knots=0, adapt_rounds=0, **extra)
+        res = spline_optimum(robot, path, thermal, np.full(6, -3000.0), opt)
+        assert res.info["dense_check"]["monotone"] > 1e-12
+        assert res.status is SolveStatus.SOLVER_STOPPED, extra
+        assert res.info["solver_message"].startswith("not a feasible profile: the time law runs back")

@@ -157,7 +157,7 @@ def test_converges_for_10_to_100_knots(rx90, axis1_path, knots):
 
 def test_more_knots_converge_to_a_limit(rx90, axis1_path):
     th = single_axis_model()
-    opts = {"velocity_limits": False, "torque_limits": False}
+    opts = {"velocity_limits": False, "torque_limits": False, "limit_bound_knots": 0}  # at k knots
     t = [
         spline_optimum(rx90, axis1_path, th, options=SplineOptions(knots=k, **opts)).duration
         for k in (10, 30, 100)

@@ -239,13 +239,21 @@ def test_a_limit_bound_optimum_is_refined_by_default(motions, thermal):
     assert spline_optimum(robot, path, None).info["knot_chain"] == [30, 120]
 
 
-def test_a_thermally_bound_optimum_is_left_at_its_knots(motions, thermal):
+def test_a_thermally_bound_optimum_is_refined_too_and_never_longer(motions, thermal):
+    # review 18p: only limit-bound optima used to be refined, so the default t_f rose from 15 to 30
+    # knots where a budget was barely met (the 15-knot optimum inside it, the 30-knot one on it)
     label, robot, path, p = motions[0]
     fixed = spline_optimum(robot, path, thermal, p, SplineOptions(limit_bound_knots=0))
     res = spline_optimum(robot, path, thermal, p)
     assert not refine.limit_bound(fixed, thermal), label
-    assert res.info["knot_chain"] == [30] and res.duration == fixed.duration
-    assert np.array_equal(res.profile.time_law.knots, fixed.profile.time_law.knots)
+    assert res.duration <= fixed.duration and res.status is SolveStatus.OPTIMAL
+    if res.info["knot_chain"] == [30]:  # the step was not faster: the 30-knot law itself
+        assert np.array_equal(res.profile.time_law.knots, fixed.profile.time_law.knots)
+    else:
+        assert res.info["knot_chain"] == [30, 120]
+    assert worst(verify(robot, path, thermal, res.profile.time_law, p)) <= 1e-6
+    fifteen = spline_optimum(robot, path, thermal, p, SplineOptions(knots=15))
+    assert res.duration <= fifteen.duration * (1 + 1e-9)
 
 
 def test_the_refinement_target_is_checked():
@@ -269,9 +277,13 @@ def test_a_heat_quadrature_short_of_the_exact_heat_is_refined_not_stretched(rx90
     coarse = spline_optimum(robot, path, thermal, p, SplineOptions(gauss_points=8))
     assert coarse.status is SolveStatus.REPAIRED and refine.quadrature_short(coarse)
     assert coarse.info["gauss_chain"] == [8]  # a node count the caller chose is kept
-    res = spline_optimum(robot, path, thermal, p)
+    res = spline_optimum(robot, path, thermal, p, SplineOptions(limit_bound_knots=0))  # 30 knots
     assert res.status is SolveStatus.OPTIMAL and res.stretch == 1.0
     assert res.info["gauss_chain"] == [8, 16] and res.info["gauss_points"] == 16
+    # at the defaults the 120-knot step from there, kept only if optimal and no longer
+    default = spline_optimum(robot, path, thermal, p)
+    assert default.status is SolveStatus.OPTIMAL and default.duration <= res.duration
+    assert "gauss_chain" in default.info
     assert res.duration <= coarse.duration
     assert res.iterations > coarse.iterations  # both solves counted
     assert worst(verify(robot, path, thermal, res.profile.time_law, p)) <= 1e-9

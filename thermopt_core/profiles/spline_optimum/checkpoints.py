@@ -16,21 +16,38 @@ import numpy as np
 from ..spline import lambda_dot_minima
 from .problem import SplineProblem
 
-__all__ = ["SCAN_POINTS", "LimitScan", "scan_limits", "adapted_points", "map_rows", "row_map"]
+__all__ = [
+    "SCAN_POINTS",
+    "END_SHARE",
+    "END_SHARE_ZERO_END",
+    "LimitScan",
+    "scan_limits",
+    "adapted_points",
+    "map_rows",
+    "row_map",
+]
 
 SCAN_POINTS = 24  # evenly spaced probe points per piece
-END_SHARE = 0.02  # of an end piece: where its λ̇ ≥ 0 row goes when the law runs back at that end
-# Each piece's least λ̇·t_f (≈ 1 on average) at this weight beside the limits' slack: a dip under
-# −(the accepted overshoot of a limit, ~5e-4) / 1e3 adds a check point there, where the monotone
-# row then holds λ̇ ≥ 0 (λ̇ ≥ 0 is a row at the check points only; between them a long end
-# piece's cubic can overshoot λ = 1 and come back).
-MONOTONE_SCAN_WEIGHT = 1e3
+# Of an end piece: where its λ̇ ≥ 0 row goes when the law runs back at that end. A row at τ meets
+# λ̇(τ)·t_f ≥ MONOTONE_FLOOR, about h·t_f·(a_end·τ + (a_next − a_end)·τ²/2): at 1e-6 it asks the
+# end acceleration a_end ≥ 0 for any a_next below ~1e4 / (h·t_f), so the piece leaves (reaches)
+# rest forward, exactly; a larger share leaves a dip between the end and the row. With zero end
+# accelerations (an equality) λ̇ leaves rest as a_next·τ² and a row that close could not be met:
+# there the share is 0.02 (a dip left by the equality's tolerance is second order in it).
+END_SHARE = 1e-6
+END_SHARE_ZERO_END = 0.02
+# A piece whose exact least λ̇·t_f is below −this gets a check point there, where its λ̇ ≥ 0 row
+# (λ̇·t_f ≥ MONOTONE_FLOOR) then holds the whole piece (λ̇ ≥ 0 is a row at the check points only;
+# between them a crawl's cubic dips below 0 and a long end piece's can overshoot λ = 1 and come
+# back). Any dip beyond rounding (an end piece's least λ̇ is its rest end's 0, ±1e-16): a negative
+# λ̇ flips the sign of q̇, so of the Coulomb torque.
+MONOTONE_DIP = 1e-13
 
 
 class LimitScan:
     """The slack of the tightest limit row at each probe point of each piece, (n − 1, S), and each
-    piece's exact least λ̇ (:func:`lambda_dot_minima`, weighted by :data:`MONOTONE_SCAN_WEIGHT`;
-    the knots' λ̇ are rows of their own)."""
+    piece's exact least λ̇ (:func:`lambda_dot_minima`) as λ̇·t_f + :data:`MONOTONE_DIP` (n − 1,),
+    negative where the piece needs a λ̇ ≥ 0 row at its minimum (the knots' λ̇ are rows of their own)."""
 
     def __init__(self, problem: SplineProblem, worst: np.ndarray, h: np.ndarray | None = None) -> None:
         """``worst``: :meth:`SplineProblem._limit_slack` of ``problem`` at the intervals scanned
@@ -43,12 +60,17 @@ class LimitScan:
         self.mono_slack = np.full(n - 1, np.inf)
         if h is not None:
             self.mono_tau, ld = lambda_dot_minima(problem.knots, np.asarray(h, dtype=float))
-            self.mono_slack = MONOTONE_SCAN_WEIGHT * max(float(np.sum(h)), 1e-3) * ld
+            self.mono_slack = max(float(np.sum(h)), 1e-3) * ld + MONOTONE_DIP
 
     @property
     def min_slack(self) -> float:
-        """The smallest slack over every probe point and knot (normalised: 1 − |Γ|/Γ_lim, …)."""
-        return float(min(self.slack.min(), self.knots_slack.min(), self.mono_slack.min()))
+        """The smallest limit slack over every probe point and knot (normalised: 1 − |Γ|/Γ_lim, …)."""
+        return float(min(self.slack.min(), self.knots_slack.min()))
+
+    @property
+    def runs_back(self) -> bool:
+        """Whether some piece's λ̇ dips below 0 (beyond rounding) between its check points."""
+        return bool(np.any(self.mono_slack < 0))
 
 
 def probe(problem: SplineProblem) -> SplineProblem:
@@ -80,11 +102,15 @@ def _refined(tau: np.ndarray, val: np.ndarray, k: np.ndarray) -> np.ndarray:
     return np.where(inner, vertex, tau[rows, k])
 
 
-def adapted_points(scan: LimitScan, current: np.ndarray, adaptive: int, accept: float) -> np.ndarray:
+def adapted_points(
+    scan: LimitScan, current: np.ndarray, adaptive: int, accept: float, end_share: float = END_SHARE
+) -> np.ndarray:
     """The current inner points (n − 1, k) and ``adaptive`` more per piece, (n − 1, k + adaptive):
     on a piece whose scan slack falls below −``accept``, its deepest local minima (refined); on
-    the others (and as fillers) the middles of the widest gaps between its points. Points are
-    added, never moved, so a limit that bound at an earlier point stays checked there."""
+    the others (and as fillers) the middles of the widest gaps between its points; on a piece
+    whose λ̇ dips, a point at its exact minimum (on an end piece within ``end_share`` of its
+    end). Points are added, never moved, so a limit that bound at an earlier point stays checked
+    there."""
     n_p = scan.slack.shape[0]
     val = scan.slack
     k_cur = current.shape[1]
@@ -104,11 +130,11 @@ def adapted_points(scan: LimitScan, current: np.ndarray, adaptive: int, accept: 
     out[:, k_cur:] = _refined(scan.tau, val, order)
     # A piece's exact least λ̇, where below zero, takes the last slot (a row there holds λ̇ ≥ 0 on
     # the whole piece: λ̇ is quadratic in τ with its minimum at that point).
-    backs = scan.mono_slack < -accept
-    # (on the end pieces the law leaves or reaches rest: λ̇ is 0 at that end, and a row within
-    # END_SHARE of it confines the dip there, where its depth is second order in the share)
+    backs = scan.mono_slack < 0
+    # (on the end pieces the law leaves or reaches rest: λ̇ is 0 at that end, and a dip there is
+    # a wrong-signed end acceleration, which a row within END_SHARE of that end rules out)
     tau = scan.mono_tau.copy()
-    tau[0], tau[-1] = min(tau[0], END_SHARE), max(tau[-1], 1.0 - END_SHARE)
+    tau[0], tau[-1] = min(tau[0], end_share), max(tau[-1], 1.0 - end_share)
     out[backs, -1] = tau[backs]
     n_cand = np.where(backs, np.minimum(n_cand, adaptive - 1), n_cand)
     rows = np.arange(n_p)

@@ -45,9 +45,10 @@ class SplineOptions:
 
     knots: int = 30
     # A limit-bound optimum (no thermal row binding: time-optimal path tracking) rides a limit with
-    # switches that 30 knots cannot follow (0.5–1.6 % above the 120-knot optimum on via paths): it
-    # is refined to this many knots, one nested step started from that optimum (:mod:`.refine`;
-    # t_f never increases). 0 (or ≤ knots): off.
+    # switches that 30 knots cannot follow (0.5–1.6 % above the 120-knot optimum on via paths): an
+    # optimum is refined to this many knots, one nested step started from it, kept only if it is
+    # optimal and faster (:mod:`.refine`; t_f never increases). Thermally bound optima too, so t_f
+    # does not rise from 15 to 30 knots where a budget is barely met. 0 (or ≤ knots): off.
     limit_bound_knots: int = 120
     quadrature: Literal["gauss", "trapezoid"] = "gauss"
     # Gauss–Legendre nodes per piece; None: 6 on a straight path (heat to ~1e-15 relative at 30

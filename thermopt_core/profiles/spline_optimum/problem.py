@@ -14,7 +14,7 @@ from ...thermal import ThermalModel
 from .coefficients import _PieceChebyshev
 from .heat_terms import gauss_newton, heat_jacobian
 from .options import SplineOptions
-from .rows import _gauss_nodes, _Points, _RowPlan, _State, _uniform_inner
+from .rows import MONOTONE_FLOOR, _gauss_nodes, _Points, _RowPlan, _State, _uniform_inner
 from .scaling import scaled_min_con
 
 _PLAN_CACHE_SIZE = 64  # row plans kept per point layout (see SplineProblem._plan)
@@ -299,7 +299,7 @@ class SplineProblem:
             con[blocks["torque_upper"]] = 1.0 - ratio - self._rev_margin
             con[blocks["torque_lower"]] = 1.0 + ratio - self._rev_margin
         # Monotone time law; the two end points are at rest by construction (λ̇ ≡ 0 there).
-        con[blocks["monotone"]] = ld[self._inner_idx] * t_scale
+        con[blocks["monotone"]] = ld[self._inner_idx] * t_scale - MONOTONE_FLOOR
         s.con = con
         s.eq = np.array([acc[0], acc[-1]]) * t_scale**2 if self.options.zero_end_acceleration else None
         return s

@@ -277,6 +277,11 @@ def _counting_both(first: SplineResult, later: SplineResult) -> SplineResult:
     )
 
 
+# The refined step's stopping tolerance on t_f: every count below the target ends at the target's
+# knots, so their durations are compared at the solver's accuracy (1e-7 by default left 15 → 60
+# knots 2e-8 apart on thermally bound motions, not non-increasing).
+_STEP_TOL = 1e-11
+
 # An optimum is limit-bound when every thermal row is at least this share of its budget·t_f inside.
 _THERMAL_INACTIVE = 1e-4
 
@@ -299,20 +304,26 @@ def refined_if_limit_bound(
     result: SplineResult,
 ) -> SplineResult:
     """``result`` (at ``options.knots``) refined to ``options.limit_bound_knots`` knots — one
-    nested step, :func:`spline_refined` from that optimum — when it is ``optimal`` and
-    :func:`limit_bound`; the step is taken only if it is ``optimal`` and no longer, so the duration
-    never increases and the status stays ``optimal``. ``info["knot_chain"]``: the knot counts
-    solved (one entry: not refined); ``iterations``, ``evaluations``, ``info["slsqp_fallbacks"]``
-    count both solves, ``initial_duration`` is the first one's start. A time-optimal motion rides a
-    limit with switches that a spline on few knots cannot follow: on generated via-point motions
-    the 30-knot optimum is 0.5–1.7 % above the 120-knot one, straight ones 0.03–0.3 % (a step
-    through 60 knots ends at the same t_f to 1e-11, 5–40 % slower)."""
+    nested step, :func:`spline_refined` from that optimum — when it is ``optimal`` (limit-bound,
+    :func:`limit_bound`, or thermally bound); the step is taken only if it is ``optimal`` and no
+    longer, so the duration never increases and the status stays ``optimal``.
+    ``info["knot_chain"]``: the knot counts solved (one entry: not refined); ``iterations``,
+    ``evaluations``, ``info["slsqp_fallbacks"]`` count both solves, ``initial_duration`` is the
+    first one's start. A time-optimal motion rides a limit with switches that a spline on few
+    knots cannot follow: on generated via-point motions the 30-knot optimum is 0.5–1.7 % above the
+    120-knot one, straight ones 0.03–0.3 % (a step through 60 knots ends at the same t_f to 1e-11,
+    5–40 % slower)."""
     chain = [options.knots]
     target = options.limit_bound_knots
-    if target > options.knots and result.status is SolveStatus.OPTIMAL and limit_bound(result, thermal):
-        step = dataclasses.replace(options, knots=target, limit_bound_knots=0)
+    # Thermally bound optima too: a budget barely met, the 30-knot optimum touched it and stayed at
+    # 30 knots while the slower 15-knot one, inside it, was refined past it (t_f rose from 15 to
+    # 30 knots by up to 0.17 %, review 18p). The step is kept only where it is faster.
+    if target > options.knots and result.status is SolveStatus.OPTIMAL:
+        tol = min(options.tol, _STEP_TOL)
+        step = dataclasses.replace(options, knots=target, limit_bound_knots=0, tol=tol)
         refined = _refined(robot, path, thermal, resource, step, result, False)
         if not refined.info.get("kept_previous") and refined.status is SolveStatus.OPTIMAL:
+            refined.info.setdefault("gauss_chain", [refined.info.get("gauss_points")])  # its own rule
             result = _counting_both(result, refined)
             chain.append(target)
     result.info["knot_chain"] = chain

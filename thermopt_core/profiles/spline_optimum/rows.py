@@ -13,6 +13,13 @@ if TYPE_CHECKING:
     from .problem import SplineProblem
 
 
+# The λ̇ ≥ 0 rows ask λ̇·t_f ≥ this: above the solver's feasibility tolerance (1e-9), so a row
+# the SQP meets keeps λ̇ > 0 at its point, and a crawl's check point at the exact minimum of its
+# piece's λ̇ (:mod:`.checkpoints`) keeps the whole piece moving forward. A crawl at 1e-8 / t_f
+# instead of at rest changes nothing measurable.
+MONOTONE_FLOOR = 1e-8
+
+
 @dataclass(frozen=True)
 class _Points:
     """Each point's spline piece and its fraction τ ∈ [0, 1] of the piece, both (P,)."""

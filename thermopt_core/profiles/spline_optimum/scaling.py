@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .rows import _State
+from .rows import MONOTONE_FLOOR, _State
 
 if TYPE_CHECKING:
     from .problem import SplineProblem
@@ -46,7 +46,8 @@ def scaled_min_con(problem: SplineProblem, s: _State, limits: bool = True):
         """min c at the scale k (float), or at each scale of an array k (K,) at once."""
         kk = np.asarray(k, dtype=float)
         kc = kk.reshape(-1, 1)  # (K, 1)
-        out = ld_in * np.maximum(kc[:, 0] * s.t_f, 1e-3) / kc[:, 0]  # λ̇ ≥ 0 does not depend on k
+        # λ̇ ≥ 0 does not depend on k (t_f > 1e-3 s)
+        out = ld_in * np.maximum(kc[:, 0] * s.t_f, 1e-3) / kc[:, 0] - MONOTONE_FLOOR
         if coef_heat is not None:
             e3, e2, e1, e0, em = coef_heat
             heat = ((e3 / kc + e2) / kc + e1) / kc + e0 + em * kc  # (K, m)

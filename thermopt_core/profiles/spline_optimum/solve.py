@@ -15,7 +15,7 @@ from ...robot import RobotModel
 from ...thermal import ThermalModel
 from ..base import Profile
 from ..spline import SplineTimeLaw
-from .checkpoints import adapted_points, probe, row_map, scan_limits
+from .checkpoints import END_SHARE, END_SHARE_ZERO_END, adapted_points, probe, row_map, scan_limits
 from .options import InfeasibleBudgetError, SolveStatus, SplineOptions, SplineResult
 from .problem import SplineProblem
 from .solvers import _Evaluator, _grown_working_set, _initial_working_set, _solve_own, _sqp
@@ -263,10 +263,12 @@ def _optimised(robot, path, thermal, problem: SplineProblem, h_init, n_evals: in
         h = best = result
         best_state = log["state"]
         scan = scan_limits(probe_problem, h)
-        if scan.min_slack >= -_accept_slack(opt) or opt.adaptive_points == 0 or adapt == opt.adapt_rounds:
+        inside = scan.min_slack >= -_accept_slack(opt) and not scan.runs_back
+        if inside or opt.adaptive_points == 0 or adapt == opt.adapt_rounds:
             break
         # A limit is exceeded between check points: add check points where it binds.
-        inner = adapted_points(scan, problem.inner_tau, opt.adaptive_points, _accept_slack(opt))
+        end_share = END_SHARE_ZERO_END if opt.zero_end_acceleration else END_SHARE
+        inner = adapted_points(scan, problem.inner_tau, opt.adaptive_points, _accept_slack(opt), end_share)
         adapted = problem.with_inner_points(inner)
         to_new = row_map(problem, adapted)
         new_working = np.zeros(adapted._n_con, dtype=bool)
@@ -294,13 +296,14 @@ def _optimised(robot, path, thermal, problem: SplineProblem, h_init, n_evals: in
             best_state = problem._state(best)
     stretch = stretch_verify * (restored if restored is not None else 1.0)
     backwards = first_check is not None and first_check.get("monotone", 0.0) > DENSE_MONOTONE_TOL
-    if backwards and status is SolveStatus.OPTIMAL:
+    if backwards:
         # λ̇ ≥ 0 holds at the check points only, and the scan's extra points did not catch every
-        # dip (a stretch cannot repair it): not a solution to report as optimal.
-        status = SolveStatus.SOLVER_STOPPED
+        # dip (a stretch cannot repair it): not a solution to report as optimal, nor as feasible.
+        if status in (SolveStatus.OPTIMAL, SolveStatus.ITERATION_LIMIT):
+            status = SolveStatus.SOLVER_STOPPED
         message = (
-            f"the time law runs back along the path between check points (min λ̇·t_f = "
-            f"{-first_check['monotone']:.2e}); {message}"
+            f"not a feasible profile: the time law runs back along the path between check points "
+            f"(min λ̇·t_f = {-first_check['monotone']:.2e}); the solver: {message}"
         )
     solver_status = status
     if stretch != 1.0 and status in (SolveStatus.OPTIMAL, SolveStatus.ITERATION_LIMIT):

@@ -17,7 +17,6 @@ import numpy as np
 from ...path import JointPath
 from ...robot import RobotModel
 from ...thermal import ThermalModel
-from ..base import MONOTONE_TOL
 from ..spline import SplineTimeLaw
 from .knots import joint_reversals, path_breaks
 from .options import InfeasibleBudgetError
@@ -39,9 +38,11 @@ DENSE_LIMIT_TOL = 1e-9
 DENSE_THERMAL_TOL = 1e-9
 # The largest uniform stretch of time the dense re-check applies as a repair (status "repaired").
 MAX_VERIFY_STRETCH = 1.5
-# −min λ̇·t_f: a law running back along the path by more than this is not a solution (below it,
-# Profile.sample reads the law as at rest)
-DENSE_MONOTONE_TOL = MONOTONE_TOL
+# −min λ̇·t_f: a law running back along the path by more than this (rounding at the rest ends,
+# where λ̇ is 0 to ~1e-16) is not a solution. A dip of −5e-8 s⁻¹ inside a crawl flips the sign of
+# q̇, so of the Coulomb torque, for any evaluator that takes F_s·sign(q̇) from the law (review 18p:
+# +5.4e-3 of the heat budget on a law Profile.sample's at-rest rule, MONOTONE_TOL, read as inside).
+DENSE_MONOTONE_TOL = 1e-12
 HEAT_NODES = 8
 # s; on the 32 generated motions of issue 15 (0.5–10.7 s, straight and via) the heat of the
 # optimum agrees with the same rule on 1 ms sub-intervals to ≤ 2.5e-14 relative at 20, 40 and
