@@ -63,7 +63,7 @@ from thermopt_core.cell import CycleCommand, SimulatedCell  # noqa: E402
 from thermopt_core.cell.generate import GeneratedCase, generate_case  # noqa: E402
 from thermopt_core.optimize.expected import ExpectedWaits, deterministic_time_s  # noqa: E402
 from thermopt_core.optimize.pipeline import make_optimisation, make_problem  # noqa: E402
-from thermopt_core.optimize.results import OptimisationConfig  # noqa: E402
+from thermopt_core.optimize.results import OptimisationConfig, has_answer  # noqa: E402
 from thermopt_core.robot import default_rx90  # noqa: E402
 from thermopt_core.thermal.defaults import default_thermal_model  # noqa: E402
 
@@ -155,7 +155,7 @@ def execute_run(spec: dict[str, Any], out_dir: str | None = None) -> dict[str, A
     result = opt.result()
     optimise_s = time.perf_counter() - wall0
     k = convergence_index(best)
-    answered = bool(result.x_best)
+    answered = has_answer(result.to_dict())  # its own point or the uniform answer standing
     rerun = _rerun(case, problem, result.command, RERUN_SEED_OFFSET + spec["seed"], spec["rerun_cycles"])
     record = {
         "spec": spec,

@@ -8,6 +8,7 @@ from typing import Annotated, Any, Literal, get_args
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from thermopt_core.optimize.results import MethodName, OptimisationStatus, PenaltyName, SolverName
+from thermopt_core.seeds import SEED_MAX
 from thermopt_core.thermal.model import TEMPERATURE_RANGE_C
 
 from .common import NO_CONTROL, RowId
@@ -76,7 +77,7 @@ class OptimisationCreate(BaseModel):
         None, description="override T_max, one value or one per thermal point (°C)"
     )
     max_cycles: int = Field(150, ge=6, le=5000, description="cycle budget (the nominal repeats included)")
-    seed: int = Field(0, ge=0, le=2**31 - 1, description="seed of the simulated cell")
+    seed: int = Field(0, ge=0, le=SEED_MAX, description="seed of the simulated cell")
     safety_screen: bool = True
     model_start: bool = True
     start_refinements: int = Field(
@@ -104,7 +105,7 @@ class IdentificationCreate(BaseModel):
     source: Literal["simulated", "dataset"] = "simulated"
     dataset_id: RowId | None = Field(None, description="with source = dataset")
     runs: int = Field(100, ge=13, le=2000, description="simulated runs (6 h each)")
-    seed: int = Field(2006, ge=0, le=2**31 - 1)
+    seed: int = Field(2006, ge=0, le=SEED_MAX)
     t_max_c: Temperature = 80.0
     label: Label = None
 
@@ -143,7 +144,7 @@ class MonitorCreate(BaseModel):
         description="alarm when the stabilised temperature passes T_max − margin at this confidence",
     )
     reoptimise: bool = Field(False, description="re-optimise automatically on alarm")
-    seed: int = Field(0, ge=0, le=2**31 - 1)
+    seed: int = Field(0, ge=0, le=SEED_MAX)
     pace_s: float = Field(0.0, ge=0, le=60, description="least wall time per minute of production (demos)")
     label: Label = None
 

@@ -88,3 +88,31 @@ def test_an_export_without_an_answer_lists_no_motions(tmp_path):
     out = json.loads((tmp_path / "run.json").read_text())
     assert out["result"]["status"] == "infeasible" and out["result"]["x_best"] == []
     assert out["motions"] == []
+
+
+def test_an_export_whose_answer_is_the_uniform_derating_lists_its_motions(tmp_path):
+    """Review 18: where the uniform derating's settings stand as bzb's answer the pipeline empties
+    x_best, and the export listed no motions (status `converged`); the service refused to monitor
+    that answer. The answer is a measured best cycle of a run that is not infeasible."""
+    import json
+    import subprocess
+    import sys
+
+    from thermopt_core.optimize.results import has_answer
+
+    task = Path(__file__).parent / "data" / "twice_gripped.json"
+    stem = tmp_path / "twice"
+    args = ["optimize", "--task", str(task), "--method", "bzb", "--max-cycles", "60", "--seed", "10"]
+    out = subprocess.run(
+        [sys.executable, "-m", "thermopt_core.cli", *args, "--export", str(stem), "--json"],
+        capture_output=True,
+        text=True,
+    )
+    assert out.returncode == 0, out.stderr
+    doc = json.loads((tmp_path / "twice.json").read_text())
+    assert doc["result"]["answer_source"] == "uniform" and doc["result"]["x_best"] == []
+    assert has_answer(doc["result"])
+    assert len(doc["motions"]) == len(doc["result"]["command"]["motions"]) == 3
+    assert all({"accel_pct", "vel_pct", "decel_pct", "payload_kg"} <= set(m) for m in doc["motions"])
+    assert not has_answer(doc["result"] | {"status": "infeasible"})
+    assert not has_answer(doc["result"] | {"best_cycle": None})

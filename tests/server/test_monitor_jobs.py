@@ -70,3 +70,41 @@ def test_thermal_model_transient(client: TestClient):
         for tau, (lo, hi) in zip(taus, cis, strict=True)
     )
     assert client.get("/api/v1/thermal-models/99/transient").status_code == 404
+
+
+def test_an_answer_that_is_the_uniform_derating_can_be_monitored(client: TestClient):
+    """Review 18: a bzb job whose answer is the uniform derating's settings (x_best empty, outcome
+    `converged` with an answer) was refused as "not a finished optimisation with a best setting",
+    and its warm-up had no optimised curve."""
+    import json
+    from pathlib import Path
+
+    doc = json.loads((Path(__file__).parents[1] / "core" / "data" / "twice_gripped.json").read_text())
+    r = client.post("/api/v1/tasks", json=doc)
+    assert r.status_code == 201, r.text
+    task_id = r.json()["id"]
+    body = {"kind": "optimisation", "task_id": task_id, "method": "bzb", "max_cycles": 60, "seed": 10}
+    job_id = client.post("/api/v1/jobs", json=body).json()["id"]
+    job = wait_for_job(client, job_id)
+    assert job["status"] == "succeeded" and job["outcome"]["answer"], job
+    result = client.get(f"/api/v1/jobs/{job_id}/result").json()["result"]
+    assert result["answer_source"] == "uniform" and result["x_best"] == []
+    warm = client.get(f"/api/v1/jobs/{job_id}/warmup", params={"hours": 1}).json()
+    assert warm["optimized"] is not None
+    monitor = {"kind": "monitor", "task_id": task_id, "optimisation_job_id": job_id, "hours": 0.2}
+    r = client.post("/api/v1/jobs", json=monitor)
+    assert r.status_code == 202, r.text
+    assert wait_for_job(client, r.json()["id"])["status"] == "succeeded"
+
+
+def test_the_service_takes_every_seed_the_cli_takes(client: TestClient):
+    """Review 18: the CLI took seeds up to 2³² − 1, the service only up to 2³¹ − 1, so a CLI run
+    could not be repeated through it. One range (thermopt_core.seeds.SEED_MAX) for both."""
+    from thermopt_core.seeds import SEED_MAX
+
+    body = {"kind": "optimisation", "task_id": 1, "max_cycles": 6, "seed": SEED_MAX}
+    r = client.post("/api/v1/jobs", json=body)
+    assert r.status_code == 202, r.text
+    assert wait_for_job(client, r.json()["id"])["status"] == "succeeded"
+    r = client.post("/api/v1/jobs", json=body | {"seed": SEED_MAX + 1})
+    assert r.status_code == 422 and [e["field"] for e in r.json()["errors"]] == ["body.seed"]

@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from ..jsonable import jsonable
+from ..seeds import SEED_MAX
 from ..thermal import ThermalModel
 
 
@@ -59,6 +60,6 @@ def seed_arg(text: str) -> int:
         value = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
-    if not 0 <= value < 2**32:
+    if not 0 <= value <= SEED_MAX:
         raise argparse.ArgumentTypeError(f"must be in [0, 2^32 - 1], got {value}")
     return value

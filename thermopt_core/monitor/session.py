@@ -14,6 +14,7 @@ from pydantic import ValidationError
 from ..cell import CellSettings, CycleCommand, SimulatedCell, Task
 from ..cell.ambient import AmbientProfile
 from ..errors import InvalidInput
+from ..optimize.results import has_answer
 from ..robot import default_rx90
 from ..thermal.defaults import default_identification_report, default_thermal_model
 from ..thermal.model import ThermalModel
@@ -69,8 +70,7 @@ class SettingsExport:
         # infeasible run) the export lists the task's own settings, which it could not keep; with
         # one they can be the answer itself (a uniform derating that kept factor 1, standing as a
         # method's answer: review 17's export was refused by the monitor).
-        has_answer = r.get("best_cycle") is not None and r.get("status") != "infeasible"
-        if not x and not command.motions and not has_answer:
+        if not x and not command.motions and not has_answer(r):
             raise InvalidInput(
                 f"settings: the export holds no answer (result.status {r.get('status')!r}, result.x_best "
                 "and result.command empty); nothing to run — re-optimise, or monitor the task's own "

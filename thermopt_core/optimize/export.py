@@ -12,6 +12,7 @@ import numpy as np
 from ..jsonable import jsonable
 from ..robot import CONTROLLER_PERIOD_S
 from .problems import CellProblem
+from .results import has_answer
 from .run import OptimisationResult
 
 __all__ = ["export_descriptors", "export_trajectory_csv", "export_result_json"]
@@ -82,7 +83,8 @@ def export_trajectory_csv(
 def export_result_json(problem: CellProblem, result: OptimisationResult) -> str:
     """The result with per-motion descriptors, as one JSON document; a run without an answer lists
     no motions (its command is the task's own settings, which it could not keep inside the limits:
-    a review's export of an infeasible run listed them, 1.2 K over T_max, as if they were one)."""
-    motions = export_descriptors(problem, result) if result.x_best else []
+    a review's export of an infeasible run listed them, 1.2 K over T_max, as if they were one).
+    An answer that is the uniform derating's settings, standing as a method's, lists its motions."""
+    motions = export_descriptors(problem, result) if has_answer(result.to_dict()) else []
     doc = {"result": result.to_dict(), "motions": motions}
     return json.dumps(jsonable(doc), indent=2, allow_nan=False)  # an infeasible run's times: null

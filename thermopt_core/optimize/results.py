@@ -28,6 +28,7 @@ __all__ = [
     "OptimisationConfig",
     "CycleReport",
     "OptimisationResult",
+    "has_answer",
 ]
 
 MethodName = Literal["uniform", "bzb", "two-level"]
@@ -146,6 +147,16 @@ class CycleReport:
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> CycleReport:
         return cls(**{k: v for k, v in d.items() if k in cls.__dataclass_fields__})
+
+
+def has_answer(result: dict[str, Any]) -> bool:
+    """Whether a result (:meth:`OptimisationResult.to_dict`, an export's ``result``, a stored job's)
+    holds an answer to run: a cycle measured inside every limit (``best_cycle``) of a run that is
+    not infeasible. Not ``x_best``, which a method leaves empty where the uniform derating's
+    settings stand as its answer (review 18: such exports listed no motions, and the service
+    refused to monitor them)."""
+    infeasible = result.get("status") == OptimisationStatus.INFEASIBLE.value
+    return result.get("best_cycle") is not None and not infeasible
 
 
 @dataclass

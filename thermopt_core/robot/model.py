@@ -96,10 +96,22 @@ class RobotModel:
         )
 
     def with_friction(self, viscous: np.ndarray, coulomb: np.ndarray) -> RobotModel:
-        """The same robot with other friction coefficients (per joint, N·m·s/rad and N·m)."""
+        """The same robot with other friction coefficients (per joint, N·m·s/rad and N·m; each
+        finite and ≥ 0: friction opposes the motion)."""
         model = self.model.copy()
-        model.damping[:] = np.asarray(viscous, dtype=float)
-        model.friction[:] = np.asarray(coulomb, dtype=float)
+        pairs = (("viscous", viscous, model.damping), ("coulomb", coulomb, model.friction))
+        for name, value, target in pairs:
+            try:
+                arr = np.asarray(value, dtype=float)
+            except (TypeError, ValueError):
+                raise InvalidInput(f"{name}: numbers, one per joint, got {value!r}") from None
+            if arr.shape != target.shape:
+                raise InvalidInput(f"{name}: {target.size} values (one per joint), got shape {arr.shape}")
+            if not np.all(np.isfinite(arr)) or np.any(arr < 0):
+                raise InvalidInput(
+                    f"{name}: finite values ≥ 0 (friction opposes the motion), got {arr.tolist()}"
+                )
+            target[:] = arr
         return RobotModel(
             model, self.urdf_path, self.gear_ratio, self.rated_torque, self.payload, self._bare_flange_inertia
         )

@@ -286,18 +286,22 @@ class ThermalModel:
         """Bound (°C) on the true stabilised temperature at ``confidence``: predict + k·σ, (m,)/(K, m); with
         the cycle's mean |q̇| (n,)/(K, n) rad/s, the discrepancy term's bound: eq. 1's bias in the cycle's
         regime, as the identification runs show it, corrected, with the local spread (uncertainty.py);
-        above the identification's hottest runs, plus :meth:`extrapolation_allowance` (confidence > 0.5;
-        ``band_only``: without it)."""
+        above the identification's hottest runs, plus :meth:`extrapolation_allowance` (``band_only``:
+        without it). Confidence 0 is eq. 1's point estimate as the report has it; up to 0.5 (k = 0)
+        the band's median, the bias-corrected centre with the allowance (review 18: at 0.5 the plain
+        eq. 1 point had stood in, 2.4 K under that centre, and the truth ended 2.2 K over T_max)."""
         k = self.quantile_factor(confidence)
+        if float(confidence) == 0.0:
+            return self.predict(mean_sq_torque, mean_sq_velocity)
         upper = self._band_upper(mean_sq_torque, mean_sq_velocity, k, mean_abs_velocity)
-        if band_only or not k.any():
-            return upper  # (confidence 0: the point estimate, eq. 1 as the report has it)
+        if band_only:
+            return upper
         return upper + self.extrapolation_allowance(mean_sq_torque, upper)
 
     def _band_upper(self, mean_sq_torque, mean_sq_velocity, k: np.ndarray, mean_abs_velocity) -> np.ndarray:
         """The band's one-sided upper end for the multiplier ``k`` (m,) (:meth:`predict_upper`)."""
         pred = self.predict(mean_sq_torque, mean_sq_velocity)
-        if not k.any() or self.uncertainty is None:
+        if self.uncertainty is None:
             return pred  # no band: σ = 0
         try:
             offset = self.uncertainty.upper_offset(
@@ -328,7 +332,7 @@ class ThermalModel:
         pred = self.predict(mean_sq_torque, mean_sq_velocity)
         u = self.uncertainty
         k = self.quantile_factor(confidence)
-        if u is None or u.discrepancy is None or mean_abs_velocity is None or not k.any():
+        if u is None or u.discrepancy is None or mean_abs_velocity is None or float(confidence) == 0.0:
             return 2.0 * pred - upper
         lower = 2.0 * self.predict_centre(mean_sq_torque, mean_sq_velocity, mean_abs_velocity) - upper
         if u.discrepancy_combine == "max":

@@ -8,6 +8,8 @@ from typing import Any
 
 from fastapi import APIRouter, status
 
+from thermopt_core.optimize.results import has_answer
+
 from ...schemas.jobs import MonitorCreate
 from ...store import jobs as store
 from ...store import thermal_models as mstore
@@ -48,7 +50,7 @@ def resolve_monitor(db, body: MonitorCreate) -> tuple[dict[str, Any], str]:
             job = store.get_job(db, body.optimisation_job_id)
         except NotFound as exc:
             raise _unprocessable("body.optimisation_job_id", str(exc)) from None
-        if job["kind"] != "optimisation" or job["result"] is None or not job["result"].get("x_best"):
+        if job["kind"] != "optimisation" or job["result"] is None or not has_answer(job["result"]):
             raise _unprocessable(
                 "body.optimisation_job_id",
                 f"job {job['id']} is not a finished optimisation with a best setting",
@@ -139,7 +141,7 @@ def get_job_warmup(job_id: PathId, db: DbDep, hours: float = 8.0) -> dict[str, A
     spec = job["spec"]
     out: dict[str, Any] = {"job_id": job_id, "nominal": _warmup(spec, None, hours), "optimized": None}
     command = None
-    if job["kind"] == "optimisation" and job["result"] is not None and job["result"].get("x_best"):
+    if job["kind"] == "optimisation" and job["result"] is not None and has_answer(job["result"]):
         command = job["result"]["command"]
     elif job["kind"] == "monitor" and spec.get("settings"):
         command = spec["settings"]["result"]["command"]

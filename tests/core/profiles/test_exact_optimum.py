@@ -266,3 +266,41 @@ def test_a_law_that_runs_back_is_never_called_feasible(thermal):
         assert res.info["dense_check"]["monotone"] > 1e-12
         assert res.status is SolveStatus.SOLVER_STOPPED, extra
         assert res.info["solver_message"].startswith("not a feasible profile: the time law runs back")
+
+
+def test_the_dense_check_in_blocks_is_the_same_check(monkeypatch, rx90, thermal):
+    """Review 18p: a motion of hours (a resource far below zero) took gigabytes in one RNEA pass
+    over its millions of 1 ms samples; the re-check now runs in blocks, with the same figures."""
+    import importlib
+
+    verify_mod = importlib.import_module("thermopt_core.profiles.spline_optimum.verify")
+    _, robot, path, p = _generated(rx90, thermal, 1, 404)[0]
+    law = spline_optimum(robot, path, thermal, p, SplineOptions(limit_bound_knots=0)).profile.time_law
+    whole = verify_mod.dense_violation(robot, path, thermal, p, law, 1e-3)
+    heat = verify_mod.exact_heat(robot, path, thermal, law)
+    monkeypatch.setattr(verify_mod, "_CHUNK", 97)
+    blocks = verify_mod.dense_violation(robot, path, thermal, p, law, 1e-3)
+    assert blocks.keys() == whole.keys()
+    for key in ("monotone", "velocity", "torque"):
+        assert blocks[key] == whole[key], key
+    assert blocks["thermal"] == pytest.approx(whole["thermal"], abs=1e-13)
+    np.testing.assert_allclose(verify_mod.exact_heat(robot, path, thermal, law), heat, rtol=1e-13)
+
+
+def test_spline_inputs_of_the_wrong_kind_are_named(rx90, thermal, reversal_path):
+    """Review 18p: a bare array as the path or a dict as the thermal model raised AttributeError
+    from deep inside; NaN or negative friction was taken (NaN failed as 'no duration satisfies the
+    limits', negative friction was solved to `optimal`)."""
+    from thermopt_core.errors import InvalidInput
+
+    with pytest.raises(InvalidInput, match="path: a JointPath"):
+        spline_optimum(rx90, np.zeros((2, 6)), thermal)
+    with pytest.raises(InvalidInput, match="thermal: a ThermalModel"):
+        spline_optimum(rx90, reversal_path, {"A": 1})
+    with pytest.raises(InvalidInput, match="robot: a RobotModel"):
+        spline_optimum("rx90", reversal_path, thermal)
+    for bad in (np.full(6, np.nan), -np.ones(6)):
+        with pytest.raises(InvalidInput, match="coulomb: finite values ≥ 0"):
+            rx90.with_friction(rx90.viscous, bad)
+    with pytest.raises(InvalidInput, match="viscous: 6 values"):
+        rx90.with_friction(np.ones(5), rx90.coulomb)

@@ -212,3 +212,23 @@ def test_the_expected_value_is_the_bands_centre_inside_its_bounds():
     assert np.all(lower <= centre) and np.all(centre <= upper)
     assert np.max(np.abs(centre - model.predict(i2, v2))) > 0.05  # the bias moves it
     np.testing.assert_array_equal(model.predict_centre(i2, v2, None), model.predict(i2, v2))
+
+
+def test_a_confidence_of_one_half_bounds_at_the_bands_median_not_at_eq1():
+    """Review 18: any confidence ≤ 0.5 gave k = 0 and with it eq. 1's plain point, the bias
+    correction dropped: at 0.5 the bound read 67.88 °C under its own centre of 70.24, and the
+    truth ended 2.2 K over T_max. 0 stays the report's point estimate; above it the bound is at
+    least the band's median (the bias-corrected centre), rising with the confidence."""
+    model = default_thermal_model()
+    rng = np.random.default_rng(12)
+    i2 = rng.uniform(100, 3000, (20, 6))
+    v2 = rng.uniform(0.01, 2.0, (20, 6))
+    w = np.sqrt(v2) * rng.uniform(0.4, 0.95, (20, 6))
+    pred, centre = model.predict(i2, v2), model.predict_centre(i2, v2, w)
+    np.testing.assert_array_equal(model.predict_upper(i2, v2, 0.0, w), pred)
+    half = model.predict_upper(i2, v2, 0.5, w, band_only=True)
+    assert np.all(half >= centre - 1e-12)
+    assert np.max(np.abs(half - pred)) > 0.05  # the bias moves it off eq. 1's point
+    above = model.predict_upper(i2, v2, 0.51, w, band_only=True)
+    assert np.all(above >= half - 1e-12)
+    np.testing.assert_allclose(model.predict_lower(i2, v2, 0.5, w), 2 * centre - half, rtol=1e-12)

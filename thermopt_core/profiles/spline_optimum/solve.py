@@ -53,6 +53,11 @@ def _check_inputs(robot, path, thermal, resource, opt: SplineOptions) -> None:
     """What the problem needs of its inputs, as errors that name the input (a path or a thermal
     model of another robot, a resource that is not a number, a path outside the joint ranges,
     nothing to bound the duration)."""
+    for name, value, kind in (("robot", robot, RobotModel), ("path", path, JointPath)):
+        if not isinstance(value, kind):
+            raise InvalidInput(f"{name}: a {kind.__name__}, got {type(value).__name__}")
+    if thermal is not None and not isinstance(thermal, ThermalModel):
+        raise InvalidInput(f"thermal: a ThermalModel or None, got {type(thermal).__name__}")
     n = robot.n_joints
     if thermal is not None and thermal.n_joints != n:
         raise InvalidInput(f"thermal: a model of {thermal.n_joints} joints, the robot has {n}")

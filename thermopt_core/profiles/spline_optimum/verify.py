@@ -100,6 +100,19 @@ def _dynamics(robot: RobotModel, path: JointPath, law: SplineTimeLaw, t: np.ndar
     return qd, tau, ld
 
 
+# Samples per RNEA pass of the dense re-check: a motion of hours (a resource far below zero asks
+# for one) has millions of 1 ms samples, and one pass over them all held gigabytes (review 18p:
+# 2.2 GB at 3271 s, ≥ 18 GB at 9 h); in blocks the memory stays ~100 MB whatever t_f.
+_CHUNK = 100_000
+
+
+def _chunked_dynamics(robot: RobotModel, path: JointPath, law: SplineTimeLaw, t: np.ndarray):
+    """:func:`_dynamics` at ``t`` (N,) in blocks of :data:`_CHUNK`: yields (slice, q̇, Γ, λ̇)."""
+    for start in range(0, t.size, _CHUNK):
+        block = slice(start, min(start + _CHUNK, t.size))
+        yield (block, *_dynamics(robot, path, law, t[block]))
+
+
 def _heat_nodes(cuts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Times (N,) and weights (N,) of the Gauss–Legendre rule of :func:`exact_heat` between
     the sorted split times ``cuts``: :data:`HEAT_NODES` nodes on each of the equal sub-intervals
@@ -125,8 +138,10 @@ def exact_heat(
     """T(M) (K·s) per thermal point, (m,), exact up to rounding (see the module)."""
     cuts = split_times(path, law) if cuts is None else cuts
     t, w = _heat_nodes(cuts)
-    qd, tau, _ = _dynamics(robot, path, law, t)
-    return _heat_sum(thermal, w, qd, tau)
+    heat = np.zeros(thermal.n_points)
+    for block, qd, tau, _ in _chunked_dynamics(robot, path, law, t):
+        heat += _heat_sum(thermal, w[block], qd, tau)
+    return heat
 
 
 def _heat_sum(thermal: ThermalModel, w: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
@@ -154,20 +169,26 @@ def dense_violation(
     # (neither sorted nor deduplicated: only the largest violation over these times is taken)
     t_lim = np.clip(np.concatenate([law.grid(dt), sides]), 0.0, t_f)
     t_heat, w = _heat_nodes(cuts) if thermal is not None else (np.zeros(0), np.zeros(0))
-    qd, tau, ld = _dynamics(robot, path, law, np.concatenate([t_lim, t_heat]))
+    nl = t_lim.size
+    least, vel, torque = law.least_interior_rate(), -np.inf, -np.inf
+    heat = np.zeros(thermal.n_points) if thermal is not None else None
+    for block, qd, tau, ld in _chunked_dynamics(robot, path, law, np.concatenate([t_lim, t_heat])):
+        least = min(least, float(np.min(ld)))
+        vel = max(vel, float(np.max(np.abs(qd) / robot.velocity_limit - 1)))
+        torque = max(torque, float(np.max(np.abs(tau) / robot.peak_torque - 1)))
+        if heat is not None and block.stop > nl:
+            k = max(block.start, nl) - block.start  # the block's first heat node
+            heat += _heat_sum(thermal, w[block.start + k - nl : block.stop - nl], qd[k:], tau[k:])
     out = {}
     # λ̇ ≥ 0 (the law never runs back along the path), as −min λ̇·t_f: on the limit times, at
     # the heat nodes and at each piece's exact interior minimum (a dip at a rest end can be
     # shorter than dt)
-    least = min(float(np.min(ld)), law.least_interior_rate())
     out["monotone"] = -least * t_f
     if velocity_limits:
-        out["velocity"] = float(np.max(np.abs(qd) / robot.velocity_limit - 1))
+        out["velocity"] = vel
     if torque_limits:
-        out["torque"] = float(np.max(np.abs(tau) / robot.peak_torque - 1))
+        out["torque"] = torque
     if thermal is not None:
-        nl = t_lim.size
-        heat = _heat_sum(thermal, w, qd[nl:], tau[nl:])
         scale = thermal.budget_rate * t_f
         out["thermal"] = float(np.max((heat - thermal.budget_rate * t_f - resource) / scale))
     return out
