@@ -85,6 +85,7 @@ def export_result_json(problem: CellProblem, result: OptimisationResult) -> str:
     no motions (its command is the task's own settings, which it could not keep inside the limits:
     a review's export of an infeasible run listed them, 1.2 K over T_max, as if they were one).
     An answer that is the uniform derating's settings, standing as a method's, lists its motions."""
-    motions = export_descriptors(problem, result) if has_answer(result.to_dict()) else []
-    doc = {"result": result.to_dict(), "motions": motions}
+    summary = result.to_dict()
+    motions = export_descriptors(problem, result) if has_answer(summary) else []
+    doc = {"result": summary, "motions": motions}
     return json.dumps(jsonable(doc), indent=2, allow_nan=False)  # an infeasible run's times: null

@@ -246,11 +246,8 @@ def test_a_thermally_bound_optimum_is_refined_too_and_never_longer(motions, ther
     fixed = spline_optimum(robot, path, thermal, p, SplineOptions(limit_bound_knots=0))
     res = spline_optimum(robot, path, thermal, p)
     assert not refine.limit_bound(fixed, thermal), label
-    assert res.duration <= fixed.duration and res.status is SolveStatus.OPTIMAL
-    if res.info["knot_chain"] == [30]:  # the step was not faster: the 30-knot law itself
-        assert np.array_equal(res.profile.time_law.knots, fixed.profile.time_law.knots)
-    else:
-        assert res.info["knot_chain"] == [30, 120]
+    assert res.status is SolveStatus.OPTIMAL and res.info["knot_chain"] == [30, 120]
+    assert res.duration < fixed.duration  # measured −9.2e-7 relative
     assert worst(verify(robot, path, thermal, res.profile.time_law, p)) <= 1e-6
     fifteen = spline_optimum(robot, path, thermal, p, SplineOptions(knots=15))
     assert res.duration <= fifteen.duration * (1 + 1e-9)
