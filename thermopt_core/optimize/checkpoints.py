@@ -44,6 +44,7 @@ class RunCheckpoints:
             "x0_raw": arr(self._x0_raw),
             "warm": self.warm,
             "nominal_left": self._nominal_left,
+            "read_out_sigma": self._read_out_sigma,
             "start": arr(self._start_point),
             "backoff": arr(self._backoff),
             "refine": {"x": arr(self._refine_x), "left": self._refine_left, "ran": arr(self._refine_ran)},
@@ -143,6 +144,7 @@ class RunCheckpoints:
             problem.set_velocity_caps(checkpoint["velocity_caps"])
         run.x0 = np.asarray(checkpoint["x0"], dtype=float)
         run._nominal_left = int(checkpoint["nominal_left"])
+        run._read_out_sigma = checkpoint.get("read_out_sigma")
         run.log = [dict(e) for e in checkpoint["log"]]
         run._replay = [
             dict(e) for e in run.log if not (e.get("nominal") or e.get("backoff") or e.get("refine"))

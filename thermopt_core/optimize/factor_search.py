@@ -15,6 +15,13 @@ new factor is the corrected model's boundary inside the bracket (modifier adapta
 dimension), kept a tenth of the bracket away from its ends, and plain bisection when the model
 gives no sign change or the bracket did not halve in two steps. It stops when the bracket is
 narrower than ``rel_tol`` in f, or at the hardware maxima.
+
+A factor measured inside every limit but not kept (inside by less than one cycle's allowance) is
+not yet a failure: it is run again, up to :data:`CONFIRM_REPEATS` times, while the mean of its
+cycles stays inside, and the kept test judges the mean (its allowance shrinks as 1/√n). Taken as
+the bracket's upper end at once, one unlucky reading at a velocity cap — where every faster
+factor reads the same velocity — closed the bracket far short (a review's 5-via J1 swing:
+9.272 s on one cell seed where the others reach 5.39 s).
 """
 
 from __future__ import annotations
@@ -30,7 +37,11 @@ from ..cell import CycleCommand, Descriptor
 from .bridge import SolverFinished
 from .problems import BangZeroBangTuning
 
-__all__ = ["UniformFactor", "FactorSearch"]
+__all__ = ["UniformFactor", "FactorSearch", "CONFIRM_REPEATS"]
+
+#: Runs of a factor measured inside but not kept, beyond its first, before it counts as failed.
+#: Two more give a mean over three cycles, whose allowance is 1/√3 of one cycle's.
+CONFIRM_REPEATS = 2
 
 
 class UniformFactor(BangZeroBangTuning):
@@ -60,10 +71,16 @@ class UniformFactor(BangZeroBangTuning):
             raise ValueError(f"set_velocity_caps: one finite share per motion, got {r.tolist()}")
         self._vel_room = np.clip(r, 0.0, 1.0)
 
-    def velocity_room(self, read_out_bias: np.ndarray | None = None) -> np.ndarray:
+    def velocity_room(
+        self, read_out_bias: np.ndarray | None = None, read_out_floor: np.ndarray | None = None
+    ) -> np.ndarray:
         """(N,) 1 − 2a − b: the share of its velocity limit each motion's predicted peak may use.
 
-        a: the live noise allowance of the motion's velocity constraint; b (N,): the measured
+        a: the live noise allowance of the motion's velocity constraint, at least
+        ``read_out_floor`` (N,), shares of the limit (z × the read-out noise σ of the motion's
+        fastest joint, measured within the nominal's cycles: a few repeats can read a spread far
+        below it, and the search's later, pooled allowance then judged every capped factor as
+        inside by less than one allowance); b (N,): the measured
         constraint's bias over the model's prediction, in shares of the limit (≥ 0). The
         measured constraint is the largest of the controller's noisy samples, so over a long
         cruise it reads about 3σ of the noise high — as much as 2a: capped at 1 − 2a alone such
@@ -72,7 +89,10 @@ class UniformFactor(BangZeroBangTuning):
         noise does not grow with the speed), so the one measured at the nominal holds at full
         speed; a slower nominal cruises longer over more samples, so it reads a little higher
         there (safe)."""
-        a = np.clip(self.noise_allowance()[self.velocity_slice], 0.0, 0.5)
+        a = self.noise_allowance()[self.velocity_slice]
+        if read_out_floor is not None:
+            a = np.maximum(a, np.asarray(read_out_floor, dtype=float))
+        a = np.clip(a, 0.0, 0.5)
         b = np.zeros_like(a) if read_out_bias is None else np.asarray(read_out_bias, dtype=float)
         return np.clip(1.0 - 2.0 * a - np.clip(b, 0.0, 0.5), 0.0, 1.0)
 
@@ -152,11 +172,13 @@ class FactorSearch:
         self.hi_screened = False
         self.widths: list[float] = []
         self.pending: float | None = None
+        self.confirms = 0  # repeats of the pending factor so far (it measured inside, not kept)
         self.stop_reason = ""
         if state is not None:
             self.lo, self.hi, self.widths = state["lo"], state["hi"], list(state["widths"])
             self.pending = state["pending"]
             self.hi_screened = bool(state.get("hi_screened", False))
+            self.confirms = int(state.get("confirms", 0))
 
     @property
     def started(self) -> bool:
@@ -169,7 +191,14 @@ class FactorSearch:
             "hi_screened": self.hi_screened,
             "widths": self.widths,
             "pending": self.pending,
+            "confirms": self.confirms,
         }
+
+    @property
+    def confirming(self) -> bool:
+        """Whether the pending factor is a repeat of one measured inside: the measurement, not
+        the screen's model, judges it, so it runs."""
+        return self.pending is not None and self.confirms > 0
 
     def _root(self, a: float, b: float) -> float | None:
         ga, gb = self.margin_of(a), self.margin_of(b)
@@ -226,11 +255,24 @@ class FactorSearch:
             self.pending = self._next()
         return np.array([self.pending])
 
-    def tell(self, f: float, c: np.ndarray, feasible: bool = False, screened: bool = False) -> None:
-        """``feasible``: kept inside every limit; ``screened``: refused by the screen, not run."""
+    def tell(
+        self,
+        f: float,
+        c: np.ndarray,
+        feasible: bool = False,
+        screened: bool = False,
+        inside: bool = False,
+    ) -> None:
+        """``feasible``: kept inside every limit; ``screened``: refused by the screen, not run;
+        ``inside``: run, no limit event, and the mean of its cycles inside every limit (not
+        necessarily by the allowance)."""
         u, self.pending = self.pending, None
         if u is None:
             raise RuntimeError("tell() without ask()")
+        if not feasible and inside and not screened and self.confirms < CONFIRM_REPEATS:
+            self.pending, self.confirms = u, self.confirms + 1
+            return
+        self.confirms = 0
         if feasible and (self.lo is None or u > self.lo):
             self.lo = u
         elif not feasible and (self.hi is None or u < self.hi or (u == self.hi and not screened)):

@@ -25,6 +25,7 @@ __all__ = [
     "motion_peaks",
     "motion_peak_torques",
     "thermal_upper",
+    "velocity_read_out_sigma",
 ]
 
 
@@ -180,3 +181,23 @@ def motion_joint_peaks(
     if np.any(missing):
         raise InvalidInput(f"segments: the measurement has {int(np.sum(~missing))} of {n_motions} motions")
     return out
+
+
+def velocity_read_out_sigma(m: CycleMeasurement) -> np.ndarray:
+    """(n,) rad/s: each joint's velocity read-out noise σ, from the cycle's own samples.
+
+    The second difference of the sampled q̇ (one controller period apart) is the noise's, with
+    variance 6σ², wherever the true acceleration is constant over three samples — every
+    sample but a few at each profile switch; the median absolute deviation (×1.4826 for a
+    normal σ) leaves those out. The cell does not state its sensor noise, and a handful of
+    repeats of one command measures the spread of a velocity limit's largest sample poorly
+    (four nominal repeats of a review's wrist task read 1/10 of it): this is the floor of what
+    a velocity reading can scatter, from thousands of samples.
+    """
+    qd = np.asarray(m.qd, dtype=float)
+    if qd.ndim != 2 or qd.shape[0] < 5:
+        return np.zeros(qd.shape[-1] if qd.ndim == 2 else 0)
+    d2 = qd[2:] - 2.0 * qd[1:-1] + qd[:-2]
+    mad = np.median(np.abs(d2 - np.median(d2, axis=0)), axis=0)
+    return 1.4826 * mad / np.sqrt(6.0)
+

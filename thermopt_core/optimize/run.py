@@ -39,6 +39,7 @@ from .driver import InnerSolverSettings
 from .expected import ExpectedWaits, deterministic_time_s
 from .factor_search import FactorSearch
 from .limit_events import event_joint, event_motion
+from .measured import velocity_read_out_sigma
 from .modifier import ModifierAdaptation
 from .noise import NoiseEstimate
 from .payload import PayloadIdentification
@@ -127,6 +128,8 @@ class CellOptimisation(StartPhases, RunReporting, RunCheckpoints):
         # nominal phase ran (a model's "safe" point is not safe until measured).
         self._fallback = CycleCommand.nominal()
         self._nominal_left = cfg.noise_repeats
+        # (n,) rad/s, the largest velocity read-out noise the nominal repeats measured
+        self._read_out_sigma: list[float] | None = None
         self._nominal_unsafe = False  # the task's own settings had a limit event
         # Nominal repeats whose thermal rows wait for a hold to be measured (:mod:`.wait_holds`):
         # [index in the nominal's group, CellProblem.provisional_thermal], and the repeats added
@@ -266,7 +269,9 @@ class CellOptimisation(StartPhases, RunReporting, RunCheckpoints):
         except BaseException:
             self._finished = True
             raise
-        screened = self._screened(x)
+        # A factor measured inside and run again to confirm it: its measurement judges it.
+        confirming = isinstance(self._bridge, FactorSearch) and self._bridge.confirming
+        screened = False if confirming else self._screened(x)
         if screened:
             # The cell keeps producing with the best feasible settings known (or the safe ones).
             command = self.best_command if self.best_command is not None else self._fallback
@@ -339,7 +344,12 @@ class CellOptimisation(StartPhases, RunReporting, RunCheckpoints):
         report = self._report(
             x, "incumbent" if screened else "candidate", run, f_answer, c_answer, screened, "solver"
         )
-        self._bridge.tell(float(f_answer), np.asarray(c_answer, dtype=float), kept, screened)
+        if isinstance(self._bridge, FactorSearch):
+            inside = not screened and not any(self._events_at.get(run["key"], [True]))
+            inside = inside and bool(np.all(self.noise.mean(run["key"]) <= 0))
+            self._bridge.tell(float(f_answer), np.asarray(c_answer, dtype=float), kept, screened, inside)
+        else:
+            self._bridge.tell(float(f_answer), np.asarray(c_answer, dtype=float), kept, screened)
         return report
 
     def _over_a_hard_limit(self, command: CycleCommand) -> bool:
@@ -362,7 +372,24 @@ class CellOptimisation(StartPhases, RunReporting, RunCheckpoints):
         if not (cfg.safety_screen and self.modifier.n > 0):
             return False
         _, c_model = self.modifier.correct(pred)
-        return bool(np.max(c_model + problem.noise_allowance()) > cfg.screen_margin)
+        return bool(np.max(c_model + self._screen_allowance()) > cfg.screen_margin)
+
+    def _screen_allowance(self) -> np.ndarray:
+        """(n_c,) the allowance the screen judges a candidate by: the noise allowance, and for the
+        factor search no more than the best kept point has proven per constraint.
+
+        The best point was kept with its repeats (its mean inside by a/√n), so a factor the
+        corrected model puts no worse than it in a constraint is as safe there as it is. With one
+        cycle's allowance a factor search whose best point sits at a velocity cap (every faster
+        factor reads the same velocity) refused every faster factor, and the bracket closed on
+        the best (review 18: 9.272 s where 5.39 s is kept on other cell seeds). A factor run so
+        is kept only by its own repeats (:data:`~.factor_search.CONFIRM_REPEATS`)."""
+        problem = self.problem
+        allowance = problem.noise_allowance()
+        if getattr(problem, "search", None) != "factor" or self.best_x is None:
+            return allowance
+        _, c_best = self.modifier.corrected(problem, self.best_x)
+        return np.minimum(allowance, np.maximum(self.event_extra, -np.asarray(c_best, dtype=float)))
 
     def _anchor_at_best(self) -> None:
         """The modifier at the best point kept, from the mean of every cycle run there."""
@@ -392,7 +419,7 @@ class CellOptimisation(StartPhases, RunReporting, RunCheckpoints):
 
             def margin_of(u: float) -> float:
                 _, c = self.modifier.corrected(problem, np.array([u]))
-                return float(np.max(c + problem.noise_allowance()))
+                return float(np.max(c + self._screen_allowance()))
 
             feasible = None if self.best_x is None else float(self.best_x[0])
             self._bridge = FactorSearch(
@@ -422,6 +449,10 @@ class CellOptimisation(StartPhases, RunReporting, RunCheckpoints):
             # prediction (the modifier's, the screen's, the start's) then carries the true mass.
             self.payloads.add(m, problem.command_profiles(command))
             problem.set_part_masses(self.payloads.adopted())
+            sigma = velocity_read_out_sigma(m)
+            if sigma.size:
+                old = sigma if self._read_out_sigma is None else np.asarray(self._read_out_sigma)
+                self._read_out_sigma = np.maximum(old, sigma).tolist()
         # (before it is measured: a wait this cycle drew as zero ticks takes the hold's rates from
         # the cycles it lasted, :mod:`.wait_holds`)
         problem.hold_rates.observe(m)

@@ -146,7 +146,9 @@ class StartPhases:
         if hasattr(problem, "set_velocity_caps") and problem.velocity_caps is None:
             # The uniform factor's vel caps, once, from the nominal repeats (before any other
             # command runs): the allowance and the velocity read-out's bias measured there.
-            problem.set_velocity_caps(problem.velocity_room(self._velocity_read_out_bias()))
+            problem.set_velocity_caps(
+                problem.velocity_room(self._velocity_read_out_bias(), self._velocity_read_out_floor())
+            )
         self.lower, self.upper = problem.bounds()
         self.x0 = np.clip(self.nominal_x if self._x0_raw is None else self._x0_raw, self.lower, self.upper)
         if self._refine_x is not None:
@@ -164,6 +166,19 @@ class StartPhases:
             return np.zeros(vl.stop - vl.start)
         measured = self.noise.mean(self.nominal_key)[vl]  # (without an outlier repeat: .noise)
         return np.maximum(measured - pred.constraints[vl], 0.0)
+
+    def _velocity_read_out_floor(self) -> np.ndarray | None:
+        """(N,) z·σ/v_max of each motion's fastest joint at the nominal (shares of its limit): the
+        allowance a velocity reading needs at least, σ the read-out noise the nominal's own
+        samples measured (:func:`~.measured.velocity_read_out_sigma`)."""
+        problem = self.problem
+        pred = problem.predict_command(CycleCommand.nominal())
+        if self._read_out_sigma is None or not pred.plannable or pred.joint_ratios is None:
+            return None
+        n = len(problem.motions)  # (joint_ratios: the N torque rows, then the N velocity rows)
+        fastest = np.argmax(np.asarray(pred.joint_ratios, dtype=float)[n : 2 * n], axis=1)
+        share = np.asarray(self._read_out_sigma, dtype=float) / problem.planner.robot.velocity_limit
+        return self.noise.z * share[fastest]
 
     def _refinement_cycle(self) -> CycleReport:
         """Run the current start candidate, learn the offset there, re-solve the corrected model."""

@@ -1,0 +1,69 @@
+"""The factor search's confirmation of a factor measured inside but not kept (review 18, M1)."""
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from thermopt_core.cell import SimulatedCell, task_from_name_or_file
+from thermopt_core.optimize.factor_search import CONFIRM_REPEATS, FactorSearch
+from thermopt_core.optimize.pipeline import make_optimisation, make_problem
+from thermopt_core.optimize.results import OptimisationConfig, OptimisationStatus
+from thermopt_core.robot import default_rx90
+from thermopt_core.thermal.defaults import default_thermal_model
+
+DATA = Path(__file__).parents[1] / "data"
+
+
+def _search(boundary=0.5):
+    return FactorSearch(-1.0, 1.0, 0.0, lambda u: u - boundary)
+
+
+def test_a_factor_measured_inside_but_not_kept_is_run_again_before_it_closes_the_bracket():
+    s = _search()
+    u = float(s.ask()[0])
+    for _ in range(CONFIRM_REPEATS):
+        s.tell(1.0, np.zeros(1), feasible=False, screened=False, inside=True)
+        assert s.confirming and s.hi is None
+        assert float(s.ask()[0]) == u  # the same factor again, not a new one
+    s.tell(1.0, np.zeros(1), feasible=False, screened=False, inside=True)
+    assert not s.confirming and s.hi == u  # the confirmations used up: now a failure
+
+
+def test_a_confirmation_that_keeps_the_factor_raises_the_bracket_and_one_over_ends_it():
+    s = _search()
+    u = float(s.ask()[0])
+    s.tell(1.0, np.zeros(1), inside=True)
+    s.ask()
+    s.tell(1.0, np.zeros(1), feasible=True, inside=True)
+    assert s.lo == u and s.hi is None and s.confirms == 0
+    v = float(s.ask()[0])
+    s.tell(1.0, np.ones(1), inside=False)  # measured over: no confirmation
+    assert s.hi == v and not s.confirming
+
+
+def test_a_screened_factor_is_not_confirmed_and_the_state_round_trips():
+    s = _search()
+    u = float(s.ask()[0])
+    s.tell(1.0, np.zeros(1), screened=True, inside=True)
+    assert s.hi == u and s.hi_screened and not s.confirming
+    s.ask()
+    s.tell(1.0, np.zeros(1), inside=True)
+    again = FactorSearch(-1.0, 1.0, 0.0, lambda u: u - 0.5, state=s.state())
+    assert again.confirming and again.confirms == 1 and float(again.ask()[0]) == float(s.ask()[0])
+
+
+def test_a_velocity_cap_read_inside_by_less_than_one_cycle_does_not_close_the_bracket():
+    """Review 18's J1 swing on cell seed 4 closed at 9.272 s (f 2.49, where every motion reaches
+    its vel cap) while seeds 3 and 5–12 reach 5.39 s: a faster factor measured inside by less than
+    one cycle's velocity allowance became the upper end, and the screen refused every factor
+    between. Fails without the confirmations and the screen's allowance at the best point."""
+    task = task_from_name_or_file(str(DATA / "j1_swing_5via.json"))
+    thermal = default_thermal_model()
+    problem = make_problem("uniform", task, default_rx90(), thermal)
+    cell = SimulatedCell(task, thermal_model=thermal, seed=4)
+    res = make_optimisation("uniform", cell, problem, OptimisationConfig(max_cycles=60)).run()
+    assert res.status is OptimisationStatus.CONVERGED
+    assert res.limit_events == 0
+    assert res.optimized_cycle_time_s < 5.5, res.optimized_cycle_time_s  # 9.272 before; seed 5: 5.396
+    assert math.isfinite(res.x_best[0])
