@@ -67,3 +67,39 @@ def test_a_velocity_cap_read_inside_by_less_than_one_cycle_does_not_close_the_br
     assert res.limit_events == 0
     assert res.optimized_cycle_time_s < 5.5, res.optimized_cycle_time_s  # 9.272 before; seed 5: 5.396
     assert math.isfinite(res.x_best[0])
+
+
+def test_the_read_out_noise_is_measured_from_the_samples_second_differences():
+    """A bang-zero-bang q̇ with a known σ: the MAD of the second differences recovers it."""
+    from types import SimpleNamespace
+
+    from thermopt_core.optimize.measured import velocity_read_out_sigma
+
+    rng = np.random.default_rng(5)
+    t = np.arange(0.0, 4.0, 0.004)
+    true = np.stack([np.clip(3.0 * t, 0, 2.0) * (t < 3.0), np.sin(t), np.zeros_like(t)], axis=1)
+    sigma = np.array([0.002, 0.005, 0.001])
+    m = SimpleNamespace(qd=true + rng.normal(0.0, 1.0, true.shape) * sigma)
+    est = velocity_read_out_sigma(m)
+    assert np.allclose(est, sigma, rtol=0.06), est
+
+
+def test_the_vel_caps_keep_at_least_the_measured_read_out_noise():
+    task = task_from_name_or_file(str(DATA / "wrist_reversals_100.json"))
+    problem = make_problem("uniform", task, default_rx90(), default_thermal_model())
+    floor = np.full(len(problem.motions), 0.001)
+    assert np.allclose(problem.velocity_room(None, floor), 1.0 - 2.0 * floor)
+    assert np.allclose(problem.velocity_room(None, None), 1.0)  # no allowance measured yet
+
+
+def test_caps_from_an_unluckily_tight_nominal_scatter_do_not_stop_the_factor():
+    """Review 18's wrist task on cell seed 41: four nominal repeats read a velocity spread 1/10 of
+    the read-out noise, the caps kept almost no room, and no capped factor was kept: 7.936 s,
+    slower than the task's own 7.932 s, where seeds 24 and 40–45 keep 7.32–7.34 s."""
+    task = task_from_name_or_file(str(DATA / "wrist_reversals_100.json"))
+    thermal = default_thermal_model()
+    problem = make_problem("uniform", task, default_rx90(), thermal)
+    cell = SimulatedCell(task, thermal_model=thermal, seed=41)
+    res = make_optimisation("uniform", cell, problem, OptimisationConfig(max_cycles=60)).run()
+    assert res.limit_events == 0
+    assert res.optimized_cycle_time_s < 7.4, res.optimized_cycle_time_s
