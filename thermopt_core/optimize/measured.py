@@ -200,4 +200,3 @@ def velocity_read_out_sigma(m: CycleMeasurement) -> np.ndarray:
     d2 = qd[2:] - 2.0 * qd[1:-1] + qd[:-2]
     mad = np.median(np.abs(d2 - np.median(d2, axis=0)), axis=0)
     return 1.4826 * mad / np.sqrt(6.0)
-

@@ -254,16 +254,55 @@ def test_a_cooling_motion_that_crawls_never_runs_back(thermal):
     assert worst(verify(robot, path, thermal, law, p)) <= 1e-9
 
 
-def test_a_law_that_runs_back_is_never_called_feasible(thermal):
+def test_a_zig_zag_cooling_motion_crawls_through_interior_pieces_exactly(thermal):
+    """Review 18p: J2, J3 and J5 reverse at both via points of a 6 kg zig-zag whose resource is
+    10× the limit-bound budget below zero; the optimum crawls through interior pieces, and a row
+    at each dip's exact minimum let the dip re-form beside it in each of the 8 check-point rounds:
+    `solver_stopped`, λ̇·t_f down to −7e-7, the independent heat +5e-5 over. A row on each interior
+    piece's middle Bernstein coefficient of λ̇ holds λ̇ ≥ 0 on the whole piece."""
+    from thermopt_core.path.geometry import ViaPointPath
+    from thermopt_core.robot import Payload, default_rx90
+
+    robot = default_rx90(Payload.point_mass(6.0))
+    q0 = np.array([0.3, -0.5, 0.8, 0.2, 0.4, 0.1])
+    pts = [q0.copy()]
+    for k in (1, 2, 3):
+        q, sign = q0.copy(), 1 if k % 2 else -1
+        q[0] += 0.15 * k
+        q[[1, 2, 4]] += sign * np.array([0.5, 0.6, 0.7])
+        pts.append(q)
+    path = ViaPointPath(np.array(pts))
+    t_lb = spline_optimum(robot, path, None, None, SplineOptions(limit_bound_knots=0)).duration
+    p = -10 * thermal.budget_rate * t_lb
+    res = spline_optimum(robot, path, thermal, p)
+    law = res.profile.time_law
+    assert res.status is SolveStatus.OPTIMAL and res.duration > 5 * t_lb
+    assert res.info["dense_check"]["monotone"] <= 1e-12
+    assert law.least_interior_rate() >= 0
+    assert worst(verify(robot, path, thermal, law, p)) <= 1e-9
+
+
+def test_a_law_that_runs_back_is_never_called_feasible(thermal, monkeypatch):
     """Review 18p: a law stopped at the iteration limit whose λ̇ dips below 0 between check points
     (here: no check-point moves, a 0 kg motion with a resource of −3000 K·s) kept the status
     `iteration_limit` ("the profile is feasible, maybe not optimal") at 8 iterations, and at 7
-    became `repaired` (stretched); the downgrade applied to `optimal` only."""
+    became `repaired` (stretched); the downgrade applied to `optimal` only. The interior pieces'
+    hull rows (session 17) keep this law from running back, so they are left out here: the
+    status rule must hold for any law that does."""
+    from thermopt_core.profiles.spline_optimum.problem import SplineProblem
+
+    bind = SplineProblem._bind
+
+    def without_hull_rows(self, thermal_, resource):
+        self._hull_pieces = np.arange(0)
+        bind(self, thermal_, resource)
+
+    monkeypatch.setattr(SplineProblem, "_bind", without_hull_rows)
     robot, path = _cooling_straight(0.0, np.array([0.5, 0.4, -0.3, 0.2, 0.3, 0.1]))
     for extra in ({"max_iter": 7}, {"max_iter": 8}, {}):
         opt = SplineOptions(limit_bound_knots=0, adapt_rounds=0, **extra)
         res = spline_optimum(robot, path, thermal, np.full(6, -3000.0), opt)
-        assert res.info["dense_check"]["monotone"] > 1e-12
+        assert res.info["dense_check"]["monotone"] > 1e-12, extra
         assert res.status is SolveStatus.SOLVER_STOPPED, extra
         assert res.info["solver_message"].startswith("not a feasible profile: the time law runs back")
 

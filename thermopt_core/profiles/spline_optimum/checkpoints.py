@@ -169,6 +169,7 @@ def row_map(old: SplineProblem, new: SplineProblem) -> np.ndarray:
     # monotone rows: one per limit point but the two ends, in point order
     new_inner_pos = np.cumsum(new._inner) - 1
     out[ob["monotone"]] = nb["monotone"].start + new_inner_pos[point[old._inner_idx]]
+    out[ob["monotone_hull"]] = np.arange(nb["monotone_hull"].start, nb["monotone_hull"].stop)  # per piece
     return out
 
 

@@ -55,6 +55,10 @@ class SplineProblem:
         # Per piece a polynomial: m, c, g are analytic on every piece (no piece straddles a path
         # breakpoint, see .knots), so the interpolant is exact to ~1e-15 (the heat to ~1e-14).
         self._coef = _PieceChebyshev(robot, path, self)
+        # The interior pieces, each with a row on the middle Bernstein coefficient of its λ̇
+        # (see :meth:`constraint_blocks`); the end pieces leave or reach rest, where λ̇ = 0 at
+        # the end and END_SHARE's check point holds the sign of the end acceleration.
+        self._hull_pieces = np.arange(1, max(1, n - 2))
         self._bind(thermal, resource)
 
     def with_inner_points(self, inner_tau: np.ndarray, heat_nodes: bool = True) -> SplineProblem:
@@ -203,7 +207,7 @@ class SplineProblem:
             self._ab = np.vstack([thermal.A.T, thermal.B.T])  # (2n, m)
             self._budget = thermal.budget_rate
         self._blocks = self.constraint_blocks()
-        self._n_con = self._blocks["monotone"].stop
+        self._n_con = self._blocks["monotone_hull"].stop
         self._plans: dict[bytes, _RowPlan] = {}
         self._q: np.ndarray | None = None
         self._q_key: bytes | None = None
@@ -239,6 +243,12 @@ class SplineProblem:
         sizes.append(("torque_upper", n_pts * n_j if self.options.torque_limits else 0))
         sizes.append(("torque_lower", n_pts * n_j if self.options.torque_limits else 0))
         sizes.append(("monotone", int(self._inner.sum())))
+        # λ̇ is quadratic on a piece: its Bernstein coefficients are λ̇ at the two knots and
+        # b1 = ΔΛ/h + h (Λ̈_i − Λ̈_{i+1}) / 6; all three ≥ 0 hold λ̇ ≥ 0 on the whole piece. The
+        # knots' rows are in "monotone"; this block is b1's, one per interior piece. Rows at
+        # check points alone let a pressed crawl re-form its dip between them in every round
+        # (a review's 6 kg zig-zag cooling motion: solver_stopped at −7e-7).
+        sizes.append(("monotone_hull", int(self._hull_pieces.size)))
         out, start = {}, 0
         for name, size in sizes:
             out[name] = slice(start, start + size)
@@ -300,6 +310,9 @@ class SplineProblem:
             con[blocks["torque_lower"]] = 1.0 + ratio - self._rev_margin
         # Monotone time law; the two end points are at rest by construction (λ̇ ≡ 0 there).
         con[blocks["monotone"]] = ld[self._inner_idx] * t_scale - MONOTONE_FLOOR
+        hp = self._hull_pieces
+        s.hull = self._dk[hp] / h[hp] + h[hp] * (acc[hp] - acc[hp + 1]) / 6.0
+        con[blocks["monotone_hull"]] = s.hull * t_scale - MONOTONE_FLOOR
         s.con = con
         s.eq = np.array([acc[0], acc[-1]]) * t_scale**2 if self.options.zero_end_acceleration else None
         return s
@@ -473,6 +486,12 @@ class SplineProblem:
                 parts.append(tq_x.reshape(-1)[plan.tq_flat] * plan.tq_fac)
             if plan.mono.size:
                 parts.append(s.t_scale * ld_x[:, plan.mono])
+            if plan.hull.size:
+                hp = plan.hull_pieces
+                hh, sixth = s.h[hp], s.t_scale / 6.0
+                a0, a1 = s.acc[hp], s.acc[hp + 1]
+                x_h = (a0 - a1) * sixth - self._dk[hp] / (hh * hh) * s.t_scale
+                parts.append(np.stack([x_h, hh * sixth, -hh * sixth]))
             x_h, x_0, x_1 = np.concatenate(parts, axis=1) if len(parts) > 1 else parts[0]
             # row r at a point of piece i: x_a0 ∂Λ̈_i/∂h + x_a1 ∂Λ̈_{i+1}/∂h + x_h e_i (+ λ̇ 1ᵀ for
             # λ̇ ≥ 0), each column times col_scale: the rows of Q = q picked and combined
@@ -481,8 +500,10 @@ class SplineProblem:
             np.multiply(x_0[:, None], q[pc], out=lim)
             lim += x_1[:, None] * q[pc + 1]
             lim.reshape(-1)[plan.limit_h_flat] += x_h * q[n + pc, pc]
-            if plan.mono.size and s.t_f > 1e-3:
-                lim[lim.shape[0] - plan.mono.size :] += ld[plan.mono][:, None] * q[-1]
+            if (plan.mono.size or plan.hull.size) and s.t_f > 1e-3:
+                # (through t_scale = t_f: the λ̇ rows, then the hull rows, close the block)
+                tail = np.concatenate([ld[plan.mono], s.hull[plan.hull]])
+                lim[lim.shape[0] - tail.size :] += tail[:, None] * q[-1]
         jac_eq = None
         if s.eq is not None:
             jac_eq = np.vstack([dacc[0], dacc[-1]]) * s.t_scale**2 + 2 * s.eq[:, None] / s.t_scale

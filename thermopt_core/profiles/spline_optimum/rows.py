@@ -49,7 +49,7 @@ class _State:
     __slots__ = (
         "h", "t_f", "t_scale", "acc", "diag", "hi", "s_lam", "s_ld", "lam", "ld", "ldd", "coef_aux", "m",
         "c", "tau_c", "dq", "ddq", "visc_dq", "qd", "torque", "kappa", "dkappa", "weights", "heat", "con",
-        "eq", "partials",
+        "eq", "partials", "hull",
     )  # fmt: skip
 
 
@@ -80,12 +80,16 @@ class _RowPlan:
         tlim = problem.tlim[tq_j]
         self.tq_fac = np.concatenate([-1 / tlim[: up.size], 1 / tlim[up.size :]])
         self.mono = problem._inner_idx[np.flatnonzero(rows[blocks["monotone"]])]
+        self.hull = np.flatnonzero(rows[blocks["monotone_hull"]])  # rows of that block
+        self.hull_pieces = problem._hull_pieces[self.hull]
         points = np.concatenate([self.vel, tq_p, self.mono]).astype(np.intp)
-        n_th, n_lim = self.thermal.size, points.size
+        n_th, n_lim = self.thermal.size, points.size + self.hull.size
         self.n_limit_rows = n_lim
         self.n_rows = n_th + n_lim
-        # the piece of each limit row's point: its (h_i, a0, a1) are h_i, Λ̈_i, Λ̈_{i+1}
-        self.limit_piece = pc = problem.points.piece[points]
+        # the piece of each limit row's point (a hull row's own piece): its (h_i, a0, a1) are
+        # h_i, Λ̈_i, Λ̈_{i+1}
+        pc = np.concatenate([problem.points.piece[points], self.hull_pieces]).astype(np.intp)
+        self.limit_piece = pc
         self.limit_h_flat = np.arange(n_lim) * (n - 1) + pc  # entry (row, h_i) of the limit block
         if n_th:
             th = problem.thermal

@@ -33,6 +33,9 @@ def scaled_min_con(problem: SplineProblem, s: _State, limits: bool = True):
     if torque_limits:
         a, b, c0 = (x[:, :nl] / problem.tlim[:, None] for x in (tau_dyn, tau_v, s.tau_c))
     ld_in = float(np.min(ld[problem._inner_idx])) if problem._inner_idx.size else np.inf
+    hull = getattr(s, "hull", None)
+    if hull is not None and hull.size:  # (b1 of each interior piece scales with 1/k too)
+        ld_in = min(ld_in, float(np.min(hull)))
     coef_heat = None
     if problem.thermal is not None:
         q = problem._quad
