@@ -343,3 +343,23 @@ def test_spline_inputs_of_the_wrong_kind_are_named(rx90, thermal, reversal_path)
             rx90.with_friction(rx90.viscous, bad)
     with pytest.raises(InvalidInput, match="viscous: 6 values"):
         rx90.with_friction(np.ones(5), rx90.coulomb)
+
+
+def test_a_count_whose_own_solve_fails_is_not_longer_than_a_coarser_one(thermal):
+    """Review 18p (F5): a 1e-3 rad J1 motion at 60 knots needed the SLSQP fallback and ended
+    `repaired` (stretch 1 + 1.7e-9) at 0.0055058 s, longer than the 0.0055051 s of 30 knots, which
+    the default refinement took to 120 knots. A count whose own solve is not optimal now takes
+    the coarser chain when that is optimal and no longer."""
+    from thermopt_core.robot import default_rx90
+
+    robot = default_rx90()
+    q0 = np.array([0.3, -0.5, 0.8, 0.2, 0.4, 0.1])
+    path = LinearPath(q0, q0 + 1e-3 * np.eye(6)[0])
+    p = 2.0 * (thermal.A @ robot.peak_torque**2 + thermal.B @ robot.velocity_limit**2)
+    # (here the 60-knot solve alone ends `repaired`, with a fallback: the case)
+    durations = []
+    for n in (15, 30, 60, 120):
+        res = spline_optimum(robot, path, thermal, p, SplineOptions(knots=n))
+        assert res.status is SolveStatus.OPTIMAL, n
+        durations.append(res.duration)
+    assert all(b <= a * (1 + 1e-10) for a, b in zip(durations, durations[1:], strict=False)), durations

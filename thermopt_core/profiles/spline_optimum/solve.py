@@ -46,7 +46,32 @@ def spline_optimum(
     with single_threaded_blas():
         result = _spline_optimum(robot, path, thermal, resource, opt)
         result = refined_if_quadrature_short(robot, path, thermal, resource, opt, result)
+        coarse = _coarser_if_not_optimal(robot, path, thermal, resource, opt, result)
+        if coarse is not None:
+            return coarse
         return refined_if_limit_bound(robot, path, thermal, resource, opt, result)
+
+
+def _coarser_if_not_optimal(
+    robot, path, thermal, resource, opt: SplineOptions, result: SplineResult
+) -> SplineResult | None:
+    """Where the solve at ``opt.knots`` is not ``optimal`` below the refinement's knot count, the
+    solve at half the knots refined to that count (:func:`spline_optimum` again), if it is
+    ``optimal`` and no longer; else None. An optimum at any count below ``limit_bound_knots`` is
+    refined to it, so a count whose own solve fails must not end longer than a coarser one: a
+    1e-3 rad J1 motion at 60 knots needed the SLSQP fallback, ended `repaired` (stretch
+    1 + 1.7e-9) at 0.0055058 s, where 30 knots give 0.0055051 s (review 18p, F5)."""
+    half = opt.knots // 2
+    if result.status is SolveStatus.OPTIMAL or opt.limit_bound_knots <= opt.knots or half < 8:
+        return None
+    try:
+        coarse = spline_optimum(robot, path, thermal, resource, dataclasses.replace(opt, knots=half))
+    except InfeasibleBudgetError:
+        return None
+    if coarse.status is not SolveStatus.OPTIMAL or coarse.duration > result.duration:
+        return None
+    coarse.info["not_optimal_at"] = opt.knots  # (its own solve there: result.status)
+    return coarse
 
 
 def _check_inputs(robot, path, thermal, resource, opt: SplineOptions) -> None:
