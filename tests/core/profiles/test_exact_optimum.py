@@ -363,3 +363,23 @@ def test_a_count_whose_own_solve_fails_is_not_longer_than_a_coarser_one(thermal)
         assert res.status is SolveStatus.OPTIMAL, n
         durations.append(res.duration)
     assert all(b <= a * (1 + 1e-10) for a, b in zip(durations, durations[1:], strict=False)), durations
+
+
+def test_a_dwell_at_the_floor_of_the_monotone_rows_keeps_the_solve(thermal):
+    """A cooling motion that dwells at its end pose (generated seed 555, motion 7, 6× its
+    limit-bound budget below zero) ended its SQP with λ̇·t_f = 1.6e-9 against the rows' floor of
+    1e-8: no stretch lifts λ̇·t_f, so the solve fell back to its start, 8.5 % longer
+    (`solver_stopped`, 7.1324 s where 15, 20 and 40 knots end at 6.574–6.577 s). A λ̇ row met down
+    to λ̇·t_f ≥ 0 is met: the law does not run back there."""
+    from thermopt_core.path.generate import random_motions
+    from thermopt_core.robot import default_rx90
+
+    base = default_rx90()
+    motion = list(random_motions(base, 10, seed=555, via_fraction=0.5, max_via=4))[7]
+    robot, path = motion.robot(base), motion.path
+    t_lb = spline_optimum(robot, path, None, None, SplineOptions(limit_bound_knots=0)).duration
+    p = -6.0 * thermal.budget_rate * t_lb
+    res = spline_optimum(robot, path, thermal, p, SplineOptions(limit_bound_knots=0))
+    assert res.status in (SolveStatus.OPTIMAL, SolveStatus.REPAIRED), res.info["solver_message"]
+    assert res.duration < 6.58 and res.duration < 0.95 * res.initial_duration
+    assert worst(verify(robot, path, thermal, res.profile.time_law, p)) <= 1e-9

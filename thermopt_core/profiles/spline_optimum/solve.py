@@ -18,6 +18,7 @@ from ..spline import SplineTimeLaw
 from .checkpoints import END_SHARE, END_SHARE_ZERO_END, adapted_points, probe, row_map, scan_limits
 from .options import InfeasibleBudgetError, SolveStatus, SplineOptions, SplineResult
 from .problem import SplineProblem
+from .rows import MONOTONE_FLOOR
 from .solvers import _Evaluator, _grown_working_set, _initial_working_set, _solve_own, _sqp
 from .start import _FEASIBILITY_TOL, _first_iterate, _initial_shape, _restore_feasibility, _stretched
 from .verify import DENSE_MONOTONE_TOL, _verify_and_stretch, split_lambdas
@@ -198,7 +199,7 @@ def _solve_on_points(
         c = state.con
         # A local optimum of the problem on the working set that satisfies every other
         # constraint as well is a local optimum of the whole problem (the others inactive).
-        if np.all(c >= -_FEASIBILITY_TOL):
+        if _accepted(problem, c):
             best = h
             log["state"] = state
             break
@@ -215,6 +216,23 @@ def _solve_on_points(
         warm = None if run is None else run.warm_start(np.arange(problem._n_con), grown)
         working = grown
     return best, working, status, message, log
+
+
+def _accepted(problem: SplineProblem, c: np.ndarray) -> bool:
+    """Whether the constraints ``c`` of a solver's result are met: every row to the SQP's
+    tolerance, a λ̇ ≥ 0 row to its floor (λ̇·t_f ≥ 0: the law does not run back there).
+
+    A uniform stretch leaves λ̇·t_f as it is, so the restore cannot lift such a row to its floor:
+    a cooling motion that dwells at its end pose (a straight 3 kg motion at 6× its limit-bound
+    time) ended its SQP with λ̇·t_f = 1.6e-9 against the floor's 1e-8 at the last piece, and the
+    whole solve fell back to its 8.5 % longer start."""
+    if np.all(c >= -_FEASIBILITY_TOL):
+        return True
+    blocks = problem._blocks
+    ok = c >= -_FEASIBILITY_TOL
+    mono = slice(blocks["monotone"].start, blocks["monotone_hull"].stop)
+    ok[mono] |= c[mono] >= -MONOTONE_FLOOR
+    return bool(np.all(ok))
 
 
 # Rows joining the working set after check points were added: those this close to their limit
