@@ -222,11 +222,16 @@ class FactorSearch:
                     "velocity cap, inside the limit by twice its noise allowance)"
                 )
             root = self._root(lo, self.upper)
-            if root is None:
-                # The model says the maxima are inside (or nothing above lo is): try the maxima,
-                # or a small step when the model says even that is over.
-                return self.upper if self.margin_of(self.upper) <= 0 else min(lo + 2 * self.tol, self.upper)
-            return min(max(root, lo + self.tol), self.upper)
+            if root is None and self.margin_of(self.upper) <= 0:
+                return self.upper  # the model says the maxima are inside
+            if root is None or root < lo + self.tol:
+                # Nothing above lo is inside, by the model: a small step. (With the screen's
+                # allowance at the best point, a constraint that grows with f puts the boundary
+                # at lo itself; a step of one tolerance, refused, closed the bracket after two
+                # refusals, before the allowance had shrunk with the repeats: review 19, an 11 kg
+                # part stopped at the task's own settings on 2 of 8 seeds.)
+                return min(lo + 2 * self.tol, self.upper)
+            return min(root, self.upper)
         width = self.hi - lo
         if width < self.tol:
             if self.lo is None:
@@ -234,7 +239,7 @@ class FactorSearch:
             raise SolverFinished(f"bracket below {math.expm1(self.tol):.2%} of the factor")
         halved = len(self.widths) < 2 or width <= 0.5 * self.widths[-2]
         root = self._root(lo, self.hi) if halved else None
-        if root is None:
+        if root is None or root < lo + self.tol:  # (no room above lo by the model: see above)
             return lo + 0.5 * width
         return min(max(root, lo + 0.1 * width), self.hi - 0.1 * width)
 

@@ -103,3 +103,20 @@ def test_caps_from_an_unluckily_tight_nominal_scatter_do_not_stop_the_factor():
     res = make_optimisation("uniform", cell, problem, OptimisationConfig(max_cycles=60)).run()
     assert res.limit_events == 0
     assert res.optimized_cycle_time_s < 7.4, res.optimized_cycle_time_s
+
+
+def test_a_best_point_inside_by_less_than_its_allowance_does_not_close_the_bracket_at_once():
+    """Review 19: an 11 kg part declared as 2.5 kg; one of four nominal repeats read 0.01 high, the
+    torque allowance started at 0.043, and the best kept point was the nominal, inside by less.
+    With the screen's allowance at the best point, a torque that grows with f puts the model's
+    boundary at the best factor itself; the search stepped one tolerance, was refused twice and
+    closed its bracket at the task's own settings (7.920 s on cell seeds 3 and 7, where seed 0 keeps
+    7.35 s). A boundary within a tolerance of the best is no information: a small step, then
+    bisection, while the repeats shrink the allowance."""
+    task = task_from_name_or_file(str(DATA / "heavy_part_under_declared.json"))
+    thermal = default_thermal_model()
+    problem = make_problem("uniform", task, default_rx90(), thermal)
+    cell = SimulatedCell(task, thermal_model=thermal, seed=3)
+    res = make_optimisation("uniform", cell, problem, OptimisationConfig(max_cycles=60)).run()
+    assert res.limit_events == 0
+    assert res.optimized_cycle_time_s < 0.98 * res.nominal_cycle_time_s, res.optimized_cycle_time_s
