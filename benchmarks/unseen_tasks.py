@@ -14,8 +14,10 @@ its own budget, ``--uniform-cycles``), ``bzb`` and ``two-level`` (:class:`CellOp
 **re-run on a fresh SimulatedCell** with seed 10 000 + cell seed for ``--rerun-cycles`` cycles and
 measured independently of the optimiser: the cell's torque events, the commanded joint velocities
 against their limits (the controller's profiles, which the cell executes), the cycle time (mean ±
-sd, min, max over the re-run) and the simulator's truth channel (the plant's stabilised temperature
-of each re-run cycle, averaged: the plant's hours-long time constants average hundreds of cycles).
+sd, min, max over the re-run) and the simulator's truth channel: the plant's stabilised temperature
+at the answer's expected cycle (every PLC wait at its mean: what hours of production converge to,
+the figure the targets judge), and beside it the re-run cycles' stabilised temperatures weighted by
+their durations (``true_excess_rerun_k``; 50 cycles of random waits scatter it by a few 0.1 K).
 
 **Cycles to convergence**: the first cycle after which the best feasible cycle time the optimiser
 reports stays within 0.1 % of its final best, counting every executed cycle from the nominal cycle 0
@@ -119,8 +121,16 @@ def _rerun(case: GeneratedCase, problem, command: CycleCommand, seed: int, cycle
         float(np.max(np.abs(p.sample_grid(0.004).qd) / robot.velocity_limit))
         for p in problem.command_profiles(command)
     )
-    mean_stab = np.mean(stab, axis=0)
+    # The plant integrates the heat over hours: its long-run temperature is the time-weighted mean
+    # of the cycles' stabilised ones (eq. 1 is linear in the mean-square terms, each cycle's weighted
+    # by its duration), not their plain mean, which reads high when waits vary (Jensen). Over 50
+    # cycles that mean still scatters with the waits drawn (generated_1101: +0.42 K on one 50-cycle
+    # sample, −0.34 … −0.16 K over 400): the excess is judged at the expected cycle, the plant's
+    # stabilised temperature with every wait at its mean (the simulator's truth channel).
+    weights = np.asarray(times) / np.sum(times)
+    mean_stab = weights @ np.asarray(stab)
     t_max = thermal.t_max_c
+    expected_stab = np.asarray(cell.expected_truth(command).stabilised_c)
     return {
         "cycles": cycles,
         "event_cycles": event_cycles,
@@ -131,7 +141,9 @@ def _rerun(case: GeneratedCase, problem, command: CycleCommand, seed: int, cycle
         "max_s": float(np.max(times)),
         "expected_s": float(np.mean(expected)),
         "true_stab_mean_c": mean_stab.tolist(),
-        "true_excess_k": float(np.max(mean_stab - t_max)),
+        "true_stab_expected_c": expected_stab.tolist(),
+        "true_excess_k": float(np.max(expected_stab - t_max)),
+        "true_excess_rerun_k": float(np.max(mean_stab - t_max)),
         "true_excess_worst_cycle_k": float(np.max(np.asarray(stab) - t_max)),
     }
 
@@ -444,7 +456,8 @@ def render(summary: dict[str, Any], meta: dict[str, Any]) -> str:
         "Columns per method: expected t_c (the re-run's cycles with each PLC wait at its expected "
         "value) · the re-run's measured mean t_c ± sd (min–max) · gain over the uniform answer "
         "(expected t_c) · worst "
-        "true stabilised T − T_max (K) · runs whose re-run had an event · median cycles to convergence "
+        "true stabilised T − T_max at the expected cycle (K) · runs whose re-run had an event · "
+        "median cycles to convergence "
         "· (bzb, two-level) runs whose answer is the method's own point, not the uniform fallback.",
         "",
         "| task | N | bound | T_max | nominal | " + " | ".join(variants) + " |",
