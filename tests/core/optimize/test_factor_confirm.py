@@ -15,6 +15,15 @@ from thermopt_core.thermal.defaults import default_thermal_model
 DATA = Path(__file__).parents[1] / "data"
 
 
+def _uniform_run(task_file: str, seed: int):
+    """``--method uniform`` on a task of tests/core/data at cell ``seed`` (default budget but 60)."""
+    task = task_from_name_or_file(str(DATA / task_file))
+    thermal = default_thermal_model()
+    problem = make_problem("uniform", task, default_rx90(), thermal)
+    cell = SimulatedCell(task, thermal_model=thermal, seed=seed)
+    return make_optimisation("uniform", cell, problem, OptimisationConfig(max_cycles=60)).run()
+
+
 def _search(boundary=0.5):
     return FactorSearch(-1.0, 1.0, 0.0, lambda u: u - boundary)
 
@@ -58,11 +67,7 @@ def test_a_velocity_cap_read_inside_by_less_than_one_cycle_does_not_close_the_br
     its vel cap) while seeds 3 and 5–12 reach 5.39 s: a faster factor measured inside by less than
     one cycle's velocity allowance became the upper end, and the screen refused every factor
     between. Fails without the confirmations and the screen's allowance at the best point."""
-    task = task_from_name_or_file(str(DATA / "j1_swing_5via.json"))
-    thermal = default_thermal_model()
-    problem = make_problem("uniform", task, default_rx90(), thermal)
-    cell = SimulatedCell(task, thermal_model=thermal, seed=4)
-    res = make_optimisation("uniform", cell, problem, OptimisationConfig(max_cycles=60)).run()
+    res = _uniform_run("j1_swing_5via.json", 4)
     assert res.status is OptimisationStatus.CONVERGED
     assert res.limit_events == 0
     assert res.optimized_cycle_time_s < 5.5, res.optimized_cycle_time_s  # 9.272 before; seed 5: 5.396
@@ -96,11 +101,7 @@ def test_caps_from_an_unluckily_tight_nominal_scatter_do_not_stop_the_factor():
     """Review 18's wrist task on cell seed 41: four nominal repeats read a velocity spread 1/10 of
     the read-out noise, the caps kept almost no room, and no capped factor was kept: 7.936 s,
     slower than the task's own 7.932 s, where seeds 24 and 40–45 keep 7.32–7.34 s."""
-    task = task_from_name_or_file(str(DATA / "wrist_reversals_100.json"))
-    thermal = default_thermal_model()
-    problem = make_problem("uniform", task, default_rx90(), thermal)
-    cell = SimulatedCell(task, thermal_model=thermal, seed=41)
-    res = make_optimisation("uniform", cell, problem, OptimisationConfig(max_cycles=60)).run()
+    res = _uniform_run("wrist_reversals_100.json", 41)
     assert res.limit_events == 0
     assert res.optimized_cycle_time_s < 7.4, res.optimized_cycle_time_s
 
@@ -113,10 +114,6 @@ def test_a_best_point_inside_by_less_than_its_allowance_does_not_close_the_brack
     closed its bracket at the task's own settings (7.920 s on cell seeds 3 and 7, where seed 0 keeps
     7.35 s). A boundary within a tolerance of the best is no information: a small step, then
     bisection, while the repeats shrink the allowance."""
-    task = task_from_name_or_file(str(DATA / "heavy_part_under_declared.json"))
-    thermal = default_thermal_model()
-    problem = make_problem("uniform", task, default_rx90(), thermal)
-    cell = SimulatedCell(task, thermal_model=thermal, seed=3)
-    res = make_optimisation("uniform", cell, problem, OptimisationConfig(max_cycles=60)).run()
+    res = _uniform_run("heavy_part_under_declared.json", 3)
     assert res.limit_events == 0
     assert res.optimized_cycle_time_s < 0.98 * res.nominal_cycle_time_s, res.optimized_cycle_time_s
