@@ -383,3 +383,42 @@ def test_a_dwell_at_the_floor_of_the_monotone_rows_keeps_the_solve(thermal):
     assert res.status in (SolveStatus.OPTIMAL, SolveStatus.REPAIRED), res.info["solver_message"]
     assert res.duration < 6.58 and res.duration < 0.95 * res.initial_duration
     assert worst(verify(robot, path, thermal, res.profile.time_law, p)) <= 1e-9
+
+
+def test_a_torque_peak_between_the_dense_samples_is_found_and_repaired(thermal):
+    """Review 19p: J1 and J2 reverse at each of three via points, 5 kg, 8 knots with zero end
+    accelerations; the dense re-check sampled every 1 ms and missed a J1 torque peak about 1 ms
+    wide between two samples, so the `repaired` profile (stretch 1 + 9e-5) stayed +1.1e-4 over
+    its peak torque. Each near-limit maximum of the samples is now refined by parabolic steps."""
+    from thermopt_core.path.generate import GeneratedMotion, thermal_resource
+    from thermopt_core.path.geometry import ViaPointPath
+    from thermopt_core.robot import Payload, default_rx90
+
+    robot = default_rx90(Payload.point_mass(5.0))
+    a, e = np.array([0.0, -0.8, -1.4, 0.0, -0.9, 0.0]), np.eye(6)
+    pts = np.array([a + 0.1 * (k % 2) * (e[0] + e[1]) for k in range(5)])
+    path = ViaPointPath(pts)
+    p = thermal_resource(robot, GeneratedMotion("x", pts, 0.0, "inactive"), thermal)
+    res = spline_optimum(robot, path, thermal, p, SplineOptions(knots=8, zero_end_acceleration=True))
+    assert res.status in (SolveStatus.OPTIMAL, SolveStatus.REPAIRED)
+    assert worst(verify(robot, path, thermal, res.profile.time_law, p)) <= 1e-9
+
+
+def test_the_refinement_target_count_takes_the_coarser_chain_too(thermal):
+    """Review 19p: a 2 mrad J1 move with zero end accelerations was `optimal` at 15 / 30 / 60 knots
+    and `repaired` (after an SLSQP hand-over), 2.8 ns longer, at 120 — the refinement's own count,
+    which the coarser chain skipped."""
+    from thermopt_core.path.generate import GeneratedMotion, thermal_resource
+    from thermopt_core.robot import default_rx90
+
+    robot = default_rx90()
+    a = np.array([0.0, -0.8, -1.4, 0.0, -0.9, 0.0])
+    pts = np.array([a, a + 2e-3 * np.eye(6)[0]])
+    path = LinearPath(pts[0], pts[1])
+    p = thermal_resource(robot, GeneratedMotion("x", pts, 0.0, "active"), thermal)
+    durations = []
+    for n in (15, 30, 60, 120):
+        res = spline_optimum(robot, path, thermal, p, SplineOptions(knots=n, zero_end_acceleration=True))
+        assert res.status is SolveStatus.OPTIMAL, (n, res.info["solver_message"])
+        durations.append(res.duration)
+    assert all(b <= a * (1 + 1e-10) for a, b in zip(durations, durations[1:], strict=False)), durations

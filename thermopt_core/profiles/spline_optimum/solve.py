@@ -63,7 +63,7 @@ def _coarser_if_not_optimal(
     1e-3 rad J1 motion at 60 knots needed the SLSQP fallback, ended `repaired` (stretch
     1 + 1.7e-9) at 0.0055058 s, where 30 knots give 0.0055051 s (review 18p, F5)."""
     half = opt.knots // 2
-    if result.status is SolveStatus.OPTIMAL or opt.limit_bound_knots <= opt.knots or half < 8:
+    if result.status is SolveStatus.OPTIMAL or opt.limit_bound_knots < opt.knots or half < 8:
         return None
     try:
         coarse = spline_optimum(robot, path, thermal, resource, dataclasses.replace(opt, knots=half))

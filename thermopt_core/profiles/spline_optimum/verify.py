@@ -169,16 +169,44 @@ def dense_violation(
     # (neither sorted nor deduplicated: only the largest violation over these times is taken)
     t_lim = np.clip(np.concatenate([law.grid(dt), sides]), 0.0, t_f)
     t_heat, w = _heat_nodes(cuts) if thermal is not None else (np.zeros(0), np.zeros(0))
-    nl = t_lim.size
+    nl, n_grid = t_lim.size, t_lim.size - sides.size
     least, vel, torque = law.least_interior_rate(), -np.inf, -np.inf
     heat = np.zeros(thermal.n_points) if thermal is not None else None
+    peaks = []  # the grid's local maxima near a limit, refined below
     for block, qd, tau, ld in _chunked_dynamics(robot, path, law, np.concatenate([t_lim, t_heat])):
         least = min(least, float(np.min(ld)))
-        vel = max(vel, float(np.max(np.abs(qd) / robot.velocity_limit - 1)))
-        torque = max(torque, float(np.max(np.abs(tau) / robot.peak_torque - 1)))
+        r_v, r_t = np.abs(qd) / robot.velocity_limit - 1, np.abs(tau) / robot.peak_torque - 1
+        vel, torque = max(vel, float(np.max(r_v))), max(torque, float(np.max(r_t)))
+        g = slice(0, max(0, min(block.stop, n_grid) - block.start))  # the block's grid samples
+        for r, on in ((r_v, velocity_limits), (r_t, torque_limits)):
+            if on:
+                peaks.append(_grid_peaks(t_lim[block][g], r[g], dt))
         if heat is not None and block.stop > nl:
             k = max(block.start, nl) - block.start  # the block's first heat node
             heat += _heat_sum(thermal, w[block.start + k - nl : block.stop - nl], qd[k:], tau[k:])
+    # A limit's peak narrower than a few dt falls between the samples (a review: J1 at +1.1e-4 of
+    # its peak torque 0.5 ms from the nearest sample, the samples −1.2e-6): each near-limit local
+    # maximum of the grid is refined by two parabolic steps, each evaluated exactly.
+    t_peak = np.concatenate(peaks) if peaks else np.zeros(0)
+    for step in (dt / 16, 0.0):
+        if t_peak.size == 0:
+            break
+        t_eval = np.clip(np.concatenate([t_peak - step, t_peak, t_peak + step]) if step else t_peak, 0.0, t_f)
+        qd, tau, ld = _dynamics(robot, path, law, t_eval)
+        least = min(least, float(np.min(ld)))
+        r_v, r_t = np.abs(qd) / robot.velocity_limit - 1, np.abs(tau) / robot.peak_torque - 1
+        if velocity_limits:
+            vel = max(vel, float(np.max(r_v)))
+        if torque_limits:
+            torque = max(torque, float(np.max(r_t)))
+        if step:
+            t_peak = np.concatenate(
+                [
+                    _vertex(t_peak, step, r.reshape(3, t_peak.size, -1))
+                    for r, on in ((r_v, velocity_limits), (r_t, torque_limits))
+                    if on
+                ]
+            )
     out = {}
     # λ̇ ≥ 0 (the law never runs back along the path), as −min λ̇·t_f: on the limit times, at
     # the heat nodes and at each piece's exact interior minimum (a dip at a rest end can be
@@ -192,6 +220,35 @@ def dense_violation(
         scale = thermal.budget_rate * t_f
         out["thermal"] = float(np.max((heat - thermal.budget_rate * t_f - resource) / scale))
     return out
+
+
+# A grid maximum this far below its limit (relative) is not refined: between samples dt apart a
+# smooth peak exceeds its samples by about κ·dt²/8, ~1e-4 for the narrowest seen.
+_PEAK_WINDOW = 0.02
+
+
+def _grid_peaks(t: np.ndarray, r: np.ndarray, dt: float) -> np.ndarray:
+    """Times (K,) of the parabola vertices through each interior local maximum of ``r`` (N, n),
+    sampled at the evenly spaced ``t`` (N,), within :data:`_PEAK_WINDOW` of its limit (r ≥ −window),
+    each inside its two neighbours."""
+    if t.size < 3:
+        return np.zeros(0)
+    mid, left, right = r[1:-1], r[:-2], r[2:]
+    i, j = np.nonzero((mid >= left) & (mid >= right) & (mid > -_PEAK_WINDOW))
+    curv = left[i, j] - 2 * mid[i, j] + right[i, j]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        shift = np.where(curv < 0, 0.5 * (left[i, j] - right[i, j]) / curv, 0.0)
+    return t[1:-1][i] + np.clip(shift, -1.0, 1.0) * dt
+
+
+def _vertex(t: np.ndarray, step: float, r: np.ndarray) -> np.ndarray:
+    """The parabola vertex (K·n,) through r at t − step, t, t + step for each time (K,) and column
+    of ``r`` (3, K, n), within [t − step, t + step]."""
+    left, mid, right = r[0], r[1], r[2]
+    curv = left - 2 * mid + right
+    with np.errstate(divide="ignore", invalid="ignore"):
+        shift = np.where(curv < 0, 0.5 * (left - right) / curv, 0.0)
+    return (t[:, None] + np.clip(shift, -1.0, 1.0) * step).ravel()
 
 
 def _dense_ok(violation: dict[str, float], t_f: float) -> bool:
