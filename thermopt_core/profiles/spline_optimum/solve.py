@@ -69,7 +69,9 @@ def _coarser_if_not_optimal(
         coarse = spline_optimum(robot, path, thermal, resource, dataclasses.replace(opt, knots=half))
     except InfeasibleBudgetError:
         return None
-    if coarse.status is not SolveStatus.OPTIMAL or coarse.duration > result.duration:
+    # (a law that runs back along the path is no profile at all, however short: review 19p)
+    runs_back = (result.info.get("dense_check") or {}).get("monotone", 0.0) > DENSE_MONOTONE_TOL
+    if coarse.status is not SolveStatus.OPTIMAL or (coarse.duration > result.duration and not runs_back):
         return None
     coarse.info["not_optimal_at"] = opt.knots  # (its own solve there: result.status)
     return coarse
