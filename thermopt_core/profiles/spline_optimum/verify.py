@@ -235,20 +235,22 @@ def _grid_peaks(t: np.ndarray, r: np.ndarray, dt: float) -> np.ndarray:
         return np.zeros(0)
     mid, left, right = r[1:-1], r[:-2], r[2:]
     i, j = np.nonzero((mid >= left) & (mid >= right) & (mid > -_PEAK_WINDOW))
-    curv = left[i, j] - 2 * mid[i, j] + right[i, j]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        shift = np.where(curv < 0, 0.5 * (left[i, j] - right[i, j]) / curv, 0.0)
-    return t[1:-1][i] + np.clip(shift, -1.0, 1.0) * dt
+    return t[1:-1][i] + _vertex_shift(left[i, j], mid[i, j], right[i, j]) * dt
 
 
 def _vertex(t: np.ndarray, step: float, r: np.ndarray) -> np.ndarray:
     """The parabola vertex (K·n,) through r at t − step, t, t + step for each time (K,) and column
     of ``r`` (3, K, n), within [t − step, t + step]."""
-    left, mid, right = r[0], r[1], r[2]
+    return (t[:, None] + _vertex_shift(r[0], r[1], r[2]) * step).ravel()
+
+
+def _vertex_shift(left: np.ndarray, mid: np.ndarray, right: np.ndarray) -> np.ndarray:
+    """The vertex of the parabola through values at −1, 0, +1 (in steps), within [−1, 1]; 0 where
+    it opens upward or is flat (no maximum between)."""
     curv = left - 2 * mid + right
     with np.errstate(divide="ignore", invalid="ignore"):
         shift = np.where(curv < 0, 0.5 * (left - right) / curv, 0.0)
-    return (t[:, None] + np.clip(shift, -1.0, 1.0) * step).ravel()
+    return np.clip(shift, -1.0, 1.0)
 
 
 def _dense_ok(violation: dict[str, float], t_f: float) -> bool:
