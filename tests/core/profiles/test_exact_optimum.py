@@ -422,3 +422,24 @@ def test_the_refinement_target_count_takes_the_coarser_chain_too(thermal):
         assert res.status is SolveStatus.OPTIMAL, (n, res.info["solver_message"])
         durations.append(res.duration)
     assert all(b <= a * (1 + 1e-10) for a, b in zip(durations, durations[1:], strict=False)), durations
+
+
+@pytest.mark.parametrize("size", [2e-3, 1e-6])
+def test_a_short_motion_is_optimal_only_inside_its_heat_budget_relative_to_it(thermal, size):
+    """Review 19p, F4: the thermal rows are seconds of budget and were met to the SQP's 1e-9, so
+    1e-9 / t_f relative to budget·t_f: a 0.7 ms J1 nudge ended `optimal` 2.0e-7 over its budget
+    (120 knots), 1.4e-9 at 15. The own SQP's tolerance is now 1e-9·min(1 s, t_start / 2)."""
+    from thermopt_core.path.generate import GeneratedMotion
+    from thermopt_core.robot import default_rx90
+
+    robot = default_rx90()
+    a = np.array([0.0, -0.8, -1.4, 0.0, -0.9, 0.0])
+    pts = np.array([a, a + size * np.eye(6)[0]])
+    path = LinearPath(pts[0], pts[1])
+    p = thermal_resource(robot, GeneratedMotion("x", pts, 0.0, "active"), thermal)
+    for n in (15, 30, 120):
+        res = spline_optimum(robot, path, thermal, p, SplineOptions(knots=n))
+        assert res.status is SolveStatus.OPTIMAL, (n, res.info["solver_message"])
+        v = verify(robot, path, thermal, res.profile.time_law, p, dt=res.duration / 200)
+        assert v["thermal"] <= 1e-9, (n, v)
+        assert worst(v) <= 1e-9, (n, v)

@@ -253,6 +253,34 @@ def test_a_thermally_bound_optimum_is_refined_too_and_never_longer(motions, ther
     assert res.duration <= fifteen.duration * (1 + 1e-9)
 
 
+def test_a_nested_step_that_stalls_gives_way_to_the_direct_solve(thermal):
+    # review 19p, F2: an 11 kg J2 lift cooling at 10 × its budget, 8 knots with zero end
+    # accelerations; the nested step to 120 knots stopped in its line search (solver_stopped), and
+    # the 8-knot law was kept, 0.29 % longer than the 120-knot optimum
+    from thermopt_core.path import LinearPath
+    from thermopt_core.robot import default_rx90
+    from thermopt_core.robot.parameters import Payload
+
+    a = np.array([0.0, -0.8, -1.4, 0.0, -0.9, 0.0])
+    robot = default_rx90(Payload.point_mass(11.0))
+    path = LinearPath(a, a + [0, 0.7, -0.5, 0, 0.4, 0])
+    p = -10.0 * thermal.budget_rate * spline_optimum(robot, path, None).duration
+    opt = SplineOptions(knots=8, zero_end_acceleration=True)
+    res = spline_optimum(robot, path, thermal, p, opt)
+    coarse = spline_optimum(
+        robot, path, thermal, p, SplineOptions(knots=8, zero_end_acceleration=True, limit_bound_knots=0)
+    )
+    assert res.status is SolveStatus.OPTIMAL and res.info["knot_chain"] == [8, 120]
+    assert res.duration < coarse.duration * (1 - 1e-3)  # measured −0.29 %
+    assert res.profile.time_law.knots.size == 120
+    direct = spline_optimum(robot, path, thermal, p, SplineOptions(knots=120, zero_end_acceleration=True))
+    assert res.duration == pytest.approx(direct.duration, rel=1e-9)
+    assert worst(verify(robot, path, thermal, res.profile.time_law, p)) <= 1e-9
+    assert res.iterations > coarse.iterations + direct.iterations  # all three solves counted
+    if "nested_step" in res.info:  # (the nested step is what stalled; say what it ended at)
+        assert res.info["nested_step"]["status"] != "optimal"
+
+
 def test_the_refinement_target_is_checked():
     with pytest.raises(InvalidInput, match="limit_bound_knots"):
         SplineOptions(limit_bound_knots=2)

@@ -306,7 +306,9 @@ def refined_if_limit_bound(
     """``result`` (at ``options.knots``) refined to ``options.limit_bound_knots`` knots — one
     nested step, :func:`spline_refined` from that optimum — when it is ``optimal`` (limit-bound,
     :func:`limit_bound`, or thermally bound); the step is taken only if it is ``optimal`` and no
-    longer, so the duration never increases and the status stays ``optimal``.
+    longer, so the duration never increases and the status stays ``optimal`` (a step that is not
+    ``optimal`` gives way to the solve at the target count from its own start,
+    :func:`_solved_directly`, on the same terms).
     ``info["knot_chain"]``: the knot counts solved (one entry: not refined); ``iterations``,
     ``evaluations``, ``info["slsqp_fallbacks"]`` count both solves, ``initial_duration`` is the
     first one's start. A time-optimal motion rides a limit with switches that a spline on few
@@ -326,8 +328,40 @@ def refined_if_limit_bound(
             refined.info.setdefault("gauss_chain", [refined.info.get("gauss_points")])  # its own rule
             result = _counting_both(result, refined)
             chain.append(target)
+        else:
+            direct = _solved_directly(robot, path, thermal, resource, step, result, refined)
+            if direct is not None:
+                result = direct
+                chain.append(target)
     result.info["knot_chain"] = chain
     return result
+
+
+def _solved_directly(
+    robot, path, thermal, resource, step: SplineOptions, result, nested
+) -> SplineResult | None:
+    """Where the nested step from ``result`` did not end ``optimal`` (``nested``), the optimum at
+    ``step.knots`` solved from its own start, if that is ``optimal`` and no longer than ``result``;
+    else None. The nested step starts on the coarse optimum's shape, which can sit where the
+    finer problem's SQP stalls: an 11 kg J2 lift cooling at 10 × its budget, 8 knots with zero end
+    accelerations, stopped in its line search one ulp from the 120-knot optimum (6.35627 s kept
+    at 8 knots' 6.37477 s), a 4-via cooling motion hit the iteration limit without moving (35.926 s
+    kept where 120 knots give 34.885 s; review 19p, F2). Iterations, evaluations and SLSQP
+    fallbacks count all three solves; ``info["nested_step"]`` is what the nested one ended at."""
+    try:
+        direct = spline_optimum(robot, path, thermal, resource, step)
+    except InfeasibleBudgetError:
+        return None
+    if direct.status is not SolveStatus.OPTIMAL or direct.duration > result.duration:
+        return None
+    direct.info.setdefault("gauss_chain", [direct.info.get("gauss_points")])
+    direct.info["nested_step"] = {"duration": nested.duration, "status": nested.status.value}
+    direct.info["slsqp_fallbacks"] += nested.info.get("slsqp_fallbacks", 0)
+    return dataclasses.replace(
+        _counting_both(result, direct),
+        iterations=result.iterations + nested.iterations + direct.iterations,
+        evaluations=result.evaluations + nested.evaluations + direct.evaluations,
+    )
 
 
 # The Gauss nodes per piece of the finer heat quadratures tried in turn (SplineOptions allows 32).

@@ -122,6 +122,20 @@ _GROW_SLACK = 0.3
 _OUTSIDE_BOX = 1e3
 
 
+def feasibility_tolerance(t_start: float) -> float:
+    """The own SQP's feasibility tolerance for a run started at a law of duration ``t_start``:
+    1e-9·t_ref with t_ref = min(1 s, t_start / 2).
+
+    A thermal row is (budget·t_f + p − T(M)) / budget, seconds of budget, so a result within 1e-9
+    of it is within 1e-9 / t_f relative to budget·t_f: 1e-7 on a motion of 10 ms, which ended
+    ``optimal`` with its heat that much over (review 19p, F4). Within 1e-9·t_ref it is within 1e-9
+    for every result at least half as long as its start (a run shortens its start by a few per
+    cent). Not a scale of the rows (divided by t_ref they grew up to 10³ × the limit rows and the
+    SQP handed more short motions to SLSQP) nor a shift (1e-9 s off the budget is 1e-6 of a 1 ms
+    motion's). Runs started at 2 s or more stop as before."""
+    return _FEASIBILITY_TOL * min(1.0, 0.5 * t_start)
+
+
 class _SplineNLP:
     """The spline problem as :func:`own_sqp.sqp` sees it: x = h / h_start, f = t_f / t_start,
     c on a working set of rows that grows when an accepted iterate violates others."""
@@ -247,7 +261,7 @@ def _solve_own(
         curvature=nlp.curvature if thermal else None,
         multipliers0=nlp.thermal_multipliers(x0) if thermal and warm is None else None,
         tol=opt.tol,
-        feas_tol=_FEASIBILITY_TOL,  # what a result is accepted with
+        feas_tol=feasibility_tolerance(float(scale.sum())),
         max_iter=opt.max_iter,
         multiplier_passes=1,
         max_step=_SQP_MAX_STEP,
