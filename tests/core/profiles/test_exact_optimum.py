@@ -326,6 +326,35 @@ def test_the_dense_check_in_blocks_is_the_same_check(monkeypatch, rx90, thermal)
     np.testing.assert_allclose(verify_mod.exact_heat(robot, path, thermal, law), heat, rtol=1e-13)
 
 
+def test_the_dense_check_by_the_interpolant_is_the_rnea_check(monkeypatch, rx90, thermal):
+    """The solve's dense re-check takes the grid's and heat nodes' torques from the problem's
+    piece interpolant of m, c, g (RNEA at the near-limit peaks): the same figures as RNEA
+    everywhere, to rounding, on straight and via motions, limit- and thermally bound; an
+    interpolant that disagrees with RNEA at the knot spans' middles is not used."""
+    import importlib
+
+    from thermopt_core.profiles.spline_optimum.solve import _setup
+
+    verify_mod = importlib.import_module("thermopt_core.profiles.spline_optimum.verify")
+    opt = SplineOptions(limit_bound_knots=0)
+    for label, robot, path, p in _generated(rx90, thermal, 6, 2718):
+        problem, _ = _setup(robot, path, thermal, p, opt)
+        law = spline_optimum(robot, path, thermal, p, opt).profile.time_law
+        assert verify_mod._interpolant_agrees(robot, path, law, problem.coefficients), label
+        by_rnea = verify_mod.dense_violation(robot, path, thermal, p, law, 1e-3)
+        fast = verify_mod.dense_violation(
+            robot, path, thermal, p, law, 1e-3, coefficients=problem.coefficients
+        )
+        assert fast.keys() == by_rnea.keys()
+        for key, value in by_rnea.items():
+            assert fast[key] == pytest.approx(value, abs=1e-12), (label, key)
+    # an interpolant off by 1e-6 of the peak torque is caught and RNEA is used throughout
+    coef = problem.coefficients
+    wrong = type("Wrong", (), {"values_at": lambda self, lam: coef.values_at(lam) * (1 + 1e-6)})()
+    off = verify_mod.dense_violation(robot, path, thermal, p, law, 1e-3, coefficients=wrong)
+    assert off == by_rnea
+
+
 def test_spline_inputs_of_the_wrong_kind_are_named(rx90, thermal, reversal_path):
     """Review 18p: a bare array as the path or a dict as the thermal model raised AttributeError
     from deep inside; NaN or negative friction was taken (NaN failed as 'no duration satisfies the

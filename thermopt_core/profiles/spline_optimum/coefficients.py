@@ -163,6 +163,9 @@ class _PieceChebyshev:
         self._knot_values = np.ascontiguousarray(values[nodes.size :].T)
         self._knot_derivatives = np.ascontiguousarray(knot_dv.T)
         self.n_cols = values.shape[1]
+        self._knots = knots
+        self._half_width = width / 2
+        self._c_rows: np.ndarray | None = None  # (pieces, k, 3n), for values_at
 
     def _bind_points(self, problem: SplineProblem) -> None:
         """The point layout of ``problem``: the knots, then the inner limit points, then the Gauss
@@ -233,6 +236,24 @@ class _PieceChebyshev:
             return v, (None, aux)
         vander = self._vander(x, self._c.shape[2])  # (k, P − knots)
         return self._assemble(self._knot_values, vander, self._c), (vander, None)
+
+    def values_at(self, lam: np.ndarray) -> np.ndarray:
+        """Values (3n, N) at any ``lam`` (N,) in [0, 1], each from the polynomial of its own piece
+        (λ on a knot: the piece it starts), for the dense re-check's samples."""
+        lam = np.asarray(lam, dtype=float)
+        n_pieces = self._c.shape[0]
+        piece = np.clip(np.searchsorted(self._knots, lam, side="right") - 1, 0, n_pieces - 1)
+        x = (lam - self._knots[piece]) / self._half_width[piece] - 1.0
+        vander = np.ascontiguousarray(self._vander(x, self._c.shape[2]).T)  # (N, k)
+        if self._c_rows is None:
+            self._c_rows = np.ascontiguousarray(self._c.transpose(0, 2, 1))  # (pieces, k, 3n)
+        out = np.empty((lam.size, self.n_cols))
+        # the samples of a monotone law come piece by piece: one product per run of a piece
+        starts = np.flatnonzero(np.diff(piece, prepend=-1))
+        ends = np.append(starts[1:], lam.size)
+        for a, b in zip(starts.tolist(), ends.tolist(), strict=True):
+            np.matmul(vander[a:b], self._c_rows[piece[a]], out=out[a:b])
+        return out.T
 
     def limit_values(self, lam: np.ndarray) -> np.ndarray:
         """Values (3n, P_limit) at the knots and the limit points only, ``lam`` (P_limit,)."""

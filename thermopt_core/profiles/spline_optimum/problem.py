@@ -212,6 +212,11 @@ class SplineProblem:
         self._q: np.ndarray | None = None
         self._q_key: bytes | None = None
 
+    @property
+    def coefficients(self):
+        """The interpolant of m, c, g (eq. 37) per piece, for :func:`.verify.dense_violation`."""
+        return self._coef if hasattr(self._coef, "values_at") else None
+
     def rebound(self, thermal: ThermalModel | None, resource: np.ndarray | None = None) -> SplineProblem:
         """The same problem (robot, path, knots, options) for another thermal model or resource,
         sharing everything that does not depend on them (the path coefficients above all)."""

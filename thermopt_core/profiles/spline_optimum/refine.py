@@ -198,6 +198,7 @@ def _kept(robot, path, thermal, problem, h, state, previous, n_previous, attempt
             opt.velocity_limits,
             opt.torque_limits,
             split_lam,
+            problem.coefficients,
         )
     passes = check is None or (_dense_ok(check, law.duration) and check["monotone"] <= DENSE_MONOTONE_TOL)
     status = SolveStatus.REPAIRED if previous.stretch != 1.0 else SolveStatus.SOLVER_STOPPED

@@ -340,7 +340,15 @@ def _optimised(robot, path, thermal, problem: SplineProblem, h_init, n_evals: in
     stretch_verify, first_check = 1.0, None
     if opt.verify_dt > 0:
         best, stretch_verify, first_check = _verify_and_stretch(
-            robot, path, thermal, problem.resource, knots, best, opt, getattr(problem, "split_lam", None)
+            robot,
+            path,
+            thermal,
+            problem.resource,
+            knots,
+            best,
+            opt,
+            getattr(problem, "split_lam", None),
+            problem.coefficients,
         )
         if stretch_verify != 1.0:
             best_state = problem._state(best)

@@ -88,16 +88,24 @@ def split_times(path: JointPath, law: SplineTimeLaw, split_lam: np.ndarray | Non
     return np.unique(np.concatenate([law.times, _times_of(law, lam)]))
 
 
-def _dynamics(robot: RobotModel, path: JointPath, law: SplineTimeLaw, t: np.ndarray):
+def _dynamics(robot: RobotModel, path: JointPath, law: SplineTimeLaw, t: np.ndarray, coefficients=None):
     """q̇ (N, n), Γ (N, n) by one RNEA pass (Coulomb friction with the sign of the motion), and
-    λ̇ (N,)."""
+    λ̇ (N,); with ``coefficients`` (an object whose ``values_at(λ)`` gives m, c, g of eq. 37 as
+    (3n, N)) Γ = m λ̈ + c λ̇² + g + friction from those instead of RNEA."""
     lam, ld, ldd = law.evaluate(t)
-    s = path.sample(np.clip(lam, 0, 1))
+    lam = np.clip(lam, 0, 1)
+    s = path.sample(lam)
     qd = s.dq * ld[:, None]
-    qdd = s.ddq * (ld * ld)[:, None] + s.dq * ldd[:, None]
     # λ̇ ≥ 0: q̇ has the sign of Q' (at the rest ends λ̇ is 0 up to rounding, of either sign).
-    tau = robot.rnea(s.q, qd, qdd) + robot.viscous * qd + robot.coulomb * np.sign(s.dq)
-    return qd, tau, ld
+    friction = robot.viscous * qd + robot.coulomb * np.sign(s.dq)
+    if coefficients is None:
+        qdd = s.ddq * (ld * ld)[:, None] + s.dq * ldd[:, None]
+        return qd, robot.rnea(s.q, qd, qdd) + friction, ld
+    v, n = coefficients.values_at(lam), robot.n_joints
+    rigid = v[:n] * ldd
+    rigid += v[n : 2 * n] * (ld * ld)
+    rigid += v[2 * n :]
+    return qd, rigid.T + friction, ld
 
 
 # Samples per RNEA pass of the dense re-check: a motion of hours (a resource far below zero asks
@@ -106,11 +114,13 @@ def _dynamics(robot: RobotModel, path: JointPath, law: SplineTimeLaw, t: np.ndar
 _CHUNK = 100_000
 
 
-def _chunked_dynamics(robot: RobotModel, path: JointPath, law: SplineTimeLaw, t: np.ndarray):
+def _chunked_dynamics(
+    robot: RobotModel, path: JointPath, law: SplineTimeLaw, t: np.ndarray, coefficients=None
+):
     """:func:`_dynamics` at ``t`` (N,) in blocks of :data:`_CHUNK`: yields (slice, q̇, Γ, λ̇)."""
     for start in range(0, t.size, _CHUNK):
         block = slice(start, min(start + _CHUNK, t.size))
-        yield (block, *_dynamics(robot, path, law, t[block]))
+        yield (block, *_dynamics(robot, path, law, t[block], coefficients))
 
 
 def _heat_nodes(cuts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -159,12 +169,22 @@ def dense_violation(
     velocity_limits: bool = True,
     torque_limits: bool = True,
     split_lam: np.ndarray | None = None,
+    coefficients=None,
 ) -> dict[str, float]:
     """Largest relative violation per constraint family (≤ 0: none), by direct RNEA: limits every
     ``dt``, at every Gauss node and on both sides of every split point, the heat by the rule of
-    :func:`exact_heat` (one RNEA pass for both). ``split_lam``: :func:`split_lambdas` if known."""
+    :func:`exact_heat`. ``split_lam``: :func:`split_lambdas` if known.
+
+    ``coefficients``: the problem's piece interpolant of m, c, g (``values_at``) for the torques at
+    those samples — 1 µs each by RNEA, the solve's largest single cost, against ~0.1 µs; m, c, g
+    are accurate to ~3e-14 of each family's scale on generated motions. It is checked against RNEA
+    at each knot span's middle first, and not used if any torque differs by more than
+    :data:`_INTERPOLANT_TOL` of the peak torque; the near-limit peaks found on the grid are
+    evaluated by RNEA either way."""
     cuts = split_times(path, law, split_lam)
     t_f = law.duration
+    if coefficients is not None and not _interpolant_agrees(robot, path, law, coefficients):
+        coefficients = None
     sides = np.concatenate([cuts[1:] - _SIDE, cuts[:-1] + _SIDE])
     # (neither sorted nor deduplicated: only the largest violation over these times is taken)
     t_lim = np.clip(np.concatenate([law.grid(dt), sides]), 0.0, t_f)
@@ -173,7 +193,8 @@ def dense_violation(
     least, vel, torque = law.least_interior_rate(), -np.inf, -np.inf
     heat = np.zeros(thermal.n_points) if thermal is not None else None
     peaks = []  # the grid's local maxima near a limit, refined below
-    for block, qd, tau, ld in _chunked_dynamics(robot, path, law, np.concatenate([t_lim, t_heat])):
+    samples = np.concatenate([t_lim, t_heat])
+    for block, qd, tau, ld in _chunked_dynamics(robot, path, law, samples, coefficients):
         least = min(least, float(np.min(ld)))
         r_v, r_t = np.abs(qd) / robot.velocity_limit - 1, np.abs(tau) / robot.peak_torque - 1
         vel, torque = max(vel, float(np.max(r_v))), max(torque, float(np.max(r_t)))
@@ -222,9 +243,26 @@ def dense_violation(
     return out
 
 
+# Largest |Γ_interpolant − Γ_RNEA| / peak torque at which the dense re-check uses the interpolant.
+_INTERPOLANT_TOL = 1e-10
+
+
+def _interpolant_agrees(robot: RobotModel, path: JointPath, law: SplineTimeLaw, coefficients) -> bool:
+    """Whether the torques from ``coefficients`` match RNEA's, to :data:`_INTERPOLANT_TOL` of the
+    peak torque, at the middle of every knot span of ``law``."""
+    times = np.asarray(law.times)
+    mid = (times[:-1] + times[1:]) / 2
+    _, by_interpolant, _ = _dynamics(robot, path, law, mid, coefficients)
+    _, by_rnea, _ = _dynamics(robot, path, law, mid)
+    return bool(np.max(np.abs(by_interpolant - by_rnea) / robot.peak_torque) <= _INTERPOLANT_TOL)
+
+
 # A grid maximum this far below its limit (relative) is not refined: between samples dt apart a
 # smooth peak exceeds its samples by about κ·dt²/8, ~1e-4 for the narrowest seen.
 _PEAK_WINDOW = 0.02
+# Below this curvature (relative, per sample spacing²) three samples are a plateau, not a peak: a
+# ratio riding its limit is flat to ~1e-16, the narrowest peaks seen curve by 1e-4 … 1e-2.
+_FLAT = 1e-12
 
 
 def _grid_peaks(t: np.ndarray, r: np.ndarray, dt: float) -> np.ndarray:
@@ -234,7 +272,9 @@ def _grid_peaks(t: np.ndarray, r: np.ndarray, dt: float) -> np.ndarray:
     if t.size < 3:
         return np.zeros(0)
     mid, left, right = r[1:-1], r[:-2], r[2:]
-    i, j = np.nonzero((mid >= left) & (mid >= right) & (mid > -_PEAK_WINDOW))
+    # (a plateau — a cruise at the velocity limit — has its vertex at its samples: nothing to refine)
+    curved = left - 2 * mid + right < -_FLAT
+    i, j = np.nonzero((mid >= left) & (mid >= right) & (mid > -_PEAK_WINDOW) & curved)
     return t[1:-1][i] + _vertex_shift(left[i, j], mid[i, j], right[i, j]) * dt
 
 
@@ -264,12 +304,13 @@ def _dense_ok(violation: dict[str, float], t_f: float) -> bool:
 
 
 def _verify_and_stretch(
-    robot, path, thermal, resource, knots, h, opt, split_lam=None
+    robot, path, thermal, resource, knots, h, opt, split_lam=None, coefficients=None
 ) -> tuple[np.ndarray, float, dict]:
     """Re-check the result densely; if it fails, the smallest uniform stretch k ≥ 1 (to 1e-6
     relative, by bisection after doubling steps from 1e-6) that passes, up to
     :data:`MAX_VERIFY_STRETCH` (beyond it :class:`InfeasibleBudgetError`). Returns k·h, k and the
-    violation of the unstretched result. ``split_lam``: :func:`split_lambdas` of ``path``."""
+    violation of the unstretched result. ``split_lam``: :func:`split_lambdas` of ``path``;
+    ``coefficients``: see :func:`dense_violation`."""
     split_lam = split_lambdas(path) if split_lam is None else split_lam
 
     def check(law: SplineTimeLaw) -> dict[str, float]:
@@ -283,6 +324,7 @@ def _verify_and_stretch(
             opt.velocity_limits,
             opt.torque_limits,
             split_lam,
+            coefficients,
         )
 
     first = None
