@@ -251,9 +251,12 @@ def _interpolant_agrees(robot: RobotModel, path: JointPath, law: SplineTimeLaw, 
     """Whether the torques from ``coefficients`` match RNEA's, to :data:`_INTERPOLANT_TOL` of the
     peak torque, at the middle of every knot span of ``law``."""
     times = np.asarray(law.times)
-    mid = (times[:-1] + times[1:]) / 2
-    _, by_interpolant, _ = _dynamics(robot, path, law, mid, coefficients)
-    _, by_rnea, _ = _dynamics(robot, path, law, mid)
+    lam, ld, ldd = law.evaluate((times[:-1] + times[1:]) / 2)
+    lam = np.clip(lam, 0, 1)
+    s = path.sample(lam)
+    by_rnea = robot.rnea(s.q, s.dq * ld[:, None], s.ddq * (ld * ld)[:, None] + s.dq * ldd[:, None])
+    v, n = coefficients.values_at(lam), robot.n_joints
+    by_interpolant = (v[:n] * ldd + v[n : 2 * n] * (ld * ld) + v[2 * n :]).T
     return bool(np.max(np.abs(by_interpolant - by_rnea) / robot.peak_torque) <= _INTERPOLANT_TOL)
 
 
