@@ -8,7 +8,7 @@ import time
 import numpy as np
 
 from ..cell import task_from_name_or_file
-from ..profiles import MotionDescriptor, SplineOptions, bang_zero_bang, spline_optimum
+from ..profiles import MotionDescriptor, SplineOptions, bang_zero_bang, exact_mean_squares, spline_optimum
 from ..profiles.single_axis import single_axis_optimum
 from ..robot import Payload, default_rx90
 from ..thermal.defaults import default_thermal_model
@@ -90,7 +90,12 @@ def run(args: argparse.Namespace) -> int:
         }
     solve_s = time.perf_counter() - t0
     s = profile.sample_grid(1e-3)
-    predicted = thermal.predict_cycle(s.t, s.torque, s.qd)
+    if args.generator == "spline":
+        # the heat exact across reversals and knots, as the solver's budget has it: the 1 ms samples'
+        # trapezoid read an optimal law 0.012 K over T_max (review 20p)
+        predicted = thermal.predict(*exact_mean_squares(planner, motion.path, profile.time_law))
+    else:
+        predicted = thermal.predict_cycle(s.t, s.torque, s.qd)
     out = {
         "task": task.name,
         "motion": args.motion,

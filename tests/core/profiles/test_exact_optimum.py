@@ -472,3 +472,62 @@ def test_a_short_motion_is_optimal_only_inside_its_heat_budget_relative_to_it(th
         v = verify(robot, path, thermal, res.profile.time_law, p, dt=res.duration / 200)
         assert v["thermal"] <= 1e-9, (n, v)
         assert worst(v) <= 1e-9, (n, v)
+
+
+def _zig_zag(direction, amp: float, n_via: int) -> ViaPointPath:
+    """Review 20p's zig-zags: a → a + d → a … through n_via via points, growing 10 % per leg."""
+    a = np.array([-0.3, -0.9, -1.1, 0.4, -0.6, -0.2])
+    d = np.asarray(direction, dtype=float)
+    return ViaPointPath(np.array([a + (amp * d if k % 2 else 0) * (1 + 0.1 * k) for k in range(n_via + 2)]))
+
+
+def test_a_repaired_law_is_inside_at_a_peak_beside_a_knot(thermal):
+    """Review 20p, F1: a knot 0.7 ms from a J4 torque peak put a kink among the three samples the
+    parabolic refinement fitted, its vertex 0.27 ms off, and the `repaired` law stayed +3.0e-5 over
+    the peak torque (own check −2.0e-7). The peaks are now searched for on nested grids."""
+    from thermopt_core.robot import default_rx90
+    from thermopt_core.robot.parameters import Payload
+
+    robot = default_rx90(Payload.point_mass(11.0))
+    path = _zig_zag(np.eye(6)[3] - np.eye(6)[5], 0.15, 5)
+    p = thermal_resource(robot, _motion_of(path), thermal)
+    res = spline_optimum(robot, path, thermal, p, SplineOptions(knots=8, zero_end_acceleration=True))
+    if res.status is SolveStatus.REPAIRED:
+        assert res.stretch > 1.0
+    v = verify(robot, path, thermal, res.profile.time_law, p)
+    assert v["torque"] <= 1e-6 and worst(v) <= 1e-6, v
+    # the law on a 2 µs grid around the peak the review found (J4, t ≈ 0.0578 s)
+    law = res.profile.time_law
+    t = np.linspace(0.05, 0.065, 7501) * law.duration / 0.5070625
+    lam, ld, ldd = law.evaluate(t)
+    s = path.sample(np.clip(lam, 0, 1))
+    qd = s.dq * ld[:, None]
+    tau = robot.rnea(s.q, qd, s.ddq * (ld * ld)[:, None] + s.dq * ldd[:, None])
+    tau += robot.viscous * qd + robot.coulomb * np.sign(s.dq)
+    assert np.max(np.abs(tau) / robot.peak_torque - 1) <= 1e-9
+
+
+def _motion_of(path):
+    from thermopt_core.path.generate import GeneratedMotion
+
+    return GeneratedMotion("x", np.asarray(path._points), 0.0, "inactive")
+
+
+def test_fifteen_knots_fall_back_to_the_chain_from_eight(thermal):
+    """Review 20p, F2: the chain from half the knots was the fallback of a count whose own solve is
+    not optimal, but 15 // 2 = 7 is below the least count, so 15 knots had none: 16 of 96 zig-zags
+    ended `repaired` at 15 knots, 3–14 % longer than at 8 and 30 (0.60962 s against 0.53916 s
+    here). The coarser count is now max(8, knots // 2)."""
+    from thermopt_core.robot import default_rx90
+
+    robot = default_rx90()
+    path = _zig_zag([1, 0.6, -0.5, 1, 0.8, 1.2], 0.07, 5)
+    p = thermal_resource(robot, _motion_of(path), thermal)
+    durations = {}
+    for n in (8, 15, 30):
+        res = spline_optimum(robot, path, thermal, p, SplineOptions(knots=n, zero_end_acceleration=True))
+        assert res.status is SolveStatus.OPTIMAL, (n, res.status, res.info["knot_chain"])
+        assert worst(verify(robot, path, thermal, res.profile.time_law, p)) <= 1e-9
+        durations[n] = res.duration
+    assert durations[15] <= durations[8] * (1 + 1e-9)
+    assert durations[30] <= durations[15] * (1 + 1e-9)

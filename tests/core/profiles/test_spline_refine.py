@@ -299,7 +299,8 @@ def test_a_heat_quadrature_short_of_the_exact_heat_is_refined_not_stretched(rx90
     robot = m.robot(rx90)
     path, p = m.path, thermal_resource(robot, m, thermal)
     assert m.n_via == 7
-    coarse = spline_optimum(robot, path, thermal, p, SplineOptions(gauss_points=8))
+    # (at 30 knots, fixed: at the defaults the chain from 8 knots is optimal there, session 18)
+    coarse = spline_optimum(robot, path, thermal, p, SplineOptions(gauss_points=8, limit_bound_knots=0))
     assert coarse.status is SolveStatus.REPAIRED and refine.quadrature_short(coarse)
     assert coarse.info["gauss_chain"] == [8]  # a node count the caller chose is kept
     res = spline_optimum(robot, path, thermal, p, SplineOptions(limit_bound_knots=0))  # 30 knots

@@ -25,7 +25,7 @@ from .options import InfeasibleBudgetError, SolveStatus, SplineOptions, SplineRe
 from .problem import SplineProblem
 from .refine import spline_refined, spline_refinements
 from .solve import spline_optimum
-from .verify import dense_violation
+from .verify import dense_violation, exact_mean_squares
 
 __all__ = [
     "InfeasibleBudgetError",
@@ -34,6 +34,7 @@ __all__ = [
     "SplineProblem",
     "SplineResult",
     "dense_violation",
+    "exact_mean_squares",
     "spline_optimum",
     "spline_refined",
     "spline_refinements",

@@ -303,13 +303,15 @@ def refined_if_limit_bound(
     resource: np.ndarray | None,
     options: SplineOptions,
     result: SplineResult,
+    direct: bool = True,
 ) -> SplineResult:
     """``result`` (at ``options.knots``) refined to ``options.limit_bound_knots`` knots — one
     nested step, :func:`spline_refined` from that optimum — when it is ``optimal`` (limit-bound,
     :func:`limit_bound`, or thermally bound); the step is taken only if it is ``optimal`` and no
     longer, so the duration never increases and the status stays ``optimal`` (a step that is not
     ``optimal`` gives way to the solve at the target count from its own start,
-    :func:`_solved_directly`, on the same terms).
+    :func:`_solved_directly`, on the same terms, unless ``direct`` is false: the chains from
+    fewer knots that :func:`.solve._coarser_chain` tries share the caller's).
     ``info["knot_chain"]``: the knot counts solved (one entry: not refined); ``iterations``,
     ``evaluations``, ``info["slsqp_fallbacks"]`` count both solves, ``initial_duration`` is the
     first one's start. A time-optimal motion rides a limit with switches that a spline on few
@@ -329,10 +331,10 @@ def refined_if_limit_bound(
             refined.info.setdefault("gauss_chain", [refined.info.get("gauss_points")])  # its own rule
             result = _counting_both(result, refined)
             chain.append(target)
-        else:
-            direct = _solved_directly(robot, path, thermal, resource, step, result, refined)
-            if direct is not None:
-                result = direct
+        elif direct:
+            solved = _solved_directly(robot, path, thermal, resource, step, result, refined)
+            if solved is not None:
+                result = solved
                 chain.append(target)
     result.info["knot_chain"] = chain
     return result

@@ -41,40 +41,78 @@ def spline_optimum(
         raise InvalidInput(f"options: a SplineOptions, got {type(options).__name__}")
     opt = options or SplineOptions()
     _check_inputs(robot, path, thermal, resource, opt)
+    with single_threaded_blas():
+        return _chained(robot, path, thermal, resource, opt, direct=True)
+
+
+def _chained(robot, path, thermal, resource, opt: SplineOptions, direct: bool) -> SplineResult:
+    """The solve at ``opt.knots``, refined to ``limit_bound_knots`` when optimal (with the direct
+    solve there if the nested step fails and ``direct``), else the chain from fewer knots when it
+    does better (:func:`_coarser_chain`)."""
     # (the nested refinement builds on this module's solve: imported here, not at the top)
     from .refine import refined_if_limit_bound, refined_if_quadrature_short
 
-    with single_threaded_blas():
-        result = _spline_optimum(robot, path, thermal, resource, opt)
-        result = refined_if_quadrature_short(robot, path, thermal, resource, opt, result)
-        coarse = _coarser_if_not_optimal(robot, path, thermal, resource, opt, result)
-        if coarse is not None:
-            return coarse
-        return refined_if_limit_bound(robot, path, thermal, resource, opt, result)
+    result = _spline_optimum(robot, path, thermal, resource, opt)
+    result = refined_if_quadrature_short(robot, path, thermal, resource, opt, result)
+    result = refined_if_limit_bound(robot, path, thermal, resource, opt, result, direct=direct)
+    if not _short_of_target(result, opt):
+        return result
+    coarse = _coarser_chain(robot, path, thermal, resource, opt, result)
+    return result if coarse is None else coarse
 
 
-def _coarser_if_not_optimal(
+def _short_of_target(result: SplineResult, opt: SplineOptions) -> bool:
+    """Whether a result of the refining defaults (``limit_bound_knots`` > 0) is not ``optimal`` or
+    did not reach max(``limit_bound_knots``, ``knots``) knots."""
+    if opt.limit_bound_knots == 0:
+        return False
+    target = max(opt.limit_bound_knots, opt.knots)
+    return result.status is not SolveStatus.OPTIMAL or result.info["knot_chain"][-1] < target
+
+
+def _coarser_chain(
     robot, path, thermal, resource, opt: SplineOptions, result: SplineResult
 ) -> SplineResult | None:
-    """Where the solve at ``opt.knots`` is not ``optimal`` below the refinement's knot count, the
-    solve at half the knots refined to that count (:func:`spline_optimum` again), if it is
-    ``optimal`` and no longer; else None. An optimum at any count below ``limit_bound_knots`` is
-    refined to it, so a count whose own solve fails must not end longer than a coarser one: a
-    1e-3 rad J1 motion at 60 knots needed the SLSQP fallback, ended `repaired` (stretch
-    1 + 1.7e-9) at 0.0055058 s, where 30 knots give 0.0055051 s (review 18p, F5)."""
-    half = opt.knots // 2
-    if result.status is SolveStatus.OPTIMAL or opt.limit_bound_knots < opt.knots or half < 8:
+    """Where ``result`` is short of its target (:func:`_short_of_target`), the chain from
+    max(8, knots // 2) knots refined to that target, if it is ``optimal`` and shorter (no longer,
+    when ``result`` is not optimal; whatever its duration when ``result`` runs back along the path);
+    else None. Its counts include ``result``'s solve; ``info["not_optimal_at"]`` or
+    ``info["not_refined_at"]`` name the count that fell back.
+
+    An optimum below the target is refined to it, so a count whose own solve or refinement fails
+    must not end longer than a coarser one (reviews 18p F5, 19p F3 and 20p): a 1e-3 rad J1 motion
+    at 60 knots ended `repaired` 1.3e-4 longer than at 30; zig-zags at 15 knots `repaired`, 3–14 %
+    longer than at 8 and 30, where 15 had no coarser count (7 < 8); a cooling motion whose step
+    from 15 and 30 knots to 120 never moved kept 22.776 / 22.289 s where 8 knots reach 22.235 s;
+    a 240-knot solve that sat on its start for 300 iterations kept it, +49 % over 120 knots."""
+    n = max(8, opt.knots // 2)
+    if n >= opt.knots:
         return None
+    target = max(opt.limit_bound_knots, opt.knots)
     try:
-        coarse = spline_optimum(robot, path, thermal, resource, dataclasses.replace(opt, knots=half))
+        coarse = _chained(
+            robot, path, thermal, resource, dataclasses.replace(opt, knots=n, limit_bound_knots=target), False
+        )
     except InfeasibleBudgetError:
         return None
-    # (a law that runs back along the path is no profile at all, however short: review 19p)
-    runs_back = (result.info.get("dense_check") or {}).get("monotone", 0.0) > DENSE_MONOTONE_TOL
-    if coarse.status is not SolveStatus.OPTIMAL or (coarse.duration > result.duration and not runs_back):
+    if coarse.status is not SolveStatus.OPTIMAL:
         return None
-    coarse.info["not_optimal_at"] = opt.knots  # (its own solve there: result.status)
-    return coarse
+    if result.status is SolveStatus.OPTIMAL:
+        if coarse.duration >= result.duration:
+            return None
+        coarse.info["not_refined_at"] = opt.knots
+    else:
+        # (a law that runs back along the path is no profile at all, however short: review 19p)
+        runs_back = (result.info.get("dense_check") or {}).get("monotone", 0.0) > DENSE_MONOTONE_TOL
+        if coarse.duration > result.duration and not runs_back:
+            return None
+        coarse.info["not_optimal_at"] = opt.knots  # (its own solve there: result.status)
+    coarse.info["slsqp_fallbacks"] += result.info.get("slsqp_fallbacks", 0)
+    return dataclasses.replace(
+        coarse,
+        iterations=coarse.iterations + result.iterations,
+        evaluations=coarse.evaluations + result.evaluations,
+    )
 
 
 def _check_inputs(robot, path, thermal, resource, opt: SplineOptions) -> None:

@@ -29,6 +29,7 @@ __all__ = [
     "split_lambdas",
     "split_times",
     "exact_heat",
+    "exact_mean_squares",
 ]
 
 # Tolerances of the dense re-check: relative to the limit; for the heat, in seconds of budget
@@ -154,6 +155,20 @@ def exact_heat(
     return heat
 
 
+def exact_mean_squares(
+    robot: RobotModel, path: JointPath, law: SplineTimeLaw, cuts: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """The motion's mean squares (1/t_f)∫Γ² dt and (1/t_f)∫q̇² dt, each (n,), by the rule of
+    :func:`exact_heat` (eq. 1's I and V for the motion repeated alone)."""
+    cuts = split_times(path, law) if cuts is None else cuts
+    t, w = _heat_nodes(cuts)
+    sq_torque, sq_velocity = np.zeros(robot.n_joints), np.zeros(robot.n_joints)
+    for block, qd, tau, _ in _chunked_dynamics(robot, path, law, t):
+        sq_torque += w[block] @ (tau * tau)
+        sq_velocity += w[block] @ (qd * qd)
+    return sq_torque / law.duration, sq_velocity / law.duration
+
+
 def _heat_sum(thermal: ThermalModel, w: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
     """Σ_p w_p (AΓ_p² + Bq̇_p²) (m,) for samples q̇, Γ (N, n) with weights w (N,)."""
     return thermal.A @ (w @ (tau * tau)) + thermal.B @ (w @ (qd * qd))
@@ -199,35 +214,28 @@ def dense_violation(
         r_v, r_t = np.abs(qd) / robot.velocity_limit - 1, np.abs(tau) / robot.peak_torque - 1
         vel, torque = max(vel, float(np.max(r_v))), max(torque, float(np.max(r_t)))
         g = slice(0, max(0, min(block.stop, n_grid) - block.start))  # the block's grid samples
-        for r, on in ((r_v, velocity_limits), (r_t, torque_limits)):
+        for family, (r, on) in enumerate(((r_v, velocity_limits), (r_t, torque_limits))):
             if on:
-                peaks.append(_grid_peaks(t_lim[block][g], r[g], dt))
+                lo, hi = _grid_peaks(t_lim[block][g], r[g])
+                peaks.append((lo, hi, np.full(lo.size, family)))
         if heat is not None and block.stop > nl:
             k = max(block.start, nl) - block.start  # the block's first heat node
             heat += _heat_sum(thermal, w[block.start + k - nl : block.stop - nl], qd[k:], tau[k:])
-    # A limit's peak narrower than a few dt falls between the samples (a review: J1 at +1.1e-4 of
-    # its peak torque 0.5 ms from the nearest sample, the samples −1.2e-6): each near-limit local
-    # maximum of the grid is refined by two parabolic steps, each evaluated exactly.
-    t_peak = np.concatenate(peaks) if peaks else np.zeros(0)
-    for step in (dt / 16, 0.0):
-        if t_peak.size == 0:
-            break
-        t_eval = np.clip(np.concatenate([t_peak - step, t_peak, t_peak + step]) if step else t_peak, 0.0, t_f)
-        qd, tau, ld = _dynamics(robot, path, law, t_eval)
-        least = min(least, float(np.min(ld)))
-        r_v, r_t = np.abs(qd) / robot.velocity_limit - 1, np.abs(tau) / robot.peak_torque - 1
-        if velocity_limits:
-            vel = max(vel, float(np.max(r_v)))
-        if torque_limits:
-            torque = max(torque, float(np.max(r_t)))
-        if step:
-            t_peak = np.concatenate(
-                [
-                    _vertex(t_peak, step, r.reshape(3, t_peak.size, -1))
-                    for r, on in ((r_v, velocity_limits), (r_t, torque_limits))
-                    if on
-                ]
-            )
+    # A limit's peak narrower than a few dt falls between the samples (review 19p: J1 +1.1e-4 of its
+    # peak torque 0.5 ms from the nearest sample, the samples −1.2e-6), and a knot among the samples
+    # puts a kink beside it (review 20p: a parabola's vertex 0.27 ms off the peak, the repaired law
+    # +3.0e-5 over): each near-limit local maximum of the grid is searched for on nested grids
+    # between its two neighbours, then evaluated by RNEA.
+    if peaks:
+        lo, hi, family = (np.concatenate(x) for x in zip(*peaks, strict=True))
+        if lo.size:
+            t_best = _nested_grid_maxima(robot, path, law, lo, hi, family, coefficients)
+            qd, tau, ld = _dynamics(robot, path, law, t_best)
+            least = min(least, float(np.min(ld)))
+            if velocity_limits:
+                vel = max(vel, float(np.max(np.abs(qd) / robot.velocity_limit - 1)))
+            if torque_limits:
+                torque = max(torque, float(np.max(np.abs(tau) / robot.peak_torque - 1)))
     out = {}
     # λ̇ ≥ 0 (the law never runs back along the path), as −min λ̇·t_f: on the limit times, at
     # the heat nodes and at each piece's exact interior minimum (a dip at a rest end can be
@@ -266,34 +274,48 @@ _PEAK_WINDOW = 0.02
 # Below this curvature (relative, per sample spacing²) three samples are a plateau, not a peak: a
 # ratio riding its limit is flat to ~1e-16, the narrowest peaks seen curve by 1e-4 … 1e-2.
 _FLAT = 1e-12
+# The nested grids of :func:`_nested_grid_maxima`.
+_PEAK_POINTS = 17
+_PEAK_LEVELS = 4
 
 
-def _grid_peaks(t: np.ndarray, r: np.ndarray, dt: float) -> np.ndarray:
-    """Times (K,) of the parabola vertices through each interior local maximum of ``r`` (N, n),
-    sampled at the evenly spaced ``t`` (N,), within :data:`_PEAK_WINDOW` of its limit (r ≥ −window),
-    each inside its two neighbours."""
+def _grid_peaks(t: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Brackets (lo, hi), each (K,), of the interior local maxima of ``r`` (N, n) sampled at ``t``
+    (N,) within :data:`_PEAK_WINDOW` of its limit (r ≥ −window): each sample's two neighbours,
+    one bracket per sample whichever its columns."""
     if t.size < 3:
-        return np.zeros(0)
+        return np.zeros(0), np.zeros(0)
     mid, left, right = r[1:-1], r[:-2], r[2:]
-    # (a plateau — a cruise at the velocity limit — has its vertex at its samples: nothing to refine)
+    # (a plateau — a cruise at the velocity limit — has its maximum at its samples: nothing to refine)
     curved = left - 2 * mid + right < -_FLAT
-    i, j = np.nonzero((mid >= left) & (mid >= right) & (mid > -_PEAK_WINDOW) & curved)
-    return t[1:-1][i] + _vertex_shift(left[i, j], mid[i, j], right[i, j]) * dt
+    peak = ((mid >= left) & (mid >= right) & (mid > -_PEAK_WINDOW) & curved).any(axis=1)
+    i = np.flatnonzero(peak)
+    return t[i], t[i + 2]
 
 
-def _vertex(t: np.ndarray, step: float, r: np.ndarray) -> np.ndarray:
-    """The parabola vertex (K·n,) through r at t − step, t, t + step for each time (K,) and column
-    of ``r`` (3, K, n), within [t − step, t + step]."""
-    return (t[:, None] + _vertex_shift(r[0], r[1], r[2]) * step).ravel()
-
-
-def _vertex_shift(left: np.ndarray, mid: np.ndarray, right: np.ndarray) -> np.ndarray:
-    """The vertex of the parabola through values at −1, 0, +1 (in steps), within [−1, 1]; 0 where
-    it opens upward or is flat (no maximum between)."""
-    curv = left - 2 * mid + right
-    with np.errstate(divide="ignore", invalid="ignore"):
-        shift = np.where(curv < 0, 0.5 * (left - right) / curv, 0.0)
-    return np.clip(shift, -1.0, 1.0)
+def _nested_grid_maxima(
+    robot: RobotModel, path: JointPath, law: SplineTimeLaw, lo, hi, family, coefficients=None
+) -> np.ndarray:
+    """The time (K,) of the largest velocity (family 0) or torque (family 1) ratio over the joints in
+    each bracket [lo, hi] (K,): :data:`_PEAK_LEVELS` nested grids of :data:`_PEAK_POINTS` points,
+    each around the best point of the one before, ± its spacing. A grid search assumes nothing of
+    the ratio's shape between knots (a kink at a knot, two joints' peaks in one bracket): the last
+    spacing, 2·dt / 16⁴ (30 ns at 1 ms), leaves a smooth peak ~1e-11 above its best point (at the
+    ratio curvature 0.1 ms⁻² of the narrowest peaks seen). Evaluated with ``coefficients`` when given
+    (see :func:`dense_violation`)."""
+    frac = np.linspace(0.0, 1.0, _PEAK_POINTS)
+    rows = np.arange(lo.size)
+    t_f = law.duration
+    best = lo
+    for _ in range(_PEAK_LEVELS):
+        t = np.clip(lo[:, None] + (hi - lo)[:, None] * frac, 0.0, t_f)  # (K, P)
+        qd, tau, _ = _dynamics(robot, path, law, t.ravel(), coefficients)
+        r_v = np.max(np.abs(qd) / robot.velocity_limit, axis=1).reshape(t.shape)
+        r_t = np.max(np.abs(tau) / robot.peak_torque, axis=1).reshape(t.shape)
+        best = t[rows, np.argmax(np.where(family[:, None] == 0, r_v, r_t), axis=1)]
+        step = (hi - lo) / (_PEAK_POINTS - 1)
+        lo, hi = np.maximum(best - step, 0.0), np.minimum(best + step, t_f)
+    return best
 
 
 def _dense_ok(violation: dict[str, float], t_f: float) -> bool:
