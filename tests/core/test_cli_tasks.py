@@ -138,6 +138,13 @@ def test_t_max_below_the_floor_or_not_finite_exits_2(value):
         assert r.returncode == 2 and "--t-max" in r.stderr and "Traceback" not in r.stderr
 
 
+@pytest.mark.parametrize("flag", [["--penalty", "quadratic"], ["--solver", "cobyla"], ["--no-baseline"]])
+def test_a_flag_that_does_not_apply_to_uniform_exits_2(flag):
+    """Review 20, L3: --penalty, --solver and --no-baseline exited 0 with --method uniform, changing nothing."""
+    r = _run("optimize", "--task", "simple", "--method", "uniform", *flag)
+    assert r.returncode == 2 and flag[0] in r.stderr and "uniform" in r.stderr and "Traceback" not in r.stderr
+
+
 def test_export_into_a_missing_directory_fails_before_the_run(tmp_path):
     # load_unload with 5000 cycles would run for many minutes: failing fast shows no run started.
     stem = tmp_path / "missing" / "result"

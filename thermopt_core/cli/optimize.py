@@ -35,8 +35,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         "on the measured constraints; --penalty and --solver do not apply). bzb and two-level "
         "run the uniform derating first and never end slower than it",
     )
-    p.add_argument("--penalty", choices=PENALTIES, default="augmented-lagrangian")
-    p.add_argument("--solver", choices=SOLVERS, default="newuoa")
+    p.add_argument(
+        "--penalty", choices=PENALTIES, default=None, help="bzb / two-level (default augmented-lagrangian)"
+    )
+    p.add_argument("--solver", choices=SOLVERS, default=None, help="bzb / two-level (default newuoa)")
     p.add_argument(
         "--confidence",
         type=float,
@@ -111,6 +113,19 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--start-refinements: must be >= 0, got {args.start_refinements}")
     if not (args.confidence == 0.0 or 0.5 <= args.confidence < 1.0):
         raise UsageError(f"--confidence: 0 (the point estimate) or in [0.5, 1), got {args.confidence}")
+    if args.method == "uniform":
+        # (a flag that changes nothing must not read as if it did: review 20, L3)
+        for flag, given in (
+            ("--penalty", args.penalty),
+            ("--solver", args.solver),
+            ("--no-baseline", args.no_baseline),
+        ):
+            if given:
+                raise UsageError(
+                    f"{flag}: does not apply to --method uniform (one factor, a bracketing search)"
+                )
+    args.penalty = args.penalty or "augmented-lagrangian"
+    args.solver = args.solver or "newuoa"
     export = export_paths(args.export) if args.export is not None else None
     task = task_from_name_or_file(args.task)
     thermal = thermal_with_t_max(default_thermal_model(), args.t_max)
