@@ -23,7 +23,11 @@ waits at their mean; at ``--confidence 0`` (default) its point estimate, at 0.95
   ``CycleModel``, ``--grid`` Chebyshev–Lobatto nodes, PCHIP), SLSQP on them from ``_paper_fk``'s
   three starts and five random ones, then a common shift of the resources bisected on noiseless
   cell cycles until the thermal bound on the measured traces is in [T_max − 2e-3 K, T_max] with no
-  limit exceeded.
+  limit exceeded. A "ceiling" of the tables' method, not a bound on every allocation: the tables
+  are interpolated, and a cell-in-the-loop two-level run can end a little faster (review 20:
+  7.304–7.308 s on a hand-written J4/J6 spin task against this figure's 7.324 s, +2.7–2.9 % over
+  uniform instead of +2.29 %, inside every limit in 200-cycle re-runs); read the gap between a
+  run and it to ~0.5 %.
 * ``--catalogue``: the same with the planner's own catalogue robot (``default_rx90``) and the true
   part masses (what the identification converges to); a motion whose true peak torque the
   catalogue under-reads gets its limit margin raised and the tables are rebuilt (≤ 4 rounds).
