@@ -282,15 +282,21 @@ _PEAK_LEVELS = 4
 def _grid_peaks(t: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Brackets (lo, hi), each (K,), of the interior local maxima of ``r`` (N, n) sampled at ``t``
     (N,) within :data:`_PEAK_WINDOW` of its limit (r ≥ −window): each sample's two neighbours,
-    one bracket per sample whichever its columns."""
-    if t.size < 3:
+    one bracket per sample whichever its columns; and the first and last intervals when a sample
+    of theirs is within the window (a peak there has no sample beyond it)."""
+    if t.size < 2:
         return np.zeros(0), np.zeros(0)
     mid, left, right = r[1:-1], r[:-2], r[2:]
     # (a plateau — a cruise at the velocity limit — has its maximum at its samples: nothing to refine)
     curved = left - 2 * mid + right < -_FLAT
     peak = ((mid >= left) & (mid >= right) & (mid > -_PEAK_WINDOW) & curved).any(axis=1)
     i = np.flatnonzero(peak)
-    return t[i], t[i + 2]
+    lo, hi = [t[i]], [t[i + 2]]
+    for a in {0, t.size - 2}:
+        if max(r[a].max(), r[a + 1].max()) > -_PEAK_WINDOW:
+            lo.append(t[a : a + 1])
+            hi.append(t[a + 1 : a + 2])
+    return np.concatenate(lo), np.concatenate(hi)
 
 
 def _nested_grid_maxima(
