@@ -140,7 +140,7 @@ def test_t_max_below_the_floor_or_not_finite_exits_2(value):
 
 @pytest.mark.parametrize("flag", [["--penalty", "quadratic"], ["--solver", "cobyla"], ["--no-baseline"]])
 def test_a_flag_that_does_not_apply_to_uniform_exits_2(flag):
-    """Review 20, L3: --penalty, --solver and --no-baseline exited 0 with --method uniform, changing nothing."""
+    """Review 20, L3: --penalty, --solver, --no-baseline exited 0 with --method uniform, changing nothing."""
     r = _run("optimize", "--task", "simple", "--method", "uniform", *flag)
     assert r.returncode == 2 and flag[0] in r.stderr and "uniform" in r.stderr and "Traceback" not in r.stderr
 

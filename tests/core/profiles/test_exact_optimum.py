@@ -531,3 +531,27 @@ def test_fifteen_knots_fall_back_to_the_chain_from_eight(thermal):
         durations[n] = res.duration
     assert durations[15] <= durations[8] * (1 + 1e-9)
     assert durations[30] <= durations[15] * (1 + 1e-9)
+
+
+def test_a_repaired_result_at_the_least_count_is_refined_too(thermal):
+    """Review 20q, M1: at 8 knots (no coarser count) the solver's optimum, stretched 1 + 7.8e-5 by the
+    dense check, stayed `repaired` at 0.542463 s, 39 % longer than the 0.389402 s `optimal` at 15 and 30
+    knots: only `optimal` results were refined to 120 knots. A repaired law is a feasible start too."""
+    from thermopt_core.robot import default_rx90
+
+    robot = default_rx90()
+    e, a = np.eye(6), np.array([0.4, -0.5, -1.5, -0.3, -0.9, 0.5])
+    path = ViaPointPath(
+        np.array([a + (0.1 * (e[2] - 0.8 * e[4]) if k % 2 else 0) * (1 + 0.13 * k) for k in range(6)])
+    )
+    p = thermal_resource(robot, _motion_of(path), thermal)
+    fixed = spline_optimum(
+        robot, path, thermal, p, SplineOptions(knots=8, zero_end_acceleration=True, limit_bound_knots=0)
+    )
+    assert fixed.status is SolveStatus.REPAIRED  # the premise: the 8-knot solve itself is repaired
+    res = spline_optimum(robot, path, thermal, p, SplineOptions(knots=8, zero_end_acceleration=True))
+    assert res.status is SolveStatus.OPTIMAL and res.info["knot_chain"] == [8, 120]
+    assert res.duration < fixed.duration * 0.8
+    fifteen = spline_optimum(robot, path, thermal, p, SplineOptions(knots=15, zero_end_acceleration=True))
+    assert res.duration <= fifteen.duration * (1 + 1e-9)
+    assert worst(verify(robot, path, thermal, res.profile.time_law, p)) <= 1e-9

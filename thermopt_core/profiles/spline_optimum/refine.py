@@ -322,8 +322,11 @@ def refined_if_limit_bound(
     target = options.limit_bound_knots
     # Thermally bound optima too: a budget barely met, the 30-knot optimum touched it and stayed at
     # 30 knots while the slower 15-knot one, inside it, was refined past it (t_f rose from 15 to
-    # 30 knots by up to 0.17 %, review 18p). The step is kept only where it is faster.
-    if target > options.knots and result.status is SolveStatus.OPTIMAL:
+    # 30 knots by up to 0.17 %, review 18p). The step is kept only where it is faster. A repaired
+    # result (the solver's optimum, stretched to pass the dense check) is a feasible start too: at 8
+    # knots, with no coarser count to fall back to, zig-zags stayed `repaired` 6–39 % longer than at
+    # 15 knots (review 20q).
+    if target > options.knots and result.status in (SolveStatus.OPTIMAL, SolveStatus.REPAIRED):
         tol = min(options.tol, _STEP_TOL)
         step = dataclasses.replace(options, knots=target, limit_bound_knots=0, tol=tol)
         refined = _refined(robot, path, thermal, resource, step, result, False)

@@ -61,6 +61,22 @@ def _chained(robot, path, thermal, resource, opt: SplineOptions, direct: bool) -
     return result if coarse is None else coarse
 
 
+def _tried(result: SplineResult, coarse: SplineResult) -> SplineResult:
+    """``result`` with the counts of a coarser chain tried and not kept (``info["coarser_tried"]``:
+    its knot chain, duration and status), so that the work a solve reports is all it did."""
+    result.info["coarser_tried"] = {
+        "knot_chain": coarse.info.get("knot_chain"),
+        "duration": coarse.duration,
+        "status": coarse.status.value,
+    }
+    result.info["slsqp_fallbacks"] += coarse.info.get("slsqp_fallbacks", 0)
+    return dataclasses.replace(
+        result,
+        iterations=result.iterations + coarse.iterations,
+        evaluations=result.evaluations + coarse.evaluations,
+    )
+
+
 def _short_of_target(result: SplineResult, opt: SplineOptions) -> bool:
     """Whether a result of the refining defaults (``limit_bound_knots`` > 0) is not ``optimal`` or
     did not reach max(``limit_bound_knots``, ``knots``) knots."""
@@ -76,8 +92,9 @@ def _coarser_chain(
     """Where ``result`` is short of its target (:func:`_short_of_target`), the chain from
     max(8, knots // 2) knots refined to that target, if it is ``optimal`` and shorter (no longer,
     when ``result`` is not optimal; whatever its duration when ``result`` runs back along the path);
-    else None. Its counts include ``result``'s solve; ``info["not_optimal_at"]`` or
-    ``info["not_refined_at"]`` name the count that fell back.
+    else None, or ``result`` with the chain's counts when one was solved and not kept (:func:`_tried`).
+    Its counts include ``result``'s solve; ``info["not_optimal_at"]`` or ``info["not_refined_at"]``
+    name the count that fell back.
 
     An optimum below the target is refined to it, so a count whose own solve or refinement fails
     must not end longer than a coarser one (reviews 18p F5, 19p F3 and 20p): a 1e-3 rad J1 motion
@@ -96,16 +113,16 @@ def _coarser_chain(
     except InfeasibleBudgetError:
         return None
     if coarse.status is not SolveStatus.OPTIMAL:
-        return None
+        return _tried(result, coarse)
     if result.status is SolveStatus.OPTIMAL:
         if coarse.duration >= result.duration:
-            return None
+            return _tried(result, coarse)
         coarse.info["not_refined_at"] = opt.knots
     else:
         # (a law that runs back along the path is no profile at all, however short: review 19p)
         runs_back = (result.info.get("dense_check") or {}).get("monotone", 0.0) > DENSE_MONOTONE_TOL
         if coarse.duration > result.duration and not runs_back:
-            return None
+            return _tried(result, coarse)
         coarse.info["not_optimal_at"] = opt.knots  # (its own solve there: result.status)
     coarse.info["slsqp_fallbacks"] += result.info.get("slsqp_fallbacks", 0)
     return dataclasses.replace(

@@ -209,14 +209,19 @@ def dense_violation(
     heat = np.zeros(thermal.n_points) if thermal is not None else None
     peaks = []  # the grid's local maxima near a limit, refined below
     samples = np.concatenate([t_lim, t_heat])
+    seam = None  # the previous block's last two grid samples (t, r_v, r_t): a peak at a seam
     for block, qd, tau, ld in _chunked_dynamics(robot, path, law, samples, coefficients):
         least = min(least, float(np.min(ld)))
         r_v, r_t = np.abs(qd) / robot.velocity_limit - 1, np.abs(tau) / robot.peak_torque - 1
         vel, torque = max(vel, float(np.max(r_v))), max(torque, float(np.max(r_t)))
         g = slice(0, max(0, min(block.stop, n_grid) - block.start))  # the block's grid samples
-        for family, (r, on) in enumerate(((r_v, velocity_limits), (r_t, torque_limits))):
+        grid = (t_lim[block][g], r_v[g], r_t[g])
+        if seam is not None:
+            grid = tuple(np.concatenate([a, b]) for a, b in zip(seam, grid, strict=True))
+        seam = tuple(x[-2:] for x in grid)
+        for family, (r, on) in enumerate(((grid[1], velocity_limits), (grid[2], torque_limits))):
             if on:
-                lo, hi = _grid_peaks(t_lim[block][g], r[g])
+                lo, hi = _grid_peaks(grid[0], r)
                 peaks.append((lo, hi, np.full(lo.size, family)))
         if heat is not None and block.stop > nl:
             k = max(block.start, nl) - block.start  # the block's first heat node
@@ -276,7 +281,7 @@ _PEAK_WINDOW = 0.02
 _FLAT = 1e-12
 # The nested grids of :func:`_nested_grid_maxima`.
 _PEAK_POINTS = 17
-_PEAK_LEVELS = 4
+_PEAK_LEVELS = 5
 
 
 def _grid_peaks(t: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -304,10 +309,11 @@ def _nested_grid_maxima(
 ) -> np.ndarray:
     """The time (K,) of the largest velocity (family 0) or torque (family 1) ratio over the joints in
     each bracket [lo, hi] (K,): :data:`_PEAK_LEVELS` nested grids of :data:`_PEAK_POINTS` points,
-    each around the best point of the one before, ± its spacing. A grid search assumes nothing of
-    the ratio's shape between knots (a kink at a knot, two joints' peaks in one bracket): the last
-    spacing, 2·dt / 16⁴ (30 ns at 1 ms), leaves a smooth peak ~1e-11 above its best point (at the
-    ratio curvature 0.1 ms⁻² of the narrowest peaks seen). Evaluated with ``coefficients`` when given
+    each around the best point of the one before, ± its spacing (so each bracket is 1/8 of the one
+    before). A grid search assumes nothing of the ratio's shape between knots (a kink at a knot,
+    two joints' peaks in one bracket): the last spacing, dt / 8⁵ (31 ns at 1 ms), leaves a smooth
+    peak ~1e-11 above its best point (at the ratio curvature 0.1 ms⁻² of the narrowest peaks seen;
+    4 levels, 244 ns, left 7.5e-10, review 20q). Evaluated with ``coefficients`` when given
     (see :func:`dense_violation`)."""
     frac = np.linspace(0.0, 1.0, _PEAK_POINTS)
     rows = np.arange(lo.size)
