@@ -491,9 +491,10 @@ def test_a_repaired_law_is_inside_at_a_peak_beside_a_knot(thermal):
     robot = default_rx90(Payload.point_mass(11.0))
     path = _zig_zag(np.eye(6)[3] - np.eye(6)[5], 0.15, 5)
     p = thermal_resource(robot, _motion_of(path), thermal)
-    res = spline_optimum(robot, path, thermal, p, SplineOptions(knots=8, zero_end_acceleration=True))
-    if res.status is SolveStatus.REPAIRED:
-        assert res.stretch > 1.0
+    # (at 8 knots fixed: at the defaults that optimum is now refined to 120 knots, not repaired)
+    opt = SplineOptions(knots=8, zero_end_acceleration=True, limit_bound_knots=0)
+    res = spline_optimum(robot, path, thermal, p, opt)
+    assert res.status is SolveStatus.REPAIRED and res.stretch > 1.0
     v = verify(robot, path, thermal, res.profile.time_law, p)
     assert v["torque"] <= 1e-6 and worst(v) <= 1e-6, v
     # the law on a 2 µs grid around the peak the review found (J4, t ≈ 0.0578 s)

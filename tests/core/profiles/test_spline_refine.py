@@ -277,8 +277,7 @@ def test_a_nested_step_that_stalls_gives_way_to_the_direct_solve(thermal):
     assert res.duration == pytest.approx(direct.duration, rel=1e-9)
     assert worst(verify(robot, path, thermal, res.profile.time_law, p)) <= 1e-9
     assert res.iterations > coarse.iterations + direct.iterations  # all three solves counted
-    if "nested_step" in res.info:  # (the nested step is what stalled; say what it ended at)
-        assert res.info["nested_step"]["status"] != "optimal"
+    assert res.info["nested_step"]["status"] != "optimal"  # what the nested step that stalled ended at
 
 
 def test_the_refinement_target_is_checked():

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import enum
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Literal
 
 import numpy as np
@@ -150,3 +150,15 @@ class SplineResult:
     def repaired(self) -> bool:
         """Whether time was stretched after the solver to make the profile feasible."""
         return self.stretch != 1.0
+
+    def counting(self, *others: SplineResult) -> SplineResult:
+        """This result with the iterations, evaluations and SLSQP fallbacks of the solves ``others``
+        added (a chain of solves reports all the work it did)."""
+        self.info["slsqp_fallbacks"] = self.info.get("slsqp_fallbacks", 0) + sum(
+            o.info.get("slsqp_fallbacks", 0) for o in others
+        )
+        return replace(
+            self,
+            iterations=self.iterations + sum(o.iterations for o in others),
+            evaluations=self.evaluations + sum(o.evaluations for o in others),
+        )

@@ -269,13 +269,7 @@ def spline_refinements(
 def _counting_both(first: SplineResult, later: SplineResult) -> SplineResult:
     """``later``, a re-solve started from ``first``, with the counts of both solves (iterations,
     evaluations, SLSQP fallbacks) and the first one's initial duration."""
-    later.info["slsqp_fallbacks"] += first.info["slsqp_fallbacks"]
-    return dataclasses.replace(
-        later,
-        iterations=first.iterations + later.iterations,
-        evaluations=first.evaluations + later.evaluations,
-        initial_duration=first.initial_duration,
-    )
+    return dataclasses.replace(later.counting(first), initial_duration=first.initial_duration)
 
 
 # The refined step's stopping tolerance on t_f: every count below the target ends at the target's
@@ -362,12 +356,7 @@ def _solved_directly(
         return None
     direct.info.setdefault("gauss_chain", [direct.info.get("gauss_points")])
     direct.info["nested_step"] = {"duration": nested.duration, "status": nested.status.value}
-    direct.info["slsqp_fallbacks"] += nested.info.get("slsqp_fallbacks", 0)
-    return dataclasses.replace(
-        _counting_both(result, direct),
-        iterations=result.iterations + nested.iterations + direct.iterations,
-        evaluations=result.evaluations + nested.evaluations + direct.evaluations,
-    )
+    return dataclasses.replace(direct.counting(result, nested), initial_duration=result.initial_duration)
 
 
 # The Gauss nodes per piece of the finer heat quadratures tried in turn (SplineOptions allows 32).

@@ -69,12 +69,7 @@ def _tried(result: SplineResult, coarse: SplineResult) -> SplineResult:
         "duration": coarse.duration,
         "status": coarse.status.value,
     }
-    result.info["slsqp_fallbacks"] += coarse.info.get("slsqp_fallbacks", 0)
-    return dataclasses.replace(
-        result,
-        iterations=result.iterations + coarse.iterations,
-        evaluations=result.evaluations + coarse.evaluations,
-    )
+    return result.counting(coarse)
 
 
 def _short_of_target(result: SplineResult, opt: SplineOptions) -> bool:
@@ -124,12 +119,7 @@ def _coarser_chain(
         if coarse.duration > result.duration and not runs_back:
             return _tried(result, coarse)
         coarse.info["not_optimal_at"] = opt.knots  # (its own solve there: result.status)
-    coarse.info["slsqp_fallbacks"] += result.info.get("slsqp_fallbacks", 0)
-    return dataclasses.replace(
-        coarse,
-        iterations=coarse.iterations + result.iterations,
-        evaluations=coarse.evaluations + result.evaluations,
-    )
+    return coarse.counting(result)
 
 
 def _check_inputs(robot, path, thermal, resource, opt: SplineOptions) -> None:

@@ -100,13 +100,22 @@ def _dynamics(robot: RobotModel, path: JointPath, law: SplineTimeLaw, t: np.ndar
     # λ̇ ≥ 0: q̇ has the sign of Q' (at the rest ends λ̇ is 0 up to rounding, of either sign).
     friction = robot.viscous * qd + robot.coulomb * np.sign(s.dq)
     if coefficients is None:
-        qdd = s.ddq * (ld * ld)[:, None] + s.dq * ldd[:, None]
-        return qd, robot.rnea(s.q, qd, qdd) + friction, ld
+        return qd, _rigid_by_rnea(robot, s, ld, ldd) + friction, ld
+    return qd, _rigid_by_interpolant(robot, coefficients, lam, ld, ldd) + friction, ld
+
+
+def _rigid_by_rnea(robot: RobotModel, s, ld: np.ndarray, ldd: np.ndarray) -> np.ndarray:
+    """M(q)q̈ + N(q, q̇)q̇ + G(q) (N, n) at path samples ``s`` with λ̇, λ̈ (N,), by RNEA."""
+    return robot.rnea(s.q, s.dq * ld[:, None], s.ddq * (ld * ld)[:, None] + s.dq * ldd[:, None])
+
+
+def _rigid_by_interpolant(robot: RobotModel, coefficients, lam, ld, ldd) -> np.ndarray:
+    """m λ̈ + c λ̇² + g (eq. 37, N × n) from ``coefficients.values_at(λ)``."""
     v, n = coefficients.values_at(lam), robot.n_joints
     rigid = v[:n] * ldd
     rigid += v[n : 2 * n] * (ld * ld)
     rigid += v[2 * n :]
-    return qd, rigid.T + friction, ld
+    return rigid.T
 
 
 # Samples per RNEA pass of the dense re-check: a motion of hours (a resource far below zero asks
@@ -147,12 +156,8 @@ def exact_heat(
     cuts: np.ndarray | None = None,
 ) -> np.ndarray:
     """T(M) (K·s) per thermal point, (m,), exact up to rounding (see the module)."""
-    cuts = split_times(path, law) if cuts is None else cuts
-    t, w = _heat_nodes(cuts)
-    heat = np.zeros(thermal.n_points)
-    for block, qd, tau, _ in _chunked_dynamics(robot, path, law, t):
-        heat += _heat_sum(thermal, w[block], qd, tau)
-    return heat
+    sq_torque, sq_velocity = _square_integrals(robot, path, law, cuts)
+    return thermal.A @ sq_torque + thermal.B @ sq_velocity
 
 
 def exact_mean_squares(
@@ -160,13 +165,20 @@ def exact_mean_squares(
 ) -> tuple[np.ndarray, np.ndarray]:
     """The motion's mean squares (1/t_f)∫Γ² dt and (1/t_f)∫q̇² dt, each (n,), by the rule of
     :func:`exact_heat` (eq. 1's I and V for the motion repeated alone)."""
+    sq_torque, sq_velocity = _square_integrals(robot, path, law, cuts)
+    return sq_torque / law.duration, sq_velocity / law.duration
+
+
+def _square_integrals(robot, path, law, cuts=None) -> tuple[np.ndarray, np.ndarray]:
+    """∫Γ² dt and ∫q̇² dt (n,) each, by RNEA on :func:`_heat_nodes` between ``cuts``
+    (:func:`split_times` if None)."""
     cuts = split_times(path, law) if cuts is None else cuts
     t, w = _heat_nodes(cuts)
     sq_torque, sq_velocity = np.zeros(robot.n_joints), np.zeros(robot.n_joints)
     for block, qd, tau, _ in _chunked_dynamics(robot, path, law, t):
         sq_torque += w[block] @ (tau * tau)
         sq_velocity += w[block] @ (qd * qd)
-    return sq_torque / law.duration, sq_velocity / law.duration
+    return sq_torque, sq_velocity
 
 
 def _heat_sum(thermal: ThermalModel, w: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
@@ -266,10 +278,8 @@ def _interpolant_agrees(robot: RobotModel, path: JointPath, law: SplineTimeLaw, 
     times = np.asarray(law.times)
     lam, ld, ldd = law.evaluate((times[:-1] + times[1:]) / 2)
     lam = np.clip(lam, 0, 1)
-    s = path.sample(lam)
-    by_rnea = robot.rnea(s.q, s.dq * ld[:, None], s.ddq * (ld * ld)[:, None] + s.dq * ldd[:, None])
-    v, n = coefficients.values_at(lam), robot.n_joints
-    by_interpolant = (v[:n] * ldd + v[n : 2 * n] * (ld * ld) + v[2 * n :]).T
+    by_rnea = _rigid_by_rnea(robot, path.sample(lam), ld, ldd)
+    by_interpolant = _rigid_by_interpolant(robot, coefficients, lam, ld, ldd)
     return bool(np.max(np.abs(by_interpolant - by_rnea) / robot.peak_torque) <= _INTERPOLANT_TOL)
 
 
