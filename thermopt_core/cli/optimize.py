@@ -104,6 +104,24 @@ def export_paths(stem: Path) -> tuple[Path, Path]:
     return paths
 
 
+def confidence_cost_line(cost: dict) -> str:
+    """The result's :class:`~thermopt_core.optimize.confidence_cost.ConfidenceCost` in one line."""
+
+    def pct(v) -> str:
+        return "—" if v is None else f"{100 * v:+.1f} %"
+
+    def sec(v) -> str:
+        return "no point inside every limit" if v is None else f"{v:.3f} s"
+
+    return (
+        f"confidence {100 * cost['confidence']:.0f} % costs {pct(cost['cost'])} of cycle time against "
+        f"eq. 1's point estimate (the band's width {pct(cost['band_cost'])}, "
+        f"eq. 1's bias {pct(cost['bias_cost'])}; "
+        f"corrected model from the answer: {sec(cost['at_confidence_s'])} at the confidence, "
+        f"{sec(cost['at_centre_s'])} at the centre, {sec(cost['at_point_estimate_s'])} at the point estimate)"
+    )
+
+
 def run(args: argparse.Namespace) -> int:
     if args.max_cycles < 6:
         raise UsageError(
@@ -229,6 +247,9 @@ def run(args: argparse.Namespace) -> int:
                 )
             )
         )
+    cost = result.confidence_cost
+    if cost is not None:
+        print("  " + confidence_cost_line(cost))
     if result.true_stabilized_temperature_c is not None:
         print(
             "  true stabilised °C "

@@ -203,10 +203,12 @@ class ModifierAdaptation:
         x: np.ndarray,
         margin: np.ndarray,
         evaluations: int,
+        exact: bool = True,
     ) -> np.ndarray:
         """The corrected model's optimum near x, each constraint ``margin`` inside its limit,
         on the problem's search model, with at most ``evaluations`` predictions (the problem's
-        ``search_evaluations`` when it has a cheap model).
+        ``search_evaluations`` when it has a cheap model); ``exact``: a point the cheap model put
+        inside and the exact one does not is searched again on the exact one.
 
         COBYLA sees the constraints itself, so from a point the offset says is infeasible it
         returns to the boundary instead of trading a small violation against time, as a
@@ -215,7 +217,7 @@ class ModifierAdaptation:
         model = problem.search_model()
         budget = problem.search_evaluations or min(problem.model_start_evaluations, evaluations)
         y = self._search(problem, model, x, margin, budget, rho_begin=0.05)
-        if problem.search_evaluations is not None:
+        if exact and problem.search_evaluations is not None:
             # Searched on a cheap model (interpolated tables): the exact model has the last
             # word, and a short search on it from there removes what the interpolation missed.
             _, c = self.corrected(problem, y)

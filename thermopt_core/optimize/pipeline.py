@@ -186,6 +186,7 @@ class TaskOptimisation:
                 "predicted_lower_c",
                 "predicted_upper_c",
                 "best_cycle",
+                "confidence_cost",
             ):
                 setattr(r, name, getattr(u, name))
             key = self.uniform.best_key

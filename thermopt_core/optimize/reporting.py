@@ -8,10 +8,13 @@ Split from :mod:`.run` along its seam, as a mixin of :class:`~.run.CellOptimisat
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
 from ..cell import CycleCommand
+from .confidence_cost import confidence_cost
+from .modifier import ModifierAdaptation
 from .results import CycleReport, OptimisationResult
 
 __all__ = ["RunReporting"]
@@ -124,7 +127,34 @@ class RunReporting:
             best_cycle=self.best_at_cycle,
             cycles_to_converge=self._cycles_to_converge(),
             payloads=[p.to_dict() for p in self.payloads.parts()],
+            confidence_cost=self._stated_confidence_cost(),
         )
+
+    def _stated_confidence_cost(self) -> dict[str, Any] | None:
+        """What the run's confidence costs at its answer (:mod:`.confidence_cost`), once the run
+        has stopped with one (computed once: a few hundred model predictions); None before, or
+        with no band to cost."""
+        if not self._finished or self.best_x is None or self.best_key not in self._candidates:
+            return None
+        key = (self.best_key, self.cycle)
+        cached = getattr(self, "_confidence_cost_cache", None)
+        if cached is not None and cached[0] == key:
+            return cached[1]
+        modifier = ModifierAdaptation(self.problem.n_constraints, self.modifier.ratio)
+        modifier.restore(self.modifier.state())
+        self._anchor_at_best(modifier)
+        rec = self._candidates[self.best_key]
+        rows = rec.get("thermal_rows")
+        cost = confidence_cost(
+            self.problem,
+            modifier,
+            np.asarray(self.best_x, dtype=float),
+            rec.get("thermal_levels"),
+            None if rows is None else np.asarray(rows, dtype=float),
+        )
+        out = None if cost is None else cost.to_dict()
+        self._confidence_cost_cache = (key, out)
+        return out
 
     def _cycles_to_converge(self) -> int | None:
         final = self.expected_best_s

@@ -208,6 +208,10 @@ class OptimisationResult:
     # The task's parts: declared and identified mass (kg), its standard error, whether the planner
     # used the identified one (:class:`~.payload.PartPayload`).
     payloads: list[dict[str, Any]] = field(default_factory=list)
+    # What the confidence costs at the answer: the corrected model's expected cycle at the
+    # confidence, at the band's centre and at eq. 1's point estimate, and their ratios
+    # (:class:`~.confidence_cost.ConfidenceCost`); None before the run stops, or at confidence 0.
+    confidence_cost: dict[str, Any] | None = None
 
     @property
     def gain(self) -> float:

@@ -35,6 +35,7 @@ from ..cell import Cell, CycleCommand, CycleMeasurement, TrueThermalState
 from ..errors import InvalidInput
 from .bridge import ReplayMismatch, SolverBridge, SolverFinished
 from .checkpoints import RunCheckpoints
+from .confidence_cost import measured_thermal_levels
 from .driver import InnerSolverSettings
 from .expected import ExpectedWaits, deterministic_time_s
 from .factor_search import FactorSearch
@@ -391,8 +392,10 @@ class CellOptimisation(StartPhases, RunReporting, RunCheckpoints):
         _, c_best = self.modifier.corrected(problem, self.best_x)
         return np.minimum(allowance, np.maximum(self.event_extra, -np.asarray(c_best, dtype=float)))
 
-    def _anchor_at_best(self) -> None:
-        """The modifier at the best point kept, from the mean of every cycle run there."""
+    def _anchor_at_best(self, modifier: ModifierAdaptation | None = None) -> None:
+        """The modifier (the run's own, or ``modifier``) at the best point kept, from the mean of
+        every cycle run there."""
+        modifier = self.modifier if modifier is None else modifier
         if self.best_command is None or self.best_key not in self.noise.groups:
             return
         pred = self.problem.predict_command(self.best_command)
@@ -406,7 +409,7 @@ class CellOptimisation(StartPhases, RunReporting, RunCheckpoints):
             if clean.size == len(joint_a) and clean.any() and not clean.all():
                 joint_a = joint_a[clean]
             measured_joint = np.mean(joint_a, axis=0)
-        self.modifier.anchor(
+        modifier.anchor(
             pred.cycle_time_s, pred.constraints, self.best_f, c, pred.joint_ratios, measured_joint
         )
 
@@ -571,6 +574,9 @@ class CellOptimisation(StartPhases, RunReporting, RunCheckpoints):
                 "f": run["f"],
                 "cycle": self.cycle,
                 "band": [point.tolist(), lower.tolist(), upper.tolist()],
+                # its thermal rows at the confidence and at the other levels the cost is stated at
+                "thermal_rows": np.asarray(run["c"][self.problem.thermal_slice], dtype=float).tolist(),
+                "thermal_levels": measured_thermal_levels(self.problem, run["m"]),
             }
         self._rescan()
         return self._kept(run["key"])

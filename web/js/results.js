@@ -13,6 +13,20 @@ export function confidenceText(c) {
   return c === 0 ? "point estimate (0)" : `${num(c * 100, c * 100 === Math.round(c * 100) ? 0 : 1)}${NBSP}%`;
 }
 
+/**
+ * What the confidence costs against eq. 1's point estimate, from the corrected model searched at
+ * each level from the answer: "+13.2 % (band +1.6 %, eq. 1's bias +11.4 %)"; "—" when not stated.
+ */
+export function confidenceCostText(cc) {
+  if (!cc || !Number.isFinite(cc.cost)) return "— (not stated: point estimate, or no band)";
+  const part = (v) => (Number.isFinite(v) ? `${v >= 0 ? "+" : ""}${percent(v)}` : "—");
+  return h(
+    "span",
+    { title: `corrected model from the answer: ${seconds(cc.at_confidence_s)} at the confidence, ${seconds(cc.at_centre_s)} at the band's centre, ${seconds(cc.at_point_estimate_s)} at eq. 1's point estimate` },
+    `${part(cc.cost)} of cycle time (band ${part(cc.band_cost)}, eq. 1's bias ${part(cc.bias_cost)})`,
+  );
+}
+
 /** The stage of a cycle: the uniform baseline of a bzb / two-level job, or the method itself. */
 export function stageOf(cycle, method) {
   if (!cycle?.problem) return method ?? "—";
@@ -80,6 +94,7 @@ function figures(r) {
     ),
     ...row("answer from", r.answer_source || "—", "result-source"),
     ...row("confidence", confidenceText(r.confidence), "result-confidence"),
+    ...row("confidence's cost", confidenceCostText(r.confidence_cost), "result-confidence-cost"),
     ...row("cycles to converge", r.cycles_to_converge ?? "—", "result-converge"),
     ...row("parts (from the torques)", partsText(r.payloads), "result-parts"),
   );
