@@ -70,6 +70,7 @@ def test_an_export_without_an_answer_lists_no_motions(tmp_path):
     task = tmp_path / "held.json"
     task.write_text(json.dumps(doc))
     stem = tmp_path / "run"
+    (tmp_path / "run.csv").write_text("t,q1\n0,0\n")  # an earlier run's, which must not stand
     args = [
         "optimize",
         "--task",
@@ -88,6 +89,8 @@ def test_an_export_without_an_answer_lists_no_motions(tmp_path):
     out = json.loads((tmp_path / "run.json").read_text())
     assert out["result"]["status"] == "infeasible" and out["result"]["x_best"] == []
     assert out["motions"] == []
+    # no trajectory of a non-answer (review 20 L1: the CSV held the task's own motions)
+    assert not (tmp_path / "run.csv").exists() and "run.csv not written" in r.stderr
 
 
 def test_an_export_whose_answer_is_the_uniform_derating_lists_its_motions(tmp_path):
@@ -116,3 +119,24 @@ def test_an_export_whose_answer_is_the_uniform_derating_lists_its_motions(tmp_pa
     assert all({"accel_pct", "vel_pct", "decel_pct", "payload_kg"} <= set(m) for m in doc["motions"])
     assert not has_answer(doc["result"] | {"status": "infeasible"})
     assert not has_answer(doc["result"] | {"best_cycle": None})
+
+
+def test_an_infeasible_run_names_the_point_over_at_the_slowest_settings():
+    """Review 20 L1: a J1 shuttle at T_max 48 was blamed on J1 (hottest at the task's own settings,
+    and cooled by slowing down), where J5, held against gravity, stays over at 5/5/5 %."""
+    from pathlib import Path
+
+    from thermopt_core.cell import SimulatedCell, task_from_name_or_file
+    from thermopt_core.cli.optimize import _still_over_when_slowest
+    from thermopt_core.optimize.pipeline import make_problem
+    from thermopt_core.robot import default_rx90
+    from thermopt_core.thermal.defaults import default_thermal_model
+
+    task = task_from_name_or_file(str(Path(__file__).parent / "data" / "r20_lowtmax.json"))
+    cold = default_thermal_model().with_limits(t_max_c=48.0)
+    problem = make_problem("uniform", task, default_rx90(), cold)
+    point, temp = _still_over_when_slowest(SimulatedCell(task, thermal_model=cold, seed=1), problem)
+    assert point == 4 and 48.0 < temp < 48.5  # J5, not J1
+    warm = default_thermal_model().with_limits(t_max_c=55.0)
+    problem = make_problem("uniform", task, default_rx90(), warm)
+    assert _still_over_when_slowest(SimulatedCell(task, thermal_model=warm, seed=1), problem) is None

@@ -14,7 +14,7 @@ import numpy as np
 from ..cell import SimulatedCell, task_from_name_or_file
 from ..optimize.export import export_result_json, export_trajectory_csv
 from ..optimize.pipeline import make_optimisation, make_problem
-from ..optimize.results import METHODS, PENALTIES, SOLVERS, OptimisationConfig
+from ..optimize.results import METHODS, PENALTIES, SOLVERS, OptimisationConfig, has_answer
 from ..robot import default_rx90
 from ..thermal.defaults import default_thermal_model
 from . import UsageError
@@ -104,6 +104,21 @@ def export_paths(stem: Path) -> tuple[Path, Path]:
     return paths
 
 
+def _still_over_when_slowest(cell, problem) -> tuple[int, float] | None:
+    """(point, °C) of the point most over T_max in truth at the parameterisation's slowest
+    settings, if one is (simulator only: its truth channel); None otherwise."""
+    truth_of = getattr(cell, "expected_truth", None)
+    if truth_of is None:
+        return None
+    try:
+        truth = truth_of(problem.slowest_command())
+    except Exception:  # noqa: BLE001 — a diagnostic line only; the run's result stands
+        return None
+    over = np.asarray(truth.stabilised_c) - problem.thermal.t_max_c
+    j = int(np.argmax(over))
+    return (j, float(truth.stabilised_c[j])) if over[j] > 0 else None
+
+
 def confidence_cost_line(cost: dict) -> str:
     """The result's :class:`~thermopt_core.optimize.confidence_cost.ConfidenceCost` in one line."""
 
@@ -179,7 +194,16 @@ def run(args: argparse.Namespace) -> int:
     wall = time.perf_counter() - t0
     if export is not None:
         export[0].write_text(export_result_json(problem, result))
-        export[1].write_text(export_trajectory_csv(problem, result))
+        if has_answer(result.to_dict()):
+            export[1].write_text(export_trajectory_csv(problem, result))
+        else:
+            # A trajectory file of no answer reads as one (review 20 L1: the task's own motions);
+            # one left by an earlier run of the same stem would too.
+            export[1].unlink(missing_ok=True)
+            print(
+                f"no answer to export: {export[0]} holds the result (no motions); {export[1]} not written",
+                file=sys.stderr,
+            )
     out = {
         "task": task.name,
         "method": args.method,
@@ -262,7 +286,17 @@ def run(args: argparse.Namespace) -> int:
         if np.max(over) > 0:
             # A gain far below 0 reads as a defect; it is the price of a task whose own cycle overheats.
             i = int(np.argmax(over))
-            if not math.isfinite(result.optimized_cycle_time_s):
+            slowest = _still_over_when_slowest(cell, problem) if not has_answer(result.to_dict()) else None
+            if slowest is not None:
+                # The point that stays over at the gentlest settings is the cause, not the hottest
+                # at the task's own (review 20 L1: a J5 held against gravity, where J1 cools).
+                j, temp = slowest
+                why = (
+                    f"no answer stays inside; even the slowest settings stabilise at {temp:.2f} °C at "
+                    f"point {j + 1}, {temp - result.t_max_c[j]:.2f} K over T_max: slowing down does "
+                    "not fix it"
+                )
+            elif not math.isfinite(result.optimized_cycle_time_s):
                 why = "no answer stays inside"
             elif result.optimized_cycle_time_s > result.nominal_cycle_time_s:
                 why = "the answer is slower than them to stay inside"
