@@ -125,9 +125,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cell-seed", type=int, default=3)
     ap.add_argument("--out", type=Path, default=Path(__file__).parent / "out" / "confidence_cost.json")
     ap.add_argument("--write", action="store_true", help="write the section of BENCHMARKS.md")
+    ap.add_argument("--render-only", action="store_true", help="re-render from --out")
     args = ap.parse_args(argv)
-    rows = []
-    for method in args.methods:
+    rows = json.loads(args.out.read_text()) if args.render_only else []
+    for method in [] if args.render_only else args.methods:
         for seed in args.task_seeds:
             row = run_case(seed, method, args.max_cycles, args.cell_seed)
             rows.append(row)

@@ -165,6 +165,8 @@ def test_optimisation_job_lifecycle(client: TestClient):
     names = meta["constraint_names"]
     assert all(len(c["noise_allowance"]) == len(names) == len(c["constraints"]) for c in cycles)
     assert res["status"] in ("converged", "budget") and res["confidence"] == 0.95
+    cost = res["confidence_cost"]  # what the confidence costs, stated by the run
+    assert cost["confidence"] == 0.95 and cost["at_confidence_s"] > 0 and cost["cost"] is not None
     assert 0 < res["gain"] < 1 and res["descriptors"]
     best = cycles[res["best_cycle"]]
     assert best["expected_cycle_time_s"] == res["optimized_cycle_time_s"] and not best["events"]

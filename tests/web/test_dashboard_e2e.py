@@ -272,6 +272,11 @@ def test_result_band_uniform_gain_and_profile_status(page, server):
     gu = pg.inner_text("#result-gain-uniform")
     assert f"{r['gain_over_uniform'] * 100:.1f}".replace("-", "\u2212") in gu
     assert ("uniform answer stands" in gu) == (r["answer_source"] == "uniform")
+    # what the confidence costs against eq. 1's point estimate, stated by the run
+    cost = r["confidence_cost"]
+    assert cost is not None and cost["confidence"] == 0.9
+    cct = pg.inner_text("#result-confidence-cost")
+    assert f"{abs(cost['cost']) * 100:.1f}" in cct and "band" in cct and "T_max" in cct
     assert f"{r['violations']} executed cycles over a limit" in pg.inner_text("#result-violations")
     assert pg.locator("#result-events li").count() == len(r["events"])
 

@@ -119,20 +119,39 @@ def _still_over_when_slowest(cell, problem) -> tuple[int, float] | None:
     return (j, float(truth.stabilised_c[j])) if over[j] > 0 else None
 
 
+def _signed_percent(v: float) -> str:
+    """+1.6 % / -0.4 %; a figure that rounds to zero reads +0.0 %, never -0.0 %."""
+    r = round(100 * v, 1)
+    return f"{r + 0.0:+.1f} %"
+
+
 def confidence_cost_line(cost: dict) -> str:
     """The result's :class:`~thermopt_core.optimize.confidence_cost.ConfidenceCost` in one line."""
 
-    def pct(v) -> str:
-        return "—" if v is None else f"{100 * v:+.1f} %"
+    def part(v) -> str:
+        return "not stated" if v is None else _signed_percent(v)
 
     def sec(v) -> str:
         return "no point inside every limit" if v is None else f"{v:.3f} s"
 
+    conf = f"confidence {100 * cost['confidence']:g} %"
+    total = cost["cost"]
+    if total is None:
+        head = f"{conf}: its cost against eq. 1's point estimate is not stated"
+    elif round(100 * total, 1) < 0:
+        head = f"{conf} saves {-100 * total:.1f} % of cycle time against eq. 1's point estimate"
+        head += ", which over-predicts here"
+    else:
+        head = f"{conf} costs {_signed_percent(total)} of cycle time against eq. 1's point estimate"
+    over = cost.get("point_estimate_over_k")
+    unsafe = ""
+    if over is not None:
+        where = "over" if over > 0 else "under"
+        unsafe = f"; the point estimate's settings expected {abs(over):.2f} K {where} T_max"
     return (
-        f"confidence {100 * cost['confidence']:.0f} % costs {pct(cost['cost'])} of cycle time against "
-        f"eq. 1's point estimate (the band's width {pct(cost['band_cost'])}, "
-        f"eq. 1's bias {pct(cost['bias_cost'])}; "
-        f"corrected model from the answer: {sec(cost['at_confidence_s'])} at the confidence, "
+        f"{head} (the band's width {part(cost['band_cost'])}, "
+        f"eq. 1's bias {part(cost['bias_cost'])}{unsafe}; "
+        f"the corrected model's optima near the answer: {sec(cost['at_confidence_s'])} at the confidence, "
         f"{sec(cost['at_centre_s'])} at the centre, {sec(cost['at_point_estimate_s'])} at the point estimate)"
     )
 

@@ -54,6 +54,10 @@ class ConfidenceCost:
     at_confidence_s: float
     at_centre_s: float | None
     at_point_estimate_s: float | None
+    # The point estimate's settings are not safe ones: by how many K the corrected model's band
+    # centre (the expected stabilised temperature) puts them over T_max at the hottest point
+    # (review 21: the confidence-0 runs ended 0.3–2.6 K over T_max in truth on 17 of 21 tasks).
+    point_estimate_over_k: float | None = None
 
     @staticmethod
     def _ratio(a: float | None, b: float | None) -> float | None:
@@ -83,6 +87,7 @@ class ConfidenceCost:
             "cost": self.cost,
             "band_cost": self.band_cost,
             "bias_cost": self.bias_cost,
+            "point_estimate_over_k": self.point_estimate_over_k,
             "basis": "corrected model, searched from the answer at each level",
         }
 
@@ -138,20 +143,29 @@ def _level_modifier(
     return out
 
 
-def _searched_cycle(problem: CellProblem, modifier: ModifierAdaptation, x: np.ndarray, evaluations: int):
-    """The corrected model's optimum near x with every limit at its boundary: its expected cycle
-    time (s), or ``None`` if the search ends outside a limit. On the problem's search model alone
-    (a two-level problem's interpolated tables: the same model at every level, and no spline
-    solved)."""
+def _searched_cycle(
+    problem: CellProblem, modifier: ModifierAdaptation, x: np.ndarray, evaluations: int
+) -> tuple[float | None, np.ndarray]:
+    """The corrected model's optimum y near x with every limit at its boundary: its expected cycle
+    time (s), or ``None`` if the search ends outside a limit, and y. On the problem's search
+    model alone (a two-level problem's interpolated tables: the same model at every level, and no
+    spline solved)."""
     zero = np.zeros(problem.n_constraints)
     y = modifier.solve(problem, x, zero, evaluations, exact=False)
     pred = problem.search_model()(y)
     if not pred.plannable:
-        return None
+        return None, y
     f, c = modifier.correct(pred)
     if float(np.max(c)) > 1e-9:
-        return None
-    return float(f)
+        return None, y
+    return float(f), y
+
+
+def _over_t_max_k(problem: CellProblem, modifier: ModifierAdaptation, y: np.ndarray) -> float:
+    """max over the points of the corrected model's stabilised temperature − T_max (K) at y, its
+    thermal rows at the problem's present level."""
+    _, c = modifier.correct(problem.search_model()(y))
+    return float(np.max(c[problem.thermal_slice] * problem.thermal.budget_rate))
 
 
 def confidence_cost(
@@ -173,12 +187,19 @@ def confidence_cost(
     # (the start's refinement budget: on a 12-motion bzb answer 30·n + 60 moved the figures by
     # 0.02 % in 2.4× the time, 184 s against 78 s)
     budget = evaluations if evaluations is not None else 10 * x.size + 20
-    at_c = _searched_cycle(problem, modifier, x, budget)
+    at_c, _ = _searched_cycle(problem, modifier, x, budget)
     if at_c is None:
         return None
-    levels: dict[float, float | None] = {}
+    levels: dict[float, tuple[float | None, np.ndarray]] = {}
+    modifiers = {}
     for level in LEVELS:
-        mod = _level_modifier(problem, modifier, x, level, measured_rows, measured_at_confidence)
+        modifiers[level] = _level_modifier(problem, modifier, x, level, measured_rows, measured_at_confidence)
         with _at_level(problem, level):
-            levels[level] = _searched_cycle(problem, mod, x, budget)
-    return ConfidenceCost(problem.confidence, at_c, levels[CENTRE], levels[POINT_ESTIMATE])
+            levels[level] = _searched_cycle(problem, modifiers[level], x, budget)
+    over = None
+    if levels[POINT_ESTIMATE][0] is not None:
+        with _at_level(problem, CENTRE):
+            over = _over_t_max_k(problem, modifiers[CENTRE], levels[POINT_ESTIMATE][1])
+    return ConfidenceCost(
+        problem.confidence, at_c, levels[CENTRE][0], levels[POINT_ESTIMATE][0], point_estimate_over_k=over
+    )

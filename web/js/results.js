@@ -15,15 +15,31 @@ export function confidenceText(c) {
 
 /**
  * What the confidence costs against eq. 1's point estimate, from the corrected model searched at
- * each level from the answer: "+13.2 % (band +1.6 %, eq. 1's bias +11.4 %)"; "—" when not stated.
+ * each level from the answer: "+13.2 % of cycle time (band +1.6 %, eq. 1's bias +11.4 %; the point
+ * estimate's settings expected 2.9 K over T_max)". A level the search found nothing inside every limit
+ * at is "not stated"; the whole row "—" when the run states no cost (confidence 0, no band, no answer).
  */
 export function confidenceCostText(cc) {
-  if (!cc || !Number.isFinite(cc.cost)) return "— (not stated: point estimate, or no band)";
-  const part = (v) => (Number.isFinite(v) ? `${v >= 0 ? "+" : ""}${percent(v)}` : "—");
+  if (!cc) return "— (not stated: point estimate, no band, or no answer)";
+  const part = (v) => {
+    if (!Number.isFinite(v)) return "not stated";
+    const r = Math.round(v * 1000) / 10 || 0; // (a figure rounding to zero reads +0.0, never −0.0)
+    return `${r >= 0 ? "+" : "\u2212"}${num(Math.abs(r), 1)}${NBSP}%`;
+  };
+  const total = Number.isFinite(cc.cost)
+    ? `${part(cc.cost)} of cycle time`
+    : "not stated (no point inside every limit at the point estimate)";
+  const over = cc.point_estimate_over_k;
+  const unsafe = Number.isFinite(over)
+    ? `; the point estimate's settings expected ${num(Math.abs(over), 2)}${NBSP}K ${over > 0 ? "over" : "under"} T_max`
+    : "";
   return h(
     "span",
-    { title: `corrected model from the answer: ${seconds(cc.at_confidence_s)} at the confidence, ${seconds(cc.at_centre_s)} at the band's centre, ${seconds(cc.at_point_estimate_s)} at eq. 1's point estimate` },
-    `${part(cc.cost)} of cycle time (band ${part(cc.band_cost)}, eq. 1's bias ${part(cc.bias_cost)})`,
+    {
+      dataset: { cost: Number.isFinite(cc.cost) ? String(cc.cost) : "" },
+      title: `the corrected model's optima near the answer: ${seconds(cc.at_confidence_s)} at the confidence, ${seconds(cc.at_centre_s)} at the band's centre, ${seconds(cc.at_point_estimate_s)} at eq. 1's point estimate`,
+    },
+    `${total} (band ${part(cc.band_cost)}, eq. 1's bias ${part(cc.bias_cost)}${unsafe})`,
   );
 }
 

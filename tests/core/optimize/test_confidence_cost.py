@@ -67,7 +67,62 @@ def test_a_thermally_bound_run_states_its_cost_and_reproduces_its_answer_at_the_
     assert cost["at_confidence_s"] == pytest.approx(res.optimized_cycle_time_s, rel=0.02)
     assert cost["band_cost"] >= -1e-3  # the band's width never buys time
     assert cost["cost"] > 0.0
+    # the point estimate's settings, judged by the band's centre: over T_max where eq. 1's bias
+    # costs time (eq. 1 under-predicts), under it where the bias saves time
+    over, bias = cost["point_estimate_over_k"], cost["bias_cost"]
+    assert over is not None and abs(bias) > 1e-4 and (over > 0) == (bias > 0)
     assert opt.result().confidence_cost == cost  # stated once, the same on every call
+
+
+def test_the_cli_line_reads_the_cost_in_words():
+    from thermopt_core.cli.optimize import confidence_cost_line
+
+    base = {"at_confidence_s": 5.0, "at_centre_s": 4.9, "at_point_estimate_s": 4.4}
+    line = confidence_cost_line(
+        base
+        | {
+            "confidence": 0.995,
+            "cost": 0.132,
+            "band_cost": 0.016,
+            "bias_cost": 0.114,
+            "point_estimate_over_k": 2.9,
+        }
+    )
+    assert line.startswith("confidence 99.5 % costs +13.2 % of cycle time against eq. 1's point estimate")
+    assert "expected 2.90 K over T_max" in line
+    line = confidence_cost_line(
+        base
+        | {
+            "confidence": 0.95,
+            "cost": -0.0004,
+            "band_cost": 0.01,
+            "bias_cost": -0.0104,
+            "point_estimate_over_k": -0.3,
+        }
+    )
+    assert "costs +0.0 %" in line and "-0.0" not in line and "0.30 K under T_max" in line
+    line = confidence_cost_line(
+        base
+        | {
+            "confidence": 0.95,
+            "cost": -0.007,
+            "band_cost": 0.01,
+            "bias_cost": -0.017,
+            "point_estimate_over_k": -0.3,
+        }
+    )
+    assert "saves 0.7 % of cycle time" in line
+    line = confidence_cost_line(
+        base
+        | {
+            "confidence": 0.95,
+            "cost": None,
+            "band_cost": 0.01,
+            "bias_cost": None,
+            "at_point_estimate_s": None,
+        }
+    )
+    assert "not stated" in line and "band's width +1.0 %" in line and "no point inside every limit" in line
 
 
 def test_a_torque_bound_run_pays_nothing_for_its_confidence():
