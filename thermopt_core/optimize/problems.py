@@ -32,7 +32,7 @@ import numpy as np
 from ..cell import CycleCommand, CycleMeasurement, MotionPlanner, Task
 from ..cell.task import MAX_PART_KG, Descriptor, PlcWait
 from ..errors import InvalidInput
-from ..profiles import HARDWARE_MAX_PERCENT, InfeasibleBudgetError, Profile
+from ..profiles import HARDWARE_MAX_PERCENT, InfeasibleBudgetError, Profile, ProfileSample
 from ..robot import CONTROLLER_PERIOD_S, RobotModel
 from ..thermal import ThermalModel
 from ..thermal.model import cycle_integrals
@@ -49,6 +49,12 @@ __all__ = ["CellProblem", "BangZeroBangTuning", "Prediction", "MotionTerms"]
 
 # Lowest descriptor percentages the tuning may try (a crawl; the nominal is far above).
 _MIN_PERCENT = {"accel": 5.0, "vel": 5.0, "decel": 5.0}
+
+
+def _ticks(duration_s: float) -> np.ndarray:
+    """The controller's ticks within a motion (s): k·period for k < duration / period, at least 0."""
+    dt = CONTROLLER_PERIOD_S
+    return np.arange(max(1, math.ceil(duration_s / dt - 1e-9))) * dt
 
 
 @dataclass(frozen=True)
@@ -210,8 +216,10 @@ class CellProblem(ABC):
     def joint_ratios_of(self, k: int, profile: Profile) -> np.ndarray:
         """(2, n) motion k's per-joint max |Γ_j|/Γ_peak,j and max |q̇_j|/q̇_max,j by the planner's
         model on the controller's ticks (:meth:`extra_constraints_of` before the max)."""
-        dt = CONTROLLER_PERIOD_S
-        s = profile.sample(np.arange(max(1, math.ceil(profile.duration / dt - 1e-9))) * dt)
+        return self._ratios_of(k, profile.sample(_ticks(profile.duration)))
+
+    def _ratios_of(self, k: int, s: ProfileSample) -> np.ndarray:
+        """(2, n) :meth:`joint_ratios_of` from motion k's sample on the controller's ticks."""
         robot = self.planner.robot_for(self.motions[k])
         return np.stack(
             [
@@ -384,10 +392,21 @@ class CellProblem(ABC):
         )
 
     def motion_terms(self, k: int, profile: Profile, dt: float = CONTROLLER_PERIOD_S) -> MotionTerms:
-        """Motion k's share of a cycle's prediction, from its controller profile sampled every dt."""
-        s = profile.sample_grid(dt)
+        """Motion k's share of a cycle's prediction, from its controller profile sampled every dt.
+
+        At the controller's period, one sample serves both: its ticks (the limits, as the cell
+        checks them) and the end instant after them (the integrals, trapezoids on that grid); the
+        two samples it took before (ticks, and a uniform grid of the same step) were half of a
+        bang-zero-bang prediction's time."""
+        ticks = _ticks(profile.duration)
+        if dt == CONTROLLER_PERIOD_S:
+            end = profile.duration - ticks[-1] > 1e-12
+            s = profile.sample(np.append(ticks, profile.duration) if end else ticks)
+            ratios = self._ratios_of(k, s.head(ticks.size))
+        else:
+            s = profile.sample_grid(dt)
+            ratios = self.joint_ratios_of(k, profile)
         i2, v2, _ = cycle_integrals(s.t, s.torque, s.qd)
-        ratios = self.joint_ratios_of(k, profile)
         qd = np.abs(s.qd)
         w = 0.5 * ((qd[1:] + qd[:-1]) * np.diff(s.t)[:, None]).sum(axis=0)
         return MotionTerms(float(profile.duration), i2, v2, np.max(ratios, axis=1) - 1.0, ratios, w)

@@ -8,7 +8,7 @@ path dynamics (eqs. 30–32, 37), q, q̇, q̈ (N, n) in rad, rad/s, rad/s² and 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -58,6 +58,10 @@ class ProfileSample:
     qd: np.ndarray
     qdd: np.ndarray
     torque: np.ndarray
+
+    def head(self, n: int) -> ProfileSample:
+        """The first ``n`` samples."""
+        return ProfileSample(*(getattr(self, f.name)[:n] for f in fields(self)))
 
 
 class Profile:
