@@ -66,7 +66,8 @@ def test_a_thermally_bound_run_states_its_cost_and_reproduces_its_answer_at_the_
     # the corrected model searched at c from the answer lands on the answer's expected cycle
     assert cost["at_confidence_s"] == pytest.approx(res.optimized_cycle_time_s, rel=0.02)
     assert cost["band_cost"] >= -1e-3  # the band's width never buys time
-    assert cost["cost"] > 0.0
+    # (the total's sign is the task's: eq. 1's bias on `simple` at 52 °C roughly offsets the band)
+    assert cost["cost"] == pytest.approx((1 + cost["band_cost"]) * (1 + cost["bias_cost"]) - 1)
     # the point estimate's settings, judged by the band's centre: over T_max where eq. 1's bias
     # costs time (eq. 1 under-predicts), under it where the bias saves time
     over, bias = cost["point_estimate_over_k"], cost["bias_cost"]
