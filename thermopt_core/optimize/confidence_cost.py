@@ -185,7 +185,7 @@ def confidence_cost(
         return None
     x = np.asarray(x, dtype=float)
     # (the start's refinement budget: on a 12-motion bzb answer 30·n + 60 moved the figures by
-    # 0.02 % in 2.4× the time, 184 s against 78 s)
+    # 0.02 % in 2.4× the time, 184 s against 78 s; 40 s since predictions sample a motion once)
     budget = evaluations if evaluations is not None else 10 * x.size + 20
     at_c, _ = _searched_cycle(problem, modifier, x, budget)
     if at_c is None:
