@@ -128,6 +128,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--render-only", action="store_true", help="re-render from --out")
     args = ap.parse_args(argv)
     rows = json.loads(args.out.read_text()) if args.render_only else []
+    if rows:  # (the command that made the rows, not this one's defaults)
+        args.methods = list(dict.fromkeys(r["method"] for r in rows))
+        args.task_seeds = list(dict.fromkeys(r["task_seed"] for r in rows))
     for method in [] if args.render_only else args.methods:
         for seed in args.task_seeds:
             row = run_case(seed, method, args.max_cycles, args.cell_seed)
