@@ -20,7 +20,8 @@ the corrected model is not stated (``None``).
 The modifier's thermal offsets were learnt at c (measured − predicted rows). At another level κ
 they are moved by what the answer's measured cycle reads at κ against at c, less the same
 difference in the model's prediction there, so the corrected model at κ reproduces the answer's
-measured κ-rows exactly (:func:`measured_thermal_levels`, kept with the candidate).
+measured κ-rows exactly (:meth:`~.problems.CellProblem.measured_thermal_rows`, kept with the
+candidate).
 """
 
 from __future__ import annotations
@@ -32,16 +33,14 @@ from typing import Any
 
 import numpy as np
 
-from ..cell import CycleMeasurement
-from .measured import measured_mean_abs_velocity, measured_mean_squares, thermal_upper
 from .modifier import ModifierAdaptation
 from .problems import CellProblem
 
-__all__ = ["ConfidenceCost", "CENTRE", "POINT_ESTIMATE", "confidence_cost", "measured_thermal_levels"]
+__all__ = ["ConfidenceCost", "CENTRE", "POINT_ESTIMATE", "LEVELS", "confidence_cost"]
 
 CENTRE = 0.5  # the band's median: the bias-corrected centre
 POINT_ESTIMATE = 0.0  # eq. 1 as the report identifies it
-LEVELS = (CENTRE, POINT_ESTIMATE)
+LEVELS = (CENTRE, POINT_ESTIMATE)  # the levels beside the run's own confidence
 
 
 @dataclass(frozen=True)
@@ -92,20 +91,6 @@ class ConfidenceCost:
         }
 
 
-def measured_thermal_levels(problem: CellProblem, m: CycleMeasurement) -> dict[str, list[float]]:
-    """{level: the thermal rows (m,) of eq. 7 (normalised like the constraints) on the measured
-    cycle ``m``, its waits at their means} at the band's centre and at eq. 1's point estimate."""
-    stand_ins = problem.wait_stand_ins()
-    means = problem._wait_means_s
-    i2, v2 = measured_mean_squares(m, means, stand_ins)
-    w = measured_mean_abs_velocity(m, means, stand_ins)
-    th = problem.thermal
-    return {
-        str(level): ((thermal_upper(th, i2, v2, level, w) - th.t_max_c) / th.budget_rate).tolist()
-        for level in LEVELS
-    }
-
-
 @contextmanager
 def _at_level(problem: CellProblem, level: float) -> Iterator[CellProblem]:
     """``problem`` with its thermal rows at ``level`` for the block (the problem itself, not a
@@ -128,8 +113,7 @@ def _level_modifier(
 ) -> ModifierAdaptation:
     """The modifier for thermal rows at ``level``: its thermal offsets moved by the answer's
     measured rows at ``level`` − at c, less the model's same difference at x."""
-    out = ModifierAdaptation(problem.n_constraints, modifier.ratio)
-    out.restore(modifier.state())
+    out = modifier.copy()
     th = problem.thermal_slice
     row = None if measured_rows is None else measured_rows.get(str(level))
     if row is None or measured_at_confidence is None:
@@ -177,7 +161,8 @@ def confidence_cost(
     evaluations: int | None = None,
 ) -> ConfidenceCost | None:
     """What ``problem``'s confidence costs at the answer x (:class:`ConfidenceCost`), with the
-    ``modifier`` anchored there; ``measured_rows`` (:func:`measured_thermal_levels`) and
+    ``modifier`` anchored there; ``measured_rows`` (``CellProblem.measured_thermal_rows`` at
+    :data:`LEVELS`) and
     ``measured_at_confidence`` ((m,), the answer's measured thermal rows at c) place each level's
     thermal offsets. ``None`` when the confidence is 0 or the model carries no band (nothing to
     cost), or when no point near x is inside every limit at the confidence itself."""

@@ -259,6 +259,12 @@ class ModifierAdaptation:
         best = min(res.evaluations, key=lambda e: (float(np.max(e.c)), e.f))
         return np.asarray(best.x, dtype=float)
 
+    def copy(self) -> ModifierAdaptation:
+        """An independent modifier with the same offsets, factors and floors."""
+        out = ModifierAdaptation(self.scale.size, self.ratio)
+        out.restore(self.state())
+        return out
+
     def state(self) -> dict[str, Any]:
         return {
             "t": self.bias_t,

@@ -308,17 +308,32 @@ class CellProblem(ABC):
         model has no uncertainty or the confidence is 0). The expected value is eq. 1 corrected by
         its discrepancy term's bias where the bounds carry it (they are centred there: eq. 1's own
         point read 58.7 °C under a band of [60.8, 61.9] on a review's task, truth 61.4)."""
-        stand_ins = self.wait_stand_ins()
-        i2, v2 = measured_mean_squares(m, self._wait_means_s, stand_ins)
+        i2, v2, w = self._measured_regime(m)
         if self.confidence > 0 and getattr(self.thermal, "has_uncertainty", False):
             # The one-sided bounds at the confidence: the upper one is what the constraint holds.
-            w = measured_mean_abs_velocity(m, self._wait_means_s, stand_ins)
             point = np.asarray(self.thermal.predict_centre(i2, v2, w), dtype=float)
             upper = np.asarray(self.thermal.predict_upper(i2, v2, self.confidence, w), dtype=float)
             lower = np.asarray(self.thermal.predict_lower(i2, v2, self.confidence, w), dtype=float)
             return point, lower, upper
         point = self.thermal.predict(i2, v2)
         return point, point.copy(), point.copy()
+
+    def _measured_regime(self, m: CycleMeasurement) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """mean Γ², mean q̇², mean |q̇| (each (n,)) of a measured cycle, its waits at their means."""
+        stand_ins = self.wait_stand_ins()
+        i2, v2 = measured_mean_squares(m, self._wait_means_s, stand_ins)
+        return i2, v2, measured_mean_abs_velocity(m, self._wait_means_s, stand_ins)
+
+    def measured_thermal_rows(self, m: CycleMeasurement, levels: Sequence[float]) -> dict[str, list[float]]:
+        """{str(level): the thermal constraint rows (m,) of the measured cycle ``m`` with the band
+        at that confidence level} (eq. 7 as :meth:`measured`, at other confidences than the
+        problem's: what :mod:`.confidence_cost` anchors each level at)."""
+        i2, v2, w = self._measured_regime(m)
+        th = self.thermal
+        return {
+            str(level): ((thermal_upper(th, i2, v2, level, w) - th.t_max_c) / th.budget_rate).tolist()
+            for level in levels
+        }
 
     def measured(self, m: CycleMeasurement, command: CycleCommand) -> tuple[np.ndarray, np.ndarray]:
         """Constraints of an executed cycle (thermal, then the motions' limits), all measured,
@@ -398,8 +413,8 @@ class CellProblem(ABC):
         checks them) and the end instant after them (the integrals, trapezoids on that grid); the
         two samples it took before (ticks, and a uniform grid of the same step) were half of a
         bang-zero-bang prediction's time."""
-        ticks = _ticks(profile.duration)
         if dt == CONTROLLER_PERIOD_S:
+            ticks = _ticks(profile.duration)
             end = profile.duration - ticks[-1] > 1e-12
             s = profile.sample(np.append(ticks, profile.duration) if end else ticks)
             ratios = self._ratios_of(k, s.head(ticks.size))

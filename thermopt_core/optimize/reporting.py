@@ -14,7 +14,6 @@ import numpy as np
 
 from ..cell import CycleCommand
 from .confidence_cost import confidence_cost
-from .modifier import ModifierAdaptation
 from .results import CycleReport, OptimisationResult
 
 __all__ = ["RunReporting"]
@@ -137,11 +136,10 @@ class RunReporting:
         if not self._finished or self.best_x is None or self.best_key not in self._candidates:
             return None
         key = (self.best_key, self.cycle)
-        cached = getattr(self, "_confidence_cost_cache", None)
+        cached = self._confidence_cost_cache
         if cached is not None and cached[0] == key:
             return cached[1]
-        modifier = ModifierAdaptation(self.problem.n_constraints, self.modifier.ratio)
-        modifier.restore(self.modifier.state())
+        modifier = self.modifier.copy()
         self._anchor_at_best(modifier)
         rec = self._candidates[self.best_key]
         rows = rec.get("thermal_rows")

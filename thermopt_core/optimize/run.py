@@ -35,7 +35,7 @@ from ..cell import Cell, CycleCommand, CycleMeasurement, TrueThermalState
 from ..errors import InvalidInput
 from .bridge import ReplayMismatch, SolverBridge, SolverFinished
 from .checkpoints import RunCheckpoints
-from .confidence_cost import measured_thermal_levels
+from .confidence_cost import LEVELS as COST_LEVELS
 from .driver import InnerSolverSettings
 from .expected import ExpectedWaits, deterministic_time_s
 from .factor_search import FactorSearch
@@ -149,6 +149,8 @@ class CellOptimisation(StartPhases, RunReporting, RunCheckpoints):
         self._bridge: SolverBridge | FactorSearch | None = None
         self._replay: list[dict[str, Any]] = []
         self._finished = False
+        # (best key, cycle) and the confidence cost stated there (:meth:`_stated_confidence_cost`)
+        self._confidence_cost_cache: tuple[tuple[str, int], dict[str, Any] | None] | None = None
 
     # ----- the phases ------------------------------------------------------------------------
     def step(self) -> CycleReport | None:
@@ -576,7 +578,7 @@ class CellOptimisation(StartPhases, RunReporting, RunCheckpoints):
                 "band": [point.tolist(), lower.tolist(), upper.tolist()],
                 # its thermal rows at the confidence and at the other levels the cost is stated at
                 "thermal_rows": np.asarray(run["c"][self.problem.thermal_slice], dtype=float).tolist(),
-                "thermal_levels": measured_thermal_levels(self.problem, run["m"]),
+                "thermal_levels": self.problem.measured_thermal_rows(run["m"], COST_LEVELS),
             }
         self._rescan()
         return self._kept(run["key"])

@@ -36,7 +36,6 @@ export function confidenceCostText(cc) {
   return h(
     "span",
     {
-      dataset: { cost: Number.isFinite(cc.cost) ? String(cc.cost) : "" },
       title: `the corrected model's optima near the answer: ${seconds(cc.at_confidence_s)} at the confidence, ${seconds(cc.at_centre_s)} at the band's centre, ${seconds(cc.at_point_estimate_s)} at eq. 1's point estimate`,
     },
     `${total} (band ${part(cc.band_cost)}, eq. 1's bias ${part(cc.bias_cost)}${unsafe})`,
